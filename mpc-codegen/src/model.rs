@@ -1,0 +1,457 @@
+//! The model file (`models/*.toml`): parsing and validation.
+//!
+//! One file describes one vehicle. The generator reads the prediction model, the horizon and the
+//! weights from it at build time; the runtime reads the same file for the physical parameters,
+//! the wind-sensing pipeline and the simulator. Every error names the file, the field and the
+//! value, so a bad edit surfaces as a one-line build error, not a backtrace.
+
+use serde::Deserialize;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Number of states, `x = [px, py, pz, vx, vy, vz, phi, theta, psi]`.
+pub const NX: usize = 9;
+/// Number of inputs, `u = [T, wx, wy, wz]`.
+pub const NU: usize = 4;
+/// State names, in order, as they appear in generated code and reports.
+pub const STATE_NAMES: [&str; NX] = ["px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi"];
+/// Input names, in order.
+pub const INPUT_NAMES: [&str; NU] = ["thrust", "wx", "wy", "wz"];
+
+/// A model file that failed to load: which file, which field, which value, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelError {
+    pub file: PathBuf,
+    /// Dotted path of the field (`vehicle.mass`), empty when the file itself is unreadable.
+    pub field: String,
+    /// The offending value as written (or a description when there is none).
+    pub value: String,
+    pub reason: String,
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}: {}", self.file.display(), self.reason)
+        } else {
+            write!(
+                f,
+                "{}: field `{}` = {}: {}",
+                self.file.display(),
+                self.field,
+                self.value,
+                self.reason
+            )
+        }
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+/// The vehicle without boom: mass and drag.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Vehicle {
+    pub name: String,
+    /// kg, the drone without boom and sensor.
+    pub mass: f64,
+    /// Drag coefficient Cd (-).
+    pub drag_coefficient: f64,
+    /// Effective frontal area A (m^2).
+    pub frontal_area: f64,
+}
+
+/// The boom carrying the pitot-static probe ahead of the vehicle.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Boom {
+    /// m, sensor-to-drone distance D.
+    pub length: f64,
+    /// kg/m.
+    pub linear_density: f64,
+    /// kg.
+    pub sensor_mass: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Environment {
+    /// kg/m^3.
+    pub air_density: f64,
+    /// m/s^2.
+    pub gravity: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Horizon {
+    /// N, the number of shooting intervals.
+    pub steps: usize,
+    /// Ts in seconds.
+    pub sample_time: f64,
+    /// RK4 steps per interval.
+    pub rk4_substeps: usize,
+}
+
+/// Diagonal weights of the OCP (Q, R on `u - u_hover`, P).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    pub state: [f64; NX],
+    pub input: [f64; NU],
+    pub terminal: [f64; NX],
+}
+
+/// Default bounds; their values can change at run time, their structure (which state bounds are
+/// finite) is fixed at build time.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bounds {
+    /// Thrust bounds as multiples of the MPC weight m g.
+    pub thrust_over_weight: [f64; 2],
+    /// rad/s, symmetric bounds on the body rates.
+    pub body_rate_max: [f64; 3],
+    pub state_lower: [f64; NX],
+    pub state_upper: [f64; NX],
+}
+
+/// The wind-sensing pipeline (run time only).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pitot {
+    /// Hz.
+    pub sample_rate: f64,
+    pub ema_alpha: f64,
+    /// s.
+    pub rolling_max_window: f64,
+    /// m/s.
+    pub v_threshold: f64,
+    /// m/s.
+    pub sigmoid_width: f64,
+    /// s.
+    pub moving_average_window: f64,
+    /// s.
+    pub buffer_duration: f64,
+    /// inH2O, the sensor's +- range.
+    pub full_scale: f64,
+    /// deg, increasing.
+    pub cp_alpha_deg: Vec<f64>,
+    pub cp_value: Vec<f64>,
+    pub motion_compensation: bool,
+    pub delay_compensation: bool,
+}
+
+/// Simulator-only data.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Simulator {
+    /// kg m^2, diagonal inertia of the drone without boom.
+    pub inertia_drone: [f64; 3],
+    /// m.
+    pub arm_length: f64,
+    /// s.
+    pub motor_time_constant: f64,
+}
+
+/// A validated model file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    pub vehicle: Vehicle,
+    pub boom: Boom,
+    pub environment: Environment,
+    pub horizon: Horizon,
+    pub weights: Weights,
+    pub bounds: Bounds,
+    pub pitot: Pitot,
+    pub simulator: Simulator,
+}
+
+impl Model {
+    /// Reads and validates a model file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Model, ModelError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| ModelError {
+            file: path.to_path_buf(),
+            field: String::new(),
+            value: String::new(),
+            reason: format!("cannot read: {e}"),
+        })?;
+        Model::parse(&text, path)
+    }
+
+    /// Parses and validates model text; `file` names it in errors.
+    pub fn parse(text: &str, file: &Path) -> Result<Model, ModelError> {
+        let model: Model = toml::from_str(text).map_err(|e| parse_error(file, text, &e))?;
+        model.validate(file)?;
+        Ok(model)
+    }
+
+    /// Mass of the boom and its sensor (kg).
+    pub fn boom_mass(&self) -> f64 {
+        self.boom.linear_density * self.boom.length + self.boom.sensor_mass
+    }
+
+    /// The MPC mass: drone + boom + sensor (kg).
+    pub fn mpc_mass(&self) -> f64 {
+        self.vehicle.mass + self.boom_mass()
+    }
+
+    /// Cd * A (m^2).
+    pub fn drag_area(&self) -> f64 {
+        self.vehicle.drag_coefficient * self.vehicle.frontal_area
+    }
+
+    /// Indices of the states with at least one finite bound: each becomes a QP row per stage.
+    pub fn bounded_states(&self) -> Vec<usize> {
+        (0..NX)
+            .filter(|&i| self.bounds.state_lower[i].is_finite() || self.bounds.state_upper[i].is_finite())
+            .collect()
+    }
+
+    fn validate(&self, file: &Path) -> Result<(), ModelError> {
+        let err = |field: &str, value: String, reason: &str| ModelError {
+            file: file.to_path_buf(),
+            field: field.to_string(),
+            value,
+            reason: reason.to_string(),
+        };
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number > 0")) }
+        };
+        let non_negative = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number >= 0")) }
+        };
+        positive("vehicle.mass", self.vehicle.mass)?;
+        positive("vehicle.drag_coefficient", self.vehicle.drag_coefficient)?;
+        positive("vehicle.frontal_area", self.vehicle.frontal_area)?;
+        non_negative("boom.length", self.boom.length)?;
+        non_negative("boom.linear_density", self.boom.linear_density)?;
+        non_negative("boom.sensor_mass", self.boom.sensor_mass)?;
+        positive("environment.air_density", self.environment.air_density)?;
+        positive("environment.gravity", self.environment.gravity)?;
+        if self.horizon.steps == 0 {
+            return Err(err("horizon.steps", "0".into(), "must be at least 1"));
+        }
+        if self.horizon.steps > 400 {
+            return Err(err("horizon.steps", self.horizon.steps.to_string(), "must be at most 400 (dense condensing)"));
+        }
+        positive("horizon.sample_time", self.horizon.sample_time)?;
+        if self.horizon.rk4_substeps == 0 || self.horizon.rk4_substeps > 8 {
+            return Err(err("horizon.rk4_substeps", self.horizon.rk4_substeps.to_string(), "must be between 1 and 8"));
+        }
+        for (name, values) in [
+            ("weights.state", &self.weights.state[..]),
+            ("weights.input", &self.weights.input[..]),
+            ("weights.terminal", &self.weights.terminal[..]),
+        ] {
+            for (i, &v) in values.iter().enumerate() {
+                non_negative(&format!("{name}[{i}]"), v)?;
+            }
+        }
+        for (i, &v) in self.weights.input.iter().enumerate() {
+            if v <= 0.0 {
+                return Err(err(&format!("weights.input[{i}]"), fmt_f64(v), "must be > 0 (R must be positive definite)"));
+            }
+        }
+        let [tlo, thi] = self.bounds.thrust_over_weight;
+        non_negative("bounds.thrust_over_weight[0]", tlo)?;
+        positive("bounds.thrust_over_weight[1]", thi)?;
+        if tlo > thi {
+            return Err(err("bounds.thrust_over_weight", format!("[{}, {}]", fmt_f64(tlo), fmt_f64(thi)), "lower bound > upper bound"));
+        }
+        for (i, &v) in self.bounds.body_rate_max.iter().enumerate() {
+            positive(&format!("bounds.body_rate_max[{i}]"), v)?;
+        }
+        for i in 0..NX {
+            let (lo, hi) = (self.bounds.state_lower[i], self.bounds.state_upper[i]);
+            if lo.is_nan() {
+                return Err(err(&format!("bounds.state_lower[{i}]"), fmt_f64(lo), "must be a number or -inf"));
+            }
+            if hi.is_nan() {
+                return Err(err(&format!("bounds.state_upper[{i}]"), fmt_f64(hi), "must be a number or inf"));
+            }
+            if lo > hi {
+                return Err(err(
+                    &format!("bounds.state_lower[{i}]"),
+                    fmt_f64(lo),
+                    &format!("lower bound > upper bound ({}) for state {}", fmt_f64(hi), STATE_NAMES[i]),
+                ));
+            }
+        }
+        let p = &self.pitot;
+        positive("pitot.sample_rate", p.sample_rate)?;
+        if !(p.ema_alpha > 0.0 && p.ema_alpha <= 1.0) {
+            return Err(err("pitot.ema_alpha", fmt_f64(p.ema_alpha), "must be in (0, 1]"));
+        }
+        non_negative("pitot.rolling_max_window", p.rolling_max_window)?;
+        positive("pitot.v_threshold", p.v_threshold)?;
+        positive("pitot.sigmoid_width", p.sigmoid_width)?;
+        positive("pitot.moving_average_window", p.moving_average_window)?;
+        positive("pitot.buffer_duration", p.buffer_duration)?;
+        positive("pitot.full_scale", p.full_scale)?;
+        if p.cp_alpha_deg.len() < 2 || p.cp_alpha_deg.len() != p.cp_value.len() {
+            return Err(err(
+                "pitot.cp_value",
+                format!("{} entries", p.cp_value.len()),
+                &format!("needs at least 2 entries and as many as pitot.cp_alpha_deg ({})", p.cp_alpha_deg.len()),
+            ));
+        }
+        for (i, w) in p.cp_alpha_deg.windows(2).enumerate() {
+            if !(w[1] > w[0]) {
+                return Err(err(&format!("pitot.cp_alpha_deg[{}]", i + 1), fmt_f64(w[1]), "must be strictly increasing"));
+            }
+        }
+        for (i, &v) in p.cp_value.iter().enumerate() {
+            positive(&format!("pitot.cp_value[{i}]"), v)?;
+        }
+        let s = &self.simulator;
+        for (i, &v) in s.inertia_drone.iter().enumerate() {
+            positive(&format!("simulator.inertia_drone[{i}]"), v)?;
+        }
+        positive("simulator.arm_length", s.arm_length)?;
+        positive("simulator.motor_time_constant", s.motor_time_constant)?;
+        Ok(())
+    }
+}
+
+/// Formats a float the way TOML writes it (`inf`, `-inf`, `nan`).
+fn fmt_f64(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Turns a TOML/serde error into a [`ModelError`] with the field path and the offending text.
+fn parse_error(file: &Path, text: &str, e: &toml::de::Error) -> ModelError {
+    let message = e.message().to_string();
+    let (mut field, mut value) = (String::new(), String::from("(see line)"));
+    if let Some(span) = e.span() {
+        let snippet = text.get(span.clone()).unwrap_or("").trim();
+        let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+        // The table in force: the header on the span's own line, or the last one before it.
+        let line_end = text[span.start.min(text.len())..].find('\n').map_or(text.len(), |i| span.start + i);
+        field = table_at(text, line_end).unwrap_or_default();
+        if let Some(key) = key_at_line(text, span.start) {
+            field = if field.is_empty() { key } else { format!("{field}.{key}") };
+        }
+        value = if snippet.len() > 60 || snippet.contains('\n') {
+            format!("(line {line})")
+        } else {
+            format!("{snippet} (line {line})")
+        };
+    }
+    if let Some(missing) = message.strip_prefix("missing field `").and_then(|m| m.split('`').next()) {
+        let table = e.span().and_then(|sp| {
+            let line_end = text[sp.start.min(text.len())..].find('\n').map_or(text.len(), |i| sp.start + i);
+            table_at(text, line_end)
+        });
+        let table = table.unwrap_or_default();
+        field = if table.is_empty() { missing.to_string() } else { format!("{table}.{missing}") };
+        value = "(missing)".into();
+    }
+    ModelError { file: file.to_path_buf(), field, value, reason: message }
+}
+
+/// The `[table]` header in force at byte `pos`.
+fn table_at(text: &str, pos: usize) -> Option<String> {
+    text[..pos.min(text.len())]
+        .lines()
+        .rev()
+        .find_map(|l| {
+            let l = l.trim();
+            (l.starts_with('[') && l.ends_with(']')).then(|| l.trim_matches(['[', ']']).trim().to_string())
+        })
+}
+
+/// The `key =` on the line holding byte `pos`, if that line is a key/value line.
+fn key_at_line(text: &str, pos: usize) -> Option<String> {
+    let start = text[..pos.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[start..].lines().next()?;
+    let (key, _) = line.split_once('=')?;
+    let key = key.trim();
+    (!key.is_empty() && !key.starts_with('[')).then(|| key.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_text() -> String {
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap()
+    }
+
+    fn parse_edit(from: &str, to: &str) -> Result<Model, ModelError> {
+        let text = default_text();
+        assert!(text.contains(from), "test edit target `{from}` not in s500.toml");
+        Model::parse(&text.replacen(from, to, 1), Path::new("models/edited.toml"))
+    }
+
+    #[test]
+    fn default_model_matches_the_paper_table() {
+        let m = Model::parse(&default_text(), Path::new("models/s500.toml")).unwrap();
+        assert_eq!(m.vehicle.mass, 2.06);
+        assert!((m.mpc_mass() - 2.106).abs() < 1e-12);
+        assert_eq!(m.horizon.steps, 30);
+        assert_eq!(m.horizon.sample_time, 1.0 / 30.0);
+        assert_eq!(m.weights.terminal, m.weights.state.map(|q| 2.0 * q));
+        assert_eq!(m.bounded_states(), vec![6, 7]);
+        assert!((m.drag_area() - 0.05).abs() < 1e-15);
+    }
+
+    #[test]
+    fn negative_mass_names_file_field_value() {
+        let e = parse_edit("mass = 2.06", "mass = -2.06").unwrap_err();
+        assert_eq!(e.field, "vehicle.mass");
+        assert_eq!(e.value, "-2.06");
+        let msg = e.to_string();
+        assert!(msg.contains("models/edited.toml") && msg.contains("vehicle.mass") && msg.contains("-2.06"), "{msg}");
+    }
+
+    #[test]
+    fn missing_field_is_named() {
+        let e = parse_edit("mass = 2.06               # kg, the drone without boom and sensor (m_drone)\n", "").unwrap_err();
+        assert_eq!(e.field, "vehicle.mass", "{e}");
+        assert!(e.to_string().contains("missing field"), "{e}");
+    }
+
+    #[test]
+    fn zero_horizon_and_bad_sample_time() {
+        let e = parse_edit("steps = 30", "steps = 0").unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("horizon.steps", "0"));
+        let e = parse_edit("sample_time = 0.03333333333333333", "sample_time = -0.1").unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("horizon.sample_time", "-0.1"));
+        let e = parse_edit("sample_time = 0.03333333333333333", "sample_time = 0.0").unwrap_err();
+        assert_eq!(e.field, "horizon.sample_time");
+    }
+
+    #[test]
+    fn negative_weight_and_crossed_bounds() {
+        let e = parse_edit("state = [5.0, 5.0, 3.0", "state = [5.0, -5.0, 3.0").unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("weights.state[1]", "-5"));
+        let e = parse_edit("thrust_over_weight = [0.2, 2.0]", "thrust_over_weight = [2.5, 2.0]").unwrap_err();
+        assert_eq!(e.field, "bounds.thrust_over_weight");
+        assert!(e.to_string().contains("lower bound > upper bound"));
+        let e = parse_edit("-0.6, -0.6, -inf]", "0.7, -0.6, -inf]").unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("bounds.state_lower[6]", "0.7"));
+    }
+
+    #[test]
+    fn type_errors_and_unknown_fields_name_the_field() {
+        let e = parse_edit("steps = 30", "steps = \"thirty\"").unwrap_err();
+        assert_eq!(e.field, "horizon.steps", "{e}");
+        assert!(e.value.contains("thirty"), "{e}");
+        let e = parse_edit("mass = 2.06", "mas = 2.06").unwrap_err();
+        assert!(e.to_string().contains("mas"), "{e}");
+    }
+
+    #[test]
+    fn unreadable_file_is_named() {
+        let e = Model::load("models/does-not-exist.toml").unwrap_err();
+        assert!(e.to_string().starts_with("models/does-not-exist.toml: cannot read"), "{e}");
+    }
+}

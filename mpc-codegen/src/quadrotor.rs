@@ -1,0 +1,174 @@
+//! The paper's prediction model on the expression graph: the quadrotor with drag, eqs. (1)-(3),
+//! and its RK4 discretization, eq. (4).
+//!
+//! ```text
+//! p'   = v
+//! v'   = g e3 - (T/m) R(eta) e3 + F_A / m
+//! eta' = W(eta)^-1 omega
+//! F_A  = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w),   v^w = w Rz(psi) e1
+//! ```
+//! NED inertial frame, FRD body frame, ZYX Euler angles `R = Rz(psi) Ry(theta) Rx(phi)`. The wind
+//! `w` is the scalar along-boom preview of one stage, held over the interval; each RK4 stage
+//! rotates it with its own `psi`. Mass, Cd*A and rho are run-time parameters (symbols); g, Ts and
+//! the number of RK4 substeps are baked.
+
+use crate::expr::{Graph, Id};
+use crate::model::{Model, NU, NX};
+
+/// Smoothing of the drag norm, `sqrt(|v_rel|^2 + DRAG_NORM_EPS)` (m^2/s^2).
+pub const DRAG_NORM_EPS: f64 = 1e-6;
+
+/// The symbols of one stage: state, input, wind and physical parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct StageSymbols {
+    pub x: [Id; NX],
+    pub u: [Id; NU],
+    pub wind: Id,
+    pub mass: Id,
+    pub drag_area: Id,
+    pub air_density: Id,
+}
+
+/// The discrete model of one shooting interval on a graph.
+#[derive(Debug, Clone)]
+pub struct DiscreteModel {
+    pub graph: Graph,
+    pub sym: StageSymbols,
+    /// `x_{j+1} = F(x_j, u_j, w_j)`.
+    pub next: [Id; NX],
+}
+
+impl StageSymbols {
+    /// Declares the stage's variables; their names are the generated code's identifiers.
+    pub fn declare(g: &mut Graph) -> StageSymbols {
+        let x = crate::model::STATE_NAMES.map(|n| g.var(&format!("x_{n}")));
+        let u = crate::model::INPUT_NAMES.map(|n| g.var(&format!("u_{n}")));
+        StageSymbols {
+            x,
+            u,
+            wind: g.var("wind"),
+            mass: g.var("mass"),
+            drag_area: g.var("drag_area"),
+            air_density: g.var("air_density"),
+        }
+    }
+}
+
+/// The continuous-time right-hand side `x' = f(x, u, w)` at the state `x`.
+pub fn ode(g: &mut Graph, s: &StageSymbols, x: &[Id; NX], gravity: f64) -> [Id; NX] {
+    let [_, _, _, vx, vy, vz, phi, theta, psi] = *x;
+    let [thrust, wx, wy, wz] = s.u;
+    let (sphi, cphi) = (g.sin(phi), g.cos(phi));
+    let (sth, cth) = (g.sin(theta), g.cos(theta));
+    let (spsi, cpsi) = (g.sin(psi), g.cos(psi));
+    let tth = g.tan(theta);
+
+    // R(eta) e3, the body z axis in NED.
+    let cphi_sth = g.mul(cphi, sth);
+    let a = g.mul(cphi_sth, cpsi);
+    let b = g.mul(sphi, spsi);
+    let r13 = g.add(a, b);
+    let a = g.mul(cphi_sth, spsi);
+    let b = g.mul(sphi, cpsi);
+    let r23 = g.sub(a, b);
+    let r33 = g.mul(cphi, cth);
+
+    // Air-relative velocity with the heading-rotated wind, and the smooth-norm drag.
+    let wxi = g.mul(s.wind, cpsi);
+    let wyi = g.mul(s.wind, spsi);
+    let rel = [g.sub(vx, wxi), g.sub(vy, wyi), vz];
+    let sq: Vec<Id> = rel.iter().map(|&r| g.powi(r, 2)).collect();
+    let eps = g.constant(DRAG_NORM_EPS);
+    let norm2 = g.sum(&[sq[0], sq[1], sq[2], eps]);
+    let norm = g.sqrt(norm2);
+    let half = g.constant(0.5);
+    let rho_cda = g.mul(s.air_density, s.drag_area);
+    let k = g.mul(half, rho_cda);
+    let k_over_m = g.div(k, s.mass);
+    let drag_gain = g.mul(k_over_m, norm);
+    let t_over_m = g.div(thrust, s.mass);
+
+    let mut accel = [Id(0); 3];
+    for (i, r) in [r13, r23, r33].into_iter().enumerate() {
+        let thrust_term = g.mul(t_over_m, r);
+        let drag_term = g.mul(drag_gain, rel[i]);
+        let a = g.add(thrust_term, drag_term);
+        accel[i] = g.neg(a);
+    }
+    let grav = g.constant(gravity);
+    accel[2] = g.add(grav, accel[2]);
+
+    // W(eta)^-1 omega for ZYX Euler angles.
+    let sphi_tth = g.mul(sphi, tth);
+    let cphi_tth = g.mul(cphi, tth);
+    let t1 = g.mul(sphi_tth, wy);
+    let t2 = g.mul(cphi_tth, wz);
+    let phi_dot = g.sum(&[wx, t1, t2]);
+    let t1 = g.mul(cphi, wy);
+    let t2 = g.mul(sphi, wz);
+    let theta_dot = g.sub(t1, t2);
+    let t1 = g.mul(sphi, wy);
+    let t2 = g.mul(cphi, wz);
+    let num = g.add(t1, t2);
+    let psi_dot = g.div(num, cth);
+
+    [vx, vy, vz, accel[0], accel[1], accel[2], phi_dot, theta_dot, psi_dot]
+}
+
+/// One interval of `substeps` classical RK4 steps of length `ts / substeps` (eq. 4).
+pub fn rk4(g: &mut Graph, s: &StageSymbols, ts: f64, substeps: usize, gravity: f64) -> [Id; NX] {
+    let h = ts / substeps as f64;
+    let (ch, ch2, ch6) = (g.constant(h), g.constant(h / 2.0), g.constant(h / 6.0));
+    let two = g.constant(2.0);
+    let mut x = s.x;
+    for _ in 0..substeps {
+        let k1 = ode(g, s, &x, gravity);
+        let x2 = axpy(g, &x, ch2, &k1);
+        let k2 = ode(g, s, &x2, gravity);
+        let x3 = axpy(g, &x, ch2, &k2);
+        let k3 = ode(g, s, &x3, gravity);
+        let x4 = axpy(g, &x, ch, &k3);
+        let k4 = ode(g, s, &x4, gravity);
+        for i in 0..NX {
+            let k23 = g.add(k2[i], k3[i]);
+            let k23 = g.mul(two, k23);
+            let sum = g.sum(&[k1[i], k23, k4[i]]);
+            let step = g.mul(ch6, sum);
+            x[i] = g.add(x[i], step);
+        }
+    }
+    x
+}
+
+fn axpy(g: &mut Graph, x: &[Id; NX], a: Id, k: &[Id; NX]) -> [Id; NX] {
+    std::array::from_fn(|i| {
+        let ak = g.mul(a, k[i]);
+        g.add(x[i], ak)
+    })
+}
+
+impl DiscreteModel {
+    /// Builds the model of `model`'s horizon (Ts, substeps, g) on a fresh graph.
+    pub fn build(model: &Model) -> DiscreteModel {
+        let mut graph = Graph::new();
+        let sym = StageSymbols::declare(&mut graph);
+        let next = rk4(
+            &mut graph,
+            &sym,
+            model.horizon.sample_time,
+            model.horizon.rk4_substeps,
+            model.environment.gravity,
+        );
+        DiscreteModel { graph, sym, next }
+    }
+
+    /// Variable values in declaration order, for the interpreter.
+    pub fn var_values(x: &[f64; NX], u: &[f64; NU], wind: f64, params: [f64; 3]) -> Vec<f64> {
+        let mut v = Vec::with_capacity(NX + NU + 4);
+        v.extend_from_slice(x);
+        v.extend_from_slice(u);
+        v.push(wind);
+        v.extend_from_slice(&params);
+        v
+    }
+}

@@ -1,0 +1,1 @@
+//! Dense QP solver for the condensed problem.

@@ -1,0 +1,2 @@
+//! The subcommands of `windmpc`.
+pub mod pitot;

@@ -1,0 +1,30 @@
+//! `windmpc`: onboard wind-preview MPC for multirotors.
+use clap::{Parser, Subcommand};
+use windmpc::cli;
+
+#[derive(Parser)]
+#[command(name = "windmpc", version, about = "Onboard wind-preview MPC for multirotors (pitot-static preview, generated SQP-RTI solver)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Replay a recorded pitot log through the wind pipeline (CSV out: t, v_raw, v_filtered, tau).
+    Pitot(cli::pitot::PitotArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Pitot(a) => cli::pitot::run(a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("windmpc: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

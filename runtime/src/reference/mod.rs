@@ -1,0 +1,1 @@
+//! The generic reference solver: runtime-sized, no generated code.
