@@ -1,1 +1,31 @@
-fn main() {}
+//! Regenerates the solver from the model file: `WINDMPC_MODEL` (relative paths are taken from
+//! the workspace root), default `models/s500.toml`. A bad model file fails the build with one
+//! line naming the file, the field and the value.
+use std::path::{Path, PathBuf};
+
+fn main() {
+    println!("cargo::rerun-if-env-changed=WINDMPC_MODEL");
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let root = manifest.parent().unwrap_or(&manifest).to_path_buf();
+    let given = std::env::var("WINDMPC_MODEL").unwrap_or_else(|_| "models/s500.toml".to_string());
+    let path = if Path::new(&given).is_absolute() { PathBuf::from(&given) } else { root.join(&given) };
+    println!("cargo::rerun-if-changed={}", path.display());
+    // The header names the model as given (relative to the workspace), so output is reproducible.
+    let label = path.strip_prefix(&root).map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
+
+    let model = match mpc_codegen::model::Model::load(&path) {
+        Ok(m) => m,
+        Err(e) => fail(&format!("{e}").replace(&format!("{}/", root.display()), "")),
+    };
+    let text = std::fs::read_to_string(&path).unwrap_or_default();
+    let generated = mpc_codegen::generate::generate(&model, &label, &text);
+    let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("solver_generated.rs");
+    if let Err(e) = mpc_codegen::write_if_changed(&out, &generated.source) {
+        fail(&format!("cannot write {}: {e}", out.display()));
+    }
+}
+
+fn fail(message: &str) -> ! {
+    println!("cargo::error=model file rejected: {message}");
+    std::process::exit(1)
+}

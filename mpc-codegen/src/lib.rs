@@ -1,5 +1,46 @@
 //! mpc-codegen: the build-time generator of windmpc.
+//!
+//! It reads a model file (`models/*.toml`, see [`model`]), builds the paper's prediction model
+//! (quadrotor with drag, eqs. 1-3, RK4-discretized, eq. 4) on a hash-consed expression graph
+//! ([`expr`]), differentiates it symbolically ([`diff`]) and emits formatted Rust ([`emit`],
+//! [`generate`]): the sizes and weights as constants, the discrete dynamics and its Jacobians
+//! `A = dF/dx`, `B = dF/du` as straight-line code, and the Jacobian products of the condensing
+//! unrolled over their structural nonzeros.
+//!
+//! Stages: validate model -> build graph -> differentiate -> emit -> format -> write if changed.
+//!
+//! Use from a `build.rs` (this is what `mpc-generated` does):
+//!
+//! ```no_run
+//! let model = mpc_codegen::model::Model::load("models/s500.toml").unwrap();
+//! let text = std::fs::read_to_string("models/s500.toml").unwrap();
+//! let generated = mpc_codegen::generate::generate(&model, "models/s500.toml", &text);
+//! mpc_codegen::write_if_changed("solver_generated.rs".as_ref(), &generated.source).unwrap();
+//! ```
+//!
+//! To read the generated code:
+//! `cargo run -p mpc-codegen --features cli -- --model models/s500.toml --out out/generated`.
 pub mod diff;
+pub mod emit;
 pub mod expr;
+pub mod generate;
 pub mod model;
 pub mod quadrotor;
+
+use std::path::Path;
+
+/// Writes `contents` to `path` unless the file already holds exactly that (so an unchanged
+/// model does not trigger a rebuild of the generated crate). Returns whether it wrote.
+pub fn write_if_changed(path: &Path, contents: &str) -> std::io::Result<bool> {
+    if std::fs::read_to_string(path).is_ok_and(|old| old == contents) {
+        return Ok(false);
+    }
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    // Write a sibling file and rename it, so a crash never leaves a half-written source.
+    let tmp = path.with_extension("rs.tmp");
+    std::fs::write(&tmp, contents)?;
+    std::fs::rename(&tmp, path)?;
+    Ok(true)
+}

@@ -298,7 +298,7 @@ impl Model {
             ));
         }
         for (i, w) in p.cp_alpha_deg.windows(2).enumerate() {
-            if !(w[1] > w[0]) {
+            if w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater) {
                 return Err(err(&format!("pitot.cp_alpha_deg[{}]", i + 1), fmt_f64(w[1]), "must be strictly increasing"));
             }
         }

@@ -1,2 +1,82 @@
 //! mpc-generated: the SQP-RTI solver generated from the model file.
+//!
+//! `build.rs` runs `mpc-codegen` on `WINDMPC_MODEL` (default `models/s500.toml`); the generated
+//! file ([`generated`]) holds the sizes, weights, the RK4 step `F` and its Jacobians; this crate's
+//! hand-written [`Solver`] runs Gauss-Newton SQP on it with a dense condensed QP ([`qp`]).
+//!
+//! # The optimal control problem
+//!
+//! With `x = [px, py, pz, vx, vy, vz, phi, theta, psi]`, `u = [T, wx, wy, wz]`, the wind preview
+//! `w_0..w_N` (stage `j` uses `w_j`), `u_hover = (m g, 0, 0, 0)`:
+//!
+//! ```text
+//! min  sum_{j=0}^{N-1} |x_j - x_ref|_Q^2 + |u_j - u_hover|_R^2  +  |x_N - x_ref|_P^2
+//! s.t. x_0 = x0,   x_{j+1} = F(x_j, u_j, w_j)            (RK4 of the paper's eqs. 1-3)
+//!      u_lo <= u_j <= u_hi                     j = 0..N-1
+//!      x_lo[s] <= x_j[s] <= x_hi[s]            j = 1..N, s in BOUNDED_STATES
+//! ```
+//!
+//! # One SQP iteration (multiple shooting, Gauss-Newton)
+//!
+//! Linearize at the guess `(xbar, ubar)`: `A_j = dF/dx`, `B_j = dF/du`, defects
+//! `d_j = F(xbar_j, ubar_j, w_j) - xbar_{j+1}`. With `dx_0 = x0 - xbar_0` and
+//! `dx_{j+1} = A_j dx_j + B_j du_j + d_j`, eliminating `dx` (condensing) gives a dense QP in
+//! `du` (`NV = N NU` variables, `NC = N NB` general rows from the state bounds):
+//!
+//! ```text
+//! min 1/2 du' H du + g' du   s.t.  u_lo - ubar <= du <= u_hi - ubar,  lc <= C du <= uc
+//! H_ik = sum_{s > max(i,k)} G_si' W_s G_sk + R delta_ik,   G_si = d x_s / d u_i
+//! ```
+//!
+//! `H` and `C` depend on the linearization only (the RTI *prepare* phase: O(N^2) condensing by
+//! a backward recursion `L_s = W_s G_sk + A_s' L_{s+1}`, then the QP's Cholesky factor). The
+//! gradient and the bounds depend on `x0` (the *feedback* phase: one forward sweep for the
+//! free response, one backward sweep for `g`, then the QP solve), so the latency from a new
+//! state estimate to `u0` is the feedback phase alone.
+
+#[allow(
+    clippy::all,
+    clippy::pedantic,
+    unused_variables,
+    reason = "generated straight-line code: one let per graph node, literals as emitted"
+)]
+pub mod generated {
+    include!(concat!(env!("OUT_DIR"), "/solver_generated.rs"));
+}
+
 pub mod qp;
+mod solver;
+
+pub use generated::{N, NB, NC, NU, NV, NX};
+pub use solver::{Bounds, Solver, SqpOptions, Status, StepReport};
+
+/// Physical parameters that can change at run time without regenerating.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// kg, the MPC mass (drone + boom + sensor).
+    pub mass: f64,
+    /// m^2, Cd * A.
+    pub drag_area: f64,
+    /// kg/m^3.
+    pub air_density: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        generated::DEFAULT_PARAMS
+    }
+}
+
+impl Params {
+    /// The hover input `(m g, 0, 0, 0)`.
+    pub fn u_hover(&self) -> [f64; NU] {
+        let mut u = [0.0; NU];
+        u[0] = self.mass * generated::GRAVITY;
+        u
+    }
+
+    fn is_valid(&self) -> bool {
+        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+        non_negative(self.mass) && self.mass > 0.0 && non_negative(self.drag_area) && non_negative(self.air_density)
+    }
+}

@@ -1,0 +1,528 @@
+//! The SQP-RTI solver over the generated model: workspace, condensing, iterations.
+//!
+//! All memory is one zeroed heap block made by [`Solver::new`]; no step allocates. Every input
+//! is checked before it touches the workspace, so a bad call leaves the solver as it was and
+//! reports a [`Status`] instead of panicking.
+
+use crate::generated::{
+    dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_u_t_mul_vec, jac_x_mul, jac_x_mul_vec, jac_x_t_mul,
+    jac_x_t_mul_vec, BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, STATE_LOWER, STATE_UPPER, THRUST_OVER_WEIGHT,
+};
+use crate::qp::{DenseQp, QpStatus};
+use crate::{Params, N, NB, NC, NU, NV, NX};
+
+/// Outcome of a solver call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// `solve`: the step fell below the tolerance. `rti_step`/`feedback`: the QP was solved.
+    Converged,
+    /// `solve` ran out of SQP iterations, or the QP hit its iteration cap (its best point is
+    /// applied).
+    MaxIterations,
+    /// The QP has no feasible point (e.g. a tilt bound that the rate bounds cannot reach).
+    Infeasible,
+    /// An input (x0, wind, reference, bounds or parameters) is NaN or infinite where it may not
+    /// be, or the iterate left the finite numbers; nothing was changed.
+    NonFiniteInput,
+    /// The condensed Hessian is not positive definite (cannot happen with R > 0 unless the
+    /// linearization is non-finite).
+    NotConvex,
+}
+
+impl Status {
+    /// Whether the returned input may be applied.
+    pub fn is_usable(self) -> bool {
+        matches!(self, Status::Converged | Status::MaxIterations)
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Converged => "converged",
+            Status::MaxIterations => "max_iterations",
+            Status::Infeasible => "infeasible",
+            Status::NonFiniteInput => "non_finite_input",
+            Status::NotConvex => "not_convex",
+        }
+    }
+}
+
+/// What one solver call did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    pub status: Status,
+    /// SQP iterations (1 for an RTI step).
+    pub sqp_iterations: usize,
+    /// Active-set iterations of the QP, summed over the SQP iterations.
+    pub qp_iterations: usize,
+    /// OCP cost of the new iterate.
+    pub cost: f64,
+    /// Infinity norm of the last step (du, dx).
+    pub step_norm: f64,
+}
+
+/// Run-time bounds. Only the states of `BOUNDED_STATES` can be bounded (the structure is fixed at
+/// build time); an infinite entry switches a bound off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    pub u_lower: [f64; NU],
+    pub u_upper: [f64; NU],
+    /// Bounds on `x[BOUNDED_STATES[b]]`, stages 1..N.
+    pub x_lower: [f64; NB],
+    pub x_upper: [f64; NB],
+}
+
+impl Bounds {
+    /// The model file's bounds for a vehicle of `params.mass` (thrust bounds scale with weight).
+    pub fn from_model(params: &Params) -> Bounds {
+        let weight = params.u_hover()[0];
+        let mut u_lower = [0.0; NU];
+        let mut u_upper = [0.0; NU];
+        u_lower[0] = THRUST_OVER_WEIGHT[0] * weight;
+        u_upper[0] = THRUST_OVER_WEIGHT[1] * weight;
+        for i in 0..3 {
+            u_lower[i + 1] = -BODY_RATE_MAX[i];
+            u_upper[i + 1] = BODY_RATE_MAX[i];
+        }
+        Bounds {
+            u_lower,
+            u_upper,
+            x_lower: BOUNDED_STATES.map(|s| STATE_LOWER[s]),
+            x_upper: BOUNDED_STATES.map(|s| STATE_UPPER[s]),
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        let pair_ok = |lo: f64, hi: f64| !lo.is_nan() && !hi.is_nan() && lo <= hi;
+        (0..NU).all(|i| pair_ok(self.u_lower[i], self.u_upper[i]))
+            && (0..NB).all(|b| pair_ok(self.x_lower[b], self.x_upper[b]))
+    }
+}
+
+/// Options of the full SQP ([`Solver::solve`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpOptions {
+    /// Stop when the step's infinity norm (du and dx) is below this.
+    pub tolerance: f64,
+    pub max_iterations: usize,
+    /// Active-set iterations per QP.
+    pub max_qp_iterations: usize,
+}
+
+impl Default for SqpOptions {
+    fn default() -> Self {
+        SqpOptions { tolerance: 1e-10, max_iterations: 50, max_qp_iterations: 200 }
+    }
+}
+
+/// Everything a step touches, sized at compile time.
+#[derive(bytemuck::Zeroable)]
+struct Workspace {
+    /// Guess (then iterate) of the states `x_0..x_N` and inputs `u_0..u_{N-1}`.
+    xbar: [[f64; NX]; N + 1],
+    ubar: [[f64; NU]; N],
+    wind: [f64; N + 1],
+    xref: [f64; NX],
+    /// Linearization of each interval.
+    a: [[[f64; NX]; NX]; N],
+    b: [[[f64; NU]; NX]; N],
+    defect: [[f64; NX]; N],
+    /// `sens[s][i] = d x_{s+1} / d u_i` for `i <= s`.
+    sens: [[[[f64; NU]; NX]; N]; N],
+    /// Backward recursion of the Hessian condensing, one column block at a time.
+    lam: [[[f64; NU]; NX]; N + 1],
+    /// State deviation with `du = 0` (free response), then the full step `dx`.
+    dx: [[f64; NX]; N + 1],
+    h: [[f64; NV]; NV],
+    c: [[f64; NV]; NC],
+    grad: [f64; NV],
+    lb: [f64; NV],
+    ub: [f64; NV],
+    lc: [f64; NC],
+    uc: [f64; NC],
+    initialized: bool,
+    shift_pending: bool,
+    prepared: bool,
+}
+
+/// The generated SQP-RTI solver. Create once; every later call is allocation-free.
+pub struct Solver {
+    ws: Box<Workspace>,
+    qp: Box<DenseQp<NV, NC>>,
+    params: Params,
+    bounds: Bounds,
+    max_qp_iterations: usize,
+}
+
+impl Default for Solver {
+    fn default() -> Self {
+        Solver::new(Params::default())
+    }
+}
+
+impl Solver {
+    /// A solver for `params` with the model file's bounds.
+    pub fn new(params: Params) -> Solver {
+        Solver {
+            ws: bytemuck::zeroed_box(),
+            qp: DenseQp::new_boxed(),
+            params,
+            bounds: Bounds::from_model(&params),
+            max_qp_iterations: SqpOptions::default().max_qp_iterations,
+        }
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn bounds(&self) -> &Bounds {
+        &self.bounds
+    }
+
+    /// Changes the physical parameters (the next step re-linearizes with them). Bounds stay as
+    /// they are; call [`Solver::set_bounds`] with `Bounds::from_model(&params)` to rescale the
+    /// thrust bounds with the new weight.
+    pub fn set_params(&mut self, params: Params) -> Result<(), Status> {
+        if !params.is_valid() {
+            return Err(Status::NonFiniteInput);
+        }
+        self.params = params;
+        self.ws.prepared = false;
+        Ok(())
+    }
+
+    pub fn set_bounds(&mut self, bounds: Bounds) -> Result<(), Status> {
+        if !bounds.is_valid() {
+            return Err(Status::NonFiniteInput);
+        }
+        self.bounds = bounds;
+        Ok(())
+    }
+
+    /// Active-set iterations allowed per QP (RTI steps; `solve` takes its own from options).
+    pub fn set_max_qp_iterations(&mut self, n: usize) {
+        self.max_qp_iterations = n.max(1);
+    }
+
+    /// Forgets the trajectory: the next step starts cold (`xbar_j = x0`, `ubar_j = u_hover`).
+    pub fn reset(&mut self) {
+        self.ws.initialized = false;
+        self.ws.shift_pending = false;
+        self.ws.prepared = false;
+        self.qp.cold_start();
+    }
+
+    /// The first input of the current iterate.
+    pub fn u0(&self) -> [f64; NU] {
+        self.ws.ubar[0]
+    }
+
+    /// Predicted states `x_0..x_N` of the current iterate.
+    pub fn states(&self) -> &[[f64; NX]; N + 1] {
+        &self.ws.xbar
+    }
+
+    /// Inputs `u_0..u_{N-1}` of the current iterate.
+    pub fn inputs(&self) -> &[[f64; NU]; N] {
+        &self.ws.ubar
+    }
+
+    /// Cold start around `x0`.
+    fn initialize(&mut self, x0: &[f64; NX]) {
+        let hover = self.params.u_hover();
+        self.ws.xbar = [*x0; N + 1];
+        self.ws.ubar = [hover; N];
+        self.ws.initialized = true;
+        self.ws.shift_pending = false;
+        self.ws.prepared = false;
+        self.qp.cold_start();
+    }
+
+    /// One real-time iteration: [`Solver::prepare`] then [`Solver::feedback`].
+    pub fn rti_step(&mut self, x0: &[f64; NX], wind: &[f64; N + 1], xref: &[f64; NX]) -> StepReport {
+        if !all_finite(x0) {
+            return StepReport::failed(Status::NonFiniteInput);
+        }
+        if !self.ws.initialized {
+            self.initialize(x0);
+        }
+        if let Err(status) = self.prepare(wind, xref) {
+            return StepReport::failed(status);
+        }
+        self.feedback(x0)
+    }
+
+    /// RTI preparation: shift the previous iterate by one interval, linearize along it with the
+    /// new wind preview, condense `H` and `C` and factor `H`. Needs no state estimate. Before the
+    /// first step (no iterate yet) the guess is `xref` held over the horizon.
+    pub fn prepare(&mut self, wind: &[f64; N + 1], xref: &[f64; NX]) -> Result<(), Status> {
+        if !all_finite(wind) || !all_finite(xref) {
+            return Err(Status::NonFiniteInput);
+        }
+        if !self.ws.initialized {
+            self.initialize(xref);
+        }
+        self.ws.wind = *wind;
+        self.ws.xref = *xref;
+        if self.ws.shift_pending {
+            self.shift();
+        }
+        self.linearize();
+        if !self.linearization_is_finite() {
+            self.reset();
+            return Err(Status::NonFiniteInput);
+        }
+        self.condense_matrices();
+        let ws = &*self.ws;
+        if let Err(status) = self.qp.set_matrices(&ws.h, &ws.c) {
+            self.ws.prepared = false;
+            return Err(qp_status(status));
+        }
+        self.ws.prepared = true;
+        Ok(())
+    }
+
+    /// RTI feedback: with the new state estimate `x0`, condense the vectors, solve the QP and
+    /// take the full step. Needs a `prepare` since the last feedback.
+    pub fn feedback(&mut self, x0: &[f64; NX]) -> StepReport {
+        if !all_finite(x0) {
+            return StepReport::failed(Status::NonFiniteInput);
+        }
+        if !self.ws.prepared {
+            let (wind, xref) = (self.ws.wind, self.ws.xref);
+            if let Err(status) = self.prepare(&wind, &xref) {
+                return StepReport::failed(status);
+            }
+        }
+        let report = self.sqp_iteration(x0, self.max_qp_iterations);
+        self.ws.prepared = false;
+        self.ws.shift_pending = report.status.is_usable();
+        report
+    }
+
+    /// Full SQP from a cold start to `options.tolerance` (reference quality, not real-time).
+    pub fn solve(&mut self, x0: &[f64; NX], wind: &[f64; N + 1], xref: &[f64; NX], options: &SqpOptions) -> StepReport {
+        if !all_finite(x0) || !all_finite(wind) || !all_finite(xref) {
+            return StepReport::failed(Status::NonFiniteInput);
+        }
+        self.initialize(x0);
+        let mut total = StepReport::failed(Status::MaxIterations);
+        total.sqp_iterations = 0;
+        for _ in 0..options.max_iterations.max(1) {
+            if let Err(status) = self.prepare(wind, xref) {
+                total.status = status;
+                return total;
+            }
+            let r = self.sqp_iteration(x0, options.max_qp_iterations);
+            total.sqp_iterations += 1;
+            total.qp_iterations += r.qp_iterations;
+            total.cost = r.cost;
+            total.step_norm = r.step_norm;
+            if !r.status.is_usable() {
+                total.status = r.status;
+                return total;
+            }
+            if r.step_norm < options.tolerance && r.status == Status::Converged {
+                total.status = Status::Converged;
+                break;
+            }
+        }
+        self.ws.prepared = false;
+        self.ws.shift_pending = total.status.is_usable();
+        total
+    }
+
+    /// Shifts the iterate one interval ahead; the new last state is simulated with the last
+    /// input held and the new preview's wind of that interval.
+    fn shift(&mut self) {
+        let ws = &mut *self.ws;
+        ws.ubar.copy_within(1.., 0);
+        ws.xbar.copy_within(1.., 0);
+        ws.xbar[N] = dynamics(&ws.xbar[N - 1], &ws.ubar[N - 1], ws.wind[N - 1], &self.params);
+        ws.shift_pending = false;
+    }
+
+    fn linearize(&mut self) {
+        let ws = &mut *self.ws;
+        for j in 0..N {
+            let next = dynamics_jac(&ws.xbar[j], &ws.ubar[j], ws.wind[j], &self.params, &mut ws.a[j], &mut ws.b[j]);
+            for i in 0..NX {
+                ws.defect[j][i] = next[i] - ws.xbar[j + 1][i];
+            }
+        }
+    }
+
+    fn linearization_is_finite(&self) -> bool {
+        let ws = &*self.ws;
+        ws.defect.iter().all(|d| all_finite(d))
+            && ws.a.iter().all(|a| a.iter().all(|r| all_finite(r)))
+            && ws.b.iter().all(|b| b.iter().all(|r| all_finite(r)))
+    }
+
+    /// `sens`, the condensed Hessian `H` (O(N^2) backward recursion) and the rows `C` of the
+    /// bounded states.
+    fn condense_matrices(&mut self) {
+        let ws = &mut *self.ws;
+        // Sensitivities: d x_{i+1} / d u_i = B_i, then d x_{s+1} / d u_i = A_s d x_s / d u_i.
+        for i in 0..N {
+            ws.sens[i][i] = ws.b[i];
+            for s in i + 1..N {
+                let (done, rest) = ws.sens.split_at_mut(s);
+                jac_x_mul::<NU>(&ws.a[s], &done[s - 1][i], &mut rest[0][i]);
+            }
+        }
+        // Column block k of H: L_s = W_s G_sk + A_s' L_{s+1} from s = N down to k + 1, where
+        // G_sk = sens[s-1][k] and W_N = P; then H_ik = B_i' L_{i+1} for i >= k.
+        for k in 0..N {
+            for s in (k + 1..=N).rev() {
+                let g_sk = &ws.sens[s - 1][k];
+                let mut next = [[0.0; NU]; NX];
+                if s < N {
+                    jac_x_t_mul::<NU>(&ws.a[s], &ws.lam[s + 1], &mut next);
+                }
+                let w = if s == N { &P_DIAG } else { &Q_DIAG };
+                for r in 0..NX {
+                    for c in 0..NU {
+                        ws.lam[s][r][c] = w[r] * g_sk[r][c] + next[r][c];
+                    }
+                }
+            }
+            for i in k..N {
+                let mut block = [[0.0; NU]; NU];
+                jac_u_t_mul::<NU>(&ws.b[i], &ws.lam[i + 1], &mut block);
+                for r in 0..NU {
+                    for c in 0..NU {
+                        let v = block[r][c] + if i == k && r == c { R_DIAG[r] } else { 0.0 };
+                        ws.h[i * NU + r][k * NU + c] = v;
+                        ws.h[k * NU + c][i * NU + r] = v;
+                    }
+                }
+            }
+        }
+        // Rows of the bounded states: stage s = 1..N, row (s-1) NB + b, entries G_si[state][:].
+        for s in 1..=N {
+            for (bi, &state) in BOUNDED_STATES.iter().enumerate() {
+                let row = &mut ws.c[(s - 1) * NB + bi];
+                row.fill(0.0);
+                for i in 0..s {
+                    row[i * NU..(i + 1) * NU].copy_from_slice(&ws.sens[s - 1][i][state]);
+                }
+            }
+        }
+    }
+
+    /// Vector condensing, QP, full step.
+    fn sqp_iteration(&mut self, x0: &[f64; NX], max_qp_iterations: usize) -> StepReport {
+        let hover = self.params.u_hover();
+        let bounds = self.bounds;
+        let ws = &mut *self.ws;
+        // Free response: dx_0 = x0 - xbar_0, dx_{s+1} = A_s dx_s + d_s.
+        for i in 0..NX {
+            ws.dx[0][i] = x0[i] - ws.xbar[0][i];
+        }
+        for s in 0..N {
+            let adx = jac_x_mul_vec(&ws.a[s], &ws.dx[s]);
+            for i in 0..NX {
+                ws.dx[s + 1][i] = adx[i] + ws.defect[s][i];
+            }
+        }
+        // Gradient: l_N = P e_N, l_s = Q e_s + A_s' l_{s+1}, g_i = B_i' l_{i+1} + R (ubar_i - u_hover),
+        // with e_s = xbar_s + dx_s - xref the predicted error of the free response.
+        let mut l = [0.0; NX];
+        for s in (1..=N).rev() {
+            let carried = if s < N { jac_x_t_mul_vec(&ws.a[s], &l) } else { [0.0; NX] };
+            let w = if s == N { &P_DIAG } else { &Q_DIAG };
+            for i in 0..NX {
+                l[i] = w[i] * (ws.xbar[s][i] + ws.dx[s][i] - ws.xref[i]) + carried[i];
+            }
+            let gi = jac_u_t_mul_vec(&ws.b[s - 1], &l);
+            for r in 0..NU {
+                ws.grad[(s - 1) * NU + r] = gi[r] + R_DIAG[r] * (ws.ubar[s - 1][r] - hover[r]);
+            }
+        }
+        for i in 0..N {
+            for r in 0..NU {
+                ws.lb[i * NU + r] = bounds.u_lower[r] - ws.ubar[i][r];
+                ws.ub[i * NU + r] = bounds.u_upper[r] - ws.ubar[i][r];
+            }
+        }
+        for s in 1..=N {
+            for (bi, &state) in BOUNDED_STATES.iter().enumerate() {
+                let free = ws.xbar[s][state] + ws.dx[s][state];
+                ws.lc[(s - 1) * NB + bi] = bounds.x_lower[bi] - free;
+                ws.uc[(s - 1) * NB + bi] = bounds.x_upper[bi] - free;
+            }
+        }
+        let outcome = self.qp.solve(&ws.grad, &ws.lb, &ws.ub, &ws.lc, &ws.uc, max_qp_iterations);
+        let status = match outcome.status {
+            QpStatus::Optimal => Status::Converged,
+            QpStatus::MaxIterations => Status::MaxIterations,
+            other => return StepReport { qp_iterations: outcome.iterations, ..StepReport::failed(qp_status(other)) },
+        };
+        let du = self.qp.solution();
+        // Full step along the linearized dynamics.
+        let mut step_norm = 0.0f64;
+        let mut dxs = ws.dx[0];
+        for s in 0..N {
+            let mut du_s = [0.0; NU];
+            du_s.copy_from_slice(&du[s * NU..(s + 1) * NU]);
+            for i in 0..NX {
+                ws.xbar[s][i] += dxs[i];
+                step_norm = step_norm.max(dxs[i].abs());
+            }
+            for r in 0..NU {
+                ws.ubar[s][r] += du_s[r];
+                step_norm = step_norm.max(du_s[r].abs());
+            }
+            let adx = jac_x_mul_vec(&ws.a[s], &dxs);
+            let bdu = jac_u_mul_vec(&ws.b[s], &du_s);
+            for i in 0..NX {
+                dxs[i] = adx[i] + bdu[i] + ws.defect[s][i];
+            }
+        }
+        for i in 0..NX {
+            ws.xbar[N][i] += dxs[i];
+            step_norm = step_norm.max(dxs[i].abs());
+        }
+        if !step_norm.is_finite() {
+            self.reset();
+            return StepReport::failed(Status::NonFiniteInput);
+        }
+        let cost = self.cost();
+        StepReport { status, sqp_iterations: 1, qp_iterations: outcome.iterations, cost, step_norm }
+    }
+
+    /// OCP cost of the current iterate.
+    pub fn cost(&self) -> f64 {
+        let ws = &*self.ws;
+        let hover = self.params.u_hover();
+        let weighted = |x: &[f64; NX], w: &[f64; NX]| (0..NX).map(|i| w[i] * (x[i] - ws.xref[i]).powi(2)).sum::<f64>();
+        let stages: f64 = (0..N)
+            .map(|j| {
+                weighted(&ws.xbar[j], &Q_DIAG)
+                    + (0..NU).map(|r| R_DIAG[r] * (ws.ubar[j][r] - hover[r]).powi(2)).sum::<f64>()
+            })
+            .sum();
+        stages + weighted(&ws.xbar[N], &P_DIAG)
+    }
+}
+
+impl StepReport {
+    fn failed(status: Status) -> StepReport {
+        StepReport { status, sqp_iterations: 0, qp_iterations: 0, cost: f64::NAN, step_norm: f64::NAN }
+    }
+}
+
+fn qp_status(s: QpStatus) -> Status {
+    match s {
+        QpStatus::Optimal => Status::Converged,
+        QpStatus::MaxIterations => Status::MaxIterations,
+        QpStatus::Infeasible => Status::Infeasible,
+        QpStatus::NotConvex => Status::NotConvex,
+        QpStatus::NonFinite => Status::NonFiniteInput,
+    }
+}
+
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}

@@ -1,0 +1,126 @@
+//! The generated RK4 step and Jacobians: against the graph interpreter and finite differences.
+use mpc_codegen::model::Model;
+use mpc_codegen::quadrotor::DiscreteModel;
+use mpc_generated::generated::{dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul};
+use mpc_generated::{Params, NU, NX};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+/// A random point of the flight envelope: |angles| < 0.6 rad (any heading), |v| < 10 m/s,
+/// wind 0..12 m/s, thrust 0.3..2 m g, rates within bounds, mass/drag varied around the model.
+fn random_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
+    let p = Params {
+        mass: rng.random_range(1.5..3.0),
+        drag_area: rng.random_range(0.02..0.1),
+        air_density: rng.random_range(1.0..1.3),
+    };
+    let mut x = [0.0; NX];
+    for v in &mut x[0..3] {
+        *v = rng.random_range(-5.0..5.0);
+    }
+    for v in &mut x[3..6] {
+        *v = rng.random_range(-10.0..10.0);
+    }
+    x[6] = rng.random_range(-0.6..0.6);
+    x[7] = rng.random_range(-0.6..0.6);
+    x[8] = rng.random_range(-3.1..3.1);
+    let weight = p.mass * 9.81;
+    let u = [
+        rng.random_range(0.3 * weight..2.0 * weight),
+        rng.random_range(-3.0..3.0),
+        rng.random_range(-3.0..3.0),
+        rng.random_range(-1.0..1.0),
+    ];
+    (x, u, rng.random_range(0.0..12.0), p)
+}
+
+fn model() -> Model {
+    Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap()
+}
+
+#[test]
+fn generated_code_equals_the_graph_interpreter() {
+    let dm = DiscreteModel::build(&model());
+    let mut rng = StdRng::seed_from_u64(7);
+    for _ in 0..200 {
+        let (x, u, w, p) = random_point(&mut rng);
+        let vars = DiscreteModel::var_values(&x, &u, w, [p.mass, p.drag_area, p.air_density]);
+        let want = dm.graph.eval(&vars, &dm.next);
+        let got = dynamics(&x, &u, w, &p);
+        for i in 0..NX {
+            assert_eq!(got[i].to_bits(), want[i].to_bits(), "state {i}: {} vs {}", got[i], want[i]);
+        }
+    }
+}
+
+#[test]
+fn jacobians_match_central_differences_across_the_envelope() {
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut worst = 0.0f64;
+    for _ in 0..1000 {
+        let (x, u, w, p) = random_point(&mut rng);
+        let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
+        let next = dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
+        assert_eq!(next, dynamics(&x, &u, w, &p));
+        let scale = a.iter().flatten().chain(b.iter().flatten()).fold(1.0f64, |m, v| m.max(v.abs()));
+        for j in 0..NX + NU {
+            let base = if j < NX { x[j] } else { u[j - NX] };
+            let h = 1e-6 * base.abs().max(1.0);
+            let eval = |delta: f64| {
+                let (mut xp, mut up) = (x, u);
+                if j < NX { xp[j] += delta } else { up[j - NX] += delta }
+                dynamics(&xp, &up, w, &p)
+            };
+            let (hi, lo) = (eval(h), eval(-h));
+            for i in 0..NX {
+                let fd = (hi[i] - lo[i]) / (2.0 * h);
+                let exact = if j < NX { a[i][j] } else { b[i][j - NX] };
+                let rel = (fd - exact).abs() / scale;
+                worst = worst.max(rel);
+                assert!(rel < 1e-6, "d x+[{i}] / d[{j}]: exact {exact}, fd {fd} at x {x:?} u {u:?} w {w}");
+            }
+        }
+    }
+    eprintln!("worst relative Jacobian error vs central differences: {worst:.2e}");
+}
+
+#[test]
+fn sparse_kernels_equal_dense_products() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let (x, u, w, p) = random_point(&mut rng);
+    let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
+    dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
+    let m: [[f64; 3]; NX] = std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+    let (mut am, mut atm, mut btm) = ([[0.0; 3]; NX], [[0.0; 3]; NX], [[0.0; 3]; NU]);
+    jac_x_mul::<3>(&a, &m, &mut am);
+    jac_x_t_mul::<3>(&a, &m, &mut atm);
+    jac_u_t_mul::<3>(&b, &m, &mut btm);
+    for k in 0..3 {
+        for i in 0..NX {
+            let dense: f64 = (0..NX).map(|j| a[i][j] * m[j][k]).sum();
+            let dense_t: f64 = (0..NX).map(|j| a[j][i] * m[j][k]).sum();
+            assert!((am[i][k] - dense).abs() < 1e-12 * (1.0 + dense.abs()));
+            assert!((atm[i][k] - dense_t).abs() < 1e-12 * (1.0 + dense_t.abs()));
+        }
+        for i in 0..NU {
+            let dense: f64 = (0..NX).map(|j| b[j][i] * m[j][k]).sum();
+            assert!((btm[i][k] - dense).abs() < 1e-12 * (1.0 + dense.abs()));
+        }
+    }
+    let v = [0.3, -0.2, 0.5, 1.0];
+    let bv = jac_u_mul_vec(&b, &v);
+    for i in 0..NX {
+        let dense: f64 = (0..NU).map(|j| b[i][j] * v[j]).sum();
+        assert!((bv[i] - dense).abs() < 1e-12 * (1.0 + dense.abs()));
+    }
+}
+
+#[test]
+fn hover_is_an_equilibrium() {
+    let p = Params::default();
+    let x = [0.0; NX];
+    let next = dynamics(&x, &p.u_hover(), 0.0, &p);
+    for v in next {
+        assert!(v.abs() < 1e-12, "{next:?}");
+    }
+}
