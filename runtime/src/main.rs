@@ -11,6 +11,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// One OCP solve from a JSON case (x0, wind, optional xref and mode); JSON result on stdout.
+    Solve(cli::solve::SolveArgs),
+    /// Run one of the paper's experiments in simulation (hover: wind-aware vs wind-unaware MPC).
+    Sim(cli::sim::SimArgs),
     /// Replay a recorded pitot log through the wind pipeline (CSV out: t, v_raw, v_filtered, tau).
     Pitot(cli::pitot::PitotArgs),
 }
@@ -18,6 +22,8 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Solve(a) => cli::solve::run(a),
+        Command::Sim(a) => cli::sim::run(a),
         Command::Pitot(a) => cli::pitot::run(a),
     };
     match result {

@@ -1,2 +1,4 @@
-//! The subcommands of `windmpc`.
+//! The subcommands of `windmpc`: argument types and what each command prints or writes.
 pub mod pitot;
+pub mod sim;
+pub mod solve;

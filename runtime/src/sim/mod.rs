@@ -1,1 +1,6 @@
-//! The simulator.
+//! The simulator: plants, wind fields and the closed loops of the paper's experiments.
+//!
+//! - [`nominal`]: the nominal-model closed loop (the plant is the prediction model itself, RK4
+//!   at Ts, wind held over each interval, perfect preview): the check that the solver uses the
+//!   preview at all, before any sensor or model error enters.
+pub mod nominal;
