@@ -27,5 +27,7 @@ fn main() {
 
 fn fail(message: &str) -> ! {
     println!("cargo::error=model file rejected: {message}");
-    std::process::exit(1)
+    // `cargo::error` fails the build by itself; exiting 0 keeps cargo from adding a
+    // "process didn't exit successfully" dump around the one line that matters.
+    std::process::exit(0)
 }

@@ -1,0 +1,16 @@
+//! Closed loop on the nominal model (70 s, 4 m/s wind with sinusoidal gusts, perfect preview):
+//! the wind-aware MPC holds position better than the same MPC with zero preview, and no step fails.
+use mpc_generated::Params;
+use windmpc::sim::nominal::{gusty_wind, run, Preview};
+
+#[test]
+fn wind_preview_lowers_the_x_error_and_no_step_fails() {
+    let aware = run(Params::default(), 70.0, gusty_wind, Preview::Perfect);
+    let unaware = run(Params::default(), 70.0, gusty_wind, Preview::None);
+    eprintln!("x RMSE: preview {:.4} m, no preview {:.4} m", aware.rmse[0], unaware.rmse[0]);
+    assert_eq!(aware.failures, 0);
+    assert_eq!(unaware.failures, 0);
+    assert!(aware.rmse[0] < unaware.rmse[0], "preview {:?} vs none {:?}", aware.rmse, unaware.rmse);
+    // The unaware loop must really be disturbed (otherwise the comparison says nothing).
+    assert!(unaware.rmse[0] > 0.01, "{:?}", unaware.rmse);
+}

@@ -1,0 +1,28 @@
+//! A bad model file fails `cargo build` (here `cargo check`, which runs the same build script) with one line naming the file, the field and the value,
+//! not a panic backtrace. (Builds `mpc-generated` in a target folder of its own, so the main
+//! build's generated solver is left alone.)
+use std::process::Command;
+
+#[test]
+fn invalid_model_is_a_build_error_naming_file_field_and_value() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let text = std::fs::read_to_string(format!("{root}/models/s500.toml")).unwrap();
+    let dir = std::env::temp_dir().join(format!("windmpc-bad-model-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("negative_mass.toml");
+    std::fs::write(&bad, text.replacen("mass = 2.06", "mass = -1.0", 1)).unwrap();
+
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args(["check", "--quiet", "-p", "mpc-generated"])
+        .current_dir(root)
+        .env("WINDMPC_MODEL", &bad)
+        .env("CARGO_TARGET_DIR", format!("{root}/target/model-error-check"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "the build should fail: {stderr}");
+    let expect = format!("{}: field `vehicle.mass` = -1: must be a finite number > 0", bad.display());
+    assert!(stderr.contains(&expect), "expected `{expect}` in:\n{stderr}");
+    assert!(!stderr.contains("panicked"), "no panic backtrace:\n{stderr}");
+}

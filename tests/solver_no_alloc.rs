@@ -1,0 +1,33 @@
+//! The control step allocates nothing: 1,000 RTI steps of the nominal closed loop under a
+//! counting global allocator.
+use mpc_generated::generated::{dynamics, TS};
+use mpc_generated::{Params, Solver, N, NX};
+use windmpc_suite::CountingAllocator;
+
+#[global_allocator]
+static ALLOC: CountingAllocator = CountingAllocator::new();
+
+#[test]
+fn thousand_rti_steps_allocate_nothing() {
+    let params = Params::default();
+    let mut solver = Solver::new(params);
+    let xref = [0.0; NX];
+    let mut x = [0.0; NX];
+    x[0] = 1.5; // start off the reference so bounds become active now and then
+    let mut wind = [0.0; N + 1];
+    let mut usable = 0;
+    let before = ALLOC.allocations();
+    for k in 0..1000 {
+        let t = k as f64 * TS;
+        for (j, w) in wind.iter_mut().enumerate() {
+            let tj = t + j as f64 * TS;
+            *w = 8.0 + 3.0 * (1.3 * tj).sin();
+        }
+        let report = solver.rti_step(&x, &wind, &xref);
+        usable += usize::from(report.status.is_usable());
+        x = dynamics(&x, &solver.u0(), wind[0], &params);
+    }
+    let allocations = ALLOC.allocations() - before;
+    assert_eq!(allocations, 0, "the step path allocated {allocations} times in 1000 steps");
+    assert_eq!(usable, 1000, "every step should be usable in this loop");
+}
