@@ -26,3 +26,29 @@ fn invalid_model_is_a_build_error_naming_file_field_and_value() {
     assert!(stderr.contains(&expect), "expected `{expect}` in:\n{stderr}");
     assert!(!stderr.contains("panicked"), "no panic backtrace:\n{stderr}");
 }
+
+/// Another horizon, two RK4 substeps and no state bounds (NC = 0): the generated crate still
+/// type-checks (same separate target folder).
+#[test]
+fn other_model_shapes_generate_code_that_compiles() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let text = std::fs::read_to_string(format!("{root}/models/s500.toml")).unwrap();
+    let edited = text
+        .replace("steps = 30", "steps = 7")
+        .replace("rk4_substeps = 1 ", "rk4_substeps = 2 ")
+        .replace("-0.6, -0.6, -inf]", "-inf, -inf, -inf]")
+        .replace("0.6, 0.6, inf]", "inf, inf, inf]");
+    let dir = std::env::temp_dir().join(format!("windmpc-other-model-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("n7_unbounded.toml");
+    std::fs::write(&path, edited).unwrap();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args(["check", "--quiet", "-p", "mpc-generated", "--lib"])
+        .current_dir(root)
+        .env("WINDMPC_MODEL", &path)
+        .env("CARGO_TARGET_DIR", format!("{root}/target/model-error-check"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
