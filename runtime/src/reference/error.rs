@@ -25,7 +25,7 @@ pub enum ReferenceError {
         lower: f64,
         upper: f64,
     },
-    /// An `OcpSpec` field outside its domain.
+    /// An [`OcpSpec`](super::OcpSpec) field outside its domain.
     #[error("OCP spec field `{field}`: {reason}")]
     InvalidSpec { field: &'static str, reason: String },
     /// Clarabel refused the problem data.

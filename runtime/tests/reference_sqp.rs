@@ -1,0 +1,254 @@
+//! The reference SQP solved to convergence: optimality, bounds, and errors as values.
+
+// Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
+mod reference {
+    use mpc_codegen::model::Model;
+    use windmpc::reference::{DEFAULT_TOL, OcpSpec, ReferenceError, ReferenceSolution, ReferenceSqp, rk4_step};
+
+    const HOVER: [f64; 9] = [0.0; 9];
+
+    fn default_spec() -> OcpSpec {
+        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+        OcpSpec::from_model(&model)
+    }
+
+    /// Largest violation of the input bounds and of the finite state bounds on stages 1..N
+    /// (negative when strictly inside), and the largest ratio |value| / bound of the rates and tilts.
+    fn bound_margins(spec: &OcpSpec, sol: &ReferenceSolution) -> (f64, f64) {
+        let (lo, hi) = (spec.u_lower(), spec.u_upper());
+        let mut violation = f64::NEG_INFINITY;
+        let mut activity: f64 = 0.0;
+        for u in &sol.u {
+            for k in 0..4 {
+                violation = violation.max(lo[k] - u[k]).max(u[k] - hi[k]);
+            }
+            for k in 1..4 {
+                activity = activity.max(u[k].abs() / hi[k]);
+            }
+        }
+        for x in &sol.x[1..] {
+            for s in spec.bounded_states() {
+                violation = violation.max(spec.x_lower[s] - x[s]).max(x[s] - spec.x_upper[s]);
+                activity = activity.max(x[s] / spec.x_upper[s]).max(x[s] / spec.x_lower[s]);
+            }
+        }
+        (violation, activity)
+    }
+
+    /// The solution is a trajectory of the nonlinear model from x0.
+    fn assert_dynamically_feasible(spec: &OcpSpec, sol: &ReferenceSolution, x0: &[f64; 9], wind: &[f64]) {
+        assert_eq!(sol.x.len(), spec.n + 1);
+        assert_eq!(sol.u.len(), spec.n);
+        assert_eq!(&sol.x[0], x0);
+        for (j, (pair, (u, w))) in sol.x.windows(2).zip(sol.u.iter().zip(wind)).enumerate() {
+            let next = rk4_step(&pair[0], u, *w, &spec.params, spec.gravity, spec.ts, spec.substeps);
+            let defect = next
+                .iter()
+                .zip(&pair[1])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(defect < 1e-9, "defect {defect:e} at stage {j}");
+        }
+    }
+
+    /// The single-shooting cost `J(u) = cost(simulate(x0, u), u)`.
+    fn shooting_cost(spec: &OcpSpec, x0: &[f64; 9], u: &[[f64; 4]], wind: &[f64]) -> f64 {
+        let mut x = vec![*x0];
+        for (j, uj) in u.iter().enumerate() {
+            x.push(rk4_step(
+                &x[j],
+                uj,
+                wind[j],
+                &spec.params,
+                spec.gravity,
+                spec.ts,
+                spec.substeps,
+            ));
+        }
+        spec.cost(&x, u, &HOVER)
+    }
+
+    #[test]
+    fn hover_with_4_ms_wind_converges_to_a_kkt_point() {
+        let spec = default_spec();
+        let wind = vec![4.0; spec.n + 1];
+        let mut sqp = ReferenceSqp::new(spec.clone());
+        let sol = sqp.solve(&HOVER, &wind, &HOVER, DEFAULT_TOL, 20).unwrap();
+        eprintln!("hover, 4 m/s: {} iterations, cost {}", sol.iterations, sol.cost);
+        assert!(sol.converged && sol.iterations <= 20, "{} iterations", sol.iterations);
+        assert_eq!(sol.u0, sol.u[0]);
+        assert_dynamically_feasible(&spec, &sol, &HOVER, &wind);
+        assert!((sol.cost - shooting_cost(&spec, &HOVER, &sol.u, &wind)).abs() < 1e-9);
+
+        let (violation, activity) = bound_margins(&spec, &sol);
+        assert!(violation <= 1e-9, "bound violated by {violation:e}");
+        assert!(activity < 0.5, "no bound is near active here ({activity})");
+        // No active bound: the gradient of the single-shooting cost vanishes (central differences).
+        let h = 1e-6;
+        for (j, k) in [(0, 0), (0, 2), (3, 1), (10, 2), (29, 0), (29, 3)] {
+            let (mut up, mut um) = (sol.u.clone(), sol.u.clone());
+            up[j][k] += h;
+            um[j][k] -= h;
+            let grad =
+                (shooting_cost(&spec, &HOVER, &up, &wind) - shooting_cost(&spec, &HOVER, &um, &wind)) / (2.0 * h);
+            assert!(grad.abs() < 1e-5, "dJ/du[{j}][{k}] = {grad:e}");
+        }
+
+        let again = sqp.solve_warm(&HOVER, &wind, &HOVER, DEFAULT_TOL, 20).unwrap();
+        assert!(
+            again.converged && again.iterations <= 2,
+            "re-solve from the solution: {} iterations",
+            again.iterations
+        );
+        assert!(again.u0.iter().zip(&sol.u0).all(|(a, b)| (a - b).abs() < 1e-9));
+    }
+
+    #[test]
+    fn strong_wind_and_offset_activate_a_bound_that_is_respected() {
+        let spec = default_spec();
+        let wind = vec![10.0; spec.n + 1];
+        let x0 = [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut sqp = ReferenceSqp::new(spec.clone());
+        let sol = sqp.solve(&x0, &wind, &HOVER, DEFAULT_TOL, 40).unwrap();
+        eprintln!(
+            "10 m/s, 2 m off: {} iterations, cost {}, u0 {:?}",
+            sol.iterations, sol.cost, sol.u0
+        );
+        assert!(sol.converged, "{} iterations", sol.iterations);
+        assert_dynamically_feasible(&spec, &sol, &x0, &wind);
+        let (violation, activity) = bound_margins(&spec, &sol);
+        assert!(violation <= 1e-7, "bound violated by {violation:e}");
+        assert!(
+            activity > 1.0 - 1e-6,
+            "no rate or tilt bound is active (largest ratio {activity})"
+        );
+
+        let again = sqp.solve_warm(&x0, &wind, &HOVER, DEFAULT_TOL, 40).unwrap();
+        assert!(
+            again.converged && again.iterations <= 2,
+            "re-solve from the solution: {} iterations",
+            again.iterations
+        );
+    }
+
+    #[test]
+    fn from_model_reads_the_default_ocp() {
+        let spec = default_spec();
+        assert_eq!((spec.n, spec.substeps), (30, 1));
+        assert!((spec.params.mass - 2.106).abs() < 1e-12);
+        let weight = spec.params.mass * 9.81;
+        assert_eq!(spec.u_hover(), [weight, 0.0, 0.0, 0.0]);
+        assert_eq!(spec.u_lower(), [0.2 * weight, -3.0, -3.0, -1.0]);
+        assert_eq!(spec.u_upper(), [2.0 * weight, 3.0, 3.0, 1.0]);
+        assert_eq!(spec.bounded_states(), vec![6, 7]);
+        assert_eq!(spec.p, spec.q.map(|q| 2.0 * q));
+    }
+
+    #[test]
+    fn bad_inputs_are_named_errors() {
+        let spec = default_spec();
+        let n = spec.n;
+        let mut sqp = ReferenceSqp::new(spec.clone());
+        let wind = vec![4.0; n + 1];
+        let e = sqp.solve(&HOVER, &wind[..n], &HOVER, DEFAULT_TOL, 5).unwrap_err();
+        assert_eq!(
+            e,
+            ReferenceError::WrongLength {
+                input: "wind",
+                expected: n + 1,
+                got: n
+            }
+        );
+        let mut x0 = HOVER;
+        x0[4] = f64::NAN;
+        let e = sqp.rti_step(&x0, &wind, &HOVER).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ReferenceError::NonFinite {
+                    input: "x0",
+                    index: 4,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let mut bad_wind = wind.clone();
+        bad_wind[n] = f64::INFINITY;
+        let e = sqp.solve(&HOVER, &bad_wind, &HOVER, DEFAULT_TOL, 5).unwrap_err();
+        assert!(
+            matches!(e, ReferenceError::NonFinite { input: "wind", index, .. } if index == n),
+            "{e}"
+        );
+        let e = sqp
+            .solve(&HOVER, &wind, &[f64::NEG_INFINITY; 9], DEFAULT_TOL, 5)
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ReferenceError::NonFinite {
+                    input: "xref",
+                    index: 0,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = sqp.solve(&HOVER, &wind, &HOVER, f64::NAN, 5).unwrap_err();
+        assert!(matches!(e, ReferenceError::NonFinite { input: "tol", .. }), "{e}");
+        assert!(e.to_string().contains("tol"), "{e}");
+
+        for (broken, field) in [
+            (OcpSpec { n: 0, ..spec.clone() }, "n"),
+            (
+                OcpSpec {
+                    ts: -1.0,
+                    ..spec.clone()
+                },
+                "ts",
+            ),
+            (
+                OcpSpec {
+                    r: [0.1, 0.0, 1.0, 1.0],
+                    ..spec.clone()
+                },
+                "r",
+            ),
+            (
+                OcpSpec {
+                    thrust_over_weight: [2.0, 0.2],
+                    ..spec.clone()
+                },
+                "thrust_over_weight",
+            ),
+            (
+                OcpSpec {
+                    x_lower: [f64::NAN; 9],
+                    ..spec.clone()
+                },
+                "x_lower/x_upper",
+            ),
+        ] {
+            let e = ReferenceSqp::new(broken)
+                .solve(&HOVER, &wind[..1], &HOVER, DEFAULT_TOL, 5)
+                .unwrap_err();
+            assert!(
+                matches!(e, ReferenceError::InvalidSpec { field: f, .. } if f == field),
+                "{field}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn zero_iterations_return_the_cold_start() {
+        let spec = default_spec();
+        let wind = vec![4.0; spec.n + 1];
+        let x0 = [1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
+        let sol = ReferenceSqp::new(spec.clone())
+            .solve(&x0, &wind, &HOVER, DEFAULT_TOL, 0)
+            .unwrap();
+        assert!(!sol.converged && sol.iterations == 0);
+        assert!(sol.x.iter().all(|x| x == &x0));
+        assert!(sol.u.iter().all(|u| u == &spec.u_hover()));
+    }
+}
