@@ -2,7 +2,7 @@
 //!
 //! One folder a concern; a module knows only the modules below it:
 //! - [`wind`]: pitot decoding, filters, delay estimate and the preview buffer (no I/O in the math);
-//! - [`reference`]: the generic, runtime-sized reference SQP (nalgebra/faer + clarabel, no
+//! - [`mod@reference`]: the generic, runtime-sized reference SQP (nalgebra + clarabel, no
 //!   generated code) that tests and benchmarks hold the generated solver against;
 //! - [`control`]: the loop around the generated solver;
 //! - [`sim`]: the simulated plant and wind fields;

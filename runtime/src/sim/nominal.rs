@@ -1,12 +1,15 @@
 //! The nominal-model closed loop: the generated solver against the model it was generated from.
 //!
-//! Plant: the model's RK4 step at Ts with the true wind held over each interval; the wind blows
+//! Plant: the model's RK4 step at Ts with the true wind held over each interval, computed by the
+//! hand-written reference implementation ([`crate::reference::rk4_step`], not the generated
+//! code, so a generator bug cannot hide in both controller and plant); the wind blows
 //! along the inertial x axis (the vehicle faces it at psi = 0), so the along-boom preview is
 //! exactly the wind. Perfect preview: `w_j = w(t_k + j Ts)`. The wind-unaware controller is the
 //! same solver with a zero preview. Nothing here is tuned: the weights, bounds and physics are
 //! the model file's.
 use crate::control::Controller;
-use mpc_generated::generated::{dynamics, TS};
+use crate::reference::{rk4_step, PhysicalParams};
+use mpc_generated::generated::{GRAVITY, RK4_SUBSTEPS, TS};
 use mpc_generated::{Params, N, NX};
 use std::time::Instant;
 
@@ -46,6 +49,7 @@ pub fn run(params: Params, duration: f64, wind: impl Fn(f64) -> f64, preview: Pr
     let mut step_us = Vec::with_capacity(steps);
     let mut trace = Vec::with_capacity(steps);
     let mut horizon = [0.0; N + 1];
+    let plant = PhysicalParams { mass: params.mass, drag_area: params.drag_area, air_density: params.air_density };
     for k in 0..steps {
         let t = k as f64 * TS;
         for (j, w) in horizon.iter_mut().enumerate() {
@@ -59,7 +63,7 @@ pub fn run(params: Params, duration: f64, wind: impl Fn(f64) -> f64, preview: Pr
         step_us.push(start.elapsed().as_secs_f64() * 1e6);
         let w = wind(t);
         trace.push([t, x[0], x[1], x[2], x[6], x[7], out.u[0], w]);
-        x = dynamics(&x, &out.u, w, &params);
+        x = rk4_step(&x, &out.u, w, &plant, GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..3 {
             sq[i] += x[i] * x[i];
         }
