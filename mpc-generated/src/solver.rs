@@ -114,6 +114,18 @@ impl Default for SqpOptions {
     }
 }
 
+/// A view of the condensed QP `min 1/2 du' H du + g' du, lb <= du <= ub, lc <= C du <= uc`.
+#[derive(Debug, Clone, Copy)]
+pub struct CondensedQp<'a> {
+    pub h: &'a [[f64; NV]; NV],
+    pub c: &'a [[f64; NV]; NC],
+    pub g: &'a [f64; NV],
+    pub lb: &'a [f64; NV],
+    pub ub: &'a [f64; NV],
+    pub lc: &'a [f64; NC],
+    pub uc: &'a [f64; NC],
+}
+
 /// Everything a step touches, sized at compile time.
 #[derive(bytemuck::Zeroable)]
 struct Workspace {
@@ -225,6 +237,13 @@ impl Solver {
     /// Inputs `u_0..u_{N-1}` of the current iterate.
     pub fn inputs(&self) -> &[[f64; NU]; N] {
         &self.ws.ubar
+    }
+
+    /// The condensed QP of the last feedback (matrices of the last prepare), for benchmarks and
+    /// tests that hold the dense QP solver against others.
+    pub fn condensed_qp(&self) -> CondensedQp<'_> {
+        let ws = &*self.ws;
+        CondensedQp { h: &ws.h, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
     }
 
     /// Cold start around `x0`.

@@ -6,7 +6,9 @@
 //!   generated code) that tests and benchmarks hold the generated solver against;
 //! - [`control`]: the loop around the generated solver;
 //! - [`sim`]: the simulated plant and wind fields;
+//! - [`bench`]: the generated solver against the generic reference, side by side;
 //! - [`cli`]: the subcommands of `windmpc`.
+pub mod bench;
 pub mod cli;
 pub mod control;
 pub mod reference;

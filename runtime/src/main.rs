@@ -15,6 +15,8 @@ enum Command {
     Solve(cli::solve::SolveArgs),
     /// Run one of the paper's experiments in simulation (hover: wind-aware vs wind-unaware MPC).
     Sim(cli::sim::SimArgs),
+    /// Benchmark the generated solver against the generic reference, side by side.
+    Bench(cli::bench::BenchArgs),
     /// Replay a recorded pitot log through the wind pipeline (CSV out: t, v_raw, v_filtered, tau).
     Pitot(cli::pitot::PitotArgs),
 }
@@ -24,6 +26,7 @@ fn main() -> std::process::ExitCode {
     let result = match &cli.command {
         Command::Solve(a) => cli::solve::run(a),
         Command::Sim(a) => cli::sim::run(a),
+        Command::Bench(a) => cli::bench::run(a),
         Command::Pitot(a) => cli::pitot::run(a),
     };
     match result {

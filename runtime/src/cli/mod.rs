@@ -1,4 +1,5 @@
 //! The subcommands of `windmpc`: argument types and what each command prints or writes.
+pub mod bench;
 pub mod pitot;
 pub mod sim;
 pub mod solve;

@@ -10,12 +10,17 @@
 use crate::control::Controller;
 use crate::reference::{rk4_step, PhysicalParams};
 use mpc_generated::generated::{GRAVITY, RK4_SUBSTEPS, TS};
-use mpc_generated::{Params, N, NX};
+use mpc_generated::{Params, N, NU, NX};
 use std::time::Instant;
 
-/// The gusty wind of the nominal loop: `4 + 1.5 sin(0.7 t) + sin(2.3 t + 1)` m/s.
+/// The gusty wind of the nominal loop: `mean + 1.5 sin(0.7 t) + sin(2.3 t + 1)` m/s.
+pub fn gusts_around(mean: f64) -> impl Fn(f64) -> f64 {
+    move |t| mean + 1.5 * (0.7 * t).sin() + (2.3 * t + 1.0).sin()
+}
+
+/// The main job's wind: [`gusts_around`] 4 m/s.
 pub fn gusty_wind(t: f64) -> f64 {
-    4.0 + 1.5 * (0.7 * t).sin() + (2.3 * t + 1.0).sin()
+    gusts_around(4.0)(t)
 }
 
 /// How the controller sees the wind.
@@ -38,18 +43,31 @@ pub struct LoopResult {
     pub failures: usize,
     /// `t, px, py, pz, phi, theta, T, wind` per step.
     pub trace: Vec<[f64; 8]>,
+    /// The commanded input of each step.
+    pub inputs: Vec<[f64; NU]>,
 }
 
-/// Runs `duration` seconds from hover at the origin in `wind(t)`.
-pub fn run(params: Params, duration: f64, wind: impl Fn(f64) -> f64, preview: Preview) -> LoopResult {
+/// What a controller returns for one step: the command and whether it is a fallback.
+pub type Command = ([f64; NU], bool);
+
+/// Runs `duration` seconds from `x0` in `wind(t)` with any controller (`control(x, preview)`).
+pub fn run_with(
+    params: Params,
+    duration: f64,
+    x0: [f64; NX],
+    wind: impl Fn(f64) -> f64,
+    preview: Preview,
+    mut control: impl FnMut(&[f64; NX], &[f64; N + 1]) -> Command,
+) -> LoopResult {
     let steps = (duration / TS).round() as usize;
-    let mut controller = Controller::new(params, [0.0; NX]);
-    let mut x = [0.0; NX];
+    let plant = PhysicalParams { mass: params.mass, drag_area: params.drag_area, air_density: params.air_density };
+    let mut x = x0;
     let mut sq = [0.0; 3];
+    let mut failures = 0;
     let mut step_us = Vec::with_capacity(steps);
     let mut trace = Vec::with_capacity(steps);
+    let mut inputs = Vec::with_capacity(steps);
     let mut horizon = [0.0; N + 1];
-    let plant = PhysicalParams { mass: params.mass, drag_area: params.drag_area, air_density: params.air_density };
     for k in 0..steps {
         let t = k as f64 * TS;
         for (j, w) in horizon.iter_mut().enumerate() {
@@ -59,16 +77,27 @@ pub fn run(params: Params, duration: f64, wind: impl Fn(f64) -> f64, preview: Pr
             };
         }
         let start = Instant::now();
-        let out = controller.step(&x, &horizon);
+        let (u, fallback) = control(&x, &horizon);
         step_us.push(start.elapsed().as_secs_f64() * 1e6);
+        failures += usize::from(fallback);
         let w = wind(t);
-        trace.push([t, x[0], x[1], x[2], x[6], x[7], out.u[0], w]);
-        x = rk4_step(&x, &out.u, w, &plant, GRAVITY, TS, RK4_SUBSTEPS);
+        trace.push([t, x[0], x[1], x[2], x[6], x[7], u[0], w]);
+        inputs.push(u);
+        x = rk4_step(&x, &u, w, &plant, GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..3 {
             sq[i] += x[i] * x[i];
         }
     }
-    LoopResult { rmse: sq.map(|s| (s / steps.max(1) as f64).sqrt()), step_us, failures: controller.failures(), trace }
+    LoopResult { rmse: sq.map(|s| (s / steps.max(1) as f64).sqrt()), step_us, failures, trace, inputs }
+}
+
+/// Runs `duration` seconds from hover at the origin with the generated MPC.
+pub fn run(params: Params, duration: f64, wind: impl Fn(f64) -> f64, preview: Preview) -> LoopResult {
+    let mut controller = Controller::new(params, [0.0; NX]);
+    run_with(params, duration, [0.0; NX], wind, preview, |x, w| {
+        let out = controller.step(x, w);
+        (out.u, out.fallback)
+    })
 }
 
 /// The median of a sample (NaN for an empty one).
