@@ -224,6 +224,7 @@ fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
     let lin = time_median(reps, || {
         for j in 0..N {
             std::hint::black_box(dynamics_jac(&solver.states()[j], &solver.inputs()[j], last_wind[j], &params, &mut a, &mut b));
+            std::hint::black_box((&mut a, &mut b));
         }
     });
     let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();

@@ -1,0 +1,77 @@
+//! Criterion benchmarks of the generated solver, mirroring `windmpc bench` (which compares it
+//! side by side with the generic reference in one process): one RTI step along the
+//! acados-comparable loop, its phases, and the dense QP alone.
+use criterion::{criterion_group, criterion_main, Criterion};
+use mpc_generated::generated::{dynamics, dynamics_jac, TS};
+use mpc_generated::qp::DenseQp;
+use mpc_generated::{Params, Solver, N, NC, NU, NV, NX};
+use windmpc::sim::nominal::gusts_around;
+
+/// States and previews of the first `steps` steps of the closed loop from `x0` in gusts around
+/// `mean` m/s (plant: the model itself), and a solver warmed up on them.
+fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<([f64; NX], [f64; N + 1])>, Solver) {
+    let params = Params::default();
+    let wind = gusts_around(mean);
+    let mut solver = Solver::new(params);
+    let mut x = x0;
+    let mut out = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let t = k as f64 * TS;
+        let w: [f64; N + 1] = std::array::from_fn(|j| wind(t + j as f64 * TS));
+        out.push((x, w));
+        solver.rti_step(&x, &w, &[0.0; NX]);
+        x = dynamics(&x, &solver.u0(), w[0], &params);
+    }
+    (out, solver)
+}
+
+fn rti_step(c: &mut Criterion) {
+    for (name, x0, mean) in [("acados-comparable", [0.0; NX], 4.0), ("constrained", [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0)] {
+        let (states, mut solver) = loop_states(x0, mean, 300);
+        let mut k = 0;
+        c.bench_function(&format!("rti_step/{name}"), |b| {
+            b.iter(|| {
+                let (x, w) = &states[k % states.len()];
+                k += 1;
+                std::hint::black_box(solver.rti_step(x, w, &[0.0; NX]))
+            })
+        });
+    }
+}
+
+fn phases(c: &mut Criterion) {
+    let (states, mut solver) = loop_states([0.0; NX], 4.0, 120);
+    let (x, w) = states[100];
+    let params = Params::default();
+    c.bench_function("phase/linearize_N_dynamics_jac", |b| {
+        let (mut a, mut bm) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
+        b.iter(|| {
+            for j in 0..N {
+                std::hint::black_box(dynamics_jac(&solver.states()[j], &solver.inputs()[j], w[j], &params, &mut a, &mut bm));
+                std::hint::black_box((&mut a, &mut bm));
+            }
+        })
+    });
+    c.bench_function("phase/prepare", |b| b.iter(|| std::hint::black_box(solver.prepare(&w, &[0.0; NX]))));
+    c.bench_function("phase/feedback", |b| {
+        b.iter_custom(|iters| {
+            let mut total = std::time::Duration::ZERO;
+            for _ in 0..iters {
+                let _ = solver.prepare(&w, &[0.0; NX]);
+                let t = std::time::Instant::now();
+                std::hint::black_box(solver.feedback(&x));
+                total += t.elapsed();
+            }
+            total
+        })
+    });
+    solver.rti_step(&x, &w, &[0.0; NX]);
+    let qp = solver.condensed_qp();
+    let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();
+    c.bench_function("qp/set_matrices", |b| b.iter(|| std::hint::black_box(dense.set_matrices(qp.h, qp.c))));
+    let _ = dense.set_matrices(qp.h, qp.c);
+    c.bench_function("qp/solve_warm", |b| b.iter(|| std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200))));
+}
+
+criterion_group!(benches, rti_step, phases);
+criterion_main!(benches);
