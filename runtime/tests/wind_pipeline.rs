@@ -344,7 +344,7 @@ fn wind_hold_beyond_tau_and_short_horizons() {
     assert!(p.preview(3.995, TS, &mut out).is_good());
     let tau = p.tau();
     let held = (tau / TS).ceil() as usize; // first stage with j Ts >= tau
-    assert!(held >= 1 && held < N);
+    assert!((1..N).contains(&held));
     for j in held..=N {
         assert_eq!(out[j], out[held - 1], "stage {j}");
     }

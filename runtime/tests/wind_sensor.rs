@@ -64,12 +64,12 @@ fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
             frame = DlvrSensorModel::fault(frame);
         }
         p.set_attitude(att);
-        if let Ok(e) = p.push_frame(t, &frame) {
-            if t >= WARMUP {
-                se += (e.v_filtered - w).powi(2);
-                se_shift += (e.v_filtered - truth[i - lag_steps]).powi(2);
-                count += 1;
-            }
+        if let Ok(e) = p.push_frame(t, &frame)
+            && t >= WARMUP
+        {
+            se += (e.v_filtered - w).powi(2);
+            se_shift += (e.v_filtered - truth[i - lag_steps]).powi(2);
+            count += 1;
         }
     }
     Result {

@@ -96,10 +96,11 @@ impl PreviewBuffer {
         if !t.is_finite() || !v.is_finite() {
             return Err(PushError::NonFinite);
         }
-        if let Some((tn, _)) = self.newest() {
-            if !(t > tn) {
-                return Err(PushError::NotIncreasing);
-            }
+        // Both finite here, so `<=` is the negation of `>`.
+        if let Some((tn, _)) = self.newest()
+            && t <= tn
+        {
+            return Err(PushError::NotIncreasing);
         }
         if self.len == self.t.len() {
             self.head = self.phys(1);

@@ -33,7 +33,7 @@ impl Ema {
             None => x,
             Some((t_last, y)) => {
                 let periods = (t - t_last) * self.sample_rate;
-                let a = if !(periods > 0.0) || (periods - 1.0).abs() < 1e-6 {
+                let a = if periods.is_nan() || periods <= 0.0 || (periods - 1.0).abs() < 1e-6 {
                     self.alpha
                 } else {
                     1.0 - (1.0 - self.alpha).powf(periods)

@@ -342,7 +342,7 @@ impl Pipeline {
         non_negative("boom_length", cfg.boom_length)?;
         positive("air_density", cfg.air_density)?;
         positive("max_gap", cfg.max_gap)?;
-        if !(cfg.stuck_window > 0.0) {
+        if cfg.stuck_window.is_nan() || cfg.stuck_window <= 0.0 {
             return Err(bad("stuck_window", cfg.stuck_window, "must be > 0 (inf disables)"));
         }
         if !cfg.tip_position_body.iter().all(|v| v.is_finite()) {
@@ -352,10 +352,10 @@ impl Pipeline {
                 reason: "must be finite".into(),
             });
         }
-        if let Some(h) = cfg.wind_from_heading {
-            if !h.is_finite() {
-                return Err(bad("wind_from_heading", h, "must be finite"));
-            }
+        if let Some(h) = cfg.wind_from_heading
+            && !h.is_finite()
+        {
+            return Err(bad("wind_from_heading", h, "must be finite"));
         }
         let cp = CpTable::new(&cfg.cp_alpha_deg, &cfg.cp_value).map_err(|e| ConfigError {
             field: "cp_alpha_deg/cp_value",
@@ -498,16 +498,17 @@ impl Pipeline {
         if !t.is_finite() || !dp_pa.is_finite() {
             return self.reject(RejectReason::NonFinite);
         }
-        if let Some(last) = self.last_seen_t {
-            if !(t > last) {
-                self.backward_run += 1;
-                if self.backward_run < CLOCK_RESET_SAMPLES {
-                    return self.reject(RejectReason::TimeNotIncreasing);
-                }
-                // The sender's clock restarted: start over on the new time base.
-                self.reset();
-                self.stuck = StuckDetector::new();
+        // Times are finite here, so `<=` is the negation of `>`.
+        if let Some(last) = self.last_seen_t
+            && t <= last
+        {
+            self.backward_run += 1;
+            if self.backward_run < CLOCK_RESET_SAMPLES {
+                return self.reject(RejectReason::TimeNotIncreasing);
             }
+            // The sender's clock restarted: start over on the new time base.
+            self.reset();
+            self.stuck = StuckDetector::new();
         }
         self.backward_run = 0;
         self.last_seen_t = Some(t);
@@ -546,10 +547,10 @@ impl Pipeline {
             }
         }
         let t_buffer = t - self.timestamp_shift();
-        if let Some((t_newest, _)) = self.buffer.newest() {
-            if !(t_buffer > t_newest) {
-                return self.reject(RejectReason::TimeNotIncreasing);
-            }
+        if let Some((t_newest, _)) = self.buffer.newest()
+            && t_buffer <= t_newest
+        {
+            return self.reject(RejectReason::TimeNotIncreasing);
         }
         let y = self.ema.update(t, v_raw);
         let y = self.rolling_max.update(t, y);

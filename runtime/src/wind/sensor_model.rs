@@ -130,7 +130,7 @@ mod tests {
             let r = s.dlvr.decode(&s.frame(v, 0.0, 0.0)).unwrap();
             let dp = dp_from_airspeed(v, s.air_density, 1.0);
             assert!((r.dp_pa - dp).abs() <= 0.5 * s.dlvr.pa_per_count() + 1e-12, "{v}");
-            assert_eq!(r.dp_pa.signum() * dp.signum() >= 0.0, true);
+            assert!(r.dp_pa * dp >= 0.0);
         }
     }
 
