@@ -444,3 +444,10 @@ fn wind_bad_configs_are_refused_with_the_field_named() {
     cfg.max_gap = f64::NAN;
     assert_eq!(Pipeline::new(cfg).unwrap_err().field, "max_gap");
 }
+
+#[test]
+fn wind_reject_reason_indices_follow_all() {
+    for (i, r) in RejectReason::ALL.iter().enumerate() {
+        assert_eq!(r.index(), i, "{r:?}");
+    }
+}

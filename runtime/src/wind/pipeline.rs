@@ -158,8 +158,9 @@ impl RejectReason {
         RejectReason::SourceError,
     ];
 
+    /// Position in [`RejectReason::ALL`] (the declaration order).
     pub fn index(self) -> usize {
-        RejectReason::ALL.iter().position(|&r| r == self).unwrap_or(0)
+        self as usize
     }
 
     /// Short name for summaries.

@@ -8,7 +8,7 @@
 //!   the control loop drains them. A fixed-capacity queue, no mavlink dependency here.
 //! - [`DlvrSource`]: the sensor read directly over I2C by the companion computer, through a
 //!   [`FrameReader`]. With the `i2c` feature, `LinuxI2CDevice` (i2cdev, `/dev/i2c-*`) is one;
-//!   [`open_linux_i2c`] opens it at the DLVR's address. Without the feature the default build
+//!   `open_linux_i2c` (feature `i2c`) opens it at the DLVR's address. Without the feature the default build
 //!   needs no hardware, and tests use an in-memory reader.
 
 use super::dlvr::Dlvr;
