@@ -134,6 +134,10 @@ pub struct Pitot {
     pub buffer_duration: f64,
     /// inH2O, the sensor's +- range.
     pub full_scale: f64,
+    /// s, longest hole between used samples that the preview interpolates across.
+    pub max_gap: f64,
+    /// s, a reading bit-identical for this long means the sensor is stuck (inf disables).
+    pub stuck_window: f64,
     /// deg, increasing.
     pub cp_alpha_deg: Vec<f64>,
     pub cp_value: Vec<f64>,
@@ -290,6 +294,10 @@ impl Model {
         positive("pitot.moving_average_window", p.moving_average_window)?;
         positive("pitot.buffer_duration", p.buffer_duration)?;
         positive("pitot.full_scale", p.full_scale)?;
+        positive("pitot.max_gap", p.max_gap)?;
+        if p.stuck_window.is_nan() || p.stuck_window <= 0.0 {
+            return Err(err("pitot.stuck_window", fmt_f64(p.stuck_window), "must be > 0 (inf disables)"));
+        }
         if p.cp_alpha_deg.len() < 2 || p.cp_alpha_deg.len() != p.cp_value.len() {
             return Err(err(
                 "pitot.cp_value",

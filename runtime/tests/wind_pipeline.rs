@@ -3,7 +3,7 @@
 
 use mpc_codegen::model::Model;
 use windmpc::wind::dlvr::{Dlvr, DlvrStatus};
-use windmpc::wind::pipeline::{CLOCK_RESET_SAMPLES, STUCK_WINDOW};
+use windmpc::wind::pipeline::CLOCK_RESET_SAMPLES;
 use windmpc::wind::{
     Attitude, DegradedReason, Motion, Pipeline, PipelineConfig, PreviewStatus, PushSource, RejectReason,
 };
@@ -250,7 +250,7 @@ fn wind_stuck_sensor_degrades_then_recovers_through_a_reset() {
     let mut out = [0.0; N + 1];
     feed(&mut p, 0, 300, 4.0);
     let stuck_dp = dp(4.0);
-    let stuck_samples = (STUCK_WINDOW * RATE) as usize;
+    let stuck_samples = (config().stuck_window * RATE) as usize;
     for i in 300..300 + stuck_samples {
         assert!(p.push_dp(t_of(i), stuck_dp).is_ok(), "sample {i} before the stuck window");
     }

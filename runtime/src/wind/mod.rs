@@ -53,17 +53,16 @@
 //! | time equal to or before the previous sample | rejected (`TimeNotIncreasing`); after [`pipeline::CLOCK_RESET_SAMPLES`] such samples in a row the sender's clock is taken to have restarted: full reset |
 //! | DLVR status stale / fault / reserved | rejected, never decoded into a value |
 //! | `\|dp\|` beyond the sensor's range (`full_scale`) | rejected (`OutOfRange`) |
-//! | reading bit-identical for [`pipeline::STUCK_WINDOW`] (and >= 20 samples) | stuck: rejected, preview `Stuck`; when the value changes, full reset (the frozen stretch in B is not trusted) |
+//! | reading bit-identical for `pitot.stuck_window` (and >= 20 samples) | stuck: rejected, preview `Stuck`; when the value changes, full reset (the frozen stretch in B is not trusted) |
 //! | hole between used samples `> max_gap` (10 sample periods) | EMA and rolling max restart on the new data; the preview will not interpolate across the hole (`Gap`), so it is degraded until fresh data covers `t_k - tau` |
 //! | hole longer than `buffer_duration` | full reset (filters, moving average, B) |
 //! | no sample used for `max_gap` at `t_k` | preview `Stale` (or `Rejecting(reason)` if samples arrive but are rejected) |
 //! | empty buffer at start-up | preview `NoData`; `tau` starts at `D / V_th` |
 //! | B does not reach back to `t_k - tau` (start-up, after a reset or a gap) | preview `Warmup`: no backward extrapolation; at most `D / V_th` (1 s on the S500) |
 //!
-//! Settings that are not in the model file yet (documented constants, defaults in
-//! [`PipelineConfig::from_model`]): the probe's body position (`[D, 0, 0]`), `max_gap`
-//! ([`pipeline::MAX_GAP_PERIODS`] sample periods), the stuck window, and the wind heading
-//! (`None`: the boom is aligned with the wind, the paper's setup).
+//! Settings derived rather than read from the model file (in [`PipelineConfig::from_model`]):
+//! the probe's body position (`[D, 0, 0]`, the boom along body x) and the wind heading (`None`:
+//! the boom is aligned with the wind, the paper's setup).
 
 pub mod airspeed;
 pub mod buffer;

@@ -26,14 +26,8 @@ use super::sigmoid::SigmoidWeight;
 use super::source::PressureSource;
 use mpc_codegen::model::Model;
 
-/// Longest interval between two used samples, in nominal sample periods, that the preview
-/// interpolates across; a longer hole is a gap (and the newest sample is stale after it).
-/// Not in the model file yet: candidate `pitot.max_gap` (s).
-pub const MAX_GAP_PERIODS: f64 = 10.0;
-/// A raw reading bit-identical for this long (s) means the sensor is stuck.
-/// Not in the model file yet: candidate `pitot.stuck_window` (s).
-pub const STUCK_WINDOW: f64 = 1.0;
-/// ... and for at least this many consecutive samples.
+/// A raw reading bit-identical for `pitot.stuck_window` and at least this many consecutive
+/// samples means the sensor is stuck.
 pub const STUCK_MIN_SAMPLES: u32 = 20;
 /// This many consecutive samples with non-increasing time mean the sender's clock restarted:
 /// the pipeline resets and accepts the new time base.
@@ -70,9 +64,9 @@ pub struct PipelineConfig {
     pub air_density: f64,
     /// m, body FRD position of the probe relative to the centre of mass (default `[D, 0, 0]`).
     pub tip_position_body: [f64; 3],
-    /// s, see [`MAX_GAP_PERIODS`] (default `10 / sample_rate`).
+    /// s, the model file's `pitot.max_gap`.
     pub max_gap: f64,
-    /// s, see [`STUCK_WINDOW`]; `inf` disables the stuck detection.
+    /// s, the model file's `pitot.stuck_window`; `inf` disables the stuck detection.
     pub stuck_window: f64,
     /// rad, heading the wind comes from; `None` (the paper): the boom is aligned with the wind.
     pub wind_from_heading: Option<f64>,
@@ -98,8 +92,8 @@ impl PipelineConfig {
             boom_length: model.boom.length,
             air_density: model.environment.air_density,
             tip_position_body: [model.boom.length, 0.0, 0.0],
-            max_gap: MAX_GAP_PERIODS / p.sample_rate,
-            stuck_window: STUCK_WINDOW,
+            max_gap: p.max_gap,
+            stuck_window: p.stuck_window,
             wind_from_heading: None,
         }
     }
@@ -131,7 +125,7 @@ pub enum RejectReason {
     SensorReserved,
     /// Frame shorter than two bytes.
     ShortFrame,
-    /// The reading has not changed for [`STUCK_WINDOW`].
+    /// The reading has not changed for `pitot.stuck_window`.
     Stuck,
     /// Attitude (or, with motion compensation, velocity or rates) NaN or infinite.
     VehicleStateNonFinite,
