@@ -13,10 +13,10 @@ static ALLOC: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocato
 fn wind_step_path_allocates_nothing() {
     let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap();
     let mut cfg = PipelineConfig::from_model(&model);
-    cfg.motion_compensation = true;
-    cfg.delay_compensation = true;
-    cfg.buffer_duration = 10.0; // so the run wraps the ring buffer and crosses a reset gap
-    cfg.moving_average_window = 5.0;
+    cfg.pitot.motion_compensation = true;
+    cfg.pitot.delay_compensation = true;
+    cfg.pitot.buffer_duration = 10.0; // so the run wraps the ring buffer and crosses a reset gap
+    cfg.pitot.moving_average_window = 5.0;
     let mut p = Pipeline::new(cfg).unwrap();
     let sensor = DlvrSensorModel::from_model(&model, 1.5);
     let mut src = PushSource::with_capacity(16);

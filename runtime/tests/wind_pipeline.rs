@@ -54,31 +54,31 @@ impl PaperReference {
         let vp = (2.0 * dp.abs() / cfg.air_density).sqrt() * dp.signum();
         let cp = {
             let a = theta.abs().to_degrees();
-            let i = cfg.cp_alpha_deg.iter().rposition(|&x| x <= a).unwrap().min(cfg.cp_alpha_deg.len() - 2);
-            let f = (a - cfg.cp_alpha_deg[i]) / (cfg.cp_alpha_deg[i + 1] - cfg.cp_alpha_deg[i]);
-            cfg.cp_value[i] + f * (cfg.cp_value[i + 1] - cfg.cp_value[i])
+            let i = cfg.pitot.cp_alpha_deg.iter().rposition(|&x| x <= a).unwrap().min(cfg.pitot.cp_alpha_deg.len() - 2);
+            let f = (a - cfg.pitot.cp_alpha_deg[i]) / (cfg.pitot.cp_alpha_deg[i + 1] - cfg.pitot.cp_alpha_deg[i]);
+            cfg.pitot.cp_value[i] + f * (cfg.pitot.cp_value[i + 1] - cfg.pitot.cp_value[i])
         };
         let v = vp / cp.sqrt();
         let e = match self.ema {
             None => v,
-            Some(y) => cfg.ema_alpha * v + (1.0 - cfg.ema_alpha) * y,
+            Some(y) => cfg.pitot.ema_alpha * v + (1.0 - cfg.pitot.ema_alpha) * y,
         };
         self.ema = Some(e);
         self.history.push(e);
-        let n_rm = (cfg.rolling_max_window * RATE).round() as usize;
+        let n_rm = (cfg.pitot.rolling_max_window * RATE).round() as usize;
         let lo = self.history.len().saturating_sub(n_rm.max(1));
         let rm = self.history[lo..].iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let s = rm / (1.0 + (-(rm - cfg.v_threshold) / cfg.sigmoid_width).exp());
+        let s = rm / (1.0 + (-(rm - cfg.pitot.v_threshold) / cfg.pitot.sigmoid_width).exp());
         self.filtered.push((t, s));
         s
     }
 
     fn tau(&self, cfg: &PipelineConfig) -> f64 {
-        let n_ma = (cfg.moving_average_window * RATE).round() as usize;
+        let n_ma = (cfg.pitot.moving_average_window * RATE).round() as usize;
         let lo = self.filtered.len().saturating_sub(n_ma);
         let w = &self.filtered[lo..];
         let ma = w.iter().map(|x| x.1).sum::<f64>() / w.len() as f64;
-        cfg.boom_length / ma.max(cfg.v_threshold)
+        cfg.boom_length / ma.max(cfg.pitot.v_threshold)
     }
 
     fn interp(&self, t: f64) -> f64 {
@@ -94,9 +94,9 @@ impl PaperReference {
 #[test]
 fn wind_switches_off_reproduce_the_paper_chain() {
     let mut cfg = config();
-    cfg.moving_average_window = 2.0; // keep the brute-force reference quick
-    cfg.stuck_window = f64::INFINITY;
-    assert!(!cfg.motion_compensation && !cfg.delay_compensation);
+    cfg.pitot.moving_average_window = 2.0; // keep the brute-force reference quick
+    cfg.pitot.stuck_window = f64::INFINITY;
+    assert!(!cfg.pitot.motion_compensation && !cfg.pitot.delay_compensation);
     let mut p = Pipeline::new(cfg.clone()).unwrap();
     let mut r = PaperReference { ema: None, history: vec![], filtered: vec![] };
     let mut out = [0.0; N + 1];
@@ -136,7 +136,7 @@ fn wind_empty_buffer_at_start_up_is_degraded_with_zeros() {
 #[test]
 fn wind_preview_is_degraded_until_the_buffer_covers_t_k_minus_tau() {
     let mut cfg = config();
-    cfg.moving_average_window = 0.1; // the paper's indoor setting: tau follows the wind fast
+    cfg.pitot.moving_average_window = 0.1; // the paper's indoor setting: tau follows the wind fast
     let mut p = Pipeline::new(cfg).unwrap();
     let mut out = [0.0; N + 1];
     // 4 m/s: tau = 0.25 s once the average has settled.
@@ -206,7 +206,7 @@ fn wind_backward_and_repeated_timestamps_are_rejected() {
 #[test]
 fn wind_gap_longer_than_max_gap_degrades_until_fresh_data_covers_the_preview() {
     let mut cfg = config();
-    cfg.moving_average_window = 0.1;
+    cfg.pitot.moving_average_window = 0.1;
     let mut p = Pipeline::new(cfg).unwrap();
     let mut out = [0.0; N + 1];
     feed(&mut p, 0, 300, 4.0);
@@ -229,7 +229,7 @@ fn wind_gap_longer_than_max_gap_degrades_until_fresh_data_covers_the_preview() {
 #[test]
 fn wind_gap_longer_than_the_buffer_resets_everything() {
     let mut cfg = config();
-    cfg.buffer_duration = 5.0;
+    cfg.pitot.buffer_duration = 5.0;
     let mut p = Pipeline::new(cfg).unwrap();
     feed(&mut p, 0, 300, 6.0);
     assert!(p.tau() < 0.2);
@@ -250,7 +250,7 @@ fn wind_stuck_sensor_degrades_then_recovers_through_a_reset() {
     let mut out = [0.0; N + 1];
     feed(&mut p, 0, 300, 4.0);
     let stuck_dp = dp(4.0);
-    let stuck_samples = (config().stuck_window * RATE) as usize;
+    let stuck_samples = (config().pitot.stuck_window * RATE) as usize;
     for i in 300..300 + stuck_samples {
         assert!(p.push_dp(t_of(i), stuck_dp).is_ok(), "sample {i} before the stuck window");
     }
@@ -337,7 +337,7 @@ fn wind_invalid_preview_requests_are_degraded() {
 #[test]
 fn wind_hold_beyond_tau_and_short_horizons() {
     let mut cfg = config();
-    cfg.moving_average_window = 0.1;
+    cfg.pitot.moving_average_window = 0.1;
     let mut p = Pipeline::new(cfg).unwrap();
     feed(&mut p, 0, 400, 5.0);
     let mut out = [0.0; N + 1];
@@ -357,10 +357,10 @@ fn wind_hold_beyond_tau_and_short_horizons() {
 #[test]
 fn wind_motion_compensation_removes_the_tip_velocity() {
     let mut cfg = config();
-    cfg.stuck_window = f64::INFINITY;
-    cfg.motion_compensation = true;
+    cfg.pitot.stuck_window = f64::INFINITY;
+    cfg.pitot.motion_compensation = true;
     let mut on = Pipeline::new(cfg.clone()).unwrap();
-    cfg.motion_compensation = false;
+    cfg.pitot.motion_compensation = false;
     let mut off = Pipeline::new(cfg).unwrap();
     // Flying forward (north, heading north) at 2 m/s into a 3 m/s wind: the probe sees 5 m/s.
     let m = Motion { velocity_ned: [2.0, 0.0, 0.0], body_rates: [0.0, 0.0, 0.0] };
@@ -380,11 +380,11 @@ fn wind_motion_compensation_removes_the_tip_velocity() {
 #[test]
 fn wind_delay_compensation_removes_the_ema_lag_on_a_ramp() {
     let mut cfg = config();
-    cfg.moving_average_window = 0.5;
-    cfg.sigmoid_width = 0.01; // the sigmoid passes 2.5 m/s unchanged (weight 1 - e^-150)
-    cfg.delay_compensation = true;
+    cfg.pitot.moving_average_window = 0.5;
+    cfg.pitot.sigmoid_width = 0.01; // the sigmoid passes 2.5 m/s unchanged (weight 1 - e^-150)
+    cfg.pitot.delay_compensation = true;
     let mut on = Pipeline::new(cfg.clone()).unwrap();
-    cfg.delay_compensation = false;
+    cfg.pitot.delay_compensation = false;
     let mut off = Pipeline::new(cfg).unwrap();
     // A slow ramp: tau = 1 m / 2.5 m/s = 0.4 s, longer than the EMA lag.
     let ramp = |t: f64| 2.5 + 0.05 * t;
@@ -434,14 +434,14 @@ fn wind_push_source_is_the_mavlink_seam() {
 #[test]
 fn wind_bad_configs_are_refused_with_the_field_named() {
     let mut cfg = config();
-    cfg.ema_alpha = 0.0;
+    cfg.pitot.ema_alpha = 0.0;
     let e = Pipeline::new(cfg).unwrap_err();
     assert_eq!(e.field, "ema_alpha");
     let mut cfg = config();
-    cfg.cp_value.pop();
+    cfg.pitot.cp_value.pop();
     assert!(Pipeline::new(cfg).unwrap_err().to_string().contains("cp"));
     let mut cfg = config();
-    cfg.max_gap = f64::NAN;
+    cfg.pitot.max_gap = f64::NAN;
     assert_eq!(Pipeline::new(cfg).unwrap_err().field, "max_gap");
 }
 

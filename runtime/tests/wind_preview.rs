@@ -36,13 +36,13 @@ fn interp_bound(u: f64, h: f64) -> f64 {
 fn config(boom: f64) -> PipelineConfig {
     let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
     let mut cfg = PipelineConfig::from_model(&model);
-    cfg.sample_rate = RATE;
-    cfg.ema_alpha = 1.0;
-    cfg.rolling_max_window = 0.0;
-    cfg.v_threshold = 0.1;
-    cfg.sigmoid_width = 0.01;
-    cfg.moving_average_window = T_MA;
-    cfg.buffer_duration = 20.0;
+    cfg.pitot.sample_rate = RATE;
+    cfg.pitot.ema_alpha = 1.0;
+    cfg.pitot.rolling_max_window = 0.0;
+    cfg.pitot.v_threshold = 0.1;
+    cfg.pitot.sigmoid_width = 0.01;
+    cfg.pitot.moving_average_window = T_MA;
+    cfg.pitot.buffer_duration = 20.0;
     cfg.boom_length = boom;
     cfg.tip_position_body = [boom, 0.0, 0.0];
     cfg

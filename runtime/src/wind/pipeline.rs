@@ -24,7 +24,7 @@ use super::ema::Ema;
 use super::rolling_max::RollingMax;
 use super::sigmoid::SigmoidWeight;
 use super::source::PressureSource;
-use mpc_codegen::model::Model;
+use mpc_codegen::model::{Model, Pitot};
 
 /// A raw reading bit-identical for `pitot.stuck_window` and at least this many consecutive
 /// samples means the sensor is stuck.
@@ -39,35 +39,14 @@ pub const DRAIN_LIMIT: usize = 1024;
 /// `environment.air_density`, and the few settings that are not in the model file yet.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PipelineConfig {
-    /// Hz, nominal sensor rate.
-    pub sample_rate: f64,
-    pub ema_alpha: f64,
-    /// s, T_RM.
-    pub rolling_max_window: f64,
-    /// m/s, V_th.
-    pub v_threshold: f64,
-    /// m/s.
-    pub sigmoid_width: f64,
-    /// s, T_MA.
-    pub moving_average_window: f64,
-    /// s, history kept in B.
-    pub buffer_duration: f64,
-    /// inH2O, the sensor's +- range.
-    pub full_scale_inh2o: f64,
-    pub cp_alpha_deg: Vec<f64>,
-    pub cp_value: Vec<f64>,
-    pub motion_compensation: bool,
-    pub delay_compensation: bool,
+    /// The model file's `[pitot]` table.
+    pub pitot: Pitot,
     /// m, D.
     pub boom_length: f64,
     /// kg/m^3.
     pub air_density: f64,
     /// m, body FRD position of the probe relative to the centre of mass (default `[D, 0, 0]`).
     pub tip_position_body: [f64; 3],
-    /// s, the model file's `pitot.max_gap`.
-    pub max_gap: f64,
-    /// s, the model file's `pitot.stuck_window`; `inf` disables the stuck detection.
-    pub stuck_window: f64,
     /// rad, heading the wind comes from; `None` (the paper): the boom is aligned with the wind.
     pub wind_from_heading: Option<f64>,
 }
@@ -75,25 +54,11 @@ pub struct PipelineConfig {
 impl PipelineConfig {
     /// The parameters of a validated model file, the rest at their documented defaults.
     pub fn from_model(model: &Model) -> PipelineConfig {
-        let p = &model.pitot;
         PipelineConfig {
-            sample_rate: p.sample_rate,
-            ema_alpha: p.ema_alpha,
-            rolling_max_window: p.rolling_max_window,
-            v_threshold: p.v_threshold,
-            sigmoid_width: p.sigmoid_width,
-            moving_average_window: p.moving_average_window,
-            buffer_duration: p.buffer_duration,
-            full_scale_inh2o: p.full_scale,
-            cp_alpha_deg: p.cp_alpha_deg.clone(),
-            cp_value: p.cp_value.clone(),
-            motion_compensation: p.motion_compensation,
-            delay_compensation: p.delay_compensation,
+            pitot: model.pitot.clone(),
             boom_length: model.boom.length,
             air_density: model.environment.air_density,
             tip_position_body: [model.boom.length, 0.0, 0.0],
-            max_gap: p.max_gap,
-            stuck_window: p.stuck_window,
             wind_from_heading: None,
         }
     }
@@ -324,21 +289,21 @@ impl Pipeline {
         };
         let positive = |field, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and > 0")) };
         let non_negative = |field, v: f64| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and >= 0")) };
-        positive("sample_rate", cfg.sample_rate)?;
-        if !(cfg.ema_alpha > 0.0 && cfg.ema_alpha <= 1.0) {
-            return Err(bad("ema_alpha", cfg.ema_alpha, "must be in (0, 1]"));
+        positive("sample_rate", cfg.pitot.sample_rate)?;
+        if !(cfg.pitot.ema_alpha > 0.0 && cfg.pitot.ema_alpha <= 1.0) {
+            return Err(bad("ema_alpha", cfg.pitot.ema_alpha, "must be in (0, 1]"));
         }
-        non_negative("rolling_max_window", cfg.rolling_max_window)?;
-        positive("v_threshold", cfg.v_threshold)?;
-        positive("sigmoid_width", cfg.sigmoid_width)?;
-        positive("moving_average_window", cfg.moving_average_window)?;
-        positive("buffer_duration", cfg.buffer_duration)?;
-        positive("full_scale_inh2o", cfg.full_scale_inh2o)?;
+        non_negative("rolling_max_window", cfg.pitot.rolling_max_window)?;
+        positive("v_threshold", cfg.pitot.v_threshold)?;
+        positive("sigmoid_width", cfg.pitot.sigmoid_width)?;
+        positive("moving_average_window", cfg.pitot.moving_average_window)?;
+        positive("buffer_duration", cfg.pitot.buffer_duration)?;
+        positive("full_scale_inh2o", cfg.pitot.full_scale)?;
         non_negative("boom_length", cfg.boom_length)?;
         positive("air_density", cfg.air_density)?;
-        positive("max_gap", cfg.max_gap)?;
-        if cfg.stuck_window.is_nan() || cfg.stuck_window <= 0.0 {
-            return Err(bad("stuck_window", cfg.stuck_window, "must be > 0 (inf disables)"));
+        positive("max_gap", cfg.pitot.max_gap)?;
+        if cfg.pitot.stuck_window.is_nan() || cfg.pitot.stuck_window <= 0.0 {
+            return Err(bad("stuck_window", cfg.pitot.stuck_window, "must be > 0 (inf disables)"));
         }
         if !cfg.tip_position_body.iter().all(|v| v.is_finite()) {
             return Err(ConfigError {
@@ -352,19 +317,19 @@ impl Pipeline {
         {
             return Err(bad("wind_from_heading", h, "must be finite"));
         }
-        let cp = CpTable::new(&cfg.cp_alpha_deg, &cfg.cp_value).map_err(|e| ConfigError {
+        let cp = CpTable::new(&cfg.pitot.cp_alpha_deg, &cfg.pitot.cp_value).map_err(|e| ConfigError {
             field: "cp_alpha_deg/cp_value",
-            value: format!("{:?} / {:?}", cfg.cp_alpha_deg, cfg.cp_value),
+            value: format!("{:?} / {:?}", cfg.pitot.cp_alpha_deg, cfg.pitot.cp_value),
             reason: e.0.into(),
         })?;
         Ok(Pipeline {
-            dlvr: Dlvr::new(cfg.full_scale_inh2o),
+            dlvr: Dlvr::new(cfg.pitot.full_scale),
             cp,
-            ema: Ema::new(cfg.ema_alpha, cfg.sample_rate),
-            rolling_max: RollingMax::new(cfg.rolling_max_window, cfg.sample_rate),
-            sigmoid: SigmoidWeight::new(cfg.v_threshold, cfg.sigmoid_width),
-            delay: DelayEstimator::new(cfg.boom_length, cfg.v_threshold, cfg.moving_average_window, cfg.sample_rate),
-            buffer: PreviewBuffer::for_duration(cfg.buffer_duration, cfg.sample_rate),
+            ema: Ema::new(cfg.pitot.ema_alpha, cfg.pitot.sample_rate),
+            rolling_max: RollingMax::new(cfg.pitot.rolling_max_window, cfg.pitot.sample_rate),
+            sigmoid: SigmoidWeight::new(cfg.pitot.v_threshold, cfg.pitot.sigmoid_width),
+            delay: DelayEstimator::new(cfg.boom_length, cfg.pitot.v_threshold, cfg.pitot.moving_average_window, cfg.pitot.sample_rate),
+            buffer: PreviewBuffer::for_duration(cfg.pitot.buffer_duration, cfg.pitot.sample_rate),
             attitude: Attitude::default(),
             motion: Motion::default(),
             last_seen_t: None,
@@ -419,7 +384,7 @@ impl Pipeline {
     /// The shift applied to the buffer's timestamps (s): the EMA's group delay with delay
     /// compensation, zero without (the paper).
     pub fn timestamp_shift(&self) -> f64 {
-        if self.cfg.delay_compensation { self.ema.group_delay() } else { 0.0 }
+        if self.cfg.pitot.delay_compensation { self.ema.group_delay() } else { 0.0 }
     }
 
     /// Whether the stuck detector currently holds the sensor for stuck.
@@ -510,7 +475,7 @@ impl Pipeline {
         if dp_pa.abs() > self.dlvr.full_scale_pa() * (1.0 + 1e-12) {
             return self.reject(RejectReason::OutOfRange);
         }
-        match self.stuck.observe(t, dp_pa, self.cfg.stuck_window) {
+        match self.stuck.observe(t, dp_pa, self.cfg.pitot.stuck_window) {
             StuckEvent::Stuck => return self.reject(RejectReason::Stuck),
             // The buffered data since the value froze cannot be trusted: start over.
             StuckEvent::Recovered => self.reset(),
@@ -524,7 +489,7 @@ impl Pipeline {
             return self.reject(RejectReason::CpOutOfRange);
         };
         let mut v_raw = airspeed_from_dp(dp_pa, self.cfg.air_density) / cp.sqrt();
-        if self.cfg.motion_compensation {
+        if self.cfg.pitot.motion_compensation {
             if !self.motion.is_finite() {
                 return self.reject(RejectReason::VehicleStateNonFinite);
             }
@@ -532,9 +497,9 @@ impl Pipeline {
         }
         if let Some(last_used) = self.last_used_t {
             let gap = t - last_used;
-            if gap > self.cfg.buffer_duration {
+            if gap > self.cfg.pitot.buffer_duration {
                 self.reset();
-            } else if gap > self.cfg.max_gap {
+            } else if gap > self.cfg.pitot.max_gap {
                 // Restart the short filters on fresh data; the buffer keeps the hole, which the
                 // preview then refuses to interpolate across.
                 self.ema.reset();
@@ -583,14 +548,14 @@ impl Pipeline {
             return Err(DegradedReason::Stuck);
         }
         let Some(last_used) = self.last_used_t else { return Err(DegradedReason::NoData) };
-        if t_k - last_used > self.cfg.max_gap {
+        if t_k - last_used > self.cfg.pitot.max_gap {
             return Err(self.last_rejection.map_or(DegradedReason::Stale, DegradedReason::Rejecting));
         }
         let tau = self.delay.tau();
         for j in 0..out.len() {
             let jts = j as f64 * ts;
             out[j] = if j == 0 || jts < tau {
-                match self.buffer.interp(t_k + jts - tau, self.cfg.max_gap) {
+                match self.buffer.interp(t_k + jts - tau, self.cfg.pitot.max_gap) {
                     Lookup::Value(v) => v,
                     // Later than the newest sample (at most max_gap plus the delay shift):
                     // the newest value is held, as eq. (9) holds beyond the preview.
