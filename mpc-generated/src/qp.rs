@@ -1,1 +1,618 @@
 //! Dense QP solver for the condensed problem.
+//!
+//! (module documentation: see the end of the work)
+
+mod factor;
+mod rows;
+mod working_set;
+
+use bytemuck::Zeroable;
+
+use rows::{Bounds, Constraint, RowKind, Side, violation_tolerance};
+use working_set::{Blocking, Normal, WorkingSet};
+
+/// Feasibility tolerance, relative: a unit-normal row with bound `b` counts as violated when it
+/// is off by more than `FEASIBILITY_TOL * max(1, |b|)`.
+pub const FEASIBILITY_TOL: f64 = 1e-9;
+/// A constraint is linearly dependent on the working set when its component outside the working
+/// normals' span is below `DEPENDENCE_TOL` times its norm (both in the `H^{-1}` metric).
+pub const DEPENDENCE_TOL: f64 = 1e-10;
+/// Entries of the dual step below `DUAL_STEP_TOL * max(1, |r|_inf)` count as zero in the ratio
+/// test (a multiplier that does not decrease cannot block).
+pub const DUAL_STEP_TOL: f64 = 1e-12;
+/// A warm-start multiplier counts as negative below `-MULTIPLIER_TOL * max(1, |u|_inf)`.
+pub const MULTIPLIER_TOL: f64 = 1e-12;
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    /// KKT conditions hold to the tolerances.
+    Optimal,
+    /// The iteration cap was hit; the solution is the best available point (see [`DenseQp::solve`]).
+    MaxIterations,
+    /// The constraints admit no point (or `lower > upper` in some row).
+    Infeasible,
+    /// `H` is not (numerically) positive definite, or no matrices were set.
+    NotConvex,
+    /// NaN or infinity in `H`, `C` or `g`, or NaN in a bound.
+    NonFinite,
+}
+
+/// The result of one [`DenseQp::solve`].
+#[derive(Debug, Clone, Copy)]
+pub struct QpOutcome {
+    pub status: QpStatus,
+    /// Working-set changes (constraint additions and drops) made by this solve.
+    pub iterations: usize,
+    /// Constraints in the final working set.
+    pub active_constraints: usize,
+}
+
+/// Whether usable matrices are set.
+#[derive(Clone, Copy, PartialEq, Eq, Zeroable)]
+#[repr(u8)]
+enum MatrixState {
+    /// No positive definite `H` has been factored (never set, or `NotConvex`).
+    NotFactored = 0,
+    Ready = 1,
+    /// The last `set_matrices` saw a non-finite entry.
+    NonFinite = 2,
+}
+
+impl MatrixState {
+    fn check(self) -> Result<(), QpStatus> {
+        match self {
+            MatrixState::Ready => Ok(()),
+            MatrixState::NotFactored => Err(QpStatus::NotConvex),
+            MatrixState::NonFinite => Err(QpStatus::NonFinite),
+        }
+    }
+}
+
+/// The iteration cap of one solve.
+struct Budget {
+    used: usize,
+    max: usize,
+}
+
+impl Budget {
+    /// Counts one working-set change; `false` (nothing counted) when the cap is reached.
+    fn spend(&mut self) -> bool {
+        let available = self.used < self.max;
+        self.used += usize::from(available);
+        available
+    }
+}
+
+/// A violated side of a row and by how much (unit-normal scaling, positive).
+struct Violation {
+    constraint: Constraint,
+    amount: f64,
+}
+
+/// The step taken along the current primal-dual direction.
+enum Step {
+    /// Makes the candidate active: it joins the working set.
+    Full(f64),
+    /// Stops where the multiplier of the member at `position` reaches zero: it is dropped.
+    Partial { length: f64, position: usize },
+}
+
+impl Step {
+    /// The shorter of the full primal step (`None`: the candidate is dependent, no primal step
+    /// exists) and the dual step to the first blocking multiplier; `None` when neither exists,
+    /// i.e. the dual is unbounded and the QP infeasible.
+    fn choose(full: Option<f64>, blocking: Option<Blocking>) -> Option<Self> {
+        match (full, blocking) {
+            (Some(full), Some(blocking)) if blocking.step < full => Some(Step::Partial {
+                length: blocking.step,
+                position: blocking.position,
+            }),
+            (Some(full), _) => Some(Step::Full(full)),
+            (None, Some(blocking)) => Some(Step::Partial {
+                length: blocking.step,
+                position: blocking.position,
+            }),
+            (None, None) => None,
+        }
+    }
+
+    fn length(&self) -> f64 {
+        match *self {
+            Step::Full(length) | Step::Partial { length, .. } => length,
+        }
+    }
+}
+
+/// The normal of `constraint`, oriented so that the active side reads `n^T z >= b`.
+fn oriented_normal<const NV: usize, const NC: usize>(
+    c_unit: &[[f64; NV]; NC],
+    constraint: Constraint,
+) -> Normal<'_, NV> {
+    let sign = constraint.side.orientation();
+    match (constraint.kind, c_unit.get(constraint.index)) {
+        (RowKind::General, Some(row)) => Normal::Dense { row, sign },
+        _ => Normal::Unit {
+            index: constraint.index,
+            sign,
+        },
+    }
+}
+
+/// Dense strictly convex QP `min 1/2 z^T H z + g^T z, lb <= z <= ub, lc <= C z <= uc`, solved by
+/// a dual active-set method with warm start. All memory is inline; create it with
+/// [`DenseQp::new_boxed`].
+pub struct DenseQp<const NV: usize, const NC: usize> {
+    /// `L^{-T}` with `H = L L^T`, column-major (`l_inv_t[col][row]`), upper triangular.
+    l_inv_t: [[f64; NV]; NV],
+    /// Rows of `C` scaled to unit norm.
+    c_unit: [[f64; NV]; NC],
+    /// Norms of the rows of `C` (0 for an all-zero row).
+    c_norm: [f64; NC],
+    working_set: WorkingSet<NV, NC>,
+    /// The current iterate; after a solve, the solution.
+    z: [f64; NV],
+    /// The dual step `r` of the iteration (scratch column in the matrix phase).
+    dual_step: [f64; NV],
+    bound_multipliers: [f64; NV],
+    general_multipliers: [f64; NC],
+    matrices: MatrixState,
+    /// New matrices were set: the working set must be re-factored before the next solve.
+    refactor_pending: bool,
+}
+
+// SAFETY: every field is an array of (or a struct made only of) `f64`, `usize`, `bool` and
+// `#[repr(u8)]` enums with a zero discriminant, for all of which the all-zero bit pattern is a
+// valid value. (bytemuck's derive cannot see this through const-generic array lengths.)
+unsafe impl<const NV: usize, const NC: usize> Zeroable for DenseQp<NV, NC> {}
+
+impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
+    /// A solver without matrices, on the heap (its only allocation), never on the stack.
+    pub fn new_boxed() -> Box<Self> {
+        bytemuck::zeroed_box()
+    }
+
+    /// Matrix phase: factors `H = L L^T`, forms `L^{-T}`, scales the rows of `C`. Cost
+    /// `O(NV^3 / 3 + NV^3 / 6 + NC NV)`.
+    ///
+    /// Only the symmetric part of `h` matters (`(H + H^T) / 2` is factored). `Err(NonFinite)` for
+    /// a non-finite entry, `Err(NotConvex)` when `H` is not numerically positive definite (a
+    /// Cholesky pivot at most `NV * eps * max_i H_ii`). After an error, `solve` returns the same
+    /// status until matrices are set successfully. The working set is kept: the next `solve`
+    /// re-factors it for the new matrices (see the module documentation).
+    pub fn set_matrices(
+        &mut self,
+        h: &[[f64; NV]; NV],
+        c: &[[f64; NV]; NC],
+    ) -> Result<(), QpStatus> {
+        let result = self.factor(h, c);
+        self.matrices = match result {
+            Ok(()) => MatrixState::Ready,
+            Err(QpStatus::NonFinite) => MatrixState::NonFinite,
+            Err(_) => MatrixState::NotFactored,
+        };
+        self.refactor_pending = true;
+        result
+    }
+
+    fn factor(&mut self, h: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
+        let finite = |m: &[[f64; NV]]| m.iter().flatten().all(|v| v.is_finite());
+        if !finite(h) || !finite(c) {
+            return Err(QpStatus::NonFinite);
+        }
+        factor::cholesky(h, &mut self.l_inv_t)?;
+        factor::invert_lower_in_place(&mut self.l_inv_t, &mut self.dual_step);
+        factor::normalize_rows(c, &mut self.c_unit, &mut self.c_norm);
+        Ok(())
+    }
+
+    /// Forgets the working set: the next solve starts from the unconstrained minimizer.
+    pub fn cold_start(&mut self) {
+        self.working_set.reset(&self.l_inv_t);
+        self.refactor_pending = false;
+    }
+
+    /// The solution of the last solve (see [`Self::solve`] for the non-optimal cases).
+    pub fn solution(&self) -> &[f64; NV] {
+        &self.z
+    }
+
+    /// Multipliers of the box: `lambda_i > 0` when the upper bound `z_i <= ub_i` is active,
+    /// `< 0` when the lower bound is active, 0 otherwise, so that `H z + g + lambda_box +
+    /// C^T lambda_general = 0` at the solution.
+    pub fn bound_multipliers(&self) -> &[f64; NV] {
+        &self.bound_multipliers
+    }
+
+    /// Multipliers of the rows of `C`, same convention: positive when `C_j z <= uc_j` is
+    /// active, negative when `lc_j <= C_j z` is active.
+    pub fn general_multipliers(&self) -> &[f64; NC] {
+        &self.general_multipliers
+    }
+
+    /// Vector phase: solves for `g` and the bounds, warm-started from the previous working set,
+    /// with at most `max_iter` working-set changes.
+    ///
+    /// Infinite bounds are absent constraints; `lower == upper` is an equality. Before any
+    /// iteration: `NonFinite` for a non-finite `g` or a NaN bound, `Infeasible` for
+    /// `lower > upper` (or a bound that cannot hold, `lower = +inf`); in those cases, and when the
+    /// matrices are not usable, nothing changes (solution, multipliers and working set are those
+    /// of the previous solve).
+    ///
+    /// The solution always lies in the box `[lb, ub]`. On `Optimal` it is the QP solution. On
+    /// `MaxIterations` and `Infeasible` it is the best available primal point: the last dual
+    /// iterate (the minimizer subject to the working set as equalities, whose cost is a lower
+    /// bound on the optimal cost), moved into the box; the general rows may be violated. The
+    /// multipliers are those of that iterate, the working set is kept for the next warm start.
+    pub fn solve(
+        &mut self,
+        g: &[f64; NV],
+        lb: &[f64; NV],
+        ub: &[f64; NV],
+        lc: &[f64; NC],
+        uc: &[f64; NC],
+        max_iter: usize,
+    ) -> QpOutcome {
+        let rejected = |status| QpOutcome {
+            status,
+            iterations: 0,
+            active_constraints: self.working_set.len(),
+        };
+        if let Err(status) = self.matrices.check() {
+            return rejected(status);
+        }
+        if !g.iter().all(|v| v.is_finite()) {
+            return rejected(QpStatus::NonFinite);
+        }
+        let bounds = match Bounds::checked(lb, ub, lc, uc, &self.c_norm) {
+            Ok(bounds) => bounds,
+            Err(status) => return rejected(status),
+        };
+        let mut budget = Budget {
+            used: 0,
+            max: max_iter,
+        };
+        let status = self.run(g, &bounds, &mut budget);
+        self.publish(&bounds);
+        QpOutcome {
+            status,
+            iterations: budget.used,
+            active_constraints: self.working_set.len(),
+        }
+    }
+
+    /// Passes of "exact start, then iterate": each pass recomputes the iterate from the
+    /// factorization (removing the drift of the incremental updates) and ends when that exact
+    /// iterate violates nothing.
+    fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+        self.restore_working_set(bounds);
+        loop {
+            if let Err(status) = self.start_dual_feasible(g, bounds, budget) {
+                return status;
+            }
+            let Some(violation) = self.most_violated(bounds) else {
+                return QpStatus::Optimal;
+            };
+            if let Err(status) = self.iterate(violation, bounds, budget) {
+                return status;
+            }
+        }
+    }
+
+    /// Keeps the previous working set where it still makes sense: a constraint whose bound is
+    /// now absent leaves it; after new matrices, the rest is re-factored from `J = L^{-T}`,
+    /// in order, leaving out constraints that became linearly dependent.
+    fn restore_working_set(&mut self, bounds: &Bounds<NV, NC>) {
+        let has_bound = |c: Constraint| bounds.value(c.kind, c.index, c.side).is_finite();
+        if self.refactor_pending {
+            let c_unit = &self.c_unit;
+            self.working_set
+                .refactor(&self.l_inv_t, has_bound, |c| oriented_normal(c_unit, c));
+            self.refactor_pending = false;
+        } else {
+            self.working_set.retain(has_bound);
+        }
+    }
+
+    /// Sets `z` to the minimizer on the working set and drops the constraint with the most
+    /// negative multiplier until all are of the right sign: a dual feasible start.
+    fn start_dual_feasible(
+        &mut self,
+        g: &[f64; NV],
+        bounds: &Bounds<NV, NC>,
+        budget: &mut Budget,
+    ) -> Result<(), QpStatus> {
+        loop {
+            self.working_set
+                .minimize_on_working_set(g, |c| bounds.oriented_value(c), &mut self.z);
+            let Some(position) = self
+                .working_set
+                .most_negative_multiplier(|c| bounds.is_equality(c))
+            else {
+                return Ok(());
+            };
+            if !budget.spend() {
+                return Err(QpStatus::MaxIterations);
+            }
+            self.working_set.remove(position);
+        }
+    }
+
+    /// The dual active-set iteration: adds `first`, then the most violated constraint, until
+    /// none is left.
+    fn iterate(
+        &mut self,
+        first: Violation,
+        bounds: &Bounds<NV, NC>,
+        budget: &mut Budget,
+    ) -> Result<(), QpStatus> {
+        let mut next = Some(first);
+        while let Some(violation) = next {
+            if !budget.spend() {
+                return Err(QpStatus::MaxIterations);
+            }
+            self.add(violation, bounds, budget)?;
+            next = self.most_violated(bounds);
+        }
+        Ok(())
+    }
+
+    /// The most violated side of a row outside the working set, in unit-normal scaling.
+    fn most_violated(&self, bounds: &Bounds<NV, NC>) -> Option<Violation> {
+        let mut worst: Option<Violation> = None;
+        let mut consider = |kind: RowKind, index: usize, value: f64| {
+            let violation = Self::violation(bounds, kind, index, value);
+            if let Some(v) = violation
+                && worst.as_ref().is_none_or(|w| v.amount > w.amount)
+            {
+                worst = Some(v);
+            }
+        };
+        for (index, &value) in self.z.iter().enumerate() {
+            if !self.working_set.contains(RowKind::Bound, index) {
+                consider(RowKind::Bound, index, value);
+            }
+        }
+        for (index, row) in self.c_unit.iter().enumerate() {
+            if !self.working_set.contains(RowKind::General, index) {
+                consider(RowKind::General, index, factor::dot(row, &self.z));
+            }
+        }
+        worst
+    }
+
+    /// The violated side of the row, if any, whose unit-normal product with `z` is `value`.
+    fn violation(
+        bounds: &Bounds<NV, NC>,
+        kind: RowKind,
+        index: usize,
+        value: f64,
+    ) -> Option<Violation> {
+        let lower = bounds.value(kind, index, Side::Lower);
+        let upper = bounds.value(kind, index, Side::Upper);
+        // At most one side is violated (lower <= upper); an absent side gives -inf.
+        let (below, above) = (lower - value, value - upper);
+        let (side, amount, bound) = if below >= above {
+            (Side::Lower, below, lower)
+        } else {
+            (Side::Upper, above, upper)
+        };
+        (amount > violation_tolerance(bound)).then_some(Violation {
+            constraint: Constraint { kind, side, index },
+            amount,
+        })
+    }
+
+    /// One Goldfarb-Idnani iteration: moves along the primal-dual direction of the violated
+    /// constraint, dropping blocking members, until it is active and joins the working set.
+    fn add(
+        &mut self,
+        violation: Violation,
+        bounds: &Bounds<NV, NC>,
+        budget: &mut Budget,
+    ) -> Result<(), QpStatus> {
+        let constraint = violation.constraint;
+        self.working_set
+            .load_candidate(oriented_normal(&self.c_unit, constraint));
+        let mut slack = -violation.amount;
+        let mut candidate_multiplier = 0.0;
+        loop {
+            let pivot = self.working_set.reduce_candidate();
+            let independent = self.working_set.is_independent(pivot);
+            let full = independent.then(|| -slack / (pivot * pivot));
+            self.working_set.dual_step(&mut self.dual_step);
+            let blocking = self
+                .working_set
+                .blocking(&self.dual_step, |c| bounds.is_equality(c));
+            let step = Step::choose(full, blocking).ok_or(QpStatus::Infeasible)?;
+            let length = step.length();
+            if independent {
+                self.move_primal(length * pivot);
+                slack += length * pivot * pivot;
+            }
+            self.working_set.step_multipliers(length, &self.dual_step);
+            candidate_multiplier += length;
+            match step {
+                Step::Full(_) => {
+                    self.working_set
+                        .append_candidate(constraint, candidate_multiplier);
+                    return Ok(());
+                }
+                Step::Partial { position, .. } => {
+                    if !budget.spend() {
+                        return Err(QpStatus::MaxIterations);
+                    }
+                    self.working_set.remove(position);
+                }
+            }
+        }
+    }
+
+    /// `z <- z + scale * J[:, len]`.
+    fn move_primal(&mut self, scale: f64) {
+        if let Some(direction) = self.working_set.step_direction() {
+            for (zi, &di) in self.z.iter_mut().zip(direction) {
+                *zi += scale * di;
+            }
+        }
+    }
+
+    /// Writes the multipliers in the public sign convention and moves `z` into the box.
+    fn publish(&mut self, bounds: &Bounds<NV, NC>) {
+        self.bound_multipliers.fill(0.0);
+        self.general_multipliers.fill(0.0);
+        for (constraint, u) in self.working_set.members() {
+            // Inequality multipliers are >= 0 up to rounding; report the exact sign.
+            let u = if bounds.is_equality(constraint) {
+                u
+            } else {
+                u.max(0.0)
+            };
+            let lambda = -constraint.side.orientation() * u;
+            let index = constraint.index;
+            match constraint.kind {
+                RowKind::Bound => {
+                    if let Some(m) = self.bound_multipliers.get_mut(index) {
+                        *m = lambda;
+                    }
+                }
+                RowKind::General => {
+                    if let (Some(m), Some(&norm)) = (
+                        self.general_multipliers.get_mut(index),
+                        self.c_norm.get(index),
+                    ) {
+                        *m = lambda / norm;
+                    }
+                }
+            }
+        }
+        bounds.clip_to_box(&mut self.z);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const INF: f64 = f64::INFINITY;
+    /// `min (z0 - 1)^2 + 2 (z1 - 1)^2`: `H = diag(2, 4)`, `g = (-2, -4)`.
+    const H: [[f64; 2]; 2] = [[2.0, 0.0], [0.0, 4.0]];
+    const G: [f64; 2] = [-2.0, -4.0];
+    const FREE_LB: [f64; 2] = [-INF, -INF];
+    const FREE_UB: [f64; 2] = [INF, INF];
+
+    fn solver<const NC: usize>(c: &[[f64; 2]; NC]) -> Box<DenseQp<2, NC>> {
+        let mut qp = DenseQp::new_boxed();
+        qp.set_matrices(&H, c).expect("H is positive definite");
+        qp
+    }
+
+    fn assert_close(actual: &[f64], expected: &[f64]) {
+        let error = actual
+            .iter()
+            .zip(expected)
+            .fold(0.0, |m: f64, (a, e)| m.max((a - e).abs()));
+        assert!(error < 1e-12, "{actual:?} != {expected:?}");
+    }
+
+    #[test]
+    fn unconstrained_minimizer() {
+        let mut qp = solver::<0>(&[]);
+        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[], &[], 10);
+        assert_eq!((outcome.status, outcome.iterations), (QpStatus::Optimal, 0));
+        assert_close(qp.solution(), &[1.0, 1.0]);
+    }
+
+    #[test]
+    fn box_multipliers_are_positive_at_upper_and_negative_at_lower_bounds() {
+        let mut qp = solver::<0>(&[]);
+        let outcome = qp.solve(&G, &[-INF, 2.0], &[0.5, INF], &[], &[], 10);
+        assert_eq!(
+            (outcome.status, outcome.active_constraints),
+            (QpStatus::Optimal, 2)
+        );
+        assert_close(qp.solution(), &[0.5, 2.0]);
+        // H z + g + lambda = 0: lambda = (2 - 2 * 0.5, 4 - 4 * 2).
+        assert_close(qp.bound_multipliers(), &[1.0, -4.0]);
+    }
+
+    #[test]
+    fn general_row_multiplier_is_scaled_back_to_the_row_as_given() {
+        // 2 z0 + 2 z1 <= 2: z = (1/3, 2/3), 2 lambda = 4/3.
+        let mut qp = solver(&[[2.0, 2.0]]);
+        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[2.0], 10);
+        assert_eq!(outcome.status, QpStatus::Optimal);
+        assert_close(qp.solution(), &[1.0 / 3.0, 2.0 / 3.0]);
+        assert_close(qp.general_multipliers(), &[2.0 / 3.0]);
+    }
+
+    #[test]
+    fn equality_row_multiplier_takes_either_sign() {
+        let mut qp = solver(&[[1.0, 1.0]]);
+        for (target, lambda) in [(1.0, 4.0 / 3.0), (3.0, -4.0 / 3.0)] {
+            // z0 + z1 = target: z_i = 1 - lambda / h_i, 2 - 3 lambda / 4 = target.
+            let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[target], &[target], 10);
+            assert_eq!(outcome.status, QpStatus::Optimal);
+            assert_close(qp.solution(), &[1.0 - lambda / 2.0, 1.0 - lambda / 4.0]);
+            assert_close(qp.general_multipliers(), &[lambda]);
+        }
+    }
+
+    #[test]
+    fn zero_row_is_checked_then_absent() {
+        let mut qp = solver(&[[0.0, 0.0]]);
+        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[-1.0], &[1.0], 10);
+        assert_eq!(outcome.status, QpStatus::Optimal);
+        assert_close(qp.solution(), &[1.0, 1.0]);
+        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[0.5], &[1.0], 10);
+        assert_eq!(outcome.status, QpStatus::Infeasible);
+    }
+
+    #[test]
+    fn only_the_symmetric_part_of_h_matters() {
+        let mut qp = DenseQp::<2, 0>::new_boxed();
+        qp.set_matrices(&[[2.0, 3.0], [-3.0, 4.0]], &[])
+            .expect("sym(H) = diag(2, 4)");
+        qp.solve(&G, &FREE_LB, &FREE_UB, &[], &[], 10);
+        assert_close(qp.solution(), &[1.0, 1.0]);
+    }
+
+    #[test]
+    fn warm_start_resolves_the_same_problem_without_iterations() {
+        let c = [[1.0, 1.0], [1.0, -1.0]];
+        let mut qp = solver(&c);
+        let (lb, ub, lc, uc) = ([0.4, -INF], [INF, INF], [-INF, -INF], [1.0, 0.0]);
+        let cold = qp.solve(&G, &lb, &ub, &lc, &uc, 10);
+        assert_eq!(cold.status, QpStatus::Optimal);
+        assert!(cold.iterations > 0);
+        let solution = *qp.solution();
+        let warm = qp.solve(&G, &lb, &ub, &lc, &uc, 10);
+        assert_eq!((warm.status, warm.iterations), (QpStatus::Optimal, 0));
+        assert_close(qp.solution(), &solution);
+        // New matrices (here: the same): the working set is re-factored, still no iteration.
+        qp.set_matrices(&H, &c).expect("PD");
+        let refactored = qp.solve(&G, &lb, &ub, &lc, &uc, 10);
+        assert_eq!(
+            (refactored.status, refactored.iterations),
+            (QpStatus::Optimal, 0)
+        );
+        assert_close(qp.solution(), &solution);
+        qp.cold_start();
+        assert_eq!(
+            qp.solve(&G, &lb, &ub, &lc, &uc, 10).iterations,
+            cold.iterations
+        );
+    }
+
+    #[test]
+    fn warm_constraint_whose_bound_disappears_leaves_the_working_set() {
+        let mut qp = solver::<0>(&[]);
+        qp.solve(&G, &[-INF, -INF], &[0.5, 0.5], &[], &[], 10);
+        let outcome = qp.solve(&G, &[-INF, -INF], &[INF, 0.5], &[], &[], 10);
+        assert_eq!(
+            (outcome.status, outcome.active_constraints),
+            (QpStatus::Optimal, 1)
+        );
+        assert_close(qp.solution(), &[1.0, 0.5]);
+    }
+}

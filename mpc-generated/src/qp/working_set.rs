@@ -1,0 +1,494 @@
+//! The working set and its factorization `J = L^{-T} Q`, `J^T N = [R; 0]`, updated by plane
+//! rotations when a constraint is added or dropped.
+//!
+//! `N` holds the unit normals of the working constraints (oriented, `n^T z >= b`), in order.
+//! `Q` is orthogonal, `R` upper triangular. Columns `0..len` of `J` (`J1`) span `H^{-1} N`,
+//! columns `len..NV` (`J2`) the `H`-orthogonal complement: `N^T J2 = 0`. Because `J J^T = H^{-1}`
+//! for every orthogonal `Q`, any rotation of `J2`'s columns among themselves keeps the invariant.
+//!
+//! The *candidate* is the constraint being added: its coordinates `d = J^T n` are kept up to date
+//! under every rotation of `J`, so they are computed only once per added constraint (for a box
+//! row `n = +-e_i`, `d` is a row of `J`: no matrix-vector product at all).
+
+use super::factor::dot;
+use super::rows::{Constraint, RowKind};
+use super::{DEPENDENCE_TOL, DUAL_STEP_TOL, MULTIPLIER_TOL};
+
+/// The plane rotation `x' = c x + s y, y' = c y - s x`.
+#[derive(Clone, Copy)]
+struct Rotation {
+    c: f64,
+    s: f64,
+}
+
+impl Rotation {
+    /// The rotation that maps `(x, y)` to `(rho, 0)`, `rho = sqrt(x^2 + y^2)`, and `rho`.
+    /// (Not `hypot`: its overflow guard costs more than the rest of the rotation, and the
+    /// entries here are bounded by `|J|`, far from overflow.)
+    fn zeroing(x: f64, y: f64) -> (Self, f64) {
+        let rho = (x * x + y * y).sqrt();
+        if rho == 0.0 {
+            (Self { c: 1.0, s: 0.0 }, 0.0)
+        } else {
+            (
+                Self {
+                    c: x / rho,
+                    s: y / rho,
+                },
+                rho,
+            )
+        }
+    }
+
+    fn apply(self, x: &mut f64, y: &mut f64) {
+        let rotated_x = self.c * *x + self.s * *y;
+        *y = self.c * *y - self.s * *x;
+        *x = rotated_x;
+    }
+
+    fn apply_to_slices(self, xs: &mut [f64], ys: &mut [f64]) {
+        for (x, y) in xs.iter_mut().zip(ys.iter_mut()) {
+            self.apply(x, y);
+        }
+    }
+}
+
+/// Mutable access to two distinct entries `lo < hi` of a slice.
+fn pair_mut<T>(items: &mut [T], lo: usize, hi: usize) -> Option<(&mut T, &mut T)> {
+    let (head, tail) = items.split_at_mut_checked(hi)?;
+    Some((head.get_mut(lo)?, tail.first_mut()?))
+}
+
+/// How a candidate constraint's normal is given.
+#[derive(Clone, Copy)]
+pub(super) enum Normal<'a, const NV: usize> {
+    /// `sign * e_index`.
+    Unit { index: usize, sign: f64 },
+    /// `sign * row`.
+    Dense { row: &'a [f64; NV], sign: f64 },
+}
+
+/// The constraint whose multiplier limits a dual step first, and that step length.
+pub(super) struct Blocking {
+    pub(super) position: usize,
+    pub(super) step: f64,
+}
+
+pub(super) struct WorkingSet<const NV: usize, const NC: usize> {
+    /// `J`, column-major: `j[k]` is column `k`.
+    j: [[f64; NV]; NV],
+    /// `R`, column-major: `r[k][i] = R_ik` for `i <= k < len`.
+    r: [[f64; NV]; NV],
+    /// The working constraints, in the order of `R`'s columns.
+    members: [Constraint; NV],
+    /// Their multipliers `u` (oriented: `H z + g = N u`, `u >= 0` for inequalities).
+    multipliers: [f64; NV],
+    /// Coordinates `d = J^T n` of the candidate normal.
+    candidate: [f64; NV],
+    /// Euclidean norm of `candidate` (invariant under rotations).
+    candidate_norm: f64,
+    /// Scratch: `J^T g`, then the coordinates of the minimizer.
+    coordinates: [f64; NV],
+    len: usize,
+    is_bound_member: [bool; NV],
+    is_general_member: [bool; NC],
+}
+
+impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
+    pub(super) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The working constraints with their (oriented) multipliers.
+    pub(super) fn members(&self) -> impl Iterator<Item = (Constraint, f64)> + '_ {
+        self.members
+            .iter()
+            .copied()
+            .zip(self.multipliers.iter().copied())
+            .take(self.len)
+    }
+
+    pub(super) fn contains(&self, kind: RowKind, index: usize) -> bool {
+        let flags: &[bool] = match kind {
+            RowKind::Bound => &self.is_bound_member,
+            RowKind::General => &self.is_general_member,
+        };
+        flags.get(index).copied().unwrap_or(false)
+    }
+
+    fn set_membership(&mut self, constraint: Constraint, is_member: bool) {
+        let flags: &mut [bool] = match constraint.kind {
+            RowKind::Bound => &mut self.is_bound_member,
+            RowKind::General => &mut self.is_general_member,
+        };
+        if let Some(flag) = flags.get_mut(constraint.index) {
+            *flag = is_member;
+        }
+    }
+
+    /// Empties the working set and restarts from `J = L^{-T}`.
+    pub(super) fn reset(&mut self, l_inv_t: &[[f64; NV]; NV]) {
+        self.j.copy_from_slice(l_inv_t);
+        self.len = 0;
+        self.is_bound_member.fill(false);
+        self.is_general_member.fill(false);
+    }
+
+    /// Re-adds the constraints of the current working set, in order, to a fresh factorization
+    /// `J = L^{-T}` (used after new matrices). Only the factorization is built: no primal or dual
+    /// step. Constraints that `keep` rejects or that are linearly dependent on the ones before
+    /// are left out. `normal` gives each constraint's normal.
+    pub(super) fn refactor<'n>(
+        &mut self,
+        l_inv_t: &[[f64; NV]; NV],
+        keep: impl Fn(Constraint) -> bool,
+        normal: impl Fn(Constraint) -> Normal<'n, NV>,
+    ) {
+        let previous_len = self.len;
+        self.reset(l_inv_t);
+        // Position `len <= i`: appending never overwrites a constraint still to be read.
+        for i in 0..previous_len {
+            let Some(&constraint) = self.members.get(i) else {
+                break;
+            };
+            if !keep(constraint) {
+                continue;
+            }
+            self.load_candidate(normal(constraint));
+            let pivot = self.reduce_candidate();
+            if self.is_independent(pivot) {
+                self.append_candidate(constraint, 0.0);
+            }
+        }
+    }
+
+    /// Drops the members that `keep` rejects (factorization kept up to date).
+    pub(super) fn retain(&mut self, keep: impl Fn(Constraint) -> bool) {
+        for position in (0..self.len).rev() {
+            if !keep(self.members[position]) {
+                self.remove(position);
+            }
+        }
+    }
+
+    /// The inequality member with the most negative multiplier below
+    /// `-MULTIPLIER_TOL * max(1, |u|_inf)`, if any: the one to drop to regain dual feasibility.
+    pub(super) fn most_negative_multiplier(
+        &self,
+        is_equality: impl Fn(Constraint) -> bool,
+    ) -> Option<usize> {
+        let scale = self.members().fold(1.0, |m: f64, (_, u)| m.max(u.abs()));
+        self.members()
+            .enumerate()
+            .filter(|&(_, (constraint, u))| u < -MULTIPLIER_TOL * scale && !is_equality(constraint))
+            .min_by(|(_, (_, a)), (_, (_, b))| a.total_cmp(b))
+            .map(|(position, _)| position)
+    }
+
+    /// Computes `d = J^T n` for the constraint about to be added.
+    pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>) {
+        match normal {
+            Normal::Unit { index, sign } => {
+                for (d, column) in self.candidate.iter_mut().zip(&self.j) {
+                    *d = sign * column.get(index).copied().unwrap_or(0.0);
+                }
+            }
+            Normal::Dense { row, sign } => {
+                for (d, column) in self.candidate.iter_mut().zip(&self.j) {
+                    *d = sign * dot(column, row);
+                }
+            }
+        }
+        self.candidate_norm = dot(&self.candidate, &self.candidate).sqrt();
+    }
+
+    /// Rotates columns `len..NV` of `J` so that `d_k = 0` for `k > len` and returns the pivot
+    /// `d_len` (0 when the working set already has `NV` members). Then the primal step direction
+    /// is `pivot * J[:, len]` and `n^T (pivot * J[:, len]) = pivot^2`.
+    pub(super) fn reduce_candidate(&mut self) -> f64 {
+        for hi in (self.len + 1..NV).rev() {
+            let lo = hi - 1;
+            let Some((d_lo, d_hi)) = pair_mut(&mut self.candidate, lo, hi) else {
+                continue;
+            };
+            if *d_hi == 0.0 {
+                continue;
+            }
+            let (rotation, rho) = Rotation::zeroing(*d_lo, *d_hi);
+            (*d_lo, *d_hi) = (rho, 0.0);
+            if let Some((column_lo, column_hi)) = pair_mut(&mut self.j, lo, hi) {
+                rotation.apply_to_slices(column_lo, column_hi);
+            }
+        }
+        self.candidate.get(self.len).copied().unwrap_or(0.0)
+    }
+
+    /// Whether the candidate is numerically independent of the working normals: its component
+    /// outside their span, `|pivot|`, exceeds `DEPENDENCE_TOL * |d|` (in the `H^{-1}` metric).
+    pub(super) fn is_independent(&self, pivot: f64) -> bool {
+        self.len < NV && pivot.abs() > DEPENDENCE_TOL * self.candidate_norm
+    }
+
+    /// Column `len` of `J`: the primal step direction, up to the factor `pivot`.
+    pub(super) fn step_direction(&self) -> Option<&[f64; NV]> {
+        self.j.get(self.len)
+    }
+
+    /// Solves `R r = d[0..len]` into `dual_step`: the candidate normal's projection onto the
+    /// working normals, `n ~ N r`. Adding `t` to the candidate multiplier changes `u` by `-t r`.
+    pub(super) fn dual_step(&self, dual_step: &mut [f64; NV]) {
+        let len = self.len;
+        dual_step.copy_from_slice(&self.candidate);
+        for k in (0..len).rev() {
+            let column = &self.r[k];
+            let rk = dual_step[k] / column[k];
+            dual_step[k] = rk;
+            for (d, &rik) in dual_step[..k].iter_mut().zip(&column[..k]) {
+                *d -= rk * rik;
+            }
+        }
+        dual_step[len..].fill(0.0);
+    }
+
+    /// The inequality member whose multiplier reaches zero first along `u - t r`, if any
+    /// (`is_equality` members are never dropped and not tested).
+    pub(super) fn blocking(
+        &self,
+        dual_step: &[f64; NV],
+        is_equality: impl Fn(Constraint) -> bool,
+    ) -> Option<Blocking> {
+        let scale = dual_step.iter().fold(1.0, |m: f64, r| m.max(r.abs()));
+        let mut blocking: Option<Blocking> = None;
+        for (position, ((constraint, u), &r)) in self.members().zip(dual_step).enumerate() {
+            if r <= DUAL_STEP_TOL * scale || is_equality(constraint) {
+                continue;
+            }
+            let step = u.max(0.0) / r;
+            if blocking.as_ref().is_none_or(|b| step < b.step) {
+                blocking = Some(Blocking { position, step });
+            }
+        }
+        blocking
+    }
+
+    /// Applies the dual step `u <- u - t r`.
+    pub(super) fn step_multipliers(&mut self, t: f64, dual_step: &[f64; NV]) {
+        for (u, r) in self.multipliers.iter_mut().zip(dual_step).take(self.len) {
+            *u -= t * r;
+        }
+    }
+
+    /// Appends the candidate (after [`Self::reduce_candidate`]) with multiplier `multiplier`:
+    /// `R` gains the column `d[0..=len]`.
+    pub(super) fn append_candidate(&mut self, constraint: Constraint, multiplier: f64) {
+        let len = self.len;
+        let (Some(column), Some(member), Some(u)) = (
+            self.r.get_mut(len),
+            self.members.get_mut(len),
+            self.multipliers.get_mut(len),
+        ) else {
+            return;
+        };
+        column[..=len].copy_from_slice(&self.candidate[..=len]);
+        *member = constraint;
+        *u = multiplier;
+        self.len += 1;
+        self.set_membership(constraint, true);
+    }
+
+    /// Drops the member at `position`: its column leaves `R`, and rotations of rows `k, k+1` of
+    /// `R` (with the same rotations of columns `k, k+1` of `J` and entries of `d`) restore the
+    /// triangular form. Cost `O(NV (len - position))`.
+    pub(super) fn remove(&mut self, position: usize) {
+        let len = self.len;
+        if position >= len {
+            return;
+        }
+        self.set_membership(self.members[position], false);
+        self.r.copy_within(position + 1..len, position);
+        self.members.copy_within(position + 1..len, position);
+        self.multipliers.copy_within(position + 1..len, position);
+        for k in position..len - 1 {
+            let (rotation, rho) = Rotation::zeroing(self.r[k][k], self.r[k][k + 1]);
+            (self.r[k][k], self.r[k][k + 1]) = (rho, 0.0);
+            for column in &mut self.r[k + 1..len - 1] {
+                let (x, y) = column.split_at_mut(k + 1);
+                if let (Some(x), Some(y)) = (x.last_mut(), y.first_mut()) {
+                    rotation.apply(x, y);
+                }
+            }
+            if let Some((column_lo, column_hi)) = pair_mut(&mut self.j, k, k + 1) {
+                rotation.apply_to_slices(column_lo, column_hi);
+            }
+            if let Some((d_lo, d_hi)) = pair_mut(&mut self.candidate, k, k + 1) {
+                rotation.apply(d_lo, d_hi);
+            }
+        }
+        self.len -= 1;
+    }
+
+    /// The minimizer of `1/2 z^T H z + g^T z` subject to `n_k^T z = b_k` for all members, and
+    /// its multipliers (stored): with `z = J y`, `y1 = R^{-T} b`, `y2 = -(J^T g)_2` and
+    /// `u = R^{-1} (y1 + (J^T g)_1)`. Cost `O(NV^2)`.
+    pub(super) fn minimize_on_working_set(
+        &mut self,
+        g: &[f64; NV],
+        rhs: impl Fn(Constraint) -> f64,
+        z: &mut [f64; NV],
+    ) {
+        let len = self.len;
+        for (c, column) in self.coordinates.iter_mut().zip(&self.j) {
+            *c = dot(column, g);
+        }
+        // y1 = R^{-T} b by forward substitution; y2 = -(J^T g)_2.
+        let mut y = [0.0; NV];
+        for k in 0..len {
+            let column = &self.r[k];
+            y[k] = (rhs(self.members[k]) - dot(&column[..k], &y[..k])) / column[k];
+        }
+        for (yk, &ck) in y.iter_mut().zip(&self.coordinates).skip(len) {
+            *yk = -ck;
+        }
+        z.fill(0.0);
+        for (column, &yk) in self.j.iter().zip(&y) {
+            for (zi, &jik) in z.iter_mut().zip(column) {
+                *zi += yk * jik;
+            }
+        }
+        // u = R^{-1} (y1 + (J^T g)_1).
+        for (u, (&yk, &ck)) in self
+            .multipliers
+            .iter_mut()
+            .zip(y.iter().zip(&self.coordinates))
+            .take(len)
+        {
+            *u = yk + ck;
+        }
+        for k in (0..len).rev() {
+            let column = &self.r[k];
+            let uk = self.multipliers[k] / column[k];
+            self.multipliers[k] = uk;
+            for (u, &rik) in self.multipliers[..k].iter_mut().zip(&column[..k]) {
+                *u -= uk * rik;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::factor::{cholesky, invert_lower_in_place};
+    use super::super::rows::Side;
+    use super::*;
+    use bytemuck::Zeroable;
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+
+    const NV: usize = 6;
+
+    // SAFETY: the fields are arrays of `f64`, `usize`, `bool` and zero-discriminant enums.
+    unsafe impl<const NV: usize, const NC: usize> Zeroable for WorkingSet<NV, NC> {}
+
+    fn member(index: usize, kind: RowKind) -> Constraint {
+        Constraint {
+            kind,
+            side: Side::Lower,
+            index,
+        }
+    }
+
+    /// Checks `J^T H J = I` and `J^T N = [R; 0]` for the current members.
+    fn assert_invariants(
+        ws: &WorkingSet<NV, 1>,
+        h: &[[f64; NV]; NV],
+        normals: &[(Constraint, [f64; NV])],
+    ) {
+        for a in 0..NV {
+            for b in 0..NV {
+                let jhj: f64 = (0..NV).map(|i| ws.j[a][i] * dot(&h[i], &ws.j[b])).sum();
+                let identity = if a == b { 1.0 } else { 0.0 };
+                assert!((jhj - identity).abs() < 1e-12, "J^T H J [{a}][{b}] = {jhj}");
+            }
+        }
+        for (k, (constraint, _)) in ws.members().enumerate() {
+            let normal = &normals
+                .iter()
+                .find(|(c, _)| *c == constraint)
+                .expect("known")
+                .1;
+            for i in 0..NV {
+                let expected = if i <= k { ws.r[k][i] } else { 0.0 };
+                let actual = dot(&ws.j[i], normal);
+                assert!((actual - expected).abs() < 1e-12, "member {k}, row {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn adds_and_drops_keep_the_factorization_invariants() {
+        let mut rng = StdRng::seed_from_u64(11);
+        let mut m = [[0.0; NV]; NV];
+        m.iter_mut()
+            .flatten()
+            .for_each(|v| *v = rng.random_range(-1.0..1.0));
+        let mut h = [[0.0; NV]; NV];
+        for i in 0..NV {
+            for j in 0..NV {
+                h[i][j] = dot(&m[i], &m[j]) + if i == j { 0.5 } else { 0.0 };
+            }
+        }
+        let mut l_inv_t = [[0.0; NV]; NV];
+        cholesky(&h, &mut l_inv_t).expect("PD");
+        invert_lower_in_place(&mut l_inv_t, &mut [0.0; NV]);
+        let mut dense = [0.0; NV];
+        dense
+            .iter_mut()
+            .for_each(|v| *v = rng.random_range(-1.0..1.0));
+        let unit = |i: usize| {
+            let mut e = [0.0; NV];
+            e[i] = 1.0;
+            e
+        };
+        let normals = [
+            (member(0, RowKind::General), dense),
+            (member(3, RowKind::Bound), unit(3)),
+            (member(1, RowKind::Bound), unit(1)),
+            (member(5, RowKind::Bound), unit(5)),
+        ];
+        let mut ws = bytemuck::zeroed_box::<WorkingSet<NV, 1>>();
+        ws.reset(&l_inv_t);
+        let add = |ws: &mut WorkingSet<NV, 1>, (constraint, normal): &(Constraint, [f64; NV])| {
+            let loaded = match constraint.kind {
+                RowKind::Bound => Normal::Unit {
+                    index: constraint.index,
+                    sign: 1.0,
+                },
+                RowKind::General => Normal::Dense {
+                    row: normal,
+                    sign: 1.0,
+                },
+            };
+            ws.load_candidate(loaded);
+            let pivot = ws.reduce_candidate();
+            assert!(ws.is_independent(pivot));
+            ws.append_candidate(*constraint, 1.0);
+        };
+        for normal in &normals[..3] {
+            add(&mut ws, normal);
+        }
+        assert_invariants(&ws, &h, &normals);
+        ws.remove(1);
+        assert!(!ws.contains(RowKind::Bound, 3) && ws.contains(RowKind::Bound, 1));
+        assert_invariants(&ws, &h, &normals);
+        add(&mut ws, &normals[3]);
+        ws.remove(0);
+        assert_invariants(&ws, &h, &normals);
+        assert_eq!(ws.len(), 2);
+        // A normal in the span of the members is dependent.
+        ws.load_candidate(Normal::Unit {
+            index: 5,
+            sign: -1.0,
+        });
+        let pivot = ws.reduce_candidate();
+        assert!(!ws.is_independent(pivot));
+    }
+}

@@ -1,0 +1,911 @@
+//! The dense QP solver against the KKT conditions, a known solution, and clarabel, on random
+//! instances shaped like the condensed MPC problem; warm start against cold start; and the
+//! error statuses.
+//!
+//! Instances are built backwards from a chosen solution `z*` and multipliers: a chosen fraction
+//! of box bounds and general rows is placed exactly at `z*` (some with zero multiplier, i.e.
+//! weakly active), the rest strictly inactive or absent, and `g = -H z* - lambda_box -
+//! C^T lambda_general`. So `z*` is the unique solution and the active fraction is known.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+use mpc_generated::qp::{DenseQp, QpOutcome, QpStatus};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+const KKT_TOL: f64 = 1e-8;
+const CLARABEL_TOL: f64 = 1e-6;
+const MAX_ITER: usize = 1000;
+
+fn boxed_matrix<const R: usize, const C: usize>() -> Box<[[f64; C]; R]> {
+    vec![[0.0; C]; R]
+        .into_boxed_slice()
+        .try_into()
+        .expect("R rows")
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Hessian {
+    /// `M M^T / NV + 0.1 I`, `M` uniform in [-1, 1].
+    Random,
+    /// `U diag(logspace(0, -6)) U^T`, `U` orthogonal: condition number 1e6.
+    IllConditioned,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Rows {
+    Dense,
+    /// Row `j` depends on the first `ceil((j + 1) NV / NC)` variables only, like the condensed
+    /// state constraint of stage `j` on the inputs of earlier stages.
+    LowerBlockTriangular,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Shape {
+    hessian: Hessian,
+    rows: Rows,
+    /// Probability that a bound / a general row is active at the solution.
+    box_active: f64,
+    general_active: f64,
+    /// Probability that an active constraint has a zero multiplier (weakly active: a degenerate
+    /// QP, on which an interior point method only reaches about the square root of its
+    /// tolerance in `z`, so clarabel is not compared there).
+    weakly_active: f64,
+}
+
+struct Instance<const NV: usize, const NC: usize> {
+    h: Box<[[f64; NV]; NV]>,
+    c: Box<[[f64; NV]; NC]>,
+    g: [f64; NV],
+    lb: [f64; NV],
+    ub: [f64; NV],
+    lc: [f64; NC],
+    uc: [f64; NC],
+    solution: [f64; NV],
+    /// Constraints active at `solution` by construction.
+    active: usize,
+}
+
+fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
+    rng.random_range(lo..hi)
+}
+
+/// An orthogonal matrix (rows), by modified Gram-Schmidt (twice) of a random matrix.
+fn random_orthogonal<const N: usize>(rng: &mut StdRng) -> Box<[[f64; N]; N]> {
+    let mut q = boxed_matrix::<N, N>();
+    for row in q.iter_mut() {
+        row.iter_mut().for_each(|v| *v = uniform(rng, -1.0, 1.0));
+    }
+    for i in 0..N {
+        for _ in 0..2 {
+            for k in 0..i {
+                let projection: f64 = (0..N).map(|l| q[i][l] * q[k][l]).sum();
+                for l in 0..N {
+                    q[i][l] -= projection * q[k][l];
+                }
+            }
+        }
+        let norm = q[i].iter().map(|v| v * v).sum::<f64>().sqrt();
+        q[i].iter_mut().for_each(|v| *v /= norm);
+    }
+    q
+}
+
+fn random_hessian<const NV: usize>(rng: &mut StdRng, kind: Hessian) -> Box<[[f64; NV]; NV]> {
+    let mut h = boxed_matrix::<NV, NV>();
+    match kind {
+        Hessian::Random => {
+            let mut m = boxed_matrix::<NV, NV>();
+            for row in m.iter_mut() {
+                row.iter_mut().for_each(|v| *v = uniform(rng, -1.0, 1.0));
+            }
+            for i in 0..NV {
+                for j in 0..NV {
+                    let mmt: f64 = (0..NV).map(|k| m[i][k] * m[j][k]).sum();
+                    h[i][j] = mmt / NV as f64 + if i == j { 0.1 } else { 0.0 };
+                }
+            }
+        }
+        Hessian::IllConditioned => {
+            let u = random_orthogonal::<NV>(rng);
+            let denominator = (NV.max(2) - 1) as f64;
+            let eigenvalues: Vec<f64> = (0..NV)
+                .map(|k| 10f64.powf(-6.0 * k as f64 / denominator))
+                .collect();
+            for i in 0..NV {
+                for j in 0..NV {
+                    h[i][j] = (0..NV).map(|k| u[k][i] * eigenvalues[k] * u[k][j]).sum();
+                }
+            }
+        }
+    }
+    h
+}
+
+fn random_rows<const NV: usize, const NC: usize>(
+    rng: &mut StdRng,
+    kind: Rows,
+) -> Box<[[f64; NV]; NC]> {
+    let mut c = boxed_matrix::<NC, NV>();
+    for (j, row) in c.iter_mut().enumerate() {
+        let width = match kind {
+            Rows::Dense => NV,
+            Rows::LowerBlockTriangular => ((j + 1) * NV).div_ceil(NC).min(NV),
+        };
+        row[..width]
+            .iter_mut()
+            .for_each(|v| *v = uniform(rng, -1.0, 1.0));
+    }
+    c
+}
+
+/// Bounds around `value` for one row: `(lower, upper, multiplier)`. Active with the shape's
+/// probability (at a random side, multiplier of the right sign or zero); an inactive or the
+/// other side is strictly away from `value` or absent.
+fn bounds_around(
+    rng: &mut StdRng,
+    value: f64,
+    active_probability: f64,
+    weakly_active: f64,
+) -> (f64, f64, f64) {
+    let mut away = |sign: f64| {
+        if rng.random_bool(0.2) {
+            sign * f64::INFINITY
+        } else {
+            value + sign * uniform(rng, 0.05, 2.0)
+        }
+    };
+    let (lower, upper) = (away(-1.0), away(1.0));
+    if !rng.random_bool(active_probability) {
+        return (lower, upper, 0.0);
+    }
+    let multiplier = if rng.random_bool(weakly_active) {
+        0.0
+    } else {
+        uniform(rng, 0.05, 2.0)
+    };
+    if rng.random_bool(0.5) {
+        (lower, value, multiplier)
+    } else {
+        (value, upper, -multiplier)
+    }
+}
+
+fn random_instance<const NV: usize, const NC: usize>(
+    rng: &mut StdRng,
+    shape: Shape,
+) -> Instance<NV, NC> {
+    let h = random_hessian::<NV>(rng, shape.hessian);
+    let c = random_rows::<NV, NC>(rng, shape.rows);
+    let mut solution = [0.0; NV];
+    solution
+        .iter_mut()
+        .for_each(|v| *v = uniform(rng, -1.0, 1.0));
+    let (mut lb, mut ub, mut lambda_box) = ([0.0; NV], [0.0; NV], [0.0; NV]);
+    let mut active = 0;
+    for i in 0..NV {
+        (lb[i], ub[i], lambda_box[i]) =
+            bounds_around(rng, solution[i], shape.box_active, shape.weakly_active);
+        active += usize::from(lb[i] == solution[i] || ub[i] == solution[i]);
+    }
+    let (mut lc, mut uc, mut lambda_general) = ([0.0; NC], [0.0; NC], [0.0; NC]);
+    for j in 0..NC {
+        let value = dot(&c[j], &solution);
+        (lc[j], uc[j], lambda_general[j]) =
+            bounds_around(rng, value, shape.general_active, shape.weakly_active);
+        active += usize::from(lc[j] == value || uc[j] == value);
+    }
+    let mut g = [0.0; NV];
+    for i in 0..NV {
+        let general: f64 = (0..NC).map(|j| c[j][i] * lambda_general[j]).sum();
+        g[i] = -dot(&h[i], &solution) - lambda_box[i] - general;
+    }
+    Instance {
+        h,
+        c,
+        g,
+        lb,
+        ub,
+        lc,
+        uc,
+        solution,
+        active,
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn max_abs(values: impl IntoIterator<Item = f64>) -> f64 {
+    values.into_iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+fn max_difference(a: &[f64], b: &[f64]) -> f64 {
+    max_abs(a.iter().zip(b).map(|(x, y)| x - y))
+}
+
+/// The worst scaled residual of each KKT condition.
+#[derive(Debug, Default)]
+struct KktResiduals {
+    stationarity: f64,
+    primal: f64,
+    complementarity: f64,
+}
+
+impl KktResiduals {
+    fn worst(&self) -> f64 {
+        self.stationarity.max(self.primal).max(self.complementarity)
+    }
+}
+
+/// Complementarity and sign of one row's multiplier: `lambda > 0` needs the upper side active,
+/// `lambda < 0` the lower side; measured as `|lambda| * (distance to that side)`.
+fn complementarity(lambda: f64, value: f64, lower: f64, upper: f64) -> f64 {
+    let gap = if lambda > 0.0 {
+        upper - value
+    } else if lambda < 0.0 {
+        value - lower
+    } else {
+        0.0
+    };
+    (lambda.abs() * gap).abs()
+}
+
+/// The relative violation of `lower <= value <= upper`.
+fn primal_violation(value: f64, lower: f64, upper: f64) -> f64 {
+    let below = (lower - value) / (1.0 + lower.abs());
+    let above = (value - upper) / (1.0 + upper.abs());
+    below.max(above).max(0.0)
+}
+
+fn kkt_residuals<const NV: usize, const NC: usize>(
+    instance: &Instance<NV, NC>,
+    solver: &DenseQp<NV, NC>,
+) -> KktResiduals {
+    let z = solver.solution();
+    let (lambda_box, lambda_general) = (solver.bound_multipliers(), solver.general_multipliers());
+    let cz: Vec<f64> = instance.c.iter().map(|row| dot(row, z)).collect();
+    let mut scale = 1.0 + max_abs(instance.g);
+    let mut stationarity = 0.0f64;
+    for (i, (h_row, &g_i)) in instance.h.iter().zip(&instance.g).enumerate() {
+        let hz = dot(h_row, z);
+        let ct_lambda: f64 = (instance.c.iter().zip(lambda_general))
+            .map(|(row, lambda)| row[i] * lambda)
+            .sum();
+        let lambda_i = lambda_box[i];
+        scale = scale.max(hz.abs()).max(ct_lambda.abs()).max(lambda_i.abs());
+        stationarity = stationarity.max((hz + g_i + lambda_i + ct_lambda).abs());
+    }
+    let mut residuals = KktResiduals {
+        stationarity: stationarity / scale,
+        ..KktResiduals::default()
+    };
+    for i in 0..NV {
+        let (l, u) = (instance.lb[i], instance.ub[i]);
+        residuals.primal = residuals.primal.max(primal_violation(z[i], l, u));
+        residuals.complementarity = residuals
+            .complementarity
+            .max(complementarity(lambda_box[i], z[i], l, u) / scale);
+    }
+    for j in 0..NC {
+        let (l, u) = (instance.lc[j], instance.uc[j]);
+        residuals.primal = residuals.primal.max(primal_violation(cz[j], l, u));
+        residuals.complementarity = residuals
+            .complementarity
+            .max(complementarity(lambda_general[j], cz[j], l, u) / scale);
+    }
+    residuals
+}
+
+/// The instance in clarabel's form `min 1/2 x^T P x + q^T x, A x + s = b, s >= 0`, one row per
+/// finite bound, solved to the tightest of the tolerances 1e-14, 1e-12, 1e-10 that it reaches
+/// (at 1e-10 the error in `z` reaches 2e-6 on the instances with condition number 1e6; at 1e-14
+/// clarabel sometimes stops with `InsufficientProgress`).
+fn clarabel_solution<const NV: usize, const NC: usize>(instance: &Instance<NV, NC>) -> Vec<f64> {
+    let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
+    let unit = |i: usize, sign: f64| {
+        let mut row = vec![0.0; NV];
+        row[i] = sign;
+        row
+    };
+    let mut bound_rows = Vec::new();
+    for i in 0..NV {
+        if instance.ub[i].is_finite() {
+            bound_rows.push((unit(i, 1.0), instance.ub[i]));
+        }
+        if instance.lb[i].is_finite() {
+            bound_rows.push((unit(i, -1.0), -instance.lb[i]));
+        }
+    }
+    rows.extend(bound_rows);
+    for j in 0..NC {
+        if instance.uc[j].is_finite() {
+            rows.push((instance.c[j].to_vec(), instance.uc[j]));
+        }
+        if instance.lc[j].is_finite() {
+            rows.push((instance.c[j].iter().map(|v| -v).collect(), -instance.lc[j]));
+        }
+    }
+    let p = csc_from_columns(NV, NV, |col| {
+        (0..=col).map(move |row| (row, instance.h[row][col]))
+    });
+    let a = csc_from_columns(rows.len(), NV, |col| {
+        rows.iter()
+            .enumerate()
+            .map(move |(r, (row, _))| (r, row[col]))
+    });
+    let b: Vec<f64> = rows.iter().map(|(_, bound)| *bound).collect();
+    let cones = [NonnegativeConeT(b.len())];
+    for tolerance in [1e-14, 1e-12, 1e-10] {
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(tolerance)
+            .tol_gap_rel(tolerance)
+            .tol_feas(tolerance)
+            .max_iter(200)
+            .build()
+            .expect("settings");
+        let mut solver =
+            DefaultSolver::new(&p, &instance.g, &a, &b, &cones, settings).expect("clarabel setup");
+        solver.solve();
+        if solver.solution.status == SolverStatus::Solved {
+            return solver.solution.x.clone();
+        }
+    }
+    panic!("clarabel did not solve the instance");
+}
+
+/// A CSC matrix from `(row, value)` entries per column (zeros dropped).
+fn csc_from_columns<I: Iterator<Item = (usize, f64)>>(
+    m: usize,
+    n: usize,
+    column: impl Fn(usize) -> I,
+) -> CscMatrix<f64> {
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+    for col in 0..n {
+        for (row, value) in column(col).filter(|&(_, v)| v != 0.0) {
+            rowval.push(row);
+            nzval.push(value);
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(m, n, colptr, rowval, nzval)
+}
+
+fn solve<const NV: usize, const NC: usize>(
+    solver: &mut DenseQp<NV, NC>,
+    instance: &Instance<NV, NC>,
+) -> QpOutcome {
+    solver.solve(
+        &instance.g,
+        &instance.lb,
+        &instance.ub,
+        &instance.lc,
+        &instance.uc,
+        MAX_ITER,
+    )
+}
+
+fn shapes(weakly_active: f64) -> Vec<Shape> {
+    let mut shapes = Vec::new();
+    for hessian in [Hessian::Random, Hessian::IllConditioned] {
+        for rows in [Rows::Dense, Rows::LowerBlockTriangular] {
+            for (box_active, general_active) in [(0.0, 0.0), (0.1, 0.1), (0.3, 0.3), (0.6, 0.5)] {
+                shapes.push(Shape {
+                    hessian,
+                    rows,
+                    box_active,
+                    general_active,
+                    weakly_active,
+                });
+            }
+        }
+    }
+    shapes
+}
+
+/// The worst figures over a batch of instances.
+#[derive(Debug, Default)]
+struct BatchReport {
+    instances: usize,
+    worst_kkt: f64,
+    worst_error: f64,
+    worst_clarabel_difference: f64,
+    iterations: usize,
+    active: usize,
+}
+
+/// Solves `count` random instances of every shape (cold); checks KKT, the known solution and,
+/// when no constraint is weakly active, clarabel.
+fn check_random_instances<const NV: usize, const NC: usize>(
+    seed: u64,
+    count: usize,
+    weakly_active: f64,
+) -> BatchReport {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut solver = DenseQp::<NV, NC>::new_boxed();
+    let mut report = BatchReport::default();
+    for shape in shapes(weakly_active) {
+        for _ in 0..count {
+            let instance = random_instance::<NV, NC>(&mut rng, shape);
+            solver.set_matrices(&instance.h, &instance.c).expect("PD");
+            solver.cold_start();
+            let outcome = solve(&mut solver, &instance);
+            assert_eq!(outcome.status, QpStatus::Optimal, "{shape:?} {outcome:?}");
+            let residuals = kkt_residuals(&instance, &solver);
+            assert!(residuals.worst() < KKT_TOL, "{shape:?}: {residuals:?}");
+            let z = solver.solution();
+            let error = max_difference(z, &instance.solution);
+            let tolerance = match shape.hessian {
+                Hessian::Random => 1e-9,
+                Hessian::IllConditioned => 1e-6,
+            };
+            assert!(error < tolerance, "{shape:?}: |z - z*| = {error:e}");
+            if weakly_active == 0.0 {
+                // Strictly complementary: the working set is the active set, except for
+                // dependent active constraints (more than NV; or in the triangular rows, a row on
+                // the first variables only when their bounds are active too).
+                assert!(outcome.active_constraints <= instance.active, "{shape:?}");
+                if matches!(shape.rows, Rows::Dense) && instance.active <= NV {
+                    assert_eq!(outcome.active_constraints, instance.active, "{shape:?}");
+                }
+                let difference = max_difference(z, &clarabel_solution(&instance));
+                assert!(
+                    difference < CLARABEL_TOL,
+                    "{shape:?}: |z - clarabel| = {difference:e}"
+                );
+                report.worst_clarabel_difference = report.worst_clarabel_difference.max(difference);
+            }
+            report.instances += 1;
+            report.worst_kkt = report.worst_kkt.max(residuals.worst());
+            report.worst_error = report.worst_error.max(error);
+            report.iterations += outcome.iterations;
+            report.active += instance.active;
+        }
+    }
+    println!("NV = {NV}, NC = {NC}, weakly active {weakly_active}: {report:?}");
+    report
+}
+
+#[test]
+fn random_mpc_sized_instances_satisfy_kkt_and_match_clarabel() {
+    let strict = check_random_instances::<120, 60>(1, 13, 0.0);
+    assert!(strict.instances >= 200);
+    check_random_instances::<120, 60>(2, 3, 0.2);
+}
+
+#[test]
+fn random_small_instances_satisfy_kkt_and_match_clarabel() {
+    for (seed, weakly_active) in [(3, 0.0), (4, 0.3)] {
+        check_random_instances::<8, 3>(seed, 20, weakly_active);
+        check_random_instances::<8, 0>(seed, 20, weakly_active);
+        check_random_instances::<1, 1>(seed, 5, weakly_active);
+    }
+}
+
+/// The instance with `g` and the finite bounds moved by up to `scale` (relative to `1 + |value|`).
+fn perturbed_vectors<const NV: usize, const NC: usize>(
+    rng: &mut StdRng,
+    instance: &Instance<NV, NC>,
+    scale: f64,
+) -> Instance<NV, NC> {
+    let mut nudge = |v: &mut f64| {
+        if v.is_finite() {
+            *v += scale * (1.0 + v.abs()) * uniform(rng, -1.0, 1.0);
+        }
+    };
+    let (mut g, mut lb, mut ub, mut lc, mut uc) = (
+        instance.g,
+        instance.lb,
+        instance.ub,
+        instance.lc,
+        instance.uc,
+    );
+    g.iter_mut()
+        .chain(&mut lb)
+        .chain(&mut ub)
+        .chain(&mut lc)
+        .chain(&mut uc)
+        .for_each(&mut nudge);
+    Instance {
+        h: instance.h.clone(),
+        c: instance.c.clone(),
+        g,
+        lb,
+        ub,
+        lc,
+        uc,
+        solution: instance.solution,
+        active: instance.active,
+    }
+}
+
+/// Also `H` and `C` moved, as between two RTI steps: `H <- (1 + s) H + scale w w^T` with
+/// `|s| <= scale` and `w` uniform in [-1, 1] (positive definite stays so), `C` entrywise by up to
+/// `scale`.
+fn perturbed_matrices<const NV: usize, const NC: usize>(
+    rng: &mut StdRng,
+    instance: &Instance<NV, NC>,
+    scale: f64,
+) -> Instance<NV, NC> {
+    let mut next = perturbed_vectors(rng, instance, scale);
+    let factor = 1.0 + scale * uniform(rng, -1.0, 1.0);
+    let w: Vec<f64> = (0..NV).map(|_| uniform(rng, -1.0, 1.0)).collect();
+    for i in 0..NV {
+        for j in 0..NV {
+            next.h[i][j] = factor * next.h[i][j] + scale * w[i] * w[j];
+        }
+    }
+    for row in next.c.iter_mut() {
+        row.iter_mut()
+            .filter(|v| **v != 0.0)
+            .for_each(|v| *v += scale * uniform(rng, -1.0, 1.0));
+    }
+    next
+}
+
+/// Mean iterations of warm and cold solves of perturbed problems, and the largest difference
+/// between their solutions.
+#[derive(Debug, Default)]
+struct WarmVersusCold {
+    solves: usize,
+    warm_iterations: usize,
+    cold_iterations: usize,
+    worst_difference: f64,
+}
+
+impl WarmVersusCold {
+    fn record<const NV: usize, const NC: usize>(
+        &mut self,
+        warm: (&DenseQp<NV, NC>, QpOutcome),
+        cold: (&DenseQp<NV, NC>, QpOutcome),
+    ) {
+        assert_eq!(warm.1.status, QpStatus::Optimal);
+        assert_eq!(cold.1.status, QpStatus::Optimal);
+        self.solves += 1;
+        self.warm_iterations += warm.1.iterations;
+        self.cold_iterations += cold.1.iterations;
+        let difference = max_difference(warm.0.solution(), cold.0.solution());
+        self.worst_difference = self.worst_difference.max(difference);
+    }
+
+    fn means(&self) -> (f64, f64) {
+        let n = self.solves.max(1) as f64;
+        (
+            self.warm_iterations as f64 / n,
+            self.cold_iterations as f64 / n,
+        )
+    }
+}
+
+/// Warm start from the solution of an instance, on the instance with `g` and the bounds moved by
+/// up to 1 % (same matrices), and with also `H` and `C` moved by up to 1e-3 (new matrices: the
+/// working set is re-factored), against a cold solve of the same perturbed problem.
+#[test]
+fn warm_start_matches_cold_start_with_fewer_iterations() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let (mut warm, mut cold) = (
+        DenseQp::<120, 60>::new_boxed(),
+        DenseQp::<120, 60>::new_boxed(),
+    );
+    let (mut same_matrices, mut new_matrices) =
+        (WarmVersusCold::default(), WarmVersusCold::default());
+    for shape in shapes(0.0) {
+        for _ in 0..4 {
+            let base = random_instance::<120, 60>(&mut rng, shape);
+            for (next, tally) in [
+                (perturbed_vectors(&mut rng, &base, 1e-2), &mut same_matrices),
+                (perturbed_matrices(&mut rng, &base, 1e-3), &mut new_matrices),
+            ] {
+                warm.set_matrices(&base.h, &base.c).expect("PD");
+                warm.cold_start();
+                assert_eq!(solve(&mut warm, &base).status, QpStatus::Optimal);
+                warm.set_matrices(&next.h, &next.c).expect("PD");
+                let warm_outcome = solve(&mut warm, &next);
+                cold.set_matrices(&next.h, &next.c).expect("PD");
+                cold.cold_start();
+                let cold_outcome = solve(&mut cold, &next);
+                tally.record((&warm, warm_outcome), (&cold, cold_outcome));
+                assert!(kkt_residuals(&next, &warm).worst() < KKT_TOL);
+            }
+        }
+    }
+    for (label, tally) in [
+        ("same matrices", &same_matrices),
+        ("new matrices", &new_matrices),
+    ] {
+        let (warm_mean, cold_mean) = tally.means();
+        println!(
+            "{label}: {} solves, mean iterations warm {warm_mean:.2} cold {cold_mean:.2}, |z_warm - z_cold| <= {:e}",
+            tally.solves, tally.worst_difference
+        );
+        assert!(tally.worst_difference < 1e-9, "{label}: {tally:?}");
+        assert!(warm_mean <= cold_mean, "{label}: {tally:?}");
+    }
+}
+
+/// Runs `setup` then times `timed` on `solver`, a few times: the fastest time (the machine is
+/// shared) and the outcome.
+fn fastest<S: ?Sized>(
+    solver: &mut S,
+    setup: impl Fn(&mut S),
+    timed: impl Fn(&mut S) -> QpOutcome,
+) -> (f64, QpOutcome) {
+    const REPEAT: usize = 5;
+    let mut best = f64::INFINITY;
+    let mut outcome = None;
+    for _ in 0..REPEAT {
+        setup(solver);
+        let start = std::time::Instant::now();
+        outcome = Some(timed(solver));
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    (best, outcome.expect("REPEAT > 0"))
+}
+
+/// Mean time (us) and iterations of one measured call.
+#[derive(Default)]
+struct Tally {
+    seconds: f64,
+    iterations: usize,
+    active: usize,
+    count: usize,
+}
+
+impl Tally {
+    fn add(&mut self, (seconds, outcome): (f64, QpOutcome)) {
+        self.seconds += seconds;
+        self.iterations += outcome.iterations;
+        self.active += outcome.active_constraints;
+        self.count += 1;
+    }
+
+    fn report(&self) -> String {
+        let n = self.count.max(1) as f64;
+        format!(
+            "{:6.0} us {:5.1} it",
+            self.seconds / n * 1e6,
+            self.iterations as f64 / n
+        )
+    }
+}
+
+/// A timing loop (release mode; never asserted): microseconds per call and iterations, cold vs
+/// warm, at NV = 120, NC = 60 with about 0, 10 and 40 active constraints.
+/// `cargo test -p mpc-generated --release --test qp_kkt timing -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn timing_report() {
+    const RUNS: usize = 30;
+    type Qp = DenseQp<120, 60>;
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut solver = Qp::new_boxed();
+    for (label, probability) in [("~0", 0.0), ("~10", 10.0 / 180.0), ("~40", 40.0 / 180.0)] {
+        let shape = Shape {
+            hessian: Hessian::Random,
+            rows: Rows::LowerBlockTriangular,
+            box_active: probability,
+            general_active: probability,
+            weakly_active: 0.0,
+        };
+        let mut tallies: [Tally; 5] = Default::default();
+        for _ in 0..RUNS {
+            let base = random_instance::<120, 60>(&mut rng, shape);
+            let vectors = perturbed_vectors(&mut rng, &base, 1e-2);
+            let next = perturbed_matrices(&mut rng, &base, 1e-3);
+            let factor = |qp: &mut Qp, instance: &Instance<120, 60>| {
+                qp.set_matrices(&instance.h, &instance.c).expect("PD");
+            };
+            let solved_base = |qp: &mut Qp| {
+                factor(qp, &base);
+                qp.cold_start();
+                solve(qp, &base);
+            };
+            tallies[0].add(fastest(
+                &mut *solver,
+                |_| {},
+                |qp| {
+                    factor(qp, &vectors);
+                    QpOutcome {
+                        status: QpStatus::Optimal,
+                        iterations: 0,
+                        active_constraints: 0,
+                    }
+                },
+            ));
+            // Vector phase, same matrices: cold vs warm from the solution of `base`.
+            tallies[1].add(fastest(
+                &mut *solver,
+                |qp| {
+                    factor(qp, &vectors);
+                    qp.cold_start()
+                },
+                |qp| solve(qp, &vectors),
+            ));
+            tallies[2].add(fastest(&mut *solver, solved_base, |qp| solve(qp, &vectors)));
+            // RTI step: new matrices and vectors, set_matrices + solve, cold vs warm.
+            tallies[3].add(fastest(
+                &mut *solver,
+                |_| {},
+                |qp| {
+                    factor(qp, &next);
+                    qp.cold_start();
+                    solve(qp, &next)
+                },
+            ));
+            tallies[4].add(fastest(&mut *solver, solved_base, |qp| {
+                factor(qp, &next);
+                solve(qp, &next)
+            }));
+        }
+        let mean_active = tallies[1].active as f64 / RUNS as f64;
+        println!(
+            "{label:>4} active (mean {mean_active:4.1}): set_matrices {:6.0} us | solve cold {} warm {} | set_matrices + solve cold {} warm {}",
+            tallies[0].seconds / RUNS as f64 * 1e6,
+            tallies[1].report(),
+            tallies[2].report(),
+            tallies[3].report(),
+            tallies[4].report(),
+        );
+    }
+}
+
+/// A small problem `min 1/2 |z - target|^2` (H = I), box `|z_i| <= 1`, one general row.
+struct Small {
+    h: [[f64; 8]; 8],
+    c: [[f64; 8]; 1],
+    g: [f64; 8],
+    lb: [f64; 8],
+    ub: [f64; 8],
+    lc: [f64; 1],
+    uc: [f64; 1],
+}
+
+impl Small {
+    fn new() -> Self {
+        let mut h = [[0.0; 8]; 8];
+        (0..8).for_each(|i| h[i][i] = 1.0);
+        Small {
+            h,
+            c: [[1.0; 8]],
+            g: [-3.0, 3.0, -3.0, 3.0, -3.0, 3.0, -3.0, 3.0],
+            lb: [-1.0; 8],
+            ub: [1.0; 8],
+            lc: [f64::NEG_INFINITY],
+            uc: [f64::INFINITY],
+        }
+    }
+
+    fn solve(&self, qp: &mut DenseQp<8, 1>, max_iter: usize) -> QpOutcome {
+        qp.solve(&self.g, &self.lb, &self.ub, &self.lc, &self.uc, max_iter)
+    }
+}
+
+fn small_solver(problem: &Small) -> Box<DenseQp<8, 1>> {
+    let mut qp = DenseQp::<8, 1>::new_boxed();
+    qp.set_matrices(&problem.h, &problem.c).expect("PD");
+    qp
+}
+
+#[test]
+fn general_row_beyond_reachable_range_is_infeasible() {
+    let mut problem = Small::new();
+    problem.lc = [8.5]; // sum z_i <= 8 in the box
+    let mut qp = small_solver(&problem);
+    let outcome = problem.solve(&mut qp, MAX_ITER);
+    assert_eq!(outcome.status, QpStatus::Infeasible);
+    let in_box = qp.solution().iter().all(|z| z.abs() <= 1.0);
+    assert!(in_box, "{:?}", qp.solution());
+    // Reachable again: solves (warm from the working set of the infeasible attempt).
+    problem.lc = [7.5];
+    let outcome = problem.solve(&mut qp, MAX_ITER);
+    assert_eq!(outcome.status, QpStatus::Optimal);
+    assert!((qp.solution().iter().sum::<f64>() - 7.5).abs() < 1e-12);
+}
+
+#[test]
+fn contradictory_general_rows_are_infeasible() {
+    let mut qp = DenseQp::<2, 2>::new_boxed();
+    let h = [[1.0, 0.0], [0.0, 1.0]];
+    // z0 + z1 >= 1 and 2 z0 + 2 z1 <= 1.
+    qp.set_matrices(&h, &[[1.0, 1.0], [2.0, 2.0]]).expect("PD");
+    let free = [f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let outcome = qp.solve(
+        &[0.0; 2],
+        &free,
+        &[f64::INFINITY; 2],
+        &[1.0, f64::NEG_INFINITY],
+        &[f64::INFINITY, 1.0],
+        MAX_ITER,
+    );
+    assert_eq!(outcome.status, QpStatus::Infeasible);
+}
+
+#[test]
+fn invalid_vectors_are_rejected_before_iterating() {
+    let problem = Small::new();
+    let mut qp = small_solver(&problem);
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
+    let solution = *qp.solution();
+    type Corruption = fn(&mut Small);
+    let cases: [(&str, Corruption, QpStatus); 6] = [
+        ("NaN in g", |p| p.g[3] = f64::NAN, QpStatus::NonFinite),
+        ("inf in g", |p| p.g[0] = f64::INFINITY, QpStatus::NonFinite),
+        ("NaN bound", |p| p.ub[2] = f64::NAN, QpStatus::NonFinite),
+        (
+            "NaN general bound",
+            |p| p.lc[0] = f64::NAN,
+            QpStatus::NonFinite,
+        ),
+        ("lb > ub", |p| p.lb[1] = 2.0, QpStatus::Infeasible),
+        (
+            "lb = +inf",
+            |p| (p.lb[1], p.ub[1]) = (f64::INFINITY, f64::INFINITY),
+            QpStatus::Infeasible,
+        ),
+    ];
+    for (label, corrupt, expected) in cases {
+        let mut bad = Small::new();
+        corrupt(&mut bad);
+        let outcome = bad.solve(&mut qp, MAX_ITER);
+        assert_eq!(outcome.status, expected, "{label}");
+        assert_eq!(outcome.iterations, 0, "{label}");
+        assert_eq!(qp.solution(), &solution, "{label}: solution kept");
+    }
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
+}
+
+#[test]
+fn non_positive_definite_or_non_finite_matrices_are_rejected() {
+    let problem = Small::new();
+    let mut qp = DenseQp::<8, 1>::new_boxed();
+    assert_eq!(
+        problem.solve(&mut qp, MAX_ITER).status,
+        QpStatus::NotConvex,
+        "no matrices yet"
+    );
+    let mut indefinite = problem.h;
+    indefinite[4][4] = -1.0;
+    assert_eq!(
+        qp.set_matrices(&indefinite, &problem.c),
+        Err(QpStatus::NotConvex)
+    );
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NotConvex);
+    let mut singular = problem.h;
+    singular[4][4] = 0.0;
+    assert_eq!(
+        qp.set_matrices(&singular, &problem.c),
+        Err(QpStatus::NotConvex)
+    );
+    let mut nan = problem.h;
+    nan[0][1] = f64::NAN;
+    assert_eq!(qp.set_matrices(&nan, &problem.c), Err(QpStatus::NonFinite));
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NonFinite);
+    let infinite_row = [[f64::INFINITY; 8]];
+    assert_eq!(
+        qp.set_matrices(&problem.h, &infinite_row),
+        Err(QpStatus::NonFinite)
+    );
+    qp.set_matrices(&problem.h, &problem.c).expect("PD again");
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
+}
+
+#[test]
+fn iteration_cap_returns_max_iterations_with_a_point_in_the_box() {
+    let mut problem = Small::new();
+    problem.uc = [0.5];
+    let mut qp = small_solver(&problem);
+    let outcome = problem.solve(&mut qp, 1);
+    assert_eq!(outcome.status, QpStatus::MaxIterations);
+    assert_eq!(outcome.iterations, 1);
+    assert!(qp.solution().iter().all(|z| z.abs() <= 1.0));
+    // The cap leaves a usable working set: the next solve continues from it.
+    let outcome = problem.solve(&mut qp, MAX_ITER);
+    assert_eq!(outcome.status, QpStatus::Optimal);
+    qp.cold_start();
+    let cold = problem.solve(&mut qp, MAX_ITER);
+    assert!(cold.iterations > 1, "{cold:?}");
+}
