@@ -1,6 +1,120 @@
-//! Dense QP solver for the condensed problem.
+//! Dense QP solver for the condensed SQP-RTI problem: a Goldfarb-Idnani dual active-set method
+//! with warm start, sizes fixed at compile time, no heap after construction, no panics.
 //!
-//! (module documentation: see the end of the work)
+//! # Problem
+//!
+//! ```text
+//! minimize    1/2 z^T H z + g^T z
+//! subject to  lb <= z   <= ub      NV box rows    (-inf / +inf: that side is absent)
+//!             lc <= C z <= uc      NC general rows (NC = 0 allowed)
+//! ```
+//!
+//! `H` (NV x NV) symmetric positive definite, `C` (NC x NV) dense. The two sides of a row are
+//! one constraint, active at one side at most; `lower == upper` is an equality (never dropped,
+//! multiplier of either sign). KKT conditions, in the sign convention of the multipliers
+//! ([`DenseQp::bound_multipliers`], [`DenseQp::general_multipliers`]): `H z + g + lambda_box +
+//! C^T lambda_general = 0`, `lambda > 0` only at an active upper side, `< 0` only at an active
+//! lower side.
+//!
+//! # Method
+//!
+//! Goldfarb & Idnani (1983), "A numerically stable dual method for solving strictly convex
+//! quadratic programs", the method of quadprog. The iterate `z` is always the minimizer subject
+//! to the working set `W` (as equalities) with multipliers `u >= 0` on `W`: dual feasible, primal
+//! infeasible until the end. From `W = {}`, `z = -H^{-1} g`, each iteration takes the most
+//! violated row (rows scaled to unit norm so that violations compare) and moves along the primal
+//! direction `J2 J2^T n` (which keeps `W` satisfied) and the dual direction `(-r, 1)`:
+//!
+//! - full step: the row becomes active and joins `W`;
+//! - partial step: a member's multiplier reaches zero first; it leaves `W`, and the same row is
+//!   continued;
+//! - neither (the row depends linearly on `W` and no multiplier decreases): the dual is
+//!   unbounded, the QP `Infeasible`.
+//!
+//! The cost never decreases (it strictly increases at every full step), which gives finite
+//! termination in exact arithmetic; the iteration cap bounds it in floating point.
+//!
+//! Factorization: `H = L L^T` once per matrices (`set_matrices`), then `J = L^{-T} Q` with
+//! `J^T N = [R; 0]` for the normals `N` of `W` (`Q` orthogonal, `R` upper triangular). Adding a
+//! row computes `d = J^T n` and rotates the trailing columns of `J` (Givens) so that `d` is zero
+//! below position `|W|`; `R` gains the column `d[..=|W|]` and the primal direction is
+//! `d[|W|] J[:, |W|]`. Dropping a member removes its column of `R`; Givens rotations of adjacent
+//! rows restore the triangle, applied to the same columns of `J`. `d` is carried through every
+//! rotation, so it is computed once per added row: for a box row `n = +-e_i` it is a row of `J`
+//! (no product at all), for a general row one `O(NV^2)` product. Each solve pass ends by
+//! recomputing `z` and `u` directly from the factorization (`z = J [R^{-T} b; -J2^T g]`), which
+//! removes the drift of the incremental updates (on the condition-1e6 instances it took the
+//! worst feasibility error from 1.3e-8 to 4e-14); should the exact point violate a row, the
+//! iteration continues.
+//!
+//! # Warm start
+//!
+//! `solve` starts from the working set of the previous call (`cold_start` empties it):
+//!
+//! 1. members whose active side now has an infinite bound leave it;
+//! 2. after `set_matrices`, the factorization is rebuilt from `J = L^{-T}`: the members are added
+//!    again in their order, factorization only (no primal or dual step), skipping any that is
+//!    now linearly dependent on those before: orthogonal updates from scratch, so nothing of the
+//!    old matrices survives. With unchanged matrices the factorization is kept as it is;
+//! 3. `z` and `u` are computed on that working set; while a multiplier has the wrong sign, the
+//!    most negative one is dropped and they are recomputed: a dual feasible start;
+//! 4. the normal iteration follows.
+//!
+//! `QpOutcome::iterations` counts working-set changes (additions in the iteration, drops in
+//! steps 3 and 4): the quantity capped by `max_iter`. The rebuild of step 2 (at most `NV`
+//! rank-one updates, no steps) is not counted; its cost shows in the timings below.
+//!
+//! # Complexity and memory
+//!
+//! - `set_matrices`: `NV^3 / 3` multiply-adds (Cholesky, then `L^{-1}` in place) + `NC NV`.
+//! - `solve`, per addition with `q` members: `O(NV (NV - q))` for the rotations, `O(NC NV)` for
+//!   the violation scan, `O(q^2)` for the dual step, plus `O(NV^2)` for the product of a general
+//!   row; per drop at position `k`: `O(NV (q - k) + q^2)`; per pass `O(NV^2)` for the exact
+//!   recomputation. A solve with `m` changes costs `O(m NV^2)`.
+//! - Memory: `3 NV^2 + NC NV + O(NV + NC)` doubles inline (412 kB at NV = 120, NC = 60),
+//!   allocated once by [`DenseQp::new_boxed`].
+//!
+//! # Tolerances
+//!
+//! [`FEASIBILITY_TOL`] (1e-9, relative to `max(1, |bound|)` in unit-row scaling) decides
+//! violation; [`DEPENDENCE_TOL`] (1e-10) linear dependence; [`DUAL_STEP_TOL`] and
+//! [`MULTIPLIER_TOL`] (1e-12) the zero tests on multipliers. `H` must be numerically positive
+//! definite: every Cholesky pivot above `NV eps max_i H_ii`.
+//!
+//! # Why this method for condensed RTI
+//!
+//! - Condensing leaves a small dense QP (N NU = 120 inputs) with few active constraints near
+//!   hover. A dual active-set method starts at the unconstrained minimizer, which the Cholesky
+//!   factor of the matrix phase gives at once (no phase 1 to find a feasible point, which the
+//!   tilt rows would make non-trivial), and then pays `O(NV^2)` per active constraint. An
+//!   interior point method pays an `O(NV^3)` factorization per iteration, 10 or so of them,
+//!   every time, and cannot be warm-started.
+//! - It splits along RTI's phases: everything cubic is in `set_matrices` (prepare, before the
+//!   state arrives), `solve` (feedback) is quadratic per change.
+//! - Between RTI steps the active set barely changes, which the warm start turns into a few
+//!   iterations; with unchanged matrices the factorization is reused as it is.
+//! - Active-set solutions are exact: multipliers and active rows to rounding, rather than an
+//!   interior point `1e-8` away from the boundary.
+//!
+//! Measured (release, x86-64 Xeon shared with other jobs, random condensed-MPC-like instances
+//! with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in `tests/qp_kkt.rs`; mean
+//! microseconds per call and working-set changes):
+//!
+//! ```text
+//! active    set_matrices   solve cold    solve warm   | RTI step: set_matrices + solve | clarabel
+//!  (mean)                                             |   cold          warm           | 1e-8
+//!  ~0 (2)        172 us    38 us  2.2    38 us  2.2   |   184 us  0.1   184 us  0.1    |  9.8 ms
+//! ~10 (13)       172 us   127 us 12.6    37 us  2.3   |   280 us 10.6   253 us  0.3    | 10.1 ms
+//! ~40 (42)       174 us   394 us 45.0    39 us  2.6   |   547 us 42.5   424 us  0.2    | 11.0 ms
+//! ```
+//!
+//! "solve warm": same matrices, `g` and bounds moved by up to 1 % from an instance whose solution
+//! is the warm start. "RTI step": `H`, `C`, `g` and bounds all moved by up to 1e-3; the warm
+//! solve re-factors its ~13 / ~42 members (step 2 above, not counted), which is most of its
+//! time. clarabel (setup + solve, default tolerances, 10 interior point iterations) for scale.
+//! Over the 64 perturbed problems of `warm_start_matches_cold_start_with_fewer_iterations`
+//! (0 to ~100 active): 62 changes warm against 203 cold with the same matrices, 37 against 167
+//! with new ones.
 
 mod factor;
 mod rows;
@@ -291,11 +405,20 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
                 return status;
             }
             let Some(violation) = self.most_violated(bounds) else {
-                return QpStatus::Optimal;
+                return self.optimal_if_finite();
             };
             if let Err(status) = self.iterate(violation, bounds, budget) {
                 return status;
             }
+        }
+    }
+
+    /// `Optimal`, or `NonFinite` when the solution overflowed (finite data of extreme range).
+    fn optimal_if_finite(&self) -> QpStatus {
+        if self.z.iter().all(|v| v.is_finite()) {
+            QpStatus::Optimal
+        } else {
+            QpStatus::NonFinite
         }
     }
 
@@ -575,6 +698,15 @@ mod tests {
             .expect("sym(H) = diag(2, 4)");
         qp.solve(&G, &FREE_LB, &FREE_UB, &[], &[], 10);
         assert_close(qp.solution(), &[1.0, 1.0]);
+    }
+
+    #[test]
+    fn overflowing_solution_is_non_finite() {
+        let mut qp = DenseQp::<2, 0>::new_boxed();
+        qp.set_matrices(&[[1e-300, 0.0], [0.0, 1e-300]], &[])
+            .expect("PD, if badly scaled");
+        let outcome = qp.solve(&[1e10, 0.0], &FREE_LB, &FREE_UB, &[], &[], 10);
+        assert_eq!(outcome.status, QpStatus::NonFinite);
     }
 
     #[test]

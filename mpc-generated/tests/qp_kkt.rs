@@ -305,41 +305,60 @@ fn kkt_residuals<const NV: usize, const NC: usize>(
 /// (at 1e-10 the error in `z` reaches 2e-6 on the instances with condition number 1e6; at 1e-14
 /// clarabel sometimes stops with `InsufficientProgress`).
 fn clarabel_solution<const NV: usize, const NC: usize>(instance: &Instance<NV, NC>) -> Vec<f64> {
-    let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
-    let unit = |i: usize, sign: f64| {
-        let mut row = vec![0.0; NV];
-        row[i] = sign;
-        row
-    };
-    let mut bound_rows = Vec::new();
-    for i in 0..NV {
-        if instance.ub[i].is_finite() {
-            bound_rows.push((unit(i, 1.0), instance.ub[i]));
-        }
-        if instance.lb[i].is_finite() {
-            bound_rows.push((unit(i, -1.0), -instance.lb[i]));
-        }
-    }
-    rows.extend(bound_rows);
-    for j in 0..NC {
-        if instance.uc[j].is_finite() {
-            rows.push((instance.c[j].to_vec(), instance.uc[j]));
-        }
-        if instance.lc[j].is_finite() {
-            rows.push((instance.c[j].iter().map(|v| -v).collect(), -instance.lc[j]));
-        }
-    }
-    let p = csc_from_columns(NV, NV, |col| {
-        (0..=col).map(move |row| (row, instance.h[row][col]))
-    });
-    let a = csc_from_columns(rows.len(), NV, |col| {
-        rows.iter()
-            .enumerate()
-            .map(move |(r, (row, _))| (r, row[col]))
-    });
-    let b: Vec<f64> = rows.iter().map(|(_, bound)| *bound).collect();
-    let cones = [NonnegativeConeT(b.len())];
+    let problem = ClarabelProblem::new(instance);
     for tolerance in [1e-14, 1e-12, 1e-10] {
+        let solver = problem.solve(&instance.g, tolerance);
+        if solver.solution.status == SolverStatus::Solved {
+            return solver.solution.x.clone();
+        }
+    }
+    panic!("clarabel did not solve the instance");
+}
+
+/// `P` (upper triangle), `A`, `b` of clarabel's form.
+struct ClarabelProblem {
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+}
+
+impl ClarabelProblem {
+    fn new<const NV: usize, const NC: usize>(instance: &Instance<NV, NC>) -> Self {
+        let unit = |i: usize, sign: f64| {
+            let mut row = vec![0.0; NV];
+            row[i] = sign;
+            row
+        };
+        let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
+        for i in 0..NV {
+            if instance.ub[i].is_finite() {
+                rows.push((unit(i, 1.0), instance.ub[i]));
+            }
+            if instance.lb[i].is_finite() {
+                rows.push((unit(i, -1.0), -instance.lb[i]));
+            }
+        }
+        for j in 0..NC {
+            if instance.uc[j].is_finite() {
+                rows.push((instance.c[j].to_vec(), instance.uc[j]));
+            }
+            if instance.lc[j].is_finite() {
+                rows.push((instance.c[j].iter().map(|v| -v).collect(), -instance.lc[j]));
+            }
+        }
+        let p = csc_from_columns(NV, NV, |col| {
+            (0..=col).map(move |row| (row, instance.h[row][col]))
+        });
+        let a = csc_from_columns(rows.len(), NV, |col| {
+            rows.iter()
+                .enumerate()
+                .map(move |(r, (row, _))| (r, row[col]))
+        });
+        let b = rows.iter().map(|(_, bound)| *bound).collect();
+        Self { p, a, b }
+    }
+
+    fn solve(&self, g: &[f64], tolerance: f64) -> DefaultSolver<f64> {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .tol_gap_abs(tolerance)
@@ -348,14 +367,12 @@ fn clarabel_solution<const NV: usize, const NC: usize>(instance: &Instance<NV, N
             .max_iter(200)
             .build()
             .expect("settings");
-        let mut solver =
-            DefaultSolver::new(&p, &instance.g, &a, &b, &cones, settings).expect("clarabel setup");
+        let cones = [NonnegativeConeT(self.b.len())];
+        let mut solver = DefaultSolver::new(&self.p, g, &self.a, &self.b, &cones, settings)
+            .expect("clarabel setup");
         solver.solve();
-        if solver.solution.status == SolverStatus::Solved {
-            return solver.solution.x.clone();
-        }
+        solver
     }
-    panic!("clarabel did not solve the instance");
 }
 
 /// A CSC matrix from `(row, value)` entries per column (zeros dropped).
@@ -692,6 +709,7 @@ fn timing_report() {
             weakly_active: 0.0,
         };
         let mut tallies: [Tally; 5] = Default::default();
+        let mut clarabel = Tally::default();
         for _ in 0..RUNS {
             let base = random_instance::<120, 60>(&mut rng, shape);
             let vectors = perturbed_vectors(&mut rng, &base, 1e-2);
@@ -740,15 +758,23 @@ fn timing_report() {
                 factor(qp, &next);
                 solve(qp, &next)
             }));
+            // Reference: clarabel (setup + solve) at its default tolerances 1e-8.
+            let problem = ClarabelProblem::new(&vectors);
+            let start = std::time::Instant::now();
+            let reference = problem.solve(&vectors.g, 1e-8);
+            clarabel.seconds += start.elapsed().as_secs_f64();
+            clarabel.iterations += reference.solution.iterations as usize;
+            clarabel.count += 1;
         }
         let mean_active = tallies[1].active as f64 / RUNS as f64;
         println!(
-            "{label:>4} active (mean {mean_active:4.1}): set_matrices {:6.0} us | solve cold {} warm {} | set_matrices + solve cold {} warm {}",
+            "{label:>4} active (mean {mean_active:4.1}): set_matrices {:4.0} us | solve cold {} warm {} | set_matrices + solve cold {} warm {} | clarabel {}",
             tallies[0].seconds / RUNS as f64 * 1e6,
             tallies[1].report(),
             tallies[2].report(),
             tallies[3].report(),
             tallies[4].report(),
+            clarabel.report(),
         );
     }
 }
@@ -908,4 +934,51 @@ fn iteration_cap_returns_max_iterations_with_a_point_in_the_box() {
     qp.cold_start();
     let cold = problem.solve(&mut qp, MAX_ITER);
     assert!(cold.iterations > 1, "{cold:?}");
+}
+
+/// Arbitrary data (extreme magnitudes, infinities, NaN, contradictory bounds, tiny caps): never a
+/// panic, and `Optimal` only with a finite solution in the box.
+#[test]
+fn arbitrary_inputs_never_panic() {
+    let mut rng = StdRng::seed_from_u64(9);
+    let mut qp = DenseQp::<8, 3>::new_boxed();
+    let special = [0.0, 1e-300, 1e300, f64::INFINITY, f64::NAN, 1.0];
+    let value = |rng: &mut StdRng| {
+        if rng.random_bool(0.01) {
+            let v = special[rng.random_range(0..special.len())];
+            if rng.random_bool(0.5) { v } else { -v }
+        } else {
+            uniform(rng, -2.0, 2.0)
+        }
+    };
+    for _ in 0..3000 {
+        let mut h = [[0.0; 8]; 8];
+        let mut c = [[0.0; 8]; 3];
+        for (i, row) in h.iter_mut().enumerate() {
+            row[i] = 1.0 + uniform(&mut rng, 0.0, 1.0);
+        }
+        if rng.random_bool(0.3) {
+            h.iter_mut().flatten().for_each(|v| *v += value(&mut rng));
+        }
+        c.iter_mut().flatten().for_each(|v| *v = value(&mut rng));
+        let matrices = qp.set_matrices(&h, &c);
+        let vector = |rng: &mut StdRng| -> [f64; 8] { std::array::from_fn(|_| value(rng)) };
+        let (g, mut lb, mut ub) = (vector(&mut rng), vector(&mut rng), vector(&mut rng));
+        let mut lc: [f64; 3] = std::array::from_fn(|_| value(&mut rng));
+        let mut uc: [f64; 3] = std::array::from_fn(|_| value(&mut rng));
+        if rng.random_bool(0.9) {
+            let ordered = |(l, u): (&mut f64, &mut f64)| (*l, *u) = (l.min(*u), l.max(*u));
+            lb.iter_mut().zip(&mut ub).for_each(ordered);
+            lc.iter_mut().zip(&mut uc).for_each(ordered);
+        }
+        let outcome = qp.solve(&g, &lb, &ub, &lc, &uc, rng.random_range(0..30));
+        if let Err(status) = matrices {
+            assert_eq!(outcome.status, status);
+        }
+        if outcome.status == QpStatus::Optimal {
+            for ((z, l), u) in qp.solution().iter().zip(lb).zip(ub) {
+                assert!(z.is_finite() && l <= *z && z <= &u, "{z} not in [{l}, {u}]");
+            }
+        }
+    }
 }
