@@ -156,7 +156,9 @@ pub enum QpStatus {
 #[derive(Debug, Clone, Copy)]
 pub struct QpOutcome {
     pub status: QpStatus,
-    /// Working-set changes (constraint additions and drops) made by this solve.
+    /// Working-set changes (constraint additions and drops) made by this solve: what
+    /// `max_iter` caps. The re-factorization of the warm working set after new matrices is
+    /// not counted (see the module documentation, "Warm start").
     pub iterations: usize,
     /// Constraints in the final working set.
     pub active_constraints: usize,
@@ -287,7 +289,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// Matrix phase: factors `H = L L^T`, forms `L^{-T}`, scales the rows of `C`. Cost
-    /// `O(NV^3 / 3 + NV^3 / 6 + NC NV)`.
+    /// `NV^3 / 3` multiply-adds (Cholesky and triangular inverse, `NV^3 / 6` each) + `NC NV`.
     ///
     /// Only the symmetric part of `h` matters (`(H + H^T) / 2` is factored). `Err(NonFinite)` for
     /// a non-finite entry, `Err(NotConvex)` when `H` is not numerically positive definite (a
@@ -353,11 +355,12 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// matrices are not usable, nothing changes (solution, multipliers and working set are those
     /// of the previous solve).
     ///
-    /// The solution always lies in the box `[lb, ub]`. On `Optimal` it is the QP solution. On
-    /// `MaxIterations` and `Infeasible` it is the best available primal point: the last dual
-    /// iterate (the minimizer subject to the working set as equalities, whose cost is a lower
-    /// bound on the optimal cost), moved into the box; the general rows may be violated. The
-    /// multipliers are those of that iterate, the working set is kept for the next warm start.
+    /// The solution lies in the box `[lb, ub]` (unless it overflowed: `NonFinite`). On `Optimal`
+    /// it is the QP solution. On `MaxIterations` and `Infeasible` it is the best available
+    /// primal point: the last dual iterate (which satisfies the working set with equality and
+    /// whose cost is a lower bound on the optimal cost), moved into the box; the general rows
+    /// may be violated. The multipliers are those of that iterate; the working set is kept for
+    /// the next warm start.
     pub fn solve(
         &mut self,
         g: &[f64; NV],

@@ -74,6 +74,7 @@ pub(super) struct Blocking {
     pub(super) step: f64,
 }
 
+/// The working constraints, their multipliers, the factorization `J`, `R`, and the candidate.
 pub(super) struct WorkingSet<const NV: usize, const NC: usize> {
     /// `J`, column-major: `j[k]` is column `k`.
     j: [[f64; NV]; NV],
