@@ -86,6 +86,11 @@ fn cases() -> Vec<([f64; NX], [f64; N + 1])> {
         let wind = std::array::from_fn(|j| mean + amp * (freq * j as f64 * TS).sin());
         out.push((x0, wind));
     }
+    // Hard cases: far off the reference in strong wind, near the tilt bound, yawed.
+    let strong: [f64; N + 1] = std::array::from_fn(|j| 11.0 + 2.0 * (2.0 * j as f64 * TS).sin());
+    out.push(([3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], strong));
+    out.push(([-2.5, 1.5, 0.5, 2.0, -1.0, 0.0, 0.5, -0.5, 0.2], strong));
+    out.push(([0.0, 0.0, 0.0, -3.0, 3.0, 1.0, 0.55, 0.55, -0.4], [2.0; N + 1]));
     out
 }
 
