@@ -7,9 +7,12 @@ use mpc_generated::qp::DenseQp;
 use mpc_generated::{Params, Solver, N, NC, NU, NV, NX};
 use windmpc::sim::nominal::gusts_around;
 
+/// A state with the wind preview the controller saw there.
+type LoopPoint = ([f64; NX], [f64; N + 1]);
+
 /// States and previews of the first `steps` steps of the closed loop from `x0` in gusts around
 /// `mean` m/s (plant: the model itself), and a solver warmed up on them.
-fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<([f64; NX], [f64; N + 1])>, Solver) {
+fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<LoopPoint>, Solver) {
     let params = Params::default();
     let wind = gusts_around(mean);
     let mut solver = Solver::new(params);
