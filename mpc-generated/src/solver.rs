@@ -114,16 +114,55 @@ impl Default for SqpOptions {
     }
 }
 
-/// A view of the condensed QP `min 1/2 du' H du + g' du, lb <= du <= ub, lc <= C du <= uc`.
+/// A view of the condensed QP `min 1/2 z' H z + g' z, lb <= z <= ub, lc <= C z <= uc` in QP
+/// order (`z` holds `du` with the stages reversed, see [`qp_index`]), with `H = L L'`.
 #[derive(Debug, Clone, Copy)]
 pub struct CondensedQp<'a> {
-    pub h: &'a [[f64; NV]; NV],
+    /// Lower Cholesky factor of `H` (zero above the diagonal).
+    pub l: &'a [[f64; NV]; NV],
     pub c: &'a [[f64; NV]; NC],
     pub g: &'a [f64; NV],
     pub lb: &'a [f64; NV],
     pub ub: &'a [f64; NV],
     pub lc: &'a [f64; NC],
     pub uc: &'a [f64; NC],
+}
+
+impl CondensedQp<'_> {
+    /// `H = L L'` (allocates; for tests and benchmarks, not the control step).
+    pub fn hessian(&self) -> Box<[[f64; NV]; NV]> {
+        let mut h: Box<[[f64; NV]; NV]> = bytemuck::zeroed_box();
+        for i in 0..NV {
+            for j in 0..=i {
+                let v: f64 = (0..=j).map(|k| self.l[i][k] * self.l[j][k]).sum();
+                h[i][j] = v;
+                h[j][i] = v;
+            }
+        }
+        h
+    }
+}
+
+/// Position of `du_stage[r]` among the QP's variables: stages in reverse order, so that the
+/// Riccati recursion, which eliminates the last stage first, yields a lower-triangular factor.
+pub fn qp_index(stage: usize, r: usize) -> usize {
+    (N - 1 - stage) * NU + r
+}
+
+/// Cholesky factor of a small symmetric positive definite matrix (lower triangle read).
+fn cholesky_small<const K: usize>(m: &[[f64; K]; K]) -> Option<[[f64; K]; K]> {
+    let mut l = [[0.0; K]; K];
+    for j in 0..K {
+        let d = m[j][j] - (0..j).map(|q| l[j][q] * l[j][q]).sum::<f64>();
+        if !(d.is_finite() && d > 0.0) {
+            return None;
+        }
+        l[j][j] = d.sqrt();
+        for i in j + 1..K {
+            l[i][j] = (m[i][j] - (0..j).map(|q| l[i][q] * l[j][q]).sum::<f64>()) / l[j][j];
+        }
+    }
+    Some(l)
 }
 
 /// Everything a step touches, sized at compile time.
@@ -140,11 +179,11 @@ struct Workspace {
     defect: [[f64; NX]; N],
     /// `sens[s][i] = d x_{s+1} / d u_i` for `i <= s`.
     sens: [[[[f64; NU]; NX]; N]; N],
-    /// Backward recursion of the Hessian condensing, one column block at a time.
-    lam: [[[f64; NU]; NX]; N + 1],
     /// State deviation with `du = 0` (free response), then the full step `dx`.
     dx: [[f64; NX]; N + 1],
-    h: [[f64; NV]; NV],
+    /// Lower Cholesky factor of the condensed Hessian, QP order (zero above the diagonal).
+    l: [[f64; NV]; NV],
+    h_shim: [[f64; NV]; NV],
     c: [[f64; NV]; NC],
     grad: [f64; NV],
     lb: [f64; NV],
@@ -243,7 +282,7 @@ impl Solver {
     /// tests that hold the dense QP solver against others.
     pub fn condensed_qp(&self) -> CondensedQp<'_> {
         let ws = &*self.ws;
-        CondensedQp { h: &ws.h, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
+        CondensedQp { l: &ws.l, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
     }
 
     /// Cold start around `x0`.
@@ -291,9 +330,20 @@ impl Solver {
             self.reset();
             return Err(Status::NonFiniteInput);
         }
-        self.condense_matrices();
-        let ws = &*self.ws;
-        if let Err(status) = self.qp.set_matrices(&ws.h, &ws.c) {
+        if !self.condense_matrices() {
+            self.ws.prepared = false;
+            return Err(Status::NotConvex);
+        }
+        // TEMPORARY until DenseQp::set_cholesky lands: H = L L' and the QP's own factorization.
+        let ws = &mut *self.ws;
+        for i in 0..NV {
+            for j in 0..=i {
+                let v: f64 = (0..=j).map(|k| ws.l[i][k] * ws.l[j][k]).sum();
+                ws.h_shim[i][j] = v;
+                ws.h_shim[j][i] = v;
+            }
+        }
+        if let Err(status) = self.qp.set_matrices(&ws.h_shim, &ws.c) {
             self.ws.prepared = false;
             return Err(qp_status(status));
         }
@@ -378,9 +428,10 @@ impl Solver {
             && ws.b.iter().all(|b| b.iter().all(|r| all_finite(r)))
     }
 
-    /// `sens`, the condensed Hessian `H` (O(N^2) backward recursion) and the rows `C` of the
-    /// bounded states.
-    fn condense_matrices(&mut self) {
+    /// `sens`, the Cholesky factor of the condensed Hessian (by the backward Riccati recursion,
+    /// see [`Solver::factor_hessian`]) and the rows `C` of the bounded states. Returns `false`
+    /// when a Riccati pivot is not positive definite.
+    fn condense_matrices(&mut self) -> bool {
         let ws = &mut *self.ws;
         // Sensitivities: d x_{i+1} / d u_i = B_i, then d x_{s+1} / d u_i = A_s d x_s / d u_i.
         for i in 0..N {
@@ -390,44 +441,97 @@ impl Solver {
                 jac_x_mul::<NU>(&ws.a[s], &done[s - 1][i], &mut rest[0][i]);
             }
         }
-        // Column block k of H: L_s = W_s G_sk + A_s' L_{s+1} from s = N down to k + 1, where
-        // G_sk = sens[s-1][k] and W_N = P; then H_ik = B_i' L_{i+1} for i >= k.
-        for k in 0..N {
-            for s in (k + 1..=N).rev() {
-                let g_sk = &ws.sens[s - 1][k];
-                let mut next = [[0.0; NU]; NX];
-                if s < N {
-                    jac_x_t_mul::<NU>(&ws.a[s], &ws.lam[s + 1], &mut next);
-                }
-                let w = if s == N { &P_DIAG } else { &Q_DIAG };
-                for r in 0..NX {
-                    for c in 0..NU {
-                        ws.lam[s][r][c] = w[r] * g_sk[r][c] + next[r][c];
-                    }
-                }
-            }
-            for i in k..N {
-                let mut block = [[0.0; NU]; NU];
-                jac_u_t_mul::<NU>(&ws.b[i], &ws.lam[i + 1], &mut block);
-                for r in 0..NU {
-                    for c in 0..NU {
-                        let v = block[r][c] + if i == k && r == c { R_DIAG[r] } else { 0.0 };
-                        ws.h[i * NU + r][k * NU + c] = v;
-                        ws.h[k * NU + c][i * NU + r] = v;
-                    }
-                }
-            }
-        }
         // Rows of the bounded states: stage s = 1..N, row (s-1) NB + b, entries G_si[state][:].
         for s in 1..=N {
             for (bi, &state) in BOUNDED_STATES.iter().enumerate() {
                 let row = &mut ws.c[(s - 1) * NB + bi];
                 row.fill(0.0);
                 for i in 0..s {
-                    row[i * NU..(i + 1) * NU].copy_from_slice(&ws.sens[s - 1][i][state]);
+                    for r in 0..NU {
+                        row[qp_index(i, r)] = ws.sens[s - 1][i][state][r];
+                    }
                 }
             }
         }
+        self.factor_hessian()
+    }
+
+    /// The lower Cholesky factor `L` of the condensed Hessian in QP order (stages reversed, see
+    /// [`qp_index`]), without forming the Hessian: eliminating `du_{N-1}` first is one step of
+    /// the backward Riccati recursion. With `P_N = P` and, for `k = N-1 .. 0`,
+    ///
+    /// ```text
+    /// M_k = R + B_k' P_{k+1} B_k = D_k D_k'        (diagonal block of L: D_k)
+    /// S_k = B_k' P_{k+1} A_k,   K_k = D_k^-1 S_k
+    /// L[du_i, du_k] = (K_k G_ki)'   for i < k      (G_ki = d x_k / d u_i)
+    /// P_k = Q + A_k' P_{k+1} A_k - K_k' K_k
+    /// ```
+    ///
+    /// O(N nx^3 + N^2 nx nu^2) instead of forming `H` (O(N^2 nx^2 nu)) and factoring it
+    /// (O(N^3 nu^3)).
+    fn factor_hessian(&mut self) -> bool {
+        let ws = &mut *self.ws;
+        let mut p = [[0.0; NX]; NX];
+        for i in 0..NX {
+            p[i][i] = P_DIAG[i];
+        }
+        for k in (0..N).rev() {
+            let (a, b) = (&ws.a[k], &ws.b[k]);
+            let mut bt_p = [[0.0; NX]; NU];
+            jac_u_t_mul::<NX>(b, &p, &mut bt_p);
+            let mut m = [[0.0; NU]; NU];
+            for r in 0..NU {
+                for c in 0..=r {
+                    let v: f64 = (0..NX).map(|j| bt_p[r][j] * b[j][c]).sum();
+                    m[r][c] = v + if r == c { R_DIAG[r] } else { 0.0 };
+                }
+            }
+            let Some(d) = cholesky_small(&m) else { return false };
+            for r in 0..NU {
+                for c in 0..=r {
+                    ws.l[qp_index(k, r)][qp_index(k, c)] = d[r][c];
+                }
+            }
+            if k == 0 {
+                break;
+            }
+            // S' = A' (B' P)' = A' P B, then K = D^-1 S by forward substitution.
+            let pb: [[f64; NU]; NX] = std::array::from_fn(|i| std::array::from_fn(|r| bt_p[r][i]));
+            let mut st = [[0.0; NU]; NX];
+            jac_x_t_mul::<NU>(a, &pb, &mut st);
+            let mut kt = [[0.0; NX]; NU];
+            for r in 0..NU {
+                for j in 0..NX {
+                    let partial: f64 = (0..r).map(|q| d[r][q] * kt[q][j]).sum();
+                    kt[r][j] = (st[j][r] - partial) / d[r][r];
+                }
+            }
+            // Off-diagonal blocks: L[du_i rows][du_k columns] = (K_k G_ki)'.
+            for i in 0..k {
+                let g = &ws.sens[k - 1][i];
+                for r in 0..NU {
+                    for c in 0..NU {
+                        let e: f64 = (0..NX).map(|j| kt[r][j] * g[j][c]).sum();
+                        ws.l[qp_index(i, c)][qp_index(k, r)] = e;
+                    }
+                }
+            }
+            // P_k = Q + A' P A - K' K.
+            let mut at_p = [[0.0; NX]; NX];
+            jac_x_t_mul::<NX>(a, &p, &mut at_p);
+            let pa: [[f64; NX]; NX] = std::array::from_fn(|i| std::array::from_fn(|j| at_p[j][i]));
+            let mut at_p_a = [[0.0; NX]; NX];
+            jac_x_t_mul::<NX>(a, &pa, &mut at_p_a);
+            for i in 0..NX {
+                for j in 0..=i {
+                    let kk: f64 = (0..NU).map(|r| kt[r][i] * kt[r][j]).sum();
+                    let v = at_p_a[i][j] - kk + if i == j { Q_DIAG[i] } else { 0.0 };
+                    p[i][j] = v;
+                    p[j][i] = v;
+                }
+            }
+        }
+        true
     }
 
     /// Vector condensing, QP, full step.
@@ -456,13 +560,13 @@ impl Solver {
             }
             let gi = jac_u_t_mul_vec(&ws.b[s - 1], &l);
             for r in 0..NU {
-                ws.grad[(s - 1) * NU + r] = gi[r] + R_DIAG[r] * (ws.ubar[s - 1][r] - hover[r]);
+                ws.grad[qp_index(s - 1, r)] = gi[r] + R_DIAG[r] * (ws.ubar[s - 1][r] - hover[r]);
             }
         }
         for i in 0..N {
             for r in 0..NU {
-                ws.lb[i * NU + r] = bounds.u_lower[r] - ws.ubar[i][r];
-                ws.ub[i * NU + r] = bounds.u_upper[r] - ws.ubar[i][r];
+                ws.lb[qp_index(i, r)] = bounds.u_lower[r] - ws.ubar[i][r];
+                ws.ub[qp_index(i, r)] = bounds.u_upper[r] - ws.ubar[i][r];
             }
         }
         for s in 1..=N {
@@ -483,8 +587,7 @@ impl Solver {
         let mut step_norm = 0.0f64;
         let mut dxs = ws.dx[0];
         for s in 0..N {
-            let mut du_s = [0.0; NU];
-            du_s.copy_from_slice(&du[s * NU..(s + 1) * NU]);
+            let du_s: [f64; NU] = std::array::from_fn(|r| du[qp_index(s, r)]);
             for i in 0..NX {
                 ws.xbar[s][i] += dxs[i];
                 step_norm = step_norm.max(dxs[i].abs());
@@ -544,4 +647,50 @@ fn qp_status(s: QpStatus) -> Status {
 
 fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Riccati-built factor against the Hessian condensed the plain way,
+    /// `H_ik = sum_{s > max(i,k)} G_si' W_s G_sk + R delta_ik`.
+    #[test]
+    fn riccati_factor_reproduces_the_condensed_hessian() {
+        let mut solver = Solver::default();
+        let mut x0 = [0.0; NX];
+        x0[0] = 1.0;
+        x0[6] = 0.3;
+        x0[8] = 0.5;
+        let wind: [f64; N + 1] = std::array::from_fn(|j| 6.0 + (j as f64 * 0.3).sin());
+        // Two steps, so the linearization is along a non-trivial shifted trajectory.
+        solver.rti_step(&x0, &wind, &[0.0; NX]);
+        solver.prepare(&wind, &[0.0; NX]).unwrap();
+        let ws = &*solver.ws;
+        let h = solver.condensed_qp().hessian();
+        let mut worst = 0.0f64;
+        let mut scale = 0.0f64;
+        for i in 0..N {
+            for k in 0..N {
+                for r in 0..NU {
+                    for c in 0..NU {
+                        let mut v = if i == k && r == c { R_DIAG[r] } else { 0.0 };
+                        for s in i.max(k) + 1..=N {
+                            let w = if s == N { &P_DIAG } else { &Q_DIAG };
+                            v += (0..NX).map(|j| ws.sens[s - 1][i][j][r] * w[j] * ws.sens[s - 1][k][j][c]).sum::<f64>();
+                        }
+                        worst = worst.max((h[qp_index(i, r)][qp_index(k, c)] - v).abs());
+                        scale = scale.max(v.abs());
+                    }
+                }
+            }
+        }
+        assert!(worst < 1e-10 * scale, "max |L L' - H| = {worst:e} (max |H| = {scale:e})");
+    }
+
+    #[test]
+    fn qp_order_reverses_the_stages() {
+        assert_eq!(qp_index(N - 1, 0), 0);
+        assert_eq!(qp_index(0, NU - 1), NV - 1);
+    }
 }

@@ -218,6 +218,7 @@ fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
         (solver.u0(), false)
     });
     let qp = solver.condensed_qp();
+    let hessian = qp.hessian();
     let reps = config.qp_repetitions.max(1);
 
     let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
@@ -229,7 +230,7 @@ fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
     });
     let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();
     let factorize = time_median(reps, || {
-        let _ = dense.set_matrices(qp.h, qp.c);
+        let _ = dense.set_matrices(&hessian, qp.c);
     });
     let cold = time_median(reps, || {
         dense.cold_start();
@@ -239,7 +240,7 @@ fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
     let warm = time_median(reps, || {
         std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));
     });
-    let h = DMatrix::from_fn(NV, NV, |i, j| qp.h[i][j]);
+    let h = DMatrix::from_fn(NV, NV, |i, j| hessian[i][j]);
     let c = DMatrix::from_fn(NC, NV, |i, j| qp.c[i][j]);
     let clarabel_reps = (reps / 10).max(3);
     let mut z = Vec::new();
