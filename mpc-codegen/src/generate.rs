@@ -72,6 +72,7 @@ pub fn generate(model: &Model, model_label: &str, model_text: &str) -> Generated
     let (dynamics, ops_dynamics) = dynamics_fn(g, &dm.next);
     let (dynamics_jac, ops_jacobian) = dynamics_jac_fn(g, &dm.next, &jac_x, &jac_u);
     let kernels = kernels(&struct_x, &struct_u);
+    let kernel_ops = kernel_ops(&struct_x, &struct_u);
     let consts = constants(model, model_label, model_text, &struct_x, &struct_u, ops_dynamics, ops_jacobian);
 
     let file = quote! {
@@ -79,6 +80,7 @@ pub fn generate(model: &Model, model_label: &str, model_text: &str) -> Generated
         #dynamics
         #dynamics_jac
         #kernels
+        #kernel_ops
     };
     let body = format_tokens(file);
     let header = format!(
@@ -325,6 +327,42 @@ fn sparse_dot(
         })
         .collect();
     if terms.is_empty() { quote!(0.0) } else { quote!(#(#terms)+*) }
+}
+
+/// Floating-point operations of one [`sparse_dot`] (multiplications by a non-unit coefficient
+/// plus the additions joining the terms).
+fn sparse_dot_ops(nonzeros: impl Iterator<Item = (usize, Entry)>) -> usize {
+    let (mut terms, mut mults) = (0usize, 0usize);
+    for (_, e) in nonzeros {
+        match e {
+            Entry::Zero => {}
+            Entry::Constant(1.0) => terms += 1,
+            _ => {
+                terms += 1;
+                mults += 1;
+            }
+        }
+    }
+    mults + terms.saturating_sub(1)
+}
+
+/// Operation counts of the Jacobian kernels (per column for the matrix products).
+fn kernel_ops(sx: &[Vec<Entry>], su: &[Vec<Entry>]) -> TokenStream {
+    let a = (0..NX).map(|i| sparse_dot_ops(sx[i].iter().copied().enumerate())).sum::<usize>();
+    let at = (0..NX).map(|i| sparse_dot_ops((0..NX).map(|j| (j, sx[j][i])))).sum::<usize>();
+    let b = (0..NX).map(|i| sparse_dot_ops(su[i].iter().copied().enumerate())).sum::<usize>();
+    let bt = (0..NU).map(|i| sparse_dot_ops((0..NX).map(|j| (j, su[j][i])))).sum::<usize>();
+    let (a, at, b, bt) = (usize_lit(a), usize_lit(at), usize_lit(b), usize_lit(bt));
+    quote! {
+        /// Operations of `A v` (and of one column of `jac_x_mul`).
+        pub const OPS_JAC_X_MUL_VEC: usize = #a;
+        /// Operations of `A' v` (and of one column of `jac_x_t_mul`).
+        pub const OPS_JAC_X_T_MUL_VEC: usize = #at;
+        /// Operations of `B v`.
+        pub const OPS_JAC_U_MUL_VEC: usize = #b;
+        /// Operations of `B' v` (and of one column of `jac_u_t_mul`).
+        pub const OPS_JAC_U_T_MUL_VEC: usize = #bt;
+    }
 }
 
 /// Products with A and B over their structural nonzeros, as the condensing needs them.

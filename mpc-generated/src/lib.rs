@@ -44,6 +44,7 @@ pub mod generated {
     include!(concat!(env!("OUT_DIR"), "/solver_generated.rs"));
 }
 
+pub mod flops;
 pub mod qp;
 mod solver;
 

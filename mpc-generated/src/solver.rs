@@ -222,6 +222,11 @@ impl Solver {
         }
     }
 
+    /// Bytes the solver holds (workspace and QP), all allocated by [`Solver::new`].
+    pub const fn memory_bytes() -> usize {
+        std::mem::size_of::<Workspace>() + std::mem::size_of::<DenseQp<NV, NC>>() + std::mem::size_of::<Solver>()
+    }
+
     pub fn params(&self) -> &Params {
         &self.params
     }

@@ -78,11 +78,48 @@ pub struct QpBench {
     pub max_solution_difference: f64,
 }
 
+/// The cost floor: operations of one step against the machine's peak.
+#[derive(Debug, Clone, Serialize)]
+pub struct CostFloor {
+    /// Operations of one unconstrained RTI step ([`mpc_generated::flops::rti_step`]).
+    pub ops_prepare: usize,
+    pub ops_feedback: usize,
+    /// Operations / median step time of the first loop (GFLOP/s).
+    pub achieved_gflops: f64,
+    /// One core's double-precision peak: clock x FMA lanes x 2 x 2 FMA units (see
+    /// [`machine_peak`]); `None` where /proc/cpuinfo does not tell.
+    pub peak_gflops_one_core: Option<f64>,
+    pub cpu: String,
+    /// Bytes held by one generated solver.
+    pub solver_memory_bytes: usize,
+}
+
 /// All results of `windmpc bench`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
     pub loops: Vec<LoopBench>,
-    pub qp: QpBench,
+    pub qp: Option<QpBench>,
+    pub cost_floor: CostFloor,
+}
+
+/// One core's peak double-precision GFLOP/s from /proc/cpuinfo: `MHz x lanes x 2 (FMA) x 2
+/// (FMA units)`, lanes 8 with AVX-512, 4 with AVX2, 2 otherwise (x86); the CPU's name.
+pub fn machine_peak() -> (Option<f64>, String) {
+    let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else { return (None, "unknown".into()) };
+    let field = |name: &str| {
+        info.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_once(':')).map(|(_, v)| v.trim().to_string())
+    };
+    let cpu = field("model name").unwrap_or_else(|| "unknown".into());
+    let flags = field("flags").unwrap_or_default();
+    let lanes = if flags.split(' ').any(|f| f == "avx512f") {
+        8.0
+    } else if flags.split(' ').any(|f| f == "avx2") {
+        4.0
+    } else {
+        2.0
+    };
+    let mhz = field("cpu MHz").and_then(|v| v.parse::<f64>().ok());
+    (mhz.map(|m| m * 1e-3 * lanes * 2.0 * 2.0), cpu)
 }
 
 /// Settings of a run.
@@ -94,11 +131,14 @@ pub struct BenchConfig {
     pub repetitions: usize,
     /// Repetitions of each QP timing.
     pub qp_repetitions: usize,
+    /// Only the generated solver (the generic loops and the clarabel QP are skipped; for the
+    /// scaling table).
+    pub generated_only: bool,
 }
 
 impl Default for BenchConfig {
     fn default() -> Self {
-        BenchConfig { duration: 70.0, repetitions: 5, qp_repetitions: 200 }
+        BenchConfig { duration: 70.0, repetitions: 5, qp_repetitions: 200, generated_only: false }
     }
 }
 
@@ -136,7 +176,8 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         progress(&format!("{}: generic reference", sc.name));
         let mut reference = ReferenceSqp::new(spec.clone());
         let mut failures_generic = 0;
-        let generic = run_with(params, config.duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        let generic_duration = if config.generated_only { 0.0 } else { config.duration };
+        let generic = run_with(params, generic_duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
             match reference.rti_step(x, w, &[0.0; NX]) {
                 Ok(s) => (s.u0, false),
                 Err(_) => {
@@ -163,9 +204,23 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
             speedup_vs_generic: r.median / g.median,
         });
     }
-    progress("QP alone");
-    let qp = qp_bench(params, config);
-    BenchReport { loops, qp }
+    let qp = if config.generated_only {
+        None
+    } else {
+        progress("QP alone");
+        Some(qp_bench(params, config))
+    };
+    let ops = mpc_generated::flops::rti_step();
+    let (peak, cpu) = machine_peak();
+    let cost_floor = CostFloor {
+        ops_prepare: ops.prepare,
+        ops_feedback: ops.feedback,
+        achieved_gflops: ops.total() as f64 / (loops[0].generated.median * 1e3),
+        peak_gflops_one_core: peak,
+        cpu,
+        solver_memory_bytes: Solver::memory_bytes(),
+    };
+    BenchReport { loops, qp, cost_floor }
 }
 
 /// The generated loop with prepare and feedback timed apart.

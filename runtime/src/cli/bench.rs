@@ -18,6 +18,9 @@ pub struct BenchArgs {
     /// Timed repetitions of the generated loops (after one warm-up run).
     #[arg(long, default_value_t = 5)]
     pub repetitions: usize,
+    /// Only the generated solver (no generic loops, no clarabel): for the scaling table.
+    #[arg(long)]
+    pub generated_only: bool,
     /// Model file the generic reference reads (must be the one the solver was generated from).
     #[arg(long, default_value = "models/s500.toml")]
     pub model: PathBuf,
@@ -38,7 +41,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         args.model.display()
     );
     let spec = OcpSpec::from_model(&model);
-    let config = BenchConfig { duration: args.duration, repetitions: args.repetitions, ..BenchConfig::default() };
+    let config = BenchConfig {
+        duration: args.duration,
+        repetitions: args.repetitions,
+        generated_only: args.generated_only,
+        ..BenchConfig::default()
+    };
     let bar = indicatif::ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     let report = bench::run(&spec, &config, |stage| bar.set_message(stage.to_string()));
@@ -48,16 +56,29 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     println!("{:<19} {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}", "loop", "solver", "median", "p90", "p99", "max", "x RMSE m");
     for l in &report.loops {
         row(l.name, "generated", &l.generated, l.x_rmse_generated);
+        if args.generated_only {
+            println!("{:<19} prepare {:.1} us + feedback {:.1} us, failures {}", "", l.prepare_us, l.feedback_us, l.failures_generated);
+            continue;
+        }
         row(l.name, "generic", &l.generic, l.x_rmse_generic);
         println!(
             "{:<19} speedup {:.1}x, prepare {:.1} us + feedback {:.1} us, max |u0 diff| {:.1e}, failures {} / {}",
             "", l.speedup_vs_generic, l.prepare_us, l.feedback_us, l.max_u0_difference, l.failures_generated, l.failures_generic
         );
     }
-    let q = &report.qp;
-    println!("one step's phases and the QP alone (constrained loop, {} active constraints), us:", q.active_constraints);
-    println!("  linearize (N x dynamics_jac) {:.1}, factorize {:.1}, dense QP cold {:.1} / warm {:.1}, clarabel on the condensed QP {:.1} (max |z diff| {:.1e})",
-        q.linearize_us, q.factorize_us, q.solve_cold_us, q.solve_warm_us, q.clarabel_condensed_us, q.max_solution_difference);
+    if let Some(q) = &report.qp {
+        println!("one step's phases and the QP alone (constrained loop, {} active constraints), us:", q.active_constraints);
+        println!(
+            "  linearize (N x dynamics_jac) {:.1}, QP matrix phase {:.1}, dense QP cold {:.1} / warm {:.1}, clarabel on the condensed QP {:.1} (max |z diff| {:.1e})",
+            q.linearize_us, q.factorize_us, q.solve_cold_us, q.solve_warm_us, q.clarabel_condensed_us, q.max_solution_difference
+        );
+    }
+    let c = &report.cost_floor;
+    let peak = c.peak_gflops_one_core.map_or("unknown".to_string(), |p| format!("{p:.0} GFLOP/s"));
+    println!(
+        "cost floor: {} operations per step ({} prepare + {} feedback), {:.2} GFLOP/s achieved against a one-core peak of {} ({}); solver memory {} kB",
+        c.ops_prepare + c.ops_feedback, c.ops_prepare, c.ops_feedback, c.achieved_gflops, peak, c.cpu, c.solver_memory_bytes / 1024
+    );
 
     if let Some(path) = &args.json {
         let main = &report.loops[0];
@@ -66,6 +87,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             "speedup_vs_generic": main.speedup_vs_generic,
             "loops": report.loops,
             "qp": report.qp,
+            "cost_floor": report.cost_floor,
             "model": mpc_generated::generated::MODEL_FILE,
         });
         std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
