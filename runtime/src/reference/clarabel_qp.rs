@@ -8,6 +8,7 @@ use super::error::ReferenceError;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::DMatrix;
+use std::time::Instant;
 
 /// The primal solution of [`solve_dense_qp`] and how clarabel got there.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,6 +18,11 @@ pub struct DenseQpSolution {
     pub status: String,
     /// Interior-point iterations.
     pub iterations: u32,
+    /// Clarabel's objective `1/2 z'Hz + g'z` at `z`.
+    pub obj_val: f64,
+    /// Wall-clock time of clarabel's setup (`DefaultSolver::new`) and of its solve (us).
+    pub setup_us: f64,
+    pub solve_us: f64,
 }
 
 /// Clarabel's duality-gap and feasibility tolerances, far below its 1e-8 defaults so that the
@@ -45,15 +51,52 @@ pub fn solve_dense_qp(
     let rows = constraint_rows(lb, ub, lc, uc);
     let (a, b, cones) = assemble_constraints(&rows, c, nv);
     let p = upper_triangle_csc(h);
+    let run = run_clarabel(&p, g, &a, &b, &cones)?;
+    Ok(DenseQpSolution {
+        z: run.x,
+        status: run.status,
+        iterations: run.iterations,
+        obj_val: run.obj_val,
+        setup_us: run.setup_us,
+        solve_us: run.solve_us,
+    })
+}
+
+/// One clarabel solve that ended `Solved` or `AlmostSolved`, with its setup and solve times.
+pub(super) struct ClarabelRun {
+    pub x: Vec<f64>,
+    pub status: String,
+    pub iterations: u32,
+    pub obj_val: f64,
+    pub setup_us: f64,
+    pub solve_us: f64,
+}
+
+/// `min 1/2 x'Px + q'x  s.t.  A x + s = b, s in cones` with [`settings`], setup and solve timed
+/// separately; any status but `Solved` / `AlmostSolved` is an error.
+pub(super) fn run_clarabel(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<ClarabelRun, ReferenceError> {
+    let start = Instant::now();
     let mut solver =
-        DefaultSolver::new(&p, g, &a, &b, &cones, settings()).map_err(|e| ReferenceError::QpSetup(e.to_string()))?;
+        DefaultSolver::new(p, q, a, b, cones, settings()).map_err(|e| ReferenceError::QpSetup(e.to_string()))?;
+    let setup_us = start.elapsed().as_secs_f64() * 1e6;
+    let start = Instant::now();
     solver.solve();
+    let solve_us = start.elapsed().as_secs_f64() * 1e6;
     let s = &solver.solution;
     match s.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DenseQpSolution {
-            z: s.x.clone(),
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(ClarabelRun {
+            x: s.x.clone(),
             status: s.status.to_string(),
             iterations: s.iterations,
+            obj_val: s.obj_val,
+            setup_us,
+            solve_us,
         }),
         status => Err(ReferenceError::QpFailed {
             status: status.to_string(),

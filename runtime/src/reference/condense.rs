@@ -19,9 +19,9 @@ type Vx = SVector<f64, NX>;
 
 /// The shooting constraints linearized at the guess: `A_j`, `B_j` and the defects `d_j`.
 pub(super) struct Linearization {
-    a: Vec<Mx>,
-    b: Vec<Mu>,
-    d: Vec<Vx>,
+    pub a: Vec<Mx>,
+    pub b: Vec<Mu>,
+    pub d: Vec<Vx>,
 }
 
 /// `A_j = dF/dx`, `B_j = dF/du` at `(xbar_j, ubar_j, w_j)` and `d_j = F(..) - xbar_{j+1}`.

@@ -44,6 +44,11 @@
 //!    ([`solve_dense_qp`]);
 //! 3. `xbar += dx`, `ubar += du`.
 //!
+//! The same subproblem in sparse, uncondensed form (variables `dx_0..N`, `du_0..N-1`, the
+//! linearized dynamics as equality rows, `P` diagonal and `A` block-banded) is solved by clarabel
+//! in [`solve_sparse_subproblem`], for comparison with the condensed form
+//! ([`solve_condensed_subproblem`]); [`ReferenceSqp::sparse_subproblem`] does it at the SQP's guess.
+//!
 //! A cold start (first call or after [`ReferenceSqp::reset`]) sets `xbar_j = x0`,
 //! `ubar_j = u_hover`. [`ReferenceSqp::solve`] cold-starts and iterates until
 //! `max(|du|_inf, |dx|_inf) < tol` ([`DEFAULT_TOL`] = 1e-10) or `max_iter`.
@@ -58,10 +63,12 @@ mod condense;
 pub mod dual;
 mod error;
 pub mod ode;
+pub mod sparse_qp;
 pub mod sqp;
 
 pub use clarabel_qp::{DenseQpSolution, solve_dense_qp};
 pub use dual::{Dual, Scalar};
 pub use error::ReferenceError;
 pub use ode::{PhysicalParams, ode, rk4_jacobians, rk4_step};
-pub use sqp::{DEFAULT_TOL, OcpSpec, ReferenceSolution, ReferenceSqp};
+pub use sparse_qp::{SubproblemStep, solve_condensed_subproblem, solve_sparse_subproblem};
+pub use sqp::{DEFAULT_TOL, Guess, OcpSpec, ReferenceSolution, ReferenceSqp};

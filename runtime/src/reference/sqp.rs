@@ -5,6 +5,7 @@ use super::clarabel_qp::solve_dense_qp;
 use super::condense::{CondensedQp, linearize};
 pub use super::error::ReferenceError;
 use super::ode::{PhysicalParams, rk4_step};
+use super::sparse_qp::{SubproblemStep, solve_condensed_subproblem, solve_sparse_subproblem};
 use mpc_codegen::model::Model;
 
 const NX: usize = 9;
@@ -189,6 +190,13 @@ pub struct ReferenceSolution {
     pub cost: f64,
 }
 
+/// The SQP's guess `(xbar_0..N, ubar_0..N-1)`, the point the next iteration linearizes at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Guess<'a> {
+    pub x: &'a [[f64; NX]],
+    pub u: &'a [[f64; NU]],
+}
+
 /// The generic reference SQP: Gauss-Newton, multiple shooting, full steps, condensed dense QP
 /// solved by clarabel. It keeps its guess between calls (for RTI and warm starts).
 #[derive(Debug, Clone)]
@@ -218,6 +226,40 @@ impl ReferenceSqp {
     /// Forgets the guess: the next call cold-starts.
     pub fn reset(&mut self) {
         self.cold = true;
+    }
+
+    /// The current guess, `None` before the first call or after [`reset`](Self::reset).
+    pub fn guess(&self) -> Option<Guess<'_>> {
+        (!self.cold).then_some(Guess {
+            x: &self.xbar,
+            u: &self.ubar,
+        })
+    }
+
+    /// The next iteration's subproblem at the current guess (cold-started if there is none, no
+    /// shift), in sparse form by clarabel; the guess is not updated.
+    pub fn sparse_subproblem(
+        &mut self,
+        x0: &[f64; NX],
+        wind: &[f64],
+        xref: &[f64; NX],
+    ) -> Result<SubproblemStep, ReferenceError> {
+        self.check_inputs(x0, wind, xref)?;
+        self.cold_start_if_needed(x0);
+        solve_sparse_subproblem(&self.spec, &self.xbar, &self.ubar, wind, x0, xref)
+    }
+
+    /// [`sparse_subproblem`](Self::sparse_subproblem) by the condensed path: the step that
+    /// [`solve_warm`](Self::solve_warm) with `max_iter = 1` would take.
+    pub fn condensed_subproblem(
+        &mut self,
+        x0: &[f64; NX],
+        wind: &[f64],
+        xref: &[f64; NX],
+    ) -> Result<SubproblemStep, ReferenceError> {
+        self.check_inputs(x0, wind, xref)?;
+        self.cold_start_if_needed(x0);
+        solve_condensed_subproblem(&self.spec, &self.xbar, &self.ubar, wind, x0, xref)
     }
 
     /// Iterates from a cold start until `max(|du|_inf, |dx|_inf) < tol` or `max_iter` iterations.
