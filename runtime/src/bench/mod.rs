@@ -11,7 +11,7 @@
 //! inputs must agree step by step (the largest |u0 difference| is reported). Times are
 //! wall-clock per control step; the generated loop is repeated and the first run discarded as
 //! warm-up. The QP alone is timed on the condensed QP of one step of the constrained loop.
-use crate::reference::{solve_dense_qp, OcpSpec, ReferenceSqp};
+use crate::reference::{solve_dense_qp, solve_sparse_subproblem, OcpSpec, ReferenceSqp};
 use crate::sim::nominal::{gusts_around, median, percentile, run_with, LoopResult, Preview};
 use mpc_generated::generated::dynamics_jac;
 use mpc_generated::qp::DenseQp;
@@ -74,6 +74,10 @@ pub struct QpBench {
     pub active_constraints: usize,
     /// clarabel on the same condensed QP, setup + solve (us).
     pub clarabel_condensed_us: f64,
+    /// clarabel on the sparse (uncondensed, multiple-shooting) QP of the same iterate: setup and
+    /// solve (us).
+    pub clarabel_sparse_setup_us: f64,
+    pub clarabel_sparse_solve_us: f64,
     /// max |z_dense - z_clarabel|.
     pub max_solution_difference: f64,
 }
@@ -208,7 +212,7 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         None
     } else {
         progress("QP alone");
-        Some(qp_bench(params, config))
+        Some(qp_bench(spec, params, config))
     };
     let ops = mpc_generated::flops::rti_step();
     let (peak, cpu) = machine_peak();
@@ -259,16 +263,18 @@ fn max_input_difference(a: &LoopResult, b: &LoopResult) -> f64 {
 
 /// Times the phases of one step and the QP against clarabel on the condensed QP of step 30 of
 /// the constrained loop.
-fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
+fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
     let sc = &SCENARIOS[1];
     let mut solver = Solver::new(params);
     let mut last_wind = [0.0; N + 1];
+    let mut last_x = [0.0; NX];
     let mut taken = 0;
     run_with(params, 1.0, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
         taken += 1;
         if taken <= 30 {
             let _ = solver.rti_step(x, w, &[0.0; NX]);
             last_wind = *w;
+            last_x = *x;
         }
         (solver.u0(), false)
     });
@@ -304,6 +310,13 @@ fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
             z = s.z;
         }
     });
+    let (mut sparse_setup, mut sparse_solve) = (Vec::new(), Vec::new());
+    for _ in 0..clarabel_reps {
+        if let Ok(step) = solve_sparse_subproblem(spec, solver.states(), solver.inputs(), &last_wind, &last_x, &[0.0; NX]) {
+            sparse_setup.push(step.setup_us);
+            sparse_solve.push(step.solve_us);
+        }
+    }
     let max_solution_difference =
         dense.solution().iter().zip(&z).map(|(p, q)| (p - q).abs()).fold(if z.len() == NV { 0.0 } else { f64::NAN }, f64::max);
     QpBench {
@@ -313,6 +326,8 @@ fn qp_bench(params: Params, config: &BenchConfig) -> QpBench {
         solve_warm_us: warm,
         active_constraints: outcome.active_constraints,
         clarabel_condensed_us: clarabel,
+        clarabel_sparse_setup_us: median(&sparse_setup),
+        clarabel_sparse_solve_us: median(&sparse_solve),
         max_solution_difference,
     }
 }

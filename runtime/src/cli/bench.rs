@@ -69,8 +69,12 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if let Some(q) = &report.qp {
         println!("one step's phases and the QP alone (constrained loop, {} active constraints), us:", q.active_constraints);
         println!(
-            "  linearize (N x dynamics_jac) {:.1}, QP matrix phase {:.1}, dense QP cold {:.1} / warm {:.1}, clarabel on the condensed QP {:.1} (max |z diff| {:.1e})",
-            q.linearize_us, q.factorize_us, q.solve_cold_us, q.solve_warm_us, q.clarabel_condensed_us, q.max_solution_difference
+            "  linearize (N x dynamics_jac) {:.1}, QP matrix phase {:.1}, dense QP cold {:.1} / warm {:.1}",
+            q.linearize_us, q.factorize_us, q.solve_cold_us, q.solve_warm_us
+        );
+        println!(
+            "  clarabel: condensed QP {:.1} (max |z diff| vs dense {:.1e}), sparse QP setup {:.1} + solve {:.1}",
+            q.clarabel_condensed_us, q.max_solution_difference, q.clarabel_sparse_setup_us, q.clarabel_sparse_solve_us
         );
     }
     let c = &report.cost_floor;
