@@ -261,20 +261,21 @@ fn max_input_difference(a: &LoopResult, b: &LoopResult) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Times the phases of one step and the QP against clarabel on the condensed QP of step 30 of
-/// the constrained loop.
+/// Times the phases of one step and the QP against clarabel on the first condensed QP of the
+/// constrained loop with an active constraint.
 fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
     let sc = &SCENARIOS[1];
     let mut solver = Solver::new(params);
     let mut last_wind = [0.0; N + 1];
     let mut last_x = [0.0; NX];
-    let mut taken = 0;
-    run_with(params, 1.0, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
-        taken += 1;
-        if taken <= 30 {
-            let _ = solver.rti_step(x, w, &[0.0; NX]);
+    let mut captured = false;
+    run_with(params, 2.0, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        if !captured {
+            let report = solver.rti_step(x, w, &[0.0; NX]);
             last_wind = *w;
             last_x = *x;
+            // Keep the first QP with an active constraint (the constrained loop's start).
+            captured = report.qp_iterations > 0;
         }
         (solver.u0(), false)
     });
