@@ -122,6 +122,7 @@ mod working_set;
 
 use bytemuck::Zeroable;
 
+use factor::Factor;
 use rows::{Bounds, Constraint, RowKind, Side, violation_tolerance};
 use working_set::{Blocking, Normal, WorkingSet};
 
@@ -258,9 +259,10 @@ fn oriented_normal<const NV: usize, const NC: usize>(
 /// Dense strictly convex QP `min 1/2 z^T H z + g^T z, lb <= z <= ub, lc <= C z <= uc`, solved by
 /// a dual active-set method with warm start. All memory is inline; create it with
 /// [`DenseQp::new_boxed`].
+#[derive(Zeroable)]
 pub struct DenseQp<const NV: usize, const NC: usize> {
-    /// `L^{-T}` with `H = L L^T`, column-major (`l_inv_t[col][row]`), upper triangular.
-    l_inv_t: [[f64; NV]; NV],
+    /// `H = L L^T`, and `J0 = L^{-T}` once a constraint has needed it.
+    factor: Factor<NV>,
     /// Rows of `C` scaled to unit norm.
     c_unit: [[f64; NV]; NC],
     /// Norms of the rows of `C` (0 for an all-zero row).
@@ -268,7 +270,7 @@ pub struct DenseQp<const NV: usize, const NC: usize> {
     working_set: WorkingSet<NV, NC>,
     /// The current iterate; after a solve, the solution.
     z: [f64; NV],
-    /// The dual step `r` of the iteration (scratch column in the matrix phase).
+    /// The dual step `r` of the iteration.
     dual_step: [f64; NV],
     bound_multipliers: [f64; NV],
     general_multipliers: [f64; NC],
@@ -277,19 +279,15 @@ pub struct DenseQp<const NV: usize, const NC: usize> {
     refactor_pending: bool,
 }
 
-// SAFETY: every field is an array of (or a struct made only of) `f64`, `usize`, `bool` and
-// `#[repr(u8)]` enums with a zero discriminant, for all of which the all-zero bit pattern is a
-// valid value. (bytemuck's derive cannot see this through const-generic array lengths.)
-unsafe impl<const NV: usize, const NC: usize> Zeroable for DenseQp<NV, NC> {}
-
 impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// A solver without matrices, on the heap (its only allocation), never on the stack.
     pub fn new_boxed() -> Box<Self> {
         bytemuck::zeroed_box()
     }
 
-    /// Matrix phase: factors `H = L L^T`, forms `L^{-T}`, scales the rows of `C`. Cost
-    /// `NV^3 / 3` multiply-adds (Cholesky and triangular inverse, `NV^3 / 6` each) + `NC NV`.
+    /// Matrix phase: factors `H = L L^T` and scales the rows of `C`. Cost `NV^3 / 6`
+    /// multiply-adds (Cholesky) + `NC NV`. `L^{-T}` (another `NV^3 / 6`) is formed only by the
+    /// first `solve` that needs a constraint in its working set.
     ///
     /// Only the symmetric part of `h` matters (`(H + H^T) / 2` is factored). `Err(NonFinite)` for
     /// a non-finite entry, `Err(NotConvex)` when `H` is not numerically positive definite (a
@@ -302,6 +300,29 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         c: &[[f64; NV]; NC],
     ) -> Result<(), QpStatus> {
         let result = self.factor(h, c);
+        self.record_matrices(result)
+    }
+
+    /// Matrix phase with the Cholesky factor given: like [`Self::set_matrices`] for
+    /// `H = L L^T`, without the factorization (cost `NV^2 / 2` for the copy + `NC NV`).
+    ///
+    /// `l` is lower triangular (entries above the diagonal are ignored). `Err(NotConvex)` when
+    /// its lower triangle has a non-finite entry or a diagonal entry is not above
+    /// `sqrt(NV eps) * max_k L_kk` (the pivot test of `set_matrices`: `L L^T` not numerically
+    /// positive definite); `Err(NonFinite)` for a non-finite entry of `c`. Errors and the working
+    /// set behave as in `set_matrices`.
+    pub fn set_cholesky(
+        &mut self,
+        l: &[[f64; NV]; NV],
+        c: &[[f64; NV]; NC],
+    ) -> Result<(), QpStatus> {
+        let result = self.take_cholesky(l, c);
+        self.record_matrices(result)
+    }
+
+    /// Records the outcome of a matrix phase: whether `solve` may run, and that the working set
+    /// must be re-factored.
+    fn record_matrices(&mut self, result: Result<(), QpStatus>) -> Result<(), QpStatus> {
         self.matrices = match result {
             Ok(()) => MatrixState::Ready,
             Err(QpStatus::NonFinite) => MatrixState::NonFinite,
@@ -311,20 +332,30 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         result
     }
 
+    /// Checks the matrices, factors `H`, scales the rows of `C`.
     fn factor(&mut self, h: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
         let finite = |m: &[[f64; NV]]| m.iter().flatten().all(|v| v.is_finite());
         if !finite(h) || !finite(c) {
             return Err(QpStatus::NonFinite);
         }
-        factor::cholesky(h, &mut self.l_inv_t)?;
-        factor::invert_lower_in_place(&mut self.l_inv_t, &mut self.dual_step);
+        self.factor.factor(h)?;
+        factor::normalize_rows(c, &mut self.c_unit, &mut self.c_norm);
+        Ok(())
+    }
+
+    /// Checks `c`, takes `l` (see [`Self::set_cholesky`]), scales the rows of `C`.
+    fn take_cholesky(&mut self, l: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
+        if !c.iter().flatten().all(|v| v.is_finite()) {
+            return Err(QpStatus::NonFinite);
+        }
+        self.factor.set_cholesky(l)?;
         factor::normalize_rows(c, &mut self.c_unit, &mut self.c_norm);
         Ok(())
     }
 
     /// Forgets the working set: the next solve starts from the unconstrained minimizer.
     pub fn cold_start(&mut self) {
-        self.working_set.reset(&self.l_inv_t);
+        self.working_set.reset();
         self.refactor_pending = false;
     }
 
@@ -433,7 +464,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         if self.refactor_pending {
             let c_unit = &self.c_unit;
             self.working_set
-                .refactor(&self.l_inv_t, has_bound, |c| oriented_normal(c_unit, c));
+                .refactor(&mut self.factor, has_bound, |c| oriented_normal(c_unit, c));
             self.refactor_pending = false;
         } else {
             self.working_set.retain(has_bound);
@@ -449,8 +480,12 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         budget: &mut Budget,
     ) -> Result<(), QpStatus> {
         loop {
-            self.working_set
-                .minimize_on_working_set(g, |c| bounds.oriented_value(c), &mut self.z);
+            self.working_set.minimize_on_working_set(
+                g,
+                |c| bounds.oriented_value(c),
+                &self.factor,
+                &mut self.z,
+            );
             let Some(position) = self
                 .working_set
                 .most_negative_multiplier(|c| bounds.is_equality(c))
@@ -539,7 +574,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     ) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
         self.working_set
-            .load_candidate(oriented_normal(&self.c_unit, constraint));
+            .load_candidate(oriented_normal(&self.c_unit, constraint), &mut self.factor);
         let mut slack = -violation.amount;
         let mut candidate_multiplier = 0.0;
         loop {

@@ -1,17 +1,106 @@
-//! Matrix phase: the Cholesky factor of `H` and its inverse transpose `J0 = L^{-T}`, and the
-//! unit-norm scaling of the rows of `C`.
+//! Matrix phase: the Cholesky factor `L` of `H`, its inverse transpose `J0 = L^{-T}` formed on
+//! first demand, and the unit-norm scaling of the rows of `C`.
+
+use bytemuck::Zeroable;
 
 use super::QpStatus;
+
+/// The factorization of `H`: `L` with `H = L L^T` (always), and `J0 = L^{-T}` once some solve
+/// has needed it for these matrices.
+///
+/// A solve with an empty working set needs only `L` (two triangular solves,
+/// [`Self::solve_unconstrained`]); the first constraint added for a given `H` forms `J0`
+/// (`NV^3 / 6` multiply-adds, [`Self::inverse_transpose`]), which later cold starts with the
+/// same matrices reuse as it is.
+#[derive(Zeroable)]
+pub(super) struct Factor<const NV: usize> {
+    /// `L`, row-major (`l[i][k] = L_ik` for `k <= i`), zero above the diagonal.
+    l: [[f64; NV]; NV],
+    /// `J0 = L^{-T}`, column-major (`l_inv_t[col][row]`, upper triangular); valid only when
+    /// `inverse_ready`.
+    l_inv_t: [[f64; NV]; NV],
+    inverse_ready: bool,
+}
+
+impl<const NV: usize> Factor<NV> {
+    /// Factors `sym(H)` (see [`cholesky`]); `J0` is formed on demand.
+    pub(super) fn factor(&mut self, h: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
+        self.inverse_ready = false;
+        cholesky(h, &mut self.l)
+    }
+
+    /// Takes `L` from the caller: its lower triangle (entries above the diagonal are ignored).
+    ///
+    /// `Err(NotConvex)` when an entry of the lower triangle is not finite, or a diagonal entry
+    /// is not above `sqrt(NV eps) * max_k L_kk` (the pivot test of [`cholesky`], in `L`'s
+    /// scale): `L L^T` would not be numerically positive definite.
+    pub(super) fn set_cholesky(&mut self, l: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
+        self.inverse_ready = false;
+        let lower = || l.iter().enumerate().flat_map(|(i, row)| &row[..=i]);
+        if !lower().all(|v| v.is_finite()) {
+            return Err(QpStatus::NotConvex);
+        }
+        let max_diagonal = (0..NV).map(|i| l[i][i]).fold(0.0, f64::max);
+        let min_diagonal = (NV as f64 * f64::EPSILON).sqrt() * max_diagonal;
+        if (0..NV).any(|i| l[i][i] <= min_diagonal) {
+            return Err(QpStatus::NotConvex);
+        }
+        for (i, (row, given)) in self.l.iter_mut().zip(l).enumerate() {
+            row[..=i].copy_from_slice(&given[..=i]);
+            row[i + 1..].fill(0.0);
+        }
+        Ok(())
+    }
+
+    /// `z = -H^{-1} g`, the unconstrained minimizer: `L w = g`, then `L^T z = -w`. Cost `NV^2`.
+    pub(super) fn solve_unconstrained(&self, g: &[f64; NV], z: &mut [f64; NV]) {
+        for (i, row) in self.l.iter().enumerate() {
+            z[i] = (g[i] - dot(&row[..i], &z[..i])) / row[i];
+        }
+        z.iter_mut().for_each(|v| *v = -*v);
+        // Column-oriented back substitution: row `i` of `L` is column `i` of `L^T`.
+        for (i, row) in self.l.iter().enumerate().rev() {
+            let zi = z[i] / row[i];
+            z[i] = zi;
+            for (zk, &lik) in z[..i].iter_mut().zip(&row[..i]) {
+                *zk -= zi * lik;
+            }
+        }
+    }
+
+    /// `J0 = L^{-T}`, column-major, formed the first time it is asked for after new matrices.
+    pub(super) fn inverse_transpose(&mut self) -> &[[f64; NV]; NV] {
+        if !self.inverse_ready {
+            invert_transpose(&self.l, &mut self.l_inv_t);
+            self.inverse_ready = true;
+        }
+        &self.l_inv_t
+    }
+}
+
+/// Writes `L^{-T}` column-major into `out` (`out[col][row]`, zero below the diagonal), i.e. the
+/// rows of `L^{-1}`: row `c` of `L^{-1}` solves `L^T x = e_c`, nonzero in `x[..=c]` only, by
+/// column-oriented back substitution (contiguous updates with rows of `L`). Cost `NV^3 / 6`.
+fn invert_transpose<const NV: usize>(l: &[[f64; NV]; NV], out: &mut [[f64; NV]; NV]) {
+    for (c, x) in out.iter_mut().enumerate() {
+        x.fill(0.0);
+        x[c] = 1.0;
+        for (i, row) in l.iter().enumerate().take(c + 1).rev() {
+            let xi = x[i] / row[i];
+            x[i] = xi;
+            for (xk, &lik) in x[..i].iter_mut().zip(&row[..i]) {
+                *xk -= xi * lik;
+            }
+        }
+    }
+}
 
 /// Overwrites `l` with the lower Cholesky factor of `sym(H) = (H + H^T) / 2`, row-major
 /// (`l[i][k] = L_ik` for `k <= i`, zero above the diagonal).
 ///
 /// The symmetric part is exactly what the objective `1/2 z^T H z` sees. `Err(NotConvex)` when a
 /// pivot is not above `NV * eps * max_i H_ii`, i.e. `H` is not numerically positive definite.
-pub(super) fn cholesky<const NV: usize>(
-    h: &[[f64; NV]; NV],
-    l: &mut [[f64; NV]; NV],
-) -> Result<(), QpStatus> {
+fn cholesky<const NV: usize>(h: &[[f64; NV]; NV], l: &mut [[f64; NV]; NV]) -> Result<(), QpStatus> {
     let max_diagonal = (0..NV).map(|i| h[i][i]).fold(0.0, f64::max);
     let min_pivot = NV as f64 * f64::EPSILON * max_diagonal;
     for i in 0..NV {
@@ -30,26 +119,6 @@ pub(super) fn cholesky<const NV: usize>(
         l[i][i + 1..].fill(0.0);
     }
     Ok(())
-}
-
-/// Overwrites the lower triangular `L` (row-major, as left by [`cholesky`]) with `L^{-1}`,
-/// row-major. Read column-major (`m[col][row]`), the same array is `L^{-T}`, upper triangular.
-///
-/// Column `k` of `L^{-1}` solves `L m = e_k` by forward substitution into `column`; it only needs
-/// columns `>= k` of `L`, which are still intact when it is written back.
-pub(super) fn invert_lower_in_place<const NV: usize>(
-    l: &mut [[f64; NV]; NV],
-    column: &mut [f64; NV],
-) {
-    for k in 0..NV {
-        for i in k..NV {
-            let unit = if i == k { 1.0 } else { 0.0 };
-            column[i] = (unit - dot(&l[i][k..i], &column[k..i])) / l[i][i];
-        }
-        for (row, &value) in l.iter_mut().zip(column.iter()).skip(k) {
-            row[k] = value;
-        }
-    }
 }
 
 /// Scales each row of `c` to unit Euclidean norm into `unit`, its norm into `norm`; an all-zero

@@ -9,8 +9,14 @@
 //! The *candidate* is the constraint being added: its coordinates `d = J^T n` are kept up to date
 //! under every rotation of `J`, so they are computed only once per added constraint (for a box
 //! row `n = +-e_i`, `d` is a row of `J`: no matrix-vector product at all).
+//!
+//! `J` is formed lazily: an empty working set needs only `L` (its minimizer is `-H^{-1} g`), so
+//! `J` is copied from `J0 = L^{-T}` (formed on first demand, see [`Factor`]) only when the first
+//! constraint is loaded as a candidate.
 
-use super::factor::dot;
+use bytemuck::Zeroable;
+
+use super::factor::{Factor, dot};
 use super::rows::{Constraint, RowKind};
 use super::{DEPENDENCE_TOL, DUAL_STEP_TOL, MULTIPLIER_TOL};
 
@@ -75,9 +81,12 @@ pub(super) struct Blocking {
 }
 
 /// The working constraints, their multipliers, the factorization `J`, `R`, and the candidate.
+#[derive(Zeroable)]
 pub(super) struct WorkingSet<const NV: usize, const NC: usize> {
-    /// `J`, column-major: `j[k]` is column `k`.
+    /// `J`, column-major: `j[k]` is column `k`; valid only when `j_ready`.
     j: [[f64; NV]; NV],
+    /// `J` holds a factorization for the current matrices and members (always when `len > 0`).
+    j_ready: bool,
     /// `R`, column-major: `r[k][i] = R_ik` for `i <= k < len`.
     r: [[f64; NV]; NV],
     /// The working constraints, in the order of `R`'s columns.
@@ -127,9 +136,9 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         }
     }
 
-    /// Empties the working set and restarts from `J = L^{-T}`.
-    pub(super) fn reset(&mut self, l_inv_t: &[[f64; NV]; NV]) {
-        self.j.copy_from_slice(l_inv_t);
+    /// Empties the working set; `J` will restart from `J0 = L^{-T}` when a constraint is loaded.
+    pub(super) fn reset(&mut self) {
+        self.j_ready = false;
         self.len = 0;
         self.is_bound_member.fill(false);
         self.is_general_member.fill(false);
@@ -138,15 +147,16 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// Re-adds the constraints of the current working set, in order, to a fresh factorization
     /// `J = L^{-T}` (used after new matrices). Only the factorization is built: no primal or dual
     /// step. Constraints that `keep` rejects or that are linearly dependent on the ones before
-    /// are left out. `normal` gives each constraint's normal.
+    /// are left out. `normal` gives each constraint's normal. When none is kept, `J` is not
+    /// formed.
     pub(super) fn refactor<'n>(
         &mut self,
-        l_inv_t: &[[f64; NV]; NV],
+        factor: &mut Factor<NV>,
         keep: impl Fn(Constraint) -> bool,
         normal: impl Fn(Constraint) -> Normal<'n, NV>,
     ) {
         let previous_len = self.len;
-        self.reset(l_inv_t);
+        self.reset();
         // Position `len <= i`: appending never overwrites a constraint still to be read.
         for i in 0..previous_len {
             let Some(&constraint) = self.members.get(i) else {
@@ -155,7 +165,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             if !keep(constraint) {
                 continue;
             }
-            self.load_candidate(normal(constraint));
+            self.load_candidate(normal(constraint), factor);
             let pivot = self.reduce_candidate();
             if self.is_independent(pivot) {
                 self.append_candidate(constraint, 0.0);
@@ -186,8 +196,13 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             .map(|(position, _)| position)
     }
 
-    /// Computes `d = J^T n` for the constraint about to be added.
-    pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>) {
+    /// Computes `d = J^T n` for the constraint about to be added, first forming `J` from `J0`
+    /// if the working set has none yet.
+    pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>, factor: &mut Factor<NV>) {
+        if !self.j_ready {
+            self.j.copy_from_slice(factor.inverse_transpose());
+            self.j_ready = true;
+        }
         match normal {
             Normal::Unit { index, sign } => {
                 for (d, column) in self.candidate.iter_mut().zip(&self.j) {
@@ -330,14 +345,20 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// The minimizer of `1/2 z^T H z + g^T z` subject to `n_k^T z = b_k` for all members, and
     /// its multipliers (stored): with `z = J y`, `y1 = R^{-T} b`, `y2 = -(J^T g)_2` and
-    /// `u = R^{-1} (y1 + (J^T g)_1)`. Cost `O(NV^2)`.
+    /// `u = R^{-1} (y1 + (J^T g)_1)`. Cost `O(NV^2)`: `2 NV^2`, or `NV^2` by the triangular
+    /// solves with `L` when the working set is empty (which needs no `J`).
     pub(super) fn minimize_on_working_set(
         &mut self,
         g: &[f64; NV],
         rhs: impl Fn(Constraint) -> f64,
+        factor: &Factor<NV>,
         z: &mut [f64; NV],
     ) {
         let len = self.len;
+        if len == 0 {
+            factor.solve_unconstrained(g, z);
+            return;
+        }
         for (c, column) in self.coordinates.iter_mut().zip(&self.j) {
             *c = dot(column, g);
         }
@@ -378,16 +399,11 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::factor::{cholesky, invert_lower_in_place};
     use super::super::rows::Side;
     use super::*;
-    use bytemuck::Zeroable;
     use rand::{RngExt, SeedableRng, rngs::StdRng};
 
     const NV: usize = 6;
-
-    // SAFETY: the fields are arrays of `f64`, `usize`, `bool` and zero-discriminant enums.
-    unsafe impl<const NV: usize, const NC: usize> Zeroable for WorkingSet<NV, NC> {}
 
     fn member(index: usize, kind: RowKind) -> Constraint {
         Constraint {
@@ -437,9 +453,8 @@ mod tests {
                 h[i][j] = dot(&m[i], &m[j]) + if i == j { 0.5 } else { 0.0 };
             }
         }
-        let mut l_inv_t = [[0.0; NV]; NV];
-        cholesky(&h, &mut l_inv_t).expect("PD");
-        invert_lower_in_place(&mut l_inv_t, &mut [0.0; NV]);
+        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
+        factor.factor(&h).expect("PD");
         let mut dense = [0.0; NV];
         dense
             .iter_mut()
@@ -456,8 +471,9 @@ mod tests {
             (member(5, RowKind::Bound), unit(5)),
         ];
         let mut ws = bytemuck::zeroed_box::<WorkingSet<NV, 1>>();
-        ws.reset(&l_inv_t);
-        let add = |ws: &mut WorkingSet<NV, 1>, (constraint, normal): &(Constraint, [f64; NV])| {
+        ws.reset();
+        let mut add = |ws: &mut WorkingSet<NV, 1>,
+                       (constraint, normal): &(Constraint, [f64; NV])| {
             let loaded = match constraint.kind {
                 RowKind::Bound => Normal::Unit {
                     index: constraint.index,
@@ -468,7 +484,7 @@ mod tests {
                     sign: 1.0,
                 },
             };
-            ws.load_candidate(loaded);
+            ws.load_candidate(loaded, &mut factor);
             let pivot = ws.reduce_candidate();
             assert!(ws.is_independent(pivot));
             ws.append_candidate(*constraint, 1.0);
@@ -485,10 +501,13 @@ mod tests {
         assert_invariants(&ws, &h, &normals);
         assert_eq!(ws.len(), 2);
         // A normal in the span of the members is dependent.
-        ws.load_candidate(Normal::Unit {
-            index: 5,
-            sign: -1.0,
-        });
+        ws.load_candidate(
+            Normal::Unit {
+                index: 5,
+                sign: -1.0,
+            },
+            &mut factor,
+        );
         let pivot = ws.reduce_candidate();
         assert!(!ws.is_independent(pivot));
     }
