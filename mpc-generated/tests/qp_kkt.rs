@@ -982,3 +982,88 @@ fn arbitrary_inputs_never_panic() {
         }
     }
 }
+
+/// The lower Cholesky factor of the symmetric positive definite `h` (textbook, row by row).
+fn cholesky<const N: usize>(h: &[[f64; N]; N]) -> Box<[[f64; N]; N]> {
+    let mut l = boxed_matrix::<N, N>();
+    for i in 0..N {
+        for j in 0..=i {
+            let s = h[i][j] - dot(&l[i][..j], &l[j][..j]);
+            l[i][j] = if i == j { s.sqrt() } else { s / l[j][j] };
+        }
+    }
+    l
+}
+
+/// `set_cholesky(chol(H))` then `solve` gives the solution of `set_matrices(H)` then `solve`,
+/// with and without active constraints, cold and warm (re-factoring the working set).
+#[test]
+fn given_cholesky_factor_solves_like_set_matrices() {
+    let mut rng = StdRng::seed_from_u64(21);
+    let (mut own, mut given) = (
+        DenseQp::<120, 60>::new_boxed(),
+        DenseQp::<120, 60>::new_boxed(),
+    );
+    let mut worst: f64 = 0.0;
+    for rows in [Rows::Dense, Rows::LowerBlockTriangular] {
+        for active in [0.0, 0.1, 0.3] {
+            let shape = Shape {
+                hessian: Hessian::Random,
+                rows,
+                box_active: active,
+                general_active: active,
+                weakly_active: 0.0,
+            };
+            for _ in 0..3 {
+                let instance = random_instance::<120, 60>(&mut rng, shape);
+                let mut l = cholesky(&instance.h);
+                // Entries above the diagonal are ignored.
+                l[0][1] = f64::NAN;
+                l[3][100] = 1e300;
+                own.set_matrices(&instance.h, &instance.c).expect("PD");
+                given.set_cholesky(&l, &instance.c).expect("valid factor");
+                let (a, b) = (solve(&mut own, &instance), solve(&mut given, &instance));
+                assert_eq!((a.status, b.status), (QpStatus::Optimal, QpStatus::Optimal));
+                assert_eq!(a.active_constraints, b.active_constraints);
+                worst = worst
+                    .max(max_difference(own.solution(), given.solution()))
+                    .max(max_difference(
+                        own.bound_multipliers(),
+                        given.bound_multipliers(),
+                    ));
+            }
+        }
+    }
+    assert!(worst < 1e-10, "worst difference {worst:e}");
+}
+
+#[test]
+fn invalid_cholesky_factors_are_rejected() {
+    let problem = Small::new();
+    let mut qp = DenseQp::<8, 1>::new_boxed();
+    let identity = problem.h;
+    qp.set_cholesky(&identity, &problem.c).expect("L = I");
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
+    for (entry, value) in [
+        ((4, 4), 0.0),
+        ((4, 4), -1.0),
+        ((4, 4), 1e-9),
+        ((5, 2), f64::NAN),
+        ((7, 7), f64::INFINITY),
+    ] {
+        let mut l = identity;
+        l[entry.0][entry.1] = value;
+        assert_eq!(
+            qp.set_cholesky(&l, &problem.c),
+            Err(QpStatus::NotConvex),
+            "{entry:?} = {value}"
+        );
+        assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NotConvex);
+    }
+    assert_eq!(
+        qp.set_cholesky(&identity, &[[f64::NAN; 8]]),
+        Err(QpStatus::NonFinite)
+    );
+    qp.set_cholesky(&identity, &problem.c).expect("valid again");
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
+}
