@@ -104,21 +104,74 @@ fn cholesky<const NV: usize>(h: &[[f64; NV]; NV], l: &mut [[f64; NV]; NV]) -> Re
     let max_diagonal = (0..NV).map(|i| h[i][i]).fold(0.0, f64::max);
     let min_pivot = NV as f64 * f64::EPSILON * max_diagonal;
     for i in 0..NV {
-        for j in 0..=i {
-            let symmetric = 0.5 * (h[i][j] + h[j][i]);
-            let s = symmetric - dot(&l[i][..j], &l[j][..j]);
-            l[i][j] = if i == j {
-                if s.is_nan() || s <= min_pivot {
-                    return Err(QpStatus::NotConvex);
-                }
-                s.sqrt()
-            } else {
-                s / l[j][j]
-            };
+        let (above, rest) = l.split_at_mut(i);
+        let Some(row) = rest.first_mut() else {
+            break;
+        };
+        for (j, value) in row.iter_mut().enumerate().take(i) {
+            *value = 0.5 * (h[i][j] + h[j][i]);
         }
-        l[i][i + 1..].fill(0.0);
+        cholesky_row(above, &mut row[..i]);
+        let pivot = h[i][i] - dot(&row[..i], &row[..i]);
+        if pivot.is_nan() || pivot <= min_pivot {
+            return Err(QpStatus::NotConvex);
+        }
+        row[i] = pivot.sqrt();
+        row[i + 1..].fill(0.0);
     }
     Ok(())
+}
+
+/// Rows of `L` handled together by [`cholesky_row`].
+const ROW_BLOCK: usize = 4;
+
+/// Turns `row` (entries `0..i` of row `i` of `sym(H)`) into row `i` of `L` left of the
+/// diagonal, given the rows `above` (`0..i`) of `L`: `L_ij = (H_ij - L_i[..j] . L_j[..j]) / L_jj`.
+///
+/// `ROW_BLOCK` rows `j..j + ROW_BLOCK` at a time: their products with the finished part
+/// `L_i[..j]` ([`dot_block`], contiguous, four accumulators), then the small triangle inside
+/// the block by short dot products.
+fn cholesky_row<const NV: usize>(above: &[[f64; NV]], row: &mut [f64]) {
+    let mut blocks = above.chunks_exact(ROW_BLOCK);
+    let mut j = 0;
+    for block in blocks.by_ref() {
+        let (done, pending) = row.split_at_mut(j);
+        let sums = dot_block(done, block);
+        for (t, (l_j, sum)) in block.iter().zip(sums).enumerate() {
+            let inside = dot(&pending[..t], &l_j[j..j + t]);
+            pending[t] = (pending[t] - sum - inside) / l_j[j + t];
+        }
+        j += ROW_BLOCK;
+    }
+    for l_j in blocks.remainder() {
+        row[j] = (row[j] - dot(&row[..j], &l_j[..j])) / l_j[j];
+        j += 1;
+    }
+}
+
+/// Lanes of each accumulator in [`dot_block`]: four independent sums per row (two SSE2
+/// registers) hide the addition latency.
+const DOT_BLOCK_LANES: usize = 4;
+
+/// `a . b_t[..a.len()]` for the rows `b_t` of `block` (at most `ROW_BLOCK`).
+fn dot_block<const NV: usize>(a: &[f64], block: &[[f64; NV]]) -> [f64; ROW_BLOCK] {
+    let n = a.len();
+    let split = n - n % DOT_BLOCK_LANES;
+    let mut sums = [0.0; ROW_BLOCK];
+    for (sum, b) in sums.iter_mut().zip(block) {
+        let (b_main, b_tail) = b[..n].split_at(split);
+        let mut lane = [0.0; DOT_BLOCK_LANES];
+        for (x, y) in a[..split]
+            .chunks_exact(DOT_BLOCK_LANES)
+            .zip(b_main.chunks_exact(DOT_BLOCK_LANES))
+        {
+            for ((acc, xk), yk) in lane.iter_mut().zip(x).zip(y) {
+                *acc += xk * yk;
+            }
+        }
+        *sum = lane.iter().sum::<f64>() + dot(&a[split..], b_tail);
+    }
+    sums
 }
 
 /// Scales each row of `c` to unit Euclidean norm into `unit`, its norm into `norm`; an all-zero
@@ -158,4 +211,74 @@ pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
         }
     }
     lanes.iter().sum::<f64>() + tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+
+    const NV: usize = 120;
+
+    /// `M M^T + I` for a random `M`: well conditioned, positive definite.
+    fn random_hessian(rng: &mut StdRng) -> Box<[[f64; NV]; NV]> {
+        let mut m = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
+        m.iter_mut()
+            .flatten()
+            .for_each(|v| *v = rng.random_range(-1.0..1.0));
+        let mut h = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
+        for i in 0..NV {
+            for j in 0..NV {
+                h[i][j] = dot(&m[i], &m[j]) + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn factor_and_inverse_reproduce_h() {
+        let h = random_hessian(&mut StdRng::seed_from_u64(3));
+        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
+        factor.factor(&h).expect("PD");
+        let scale = h.iter().flatten().fold(0.0, |m: f64, v| m.max(v.abs()));
+        for i in 0..NV {
+            for j in 0..NV {
+                let llt = dot(&factor.l[i], &factor.l[j]);
+                assert!((llt - h[i][j]).abs() < 1e-12 * scale, "L L^T [{i}][{j}]");
+            }
+        }
+        let l = factor.l;
+        let l_inv_t = factor.inverse_transpose();
+        for i in 0..NV {
+            for j in 0..NV {
+                // (L^T L^{-T})_ij = sum_k L_ki (L^{-T})_kj.
+                let product: f64 = (0..NV).map(|k| l[k][i] * l_inv_t[j][k]).sum();
+                let identity = if i == j { 1.0 } else { 0.0 };
+                assert!((product - identity).abs() < 1e-12, "L^T L^(-T) [{i}][{j}]");
+            }
+        }
+    }
+
+    /// Timing of the matrix phase kernels (release, never asserted):
+    /// `cargo test -p mpc-generated --release --lib factor_timing -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn factor_timing() {
+        let h = random_hessian(&mut StdRng::seed_from_u64(5));
+        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
+        let (mut cholesky, mut inverse) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..200 {
+            let start = std::time::Instant::now();
+            factor.factor(std::hint::black_box(&h)).expect("PD");
+            cholesky = cholesky.min(start.elapsed().as_secs_f64());
+            let start = std::time::Instant::now();
+            std::hint::black_box(factor.inverse_transpose());
+            inverse = inverse.min(start.elapsed().as_secs_f64());
+        }
+        println!(
+            "NV = {NV}: cholesky {:.1} us, inverse {:.1} us (fastest of 200)",
+            cholesky * 1e6,
+            inverse * 1e6
+        );
+    }
 }
