@@ -34,7 +34,8 @@
 //! The cost never decreases (it strictly increases at every full step), which gives finite
 //! termination in exact arithmetic; the iteration cap bounds it in floating point.
 //!
-//! Factorization: `H = L L^T` once per matrices (`set_matrices`), then `J = L^{-T} Q` with
+//! Factorization: `H = L L^T` once per matrices (`set_matrices`, or given by `set_cholesky`),
+//! then, lazily, `J = L^{-T} Q` with
 //! `J^T N = [R; 0]` for the normals `N` of `W` (`Q` orthogonal, `R` upper triangular). Adding a
 //! row computes `d = J^T n` and rotates the trailing columns of `J` (Givens) so that `d` is zero
 //! below position `|W|`; `R` gains the column `d[..=|W|]` and the primal direction is
@@ -46,6 +47,12 @@
 //! removes the drift of the incremental updates (on the condition-1e6 instances it took the
 //! worst feasibility error from 1.3e-8 to 4e-14); should the exact point violate a row, the
 //! iteration continues.
+//!
+//! Lazy `J`: with an empty working set the iterate is `-H^{-1} g`, two triangular solves with
+//! `L` (`NV^2`), so neither `L^{-T}` nor `J` is formed. `J0 = L^{-T}` (`NV^3 / 6`) is formed by
+//! the first constraint loaded for the current matrices (a violated row, or a warm-start member
+//! re-added in step 2 below) and kept until new matrices; `J` is copied from it (`NV^2`) when an
+//! empty working set gains its first member.
 //!
 //! # Warm start
 //!
@@ -66,12 +73,14 @@
 //!
 //! # Complexity and memory
 //!
-//! - `set_matrices`: `NV^3 / 3` multiply-adds (Cholesky, then `L^{-1}` in place) + `NC NV`.
+//! - `set_matrices`: `NV^3 / 6` multiply-adds (Cholesky) + `NC NV`; `set_cholesky`: `NV^2 / 2`
+//!   (copy) + `NC NV`. The first solve that needs a constraint for these matrices adds
+//!   `NV^3 / 6` (`L^{-T}`); a solve that ends with an empty working set costs `O(NV^2 + NC NV)`.
 //! - `solve`, per addition with `q` members: `O(NV (NV - q))` for the rotations, `O(NC NV)` for
 //!   the violation scan, `O(q^2)` for the dual step, plus `O(NV^2)` for the product of a general
 //!   row; per drop at position `k`: `O(NV (q - k) + q^2)`; per pass `O(NV^2)` for the exact
 //!   recomputation. A solve with `m` changes costs `O(m NV^2)`.
-//! - Memory: `3 NV^2 + NC NV + O(NV + NC)` doubles inline (412 kB at NV = 120, NC = 60),
+//! - Memory: `4 NV^2 + NC NV + O(NV + NC)` doubles inline (527 kB at NV = 120, NC = 60),
 //!   allocated once by [`DenseQp::new_boxed`].
 //!
 //! # Tolerances
@@ -89,14 +98,16 @@
 //!   tilt rows would make non-trivial), and then pays `O(NV^2)` per active constraint. An
 //!   interior point method pays an `O(NV^3)` factorization per iteration, 10 or so of them,
 //!   every time, and cannot be warm-started.
-//! - It splits along RTI's phases: everything cubic is in `set_matrices` (prepare, before the
-//!   state arrives), `solve` (feedback) is quadratic per change.
+//! - It splits along RTI's phases: the Cholesky factorization is in `set_matrices` (prepare,
+//!   before the state arrives); `solve` (feedback) is quadratic per change, plus the one
+//!   triangular inverse `L^{-T}` when a constraint becomes active.
 //! - Between RTI steps the active set barely changes, which the warm start turns into a few
 //!   iterations; with unchanged matrices the factorization is reused as it is.
 //! - Active-set solutions are exact: multipliers and active rows to rounding, rather than an
 //!   interior point `1e-8` away from the boundary.
 //!
-//! Measured (release, x86-64 Xeon shared with other jobs, random condensed-MPC-like instances
+//! Measured before the lazy `J` (set_matrices then formed `L^{-T}` too; re-measure on a quiet
+//! machine) (release, x86-64 Xeon shared with other jobs, random condensed-MPC-like instances
 //! with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in `tests/qp_kkt.rs`; mean
 //! microseconds per call and working-set changes):
 //!
