@@ -7,7 +7,7 @@
 //! `unsafe` here: calling that copy after the feature check). `factor_timing` below measures
 //! them (NV = 120, Xeon 2.6 GHz, fastest of 200): Cholesky 75 us row by row with dot products
 //! (the previous code), 62 us right-looking two rows a step at SSE2, 45 us with AVX2; `L^{-T}`
-//! 87 to 90 us.
+//! 70 us at SSE2, 60 us with AVX2 (88 us one row at a time).
 
 use bytemuck::Zeroable;
 
@@ -113,20 +113,31 @@ fn invert_upper_avx2<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; NV];
 /// The body of [`invert_upper`], for the target's baseline vectors.
 #[inline(always)]
 fn invert_upper_baseline<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; NV]; NV]) {
-    let mut y = [0.0; NV];
-    for r in 0..NV {
-        y.fill(0.0);
-        y[r] = 1.0;
+    // Rows `r` and `r + 1` of `U^{-1}` together: two independent substitution chains share the
+    // loads of `U`'s rows. For `r + 1 = NV` the second is all zeros and is not written.
+    let mut pair = [[0.0; NV]; 2];
+    for r in (0..NV).step_by(2) {
+        pair.iter_mut().for_each(|y| y.fill(0.0));
+        let [y0, y1] = &mut pair;
+        y0[r] = 1.0;
+        if let Some(v) = y1.get_mut(r + 1) {
+            *v = 1.0;
+        }
         for (k, row) in u.iter().enumerate().skip(r) {
-            let yk = y[k] / row[k];
-            y[k] = yk;
-            out[k][r] = yk;
-            for (yi, &lik) in y[k + 1..].iter_mut().zip(&row[k + 1..]) {
-                *yi -= yk * lik;
+            let (a, b) = (y0[k] / row[k], y1[k] / row[k]);
+            (y0[k], y1[k]) = (a, b);
+            out[k][r] = a;
+            if let Some(v) = out[k].get_mut(r + 1) {
+                *v = b;
+            }
+            let updates = y0[k + 1..].iter_mut().zip(&mut y1[k + 1..]);
+            for ((p, q), &lik) in updates.zip(&row[k + 1..]) {
+                *p -= a * lik;
+                *q -= b * lik;
             }
         }
         for column in &mut out[..r] {
-            column[r] = 0.0;
+            column[r..(r + 2).min(NV)].fill(0.0);
         }
     }
 }
@@ -287,7 +298,7 @@ mod tests {
     const NV: usize = 120;
 
     /// `M M^T + I` for a random `M`: well conditioned, positive definite.
-    fn random_hessian(rng: &mut StdRng) -> Box<[[f64; NV]; NV]> {
+    fn random_hessian<const NV: usize>(rng: &mut StdRng) -> Box<[[f64; NV]; NV]> {
         let mut m = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         m.iter_mut()
             .flatten()
@@ -303,7 +314,13 @@ mod tests {
 
     #[test]
     fn factor_and_inverse_reproduce_h() {
-        let h = random_hessian(&mut StdRng::seed_from_u64(3));
+        check_factor_and_inverse::<NV>();
+        // Odd: the last row of `L^{-T}` is computed alone.
+        check_factor_and_inverse::<7>();
+    }
+
+    fn check_factor_and_inverse<const NV: usize>() {
+        let h = random_hessian::<NV>(&mut StdRng::seed_from_u64(3));
         let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
         factor.factor(&h).expect("PD");
         let scale = h.iter().flatten().fold(0.0, |m: f64, v| m.max(v.abs()));
@@ -353,7 +370,7 @@ mod tests {
     #[test]
     #[ignore]
     fn factor_timing() {
-        let h = random_hessian(&mut StdRng::seed_from_u64(5));
+        let h = random_hessian::<NV>(&mut StdRng::seed_from_u64(5));
         let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
         let mut reference = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         let mut z = [0.0; NV];
