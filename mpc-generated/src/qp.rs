@@ -49,10 +49,11 @@
 //! iteration continues.
 //!
 //! Lazy `J`: with an empty working set the iterate is `-H^{-1} g`, two triangular solves with
-//! `L` (`NV^2`), so neither `L^{-T}` nor `J` is formed. `J0 = L^{-T}` (`NV^3 / 6`) is formed by
-//! the first constraint loaded for the current matrices (a violated row, or a warm-start member
-//! re-added in step 2 below) and kept until new matrices; `J` is copied from it (`NV^2`) when an
-//! empty working set gains its first member.
+//! `L` (`NV^2`), so `J` is not formed. `J = L^{-T}` (`NV^3 / 6`) is written when an empty
+//! working set loads its first constraint: a violated row, or the first warm-start member
+//! re-added in step 2 below. In the SQP that is at most once per matrices; a `cold_start` with
+//! unchanged matrices forms it again on demand (no cached copy: it would cost `NV^2` doubles for
+//! a case the RTI loop does not have).
 //!
 //! # Warm start
 //!
@@ -74,13 +75,13 @@
 //! # Complexity and memory
 //!
 //! - `set_matrices`: `NV^3 / 6` multiply-adds (Cholesky) + `NC NV`; `set_cholesky`: `NV^2 / 2`
-//!   (copy) + `NC NV`. The first solve that needs a constraint for these matrices adds
-//!   `NV^3 / 6` (`L^{-T}`); a solve that ends with an empty working set costs `O(NV^2 + NC NV)`.
+//!   (copy) + `NC NV`. A solve whose empty working set gains a member adds `NV^3 / 6`
+//!   (`L^{-T}`); a solve that ends with an empty working set costs `O(NV^2 + NC NV)`.
 //! - `solve`, per addition with `q` members: `O(NV (NV - q))` for the rotations, `O(NC NV)` for
 //!   the violation scan, `O(q^2)` for the dual step, plus `O(NV^2)` for the product of a general
 //!   row; per drop at position `k`: `O(NV (q - k) + q^2)`; per pass `O(NV^2)` for the exact
 //!   recomputation. A solve with `m` changes costs `O(m NV^2)`.
-//! - Memory: `4 NV^2 + NC NV + O(NV + NC)` doubles inline (527 kB at NV = 120, NC = 60),
+//! - Memory: `3 NV^2 + NC NV + O(NV + NC)` doubles inline (412 kB at NV = 120, NC = 60),
 //!   allocated once by [`DenseQp::new_boxed`].
 //!
 //! # Tolerances
@@ -272,7 +273,7 @@ fn oriented_normal<const NV: usize, const NC: usize>(
 /// [`DenseQp::new_boxed`].
 #[derive(Zeroable)]
 pub struct DenseQp<const NV: usize, const NC: usize> {
-    /// `H = L L^T`, and `J0 = L^{-T}` once a constraint has needed it.
+    /// `H = L L^T`.
     factor: Factor<NV>,
     /// Rows of `C` scaled to unit norm.
     c_unit: [[f64; NV]; NC],
@@ -297,8 +298,8 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// Matrix phase: factors `H = L L^T` and scales the rows of `C`. Cost `NV^3 / 6`
-    /// multiply-adds (Cholesky) + `NC NV`. `L^{-T}` (another `NV^3 / 6`) is formed only by the
-    /// first `solve` that needs a constraint in its working set.
+    /// multiply-adds (Cholesky) + `NC NV`. `L^{-T}` (another `NV^3 / 6`) is formed only when a
+    /// `solve` adds the first constraint to an empty working set (see the module documentation).
     ///
     /// Only the symmetric part of `h` matters (`(H + H^T) / 2` is factored). `Err(NonFinite)` for
     /// a non-finite entry, `Err(NotConvex)` when `H` is not numerically positive definite (a
@@ -475,7 +476,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         if self.refactor_pending {
             let c_unit = &self.c_unit;
             self.working_set
-                .refactor(&mut self.factor, has_bound, |c| oriented_normal(c_unit, c));
+                .refactor(&self.factor, has_bound, |c| oriented_normal(c_unit, c));
             self.refactor_pending = false;
         } else {
             self.working_set.retain(has_bound);
@@ -585,7 +586,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     ) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
         self.working_set
-            .load_candidate(oriented_normal(&self.c_unit, constraint), &mut self.factor);
+            .load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
         let mut slack = -violation.amount;
         let mut candidate_multiplier = 0.0;
         loop {

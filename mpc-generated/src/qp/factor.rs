@@ -13,28 +13,23 @@ use bytemuck::Zeroable;
 
 use super::QpStatus;
 
-/// The factorization of `H`: `L` with `H = L L^T` (always), and `J0 = L^{-T}` once some solve
-/// has needed it for these matrices.
+/// The Cholesky factorization `H = L L^T`, stored as `U = L^T`.
 ///
 /// A solve with an empty working set needs only `L` (two triangular solves,
-/// [`Self::solve_unconstrained`]); the first constraint added for a given `H` forms `J0`
-/// (`NV^3 / 6` multiply-adds, [`Self::inverse_transpose`]), which later cold starts with the
-/// same matrices reuse as it is.
+/// [`Self::solve_unconstrained`]); the first constraint added after new matrices has
+/// `J0 = L^{-T}` written into the working set's `J` ([`Self::write_inverse_transpose`],
+/// `NV^3 / 6` multiply-adds), once per matrices in the SQP's use (a later cold start with the
+/// same matrices forms it again).
 #[derive(Zeroable)]
 pub(super) struct Factor<const NV: usize> {
     /// `U = L^T`, row-major (`u[k][i] = L_ik` for `i >= k`), zero below the diagonal: row `k`
     /// is column `k` of `L`, which makes the right-looking factorization contiguous.
     u: [[f64; NV]; NV],
-    /// `J0 = L^{-T} = U^{-1}`, column-major (`l_inv_t[col][row]`, upper triangular); valid
-    /// only when `inverse_ready`.
-    l_inv_t: [[f64; NV]; NV],
-    inverse_ready: bool,
 }
 
 impl<const NV: usize> Factor<NV> {
-    /// Factors `sym(H)` (see [`cholesky`]); `J0` is formed on demand.
+    /// Factors `sym(H)` (see [`cholesky`]).
     pub(super) fn factor(&mut self, h: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
-        self.inverse_ready = false;
         cholesky(h, &mut self.u)
     }
 
@@ -44,7 +39,6 @@ impl<const NV: usize> Factor<NV> {
     /// is not above `sqrt(NV eps) * max_k L_kk` (the pivot test of [`cholesky`], in `L`'s
     /// scale): `L L^T` would not be numerically positive definite.
     pub(super) fn set_cholesky(&mut self, l: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
-        self.inverse_ready = false;
         let lower = || l.iter().enumerate().flat_map(|(i, row)| &row[..=i]);
         if !lower().all(|v| v.is_finite()) {
             return Err(QpStatus::NotConvex);
@@ -80,13 +74,10 @@ impl<const NV: usize> Factor<NV> {
         }
     }
 
-    /// `J0 = L^{-T}`, column-major, formed the first time it is asked for after new matrices.
-    pub(super) fn inverse_transpose(&mut self) -> &[[f64; NV]; NV] {
-        if !self.inverse_ready {
-            invert_upper(&self.u, &mut self.l_inv_t);
-            self.inverse_ready = true;
-        }
-        &self.l_inv_t
+    /// Writes `J0 = L^{-T}` into `out`, column-major (`out[col][row]`, upper triangular).
+    /// Cost `NV^3 / 6`.
+    pub(super) fn write_inverse_transpose(&self, out: &mut [[f64; NV]; NV]) {
+        invert_upper(&self.u, out);
     }
 }
 
@@ -331,7 +322,8 @@ mod tests {
             }
         }
         let u = factor.u;
-        let l_inv_t = factor.inverse_transpose();
+        let mut l_inv_t = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
+        factor.write_inverse_transpose(&mut l_inv_t);
         for i in 0..NV {
             for j in 0..NV {
                 // (L^T L^{-T})_ij = sum_k U_ik (U^{-1})_kj.
@@ -373,6 +365,7 @@ mod tests {
         let h = random_hessian::<NV>(&mut StdRng::seed_from_u64(5));
         let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
         let mut reference = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
+        let mut out = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         let mut z = [0.0; NV];
         let mut best = [f64::INFINITY; 6];
         for _ in 0..20 {
@@ -382,8 +375,7 @@ mod tests {
                 }),
                 fastest(10, || factor.factor(std::hint::black_box(&h)).expect("PD")),
                 fastest(10, || {
-                    factor.inverse_ready = false;
-                    std::hint::black_box(factor.inverse_transpose());
+                    factor.write_inverse_transpose(std::hint::black_box(&mut out))
                 }),
                 fastest(10, || {
                     factor.solve_unconstrained(std::hint::black_box(&h[0]), &mut z)
@@ -392,7 +384,7 @@ mod tests {
                     cholesky_baseline(std::hint::black_box(&h), &mut factor.u).expect("PD");
                 }),
                 fastest(10, || {
-                    invert_upper_baseline(std::hint::black_box(&factor.u), &mut factor.l_inv_t);
+                    invert_upper_baseline(std::hint::black_box(&factor.u), &mut out);
                 }),
             ];
             best.iter_mut().zip(times).for_each(|(b, t)| *b = b.min(t));

@@ -11,8 +11,8 @@
 //! row `n = +-e_i`, `d` is a row of `J`: no matrix-vector product at all).
 //!
 //! `J` is formed lazily: an empty working set needs only `L` (its minimizer is `-H^{-1} g`), so
-//! `J` is copied from `J0 = L^{-T}` (formed on first demand, see [`Factor`]) only when the first
-//! constraint is loaded as a candidate.
+//! `J = J0 = L^{-T}` is written (see [`Factor`]) only when the first constraint is loaded as a
+//! candidate into an empty working set (after `reset`).
 
 use bytemuck::Zeroable;
 
@@ -151,7 +151,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// formed.
     pub(super) fn refactor<'n>(
         &mut self,
-        factor: &mut Factor<NV>,
+        factor: &Factor<NV>,
         keep: impl Fn(Constraint) -> bool,
         normal: impl Fn(Constraint) -> Normal<'n, NV>,
     ) {
@@ -196,11 +196,11 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             .map(|(position, _)| position)
     }
 
-    /// Computes `d = J^T n` for the constraint about to be added, first forming `J` from `J0`
-    /// if the working set has none yet.
-    pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>, factor: &mut Factor<NV>) {
+    /// Computes `d = J^T n` for the constraint about to be added, first forming `J = L^{-T}`
+    /// if the working set has none yet (`NV^3 / 6`).
+    pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>, factor: &Factor<NV>) {
         if !self.j_ready {
-            self.j.copy_from_slice(factor.inverse_transpose());
+            factor.write_inverse_transpose(&mut self.j);
             self.j_ready = true;
         }
         match normal {
@@ -472,8 +472,7 @@ mod tests {
         ];
         let mut ws = bytemuck::zeroed_box::<WorkingSet<NV, 1>>();
         ws.reset();
-        let mut add = |ws: &mut WorkingSet<NV, 1>,
-                       (constraint, normal): &(Constraint, [f64; NV])| {
+        let add = |ws: &mut WorkingSet<NV, 1>, (constraint, normal): &(Constraint, [f64; NV])| {
             let loaded = match constraint.kind {
                 RowKind::Bound => Normal::Unit {
                     index: constraint.index,
@@ -484,7 +483,7 @@ mod tests {
                     sign: 1.0,
                 },
             };
-            ws.load_candidate(loaded, &mut factor);
+            ws.load_candidate(loaded, &factor);
             let pivot = ws.reduce_candidate();
             assert!(ws.is_independent(pivot));
             ws.append_candidate(*constraint, 1.0);
@@ -506,7 +505,7 @@ mod tests {
                 index: 5,
                 sign: -1.0,
             },
-            &mut factor,
+            &factor,
         );
         let pivot = ws.reduce_candidate();
         assert!(!ws.is_independent(pivot));
