@@ -1,13 +1,15 @@
 //! Matrix phase: the Cholesky factor of `H` (stored as `U = L^T`), its inverse transpose
 //! `J0 = L^{-T}` formed on first demand, and the unit-norm scaling of the rows of `C`.
 //!
-//! The cubic kernels ([`cholesky`], [`invert_upper`]) are written as contiguous vector updates
-//! that LLVM vectorizes at the target's baseline (SSE2 on x86-64, NEON on aarch64); on x86-64
-//! the same code is also compiled for AVX2 and chosen at run time when the CPU has it (the only
-//! `unsafe` here: calling that copy after the feature check). `factor_timing` below measures
-//! them (NV = 120, Xeon 2.6 GHz, fastest of 200): Cholesky 75 us row by row with dot products
-//! (the previous code), 62 us right-looking two rows a step at SSE2, 45 us with AVX2; `L^{-T}`
-//! 70 us at SSE2, 60 us with AVX2 (88 us one row at a time).
+//! The cubic kernels ([`cholesky`], [`invert_upper`]) are contiguous vector updates without
+//! long dependency chains, which LLVM vectorizes at the target's baseline (SSE2 on x86-64, NEON
+//! on aarch64); no target features are assumed. `factor_timing` below measures them (NV = 120,
+//! Xeon 2.6 GHz shared with other jobs, fastest of 200): Cholesky 62 us against 75 us for the
+//! previous row-by-row dot-product form; `L^{-T}` 70 us (88 us one row at a time).
+//!
+//! (An AVX2 copy chosen at run time made the Cholesky 45 us, but the solve that followed it was
+//! slower by more than that on this Xeon, presumably its AVX frequency license, and it needed
+//! `unsafe`; left out.)
 
 use bytemuck::Zeroable;
 
@@ -86,24 +88,6 @@ impl<const NV: usize> Factor<NV> {
 /// forward substitution: contiguous updates with the rows of `U` (the columns of `L`), without
 /// the dependency chain of dot products. Cost `NV^3 / 6`.
 fn invert_upper<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; NV]; NV]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { invert_upper_avx2(u, out) };
-    }
-    invert_upper_baseline(u, out)
-}
-
-/// [`invert_upper_baseline`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn invert_upper_avx2<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; NV]; NV]) {
-    invert_upper_baseline(u, out)
-}
-
-/// The body of [`invert_upper`], for the target's baseline vectors.
-#[inline(always)]
-fn invert_upper_baseline<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; NV]; NV]) {
     // Rows `r` and `r + 1` of `U^{-1}` together: two independent substitution chains share the
     // loads of `U`'s rows. For `r + 1 = NV` the second is all zeros and is not written.
     let mut pair = [[0.0; NV]; 2];
@@ -144,30 +128,6 @@ fn invert_upper_baseline<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; 
 /// (no dependency chain through divisions and reductions, unlike the row-by-row dot form),
 /// which LLVM vectorizes at the baseline (SSE2).
 fn cholesky<const NV: usize>(h: &[[f64; NV]; NV], u: &mut [[f64; NV]; NV]) -> Result<(), QpStatus> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { cholesky_avx2(h, u) };
-    }
-    cholesky_baseline(h, u)
-}
-
-/// [`cholesky_baseline`] compiled for AVX2: the same loops on 4-wide vectors.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn cholesky_avx2<const NV: usize>(
-    h: &[[f64; NV]; NV],
-    u: &mut [[f64; NV]; NV],
-) -> Result<(), QpStatus> {
-    cholesky_baseline(h, u)
-}
-
-/// The body of [`cholesky`], for the target's baseline vectors (SSE2 on x86-64).
-#[inline(always)]
-fn cholesky_baseline<const NV: usize>(
-    h: &[[f64; NV]; NV],
-    u: &mut [[f64; NV]; NV],
-) -> Result<(), QpStatus> {
     let max_diagonal = (0..NV).map(|i| h[i][i]).fold(0.0, f64::max);
     let min_pivot = NV as f64 * f64::EPSILON * max_diagonal;
     for (i, row) in u.iter_mut().enumerate() {
@@ -196,7 +156,6 @@ fn cholesky_baseline<const NV: usize>(
 
 /// Turns row `k` of the updated matrix into row `k` of `U`: checks the pivot, then divides the
 /// row by its square root.
-#[inline(always)]
 fn finish_row<const NV: usize>(
     row: &mut [f64; NV],
     k: usize,
@@ -215,7 +174,6 @@ fn finish_row<const NV: usize>(
 
 /// `rows[t][i..] -= v[i] * v[i..] + w[i] * w[i..]` for row `t`, `i = first + t`: two rank-one
 /// updates of the trailing upper triangle in one pass.
-#[inline(always)]
 fn subtract_two_outer_products<const NV: usize>(
     v: &[f64; NV],
     w: &[f64; NV],
@@ -232,7 +190,6 @@ fn subtract_two_outer_products<const NV: usize>(
 
 /// `rows[t][i..] -= v[i] * v[i..]` for row `t`, `i = first + t`: the rank-one update of the
 /// upper triangle of the trailing rows.
-#[inline(always)]
 fn subtract_outer_product<const NV: usize>(v: &[f64; NV], rows: &mut [[f64; NV]], first: usize) {
     for (i, row) in rows.iter_mut().enumerate().map(|(t, row)| (first + t, row)) {
         let factor = v[i];
@@ -336,7 +293,7 @@ mod tests {
 
     /// The row-by-row Cholesky of `L` with a dot product per entry (the code before the
     /// right-looking form), the reference of [`factor_timing`].
-    fn cholesky_unblocked(h: &[[f64; NV]; NV], l: &mut [[f64; NV]; NV]) {
+    fn cholesky_previous(h: &[[f64; NV]; NV], l: &mut [[f64; NV]; NV]) {
         for i in 0..NV {
             for j in 0..=i {
                 let s = 0.5 * (h[i][j] + h[j][i]) - dot(&l[i][..j], &l[j][..j]);
@@ -367,11 +324,11 @@ mod tests {
         let mut reference = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         let mut out = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         let mut z = [0.0; NV];
-        let mut best = [f64::INFINITY; 6];
+        let mut best = [f64::INFINITY; 4];
         for _ in 0..20 {
             let times = [
                 fastest(10, || {
-                    cholesky_unblocked(std::hint::black_box(&h), &mut reference)
+                    cholesky_previous(std::hint::black_box(&h), &mut reference)
                 }),
                 fastest(10, || factor.factor(std::hint::black_box(&h)).expect("PD")),
                 fastest(10, || {
@@ -380,20 +337,13 @@ mod tests {
                 fastest(10, || {
                     factor.solve_unconstrained(std::hint::black_box(&h[0]), &mut z)
                 }),
-                fastest(10, || {
-                    cholesky_baseline(std::hint::black_box(&h), &mut factor.u).expect("PD");
-                }),
-                fastest(10, || {
-                    invert_upper_baseline(std::hint::black_box(&factor.u), &mut out);
-                }),
             ];
             best.iter_mut().zip(times).for_each(|(b, t)| *b = b.min(t));
         }
         println!(
-            "NV = {NV}, fastest: cholesky reference {:.1} us, cholesky {:.1} us; L^-T {:.1} us; \
-             unconstrained solve {:.2} us; \
-             without AVX2: cholesky {:.1} us, L^-T {:.1} us",
-            best[0], best[1], best[2], best[3], best[4], best[5]
+            "NV = {NV}, fastest: cholesky previous {:.1} us, right-looking {:.1} us; L^-T {:.1} us; \
+             unconstrained solve {:.2} us",
+            best[0], best[1], best[2], best[3]
         );
     }
 }
