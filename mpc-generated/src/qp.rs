@@ -107,18 +107,24 @@
 //! - Active-set solutions are exact: multipliers and active rows to rounding, rather than an
 //!   interior point `1e-8` away from the boundary.
 //!
-//! Measured before the lazy `J` (set_matrices then formed `L^{-T}` too; re-measure on a quiet
-//! machine) (release, x86-64 Xeon shared with other jobs, random condensed-MPC-like instances
-//! with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in `tests/qp_kkt.rs`; mean
-//! microseconds per call and working-set changes):
+//! Measured (release, x86-64 Xeon 2.6 GHz shared with other jobs, random condensed-MPC-like
+//! instances with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in
+//! `tests/qp_kkt.rs`; mean microseconds per call and working-set changes):
 //!
 //! ```text
 //! active    set_matrices   solve cold    solve warm   | RTI step: set_matrices + solve | clarabel
 //!  (mean)                                             |   cold          warm           | 1e-8
-//!  ~0 (2)        172 us    38 us  2.2    38 us  2.2   |   184 us  0.1   184 us  0.1    |  9.8 ms
-//! ~10 (13)       172 us   127 us 12.6    37 us  2.3   |   280 us 10.6   253 us  0.3    | 10.1 ms
-//! ~40 (42)       174 us   394 us 45.0    39 us  2.6   |   547 us 42.5   424 us  0.2    | 11.0 ms
+//!  ~0 (2)         72 us   102 us  2.2    102 us 2.2   |    87 us  0.1    86 us  0.1    | 11.1 ms
+//! ~10 (13)        74 us   200 us 12.6     37 us 2.3   |   247 us 10.6   227 us  0.3    | 12.1 ms
+//! ~40 (42)        72 us   457 us 45.0     38 us 2.6   |   498 us 42.5   391 us  0.2    | 11.7 ms
 //! ```
+//!
+//! Against the eager `L^{-T}` of the previous version, measured alongside (set_matrices 172 us,
+//! solve cold 38 / 126 / 387 us, RTI step cold 184 / 280 / 536 us): the matrix phase is the
+//! Cholesky alone (right-looking, ~60 us, was ~75), and `L^{-T}` (~68 us) moved into the solves
+//! that add a constraint, which is why "solve cold" (it starts each time from new matrices) and
+//! the ~0 row's "solve warm" (its base instance had no active constraint) grew by about that
+//! much. The RTI step without active constraints, the common case, went from 184 to 87 us.
 //!
 //! "solve warm": same matrices, `g` and bounds moved by up to 1 % from an instance whose solution
 //! is the warm start. "RTI step": `H`, `C`, `g` and bounds all moved by up to 1e-3; the warm
