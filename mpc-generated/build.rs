@@ -5,20 +5,13 @@ use std::path::{Path, PathBuf};
 
 fn main() {
     println!("cargo::rerun-if-env-changed=WINDMPC_MODEL");
-    let manifest =
-        PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     let root = manifest.parent().unwrap_or(&manifest).to_path_buf();
     let given = std::env::var("WINDMPC_MODEL").unwrap_or_else(|_| "models/s500.toml".to_string());
-    let path = if Path::new(&given).is_absolute() {
-        PathBuf::from(&given)
-    } else {
-        root.join(&given)
-    };
+    let path = if Path::new(&given).is_absolute() { PathBuf::from(&given) } else { root.join(&given) };
     println!("cargo::rerun-if-changed={}", path.display());
     // The header names the model as given (relative to the workspace), so output is reproducible.
-    let label = path
-        .strip_prefix(&root)
-        .map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
+    let label = path.strip_prefix(&root).map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
 
     let model = match mpc_codegen::model::Model::load(&path) {
         Ok(m) => m,
@@ -26,8 +19,7 @@ fn main() {
     };
     let text = std::fs::read_to_string(&path).unwrap_or_default();
     let generated = mpc_codegen::generate::generate(&model, &label, &text);
-    let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR"))
-        .join("solver_generated.rs");
+    let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("solver_generated.rs");
     if let Err(e) = mpc_codegen::write_if_changed(&out, &generated.source) {
         fail(&format!("cannot write {}: {e}", out.display()));
     }

@@ -77,9 +77,6 @@ impl Params {
 
     fn is_valid(&self) -> bool {
         let non_negative = |v: f64| v.is_finite() && v >= 0.0;
-        non_negative(self.mass)
-            && self.mass > 0.0
-            && non_negative(self.drag_area)
-            && non_negative(self.air_density)
+        non_negative(self.mass) && self.mass > 0.0 && non_negative(self.drag_area) && non_negative(self.air_density)
     }
 }

@@ -5,12 +5,11 @@
 //! reports a [`Status`] instead of panicking.
 
 use crate::generated::{
-    BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, STATE_LOWER, STATE_UPPER,
-    THRUST_OVER_WEIGHT, dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_u_t_mul_vec,
-    jac_x_mul, jac_x_mul_vec, jac_x_t_mul, jac_x_t_mul_vec,
+    dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_u_t_mul_vec, jac_x_mul, jac_x_mul_vec, jac_x_t_mul,
+    jac_x_t_mul_vec, BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, STATE_LOWER, STATE_UPPER, THRUST_OVER_WEIGHT,
 };
 use crate::qp::{DenseQp, QpStatus};
-use crate::{N, NB, NC, NU, NV, NX, Params};
+use crate::{Params, N, NB, NC, NU, NV, NX};
 
 /// Outcome of a solver call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -111,11 +110,7 @@ pub struct SqpOptions {
 
 impl Default for SqpOptions {
     fn default() -> Self {
-        SqpOptions {
-            tolerance: 1e-10,
-            max_iterations: 50,
-            max_qp_iterations: 200,
-        }
+        SqpOptions { tolerance: 1e-10, max_iterations: 50, max_qp_iterations: 200 }
     }
 }
 
@@ -248,15 +243,7 @@ impl Solver {
     /// tests that hold the dense QP solver against others.
     pub fn condensed_qp(&self) -> CondensedQp<'_> {
         let ws = &*self.ws;
-        CondensedQp {
-            h: &ws.h,
-            c: &ws.c,
-            g: &ws.grad,
-            lb: &ws.lb,
-            ub: &ws.ub,
-            lc: &ws.lc,
-            uc: &ws.uc,
-        }
+        CondensedQp { h: &ws.h, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
     }
 
     /// Cold start around `x0`.
@@ -271,12 +258,7 @@ impl Solver {
     }
 
     /// One real-time iteration: [`Solver::prepare`] then [`Solver::feedback`].
-    pub fn rti_step(
-        &mut self,
-        x0: &[f64; NX],
-        wind: &[f64; N + 1],
-        xref: &[f64; NX],
-    ) -> StepReport {
+    pub fn rti_step(&mut self, x0: &[f64; NX], wind: &[f64; N + 1], xref: &[f64; NX]) -> StepReport {
         if !all_finite(x0) {
             return StepReport::failed(Status::NonFiniteInput);
         }
@@ -338,13 +320,7 @@ impl Solver {
     }
 
     /// Full SQP from a cold start to `options.tolerance` (reference quality, not real-time).
-    pub fn solve(
-        &mut self,
-        x0: &[f64; NX],
-        wind: &[f64; N + 1],
-        xref: &[f64; NX],
-        options: &SqpOptions,
-    ) -> StepReport {
+    pub fn solve(&mut self, x0: &[f64; NX], wind: &[f64; N + 1], xref: &[f64; NX], options: &SqpOptions) -> StepReport {
         if !all_finite(x0) || !all_finite(wind) || !all_finite(xref) {
             return StepReport::failed(Status::NonFiniteInput);
         }
@@ -381,26 +357,14 @@ impl Solver {
         let ws = &mut *self.ws;
         ws.ubar.copy_within(1.., 0);
         ws.xbar.copy_within(1.., 0);
-        ws.xbar[N] = dynamics(
-            &ws.xbar[N - 1],
-            &ws.ubar[N - 1],
-            ws.wind[N - 1],
-            &self.params,
-        );
+        ws.xbar[N] = dynamics(&ws.xbar[N - 1], &ws.ubar[N - 1], ws.wind[N - 1], &self.params);
         ws.shift_pending = false;
     }
 
     fn linearize(&mut self) {
         let ws = &mut *self.ws;
         for j in 0..N {
-            let next = dynamics_jac(
-                &ws.xbar[j],
-                &ws.ubar[j],
-                ws.wind[j],
-                &self.params,
-                &mut ws.a[j],
-                &mut ws.b[j],
-            );
+            let next = dynamics_jac(&ws.xbar[j], &ws.ubar[j], ws.wind[j], &self.params, &mut ws.a[j], &mut ws.b[j]);
             for i in 0..NX {
                 ws.defect[j][i] = next[i] - ws.xbar[j + 1][i];
             }
@@ -485,11 +449,7 @@ impl Solver {
         // with e_s = xbar_s + dx_s - xref the predicted error of the free response.
         let mut l = [0.0; NX];
         for s in (1..=N).rev() {
-            let carried = if s < N {
-                jac_x_t_mul_vec(&ws.a[s], &l)
-            } else {
-                [0.0; NX]
-            };
+            let carried = if s < N { jac_x_t_mul_vec(&ws.a[s], &l) } else { [0.0; NX] };
             let w = if s == N { &P_DIAG } else { &Q_DIAG };
             for i in 0..NX {
                 l[i] = w[i] * (ws.xbar[s][i] + ws.dx[s][i] - ws.xref[i]) + carried[i];
@@ -512,18 +472,11 @@ impl Solver {
                 ws.uc[(s - 1) * NB + bi] = bounds.x_upper[bi] - free;
             }
         }
-        let outcome = self
-            .qp
-            .solve(&ws.grad, &ws.lb, &ws.ub, &ws.lc, &ws.uc, max_qp_iterations);
+        let outcome = self.qp.solve(&ws.grad, &ws.lb, &ws.ub, &ws.lc, &ws.uc, max_qp_iterations);
         let status = match outcome.status {
             QpStatus::Optimal => Status::Converged,
             QpStatus::MaxIterations => Status::MaxIterations,
-            other => {
-                return StepReport {
-                    qp_iterations: outcome.iterations,
-                    ..StepReport::failed(qp_status(other))
-                };
-            }
+            other => return StepReport { qp_iterations: outcome.iterations, ..StepReport::failed(qp_status(other)) },
         };
         let du = self.qp.solution();
         // Full step along the linearized dynamics.
@@ -555,30 +508,18 @@ impl Solver {
             return StepReport::failed(Status::NonFiniteInput);
         }
         let cost = self.cost();
-        StepReport {
-            status,
-            sqp_iterations: 1,
-            qp_iterations: outcome.iterations,
-            cost,
-            step_norm,
-        }
+        StepReport { status, sqp_iterations: 1, qp_iterations: outcome.iterations, cost, step_norm }
     }
 
     /// OCP cost of the current iterate.
     pub fn cost(&self) -> f64 {
         let ws = &*self.ws;
         let hover = self.params.u_hover();
-        let weighted = |x: &[f64; NX], w: &[f64; NX]| {
-            (0..NX)
-                .map(|i| w[i] * (x[i] - ws.xref[i]).powi(2))
-                .sum::<f64>()
-        };
+        let weighted = |x: &[f64; NX], w: &[f64; NX]| (0..NX).map(|i| w[i] * (x[i] - ws.xref[i]).powi(2)).sum::<f64>();
         let stages: f64 = (0..N)
             .map(|j| {
                 weighted(&ws.xbar[j], &Q_DIAG)
-                    + (0..NU)
-                        .map(|r| R_DIAG[r] * (ws.ubar[j][r] - hover[r]).powi(2))
-                        .sum::<f64>()
+                    + (0..NU).map(|r| R_DIAG[r] * (ws.ubar[j][r] - hover[r]).powi(2)).sum::<f64>()
             })
             .sum();
         stages + weighted(&ws.xbar[N], &P_DIAG)
@@ -587,13 +528,7 @@ impl Solver {
 
 impl StepReport {
     fn failed(status: Status) -> StepReport {
-        StepReport {
-            status,
-            sqp_iterations: 0,
-            qp_iterations: 0,
-            cost: f64::NAN,
-            step_norm: f64::NAN,
-        }
+        StepReport { status, sqp_iterations: 0, qp_iterations: 0, cost: f64::NAN, step_norm: f64::NAN }
     }
 }
 

@@ -1,10 +1,8 @@
 //! The generated RK4 step and Jacobians: against the graph interpreter and finite differences.
 use mpc_codegen::model::Model;
 use mpc_codegen::quadrotor::DiscreteModel;
-use mpc_generated::generated::{
-    dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul,
-};
-use mpc_generated::{NU, NX, Params};
+use mpc_generated::generated::{dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul};
+use mpc_generated::{Params, NU, NX};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
@@ -50,13 +48,7 @@ fn generated_code_equals_the_graph_interpreter() {
         let want = dm.graph.eval(&vars, &dm.next);
         let got = dynamics(&x, &u, w, &p);
         for i in 0..NX {
-            assert_eq!(
-                got[i].to_bits(),
-                want[i].to_bits(),
-                "state {i}: {} vs {}",
-                got[i],
-                want[i]
-            );
+            assert_eq!(got[i].to_bits(), want[i].to_bits(), "state {i}: {} vs {}", got[i], want[i]);
         }
     }
 }
@@ -70,21 +62,13 @@ fn jacobians_match_central_differences_across_the_envelope() {
         let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         let next = dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
         assert_eq!(next, dynamics(&x, &u, w, &p));
-        let scale = a
-            .iter()
-            .flatten()
-            .chain(b.iter().flatten())
-            .fold(1.0f64, |m, v| m.max(v.abs()));
+        let scale = a.iter().flatten().chain(b.iter().flatten()).fold(1.0f64, |m, v| m.max(v.abs()));
         for j in 0..NX + NU {
             let base = if j < NX { x[j] } else { u[j - NX] };
             let h = 1e-6 * base.abs().max(1.0);
             let eval = |delta: f64| {
                 let (mut xp, mut up) = (x, u);
-                if j < NX {
-                    xp[j] += delta
-                } else {
-                    up[j - NX] += delta
-                }
+                if j < NX { xp[j] += delta } else { up[j - NX] += delta }
                 dynamics(&xp, &up, w, &p)
             };
             let (hi, lo) = (eval(h), eval(-h));
@@ -93,10 +77,7 @@ fn jacobians_match_central_differences_across_the_envelope() {
                 let exact = if j < NX { a[i][j] } else { b[i][j - NX] };
                 let rel = (fd - exact).abs() / scale;
                 worst = worst.max(rel);
-                assert!(
-                    rel < 1e-6,
-                    "d x+[{i}] / d[{j}]: exact {exact}, fd {fd} at x {x:?} u {u:?} w {w}"
-                );
+                assert!(rel < 1e-6, "d x+[{i}] / d[{j}]: exact {exact}, fd {fd} at x {x:?} u {u:?} w {w}");
             }
         }
     }
@@ -109,8 +90,7 @@ fn sparse_kernels_equal_dense_products() {
     let (x, u, w, p) = random_point(&mut rng);
     let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
     dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
-    let m: [[f64; 3]; NX] =
-        std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+    let m: [[f64; 3]; NX] = std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
     let (mut am, mut atm, mut btm) = ([[0.0; 3]; NX], [[0.0; 3]; NX], [[0.0; 3]; NU]);
     jac_x_mul::<3>(&a, &m, &mut am);
     jac_x_t_mul::<3>(&a, &m, &mut atm);
