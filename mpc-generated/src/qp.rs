@@ -793,6 +793,30 @@ mod tests {
     }
 
     #[test]
+    fn j_is_formed_only_when_a_constraint_is_added() {
+        let c = [[1.0, 1.0]];
+        let mut qp = solver(&c);
+        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[3.0], 10);
+        assert_eq!((outcome.status, outcome.iterations), (QpStatus::Optimal, 0));
+        assert!(!qp.working_set.has_j(), "no active constraint, no J");
+        qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10);
+        assert!(qp.working_set.has_j());
+        // New matrices: the warm member is re-added, which forms J again.
+        qp.set_matrices(&H, &c).expect("PD");
+        assert_eq!(
+            qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10)
+                .iterations,
+            0
+        );
+        assert!(qp.working_set.has_j());
+        // New matrices and the member's bound gone: nothing to re-add, no J.
+        qp.set_matrices(&H, &c).expect("PD");
+        qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[INF], 10);
+        assert!(!qp.working_set.has_j());
+        assert_close(qp.solution(), &[1.0, 1.0]);
+    }
+
+    #[test]
     fn warm_constraint_whose_bound_disappears_leaves_the_working_set() {
         let mut qp = solver::<0>(&[]);
         qp.solve(&G, &[-INF, -INF], &[0.5, 0.5], &[], &[], 10);

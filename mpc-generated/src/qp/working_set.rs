@@ -118,6 +118,12 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             .take(self.len)
     }
 
+    /// Whether `J` is formed (tests of the lazy factorization).
+    #[cfg(test)]
+    pub(super) fn has_j(&self) -> bool {
+        self.j_ready
+    }
+
     pub(super) fn contains(&self, kind: RowKind, index: usize) -> bool {
         let flags: &[bool] = match kind {
             RowKind::Bound => &self.is_bound_member,
