@@ -34,7 +34,8 @@
 //! The cost never decreases (it strictly increases at every full step), which gives finite
 //! termination in exact arithmetic; the iteration cap bounds it in floating point.
 //!
-//! Factorization: `H = L L^T` once per matrices (`set_matrices`), then `J = L^{-T} Q` with
+//! Factorization: `H = L L^T` once per matrices (`set_matrices`, or given by `set_cholesky`),
+//! then, lazily, `J = L^{-T} Q` with
 //! `J^T N = [R; 0]` for the normals `N` of `W` (`Q` orthogonal, `R` upper triangular). Adding a
 //! row computes `d = J^T n` and rotates the trailing columns of `J` (Givens) so that `d` is zero
 //! below position `|W|`; `R` gains the column `d[..=|W|]` and the primal direction is
@@ -46,6 +47,13 @@
 //! removes the drift of the incremental updates (on the condition-1e6 instances it took the
 //! worst feasibility error from 1.3e-8 to 4e-14); should the exact point violate a row, the
 //! iteration continues.
+//!
+//! Lazy `J`: with an empty working set the iterate is `-H^{-1} g`, two triangular solves with
+//! `L` (`NV^2`), so `J` is not formed. `J = L^{-T}` (`NV^3 / 6`) is written when an empty
+//! working set loads its first constraint: a violated row, or the first warm-start member
+//! re-added in step 2 below. In the SQP that is at most once per matrices; a `cold_start` with
+//! unchanged matrices forms it again on demand (no cached copy: it would cost `NV^2` doubles for
+//! a case the RTI loop does not have).
 //!
 //! # Warm start
 //!
@@ -66,7 +74,9 @@
 //!
 //! # Complexity and memory
 //!
-//! - `set_matrices`: `NV^3 / 3` multiply-adds (Cholesky, then `L^{-1}` in place) + `NC NV`.
+//! - `set_matrices`: `NV^3 / 6` multiply-adds (Cholesky) + `NC NV`; `set_cholesky`: `NV^2 / 2`
+//!   (copy) + `NC NV`. A solve whose empty working set gains a member adds `NV^3 / 6`
+//!   (`L^{-T}`); a solve that ends with an empty working set costs `O(NV^2 + NC NV)`.
 //! - `solve`, per addition with `q` members: `O(NV (NV - q))` for the rotations, `O(NC NV)` for
 //!   the violation scan, `O(q^2)` for the dual step, plus `O(NV^2)` for the product of a general
 //!   row; per drop at position `k`: `O(NV (q - k) + q^2)`; per pass `O(NV^2)` for the exact
@@ -89,24 +99,32 @@
 //!   tilt rows would make non-trivial), and then pays `O(NV^2)` per active constraint. An
 //!   interior point method pays an `O(NV^3)` factorization per iteration, 10 or so of them,
 //!   every time, and cannot be warm-started.
-//! - It splits along RTI's phases: everything cubic is in `set_matrices` (prepare, before the
-//!   state arrives), `solve` (feedback) is quadratic per change.
+//! - It splits along RTI's phases: the Cholesky factorization is in `set_matrices` (prepare,
+//!   before the state arrives); `solve` (feedback) is quadratic per change, plus the one
+//!   triangular inverse `L^{-T}` when a constraint becomes active.
 //! - Between RTI steps the active set barely changes, which the warm start turns into a few
 //!   iterations; with unchanged matrices the factorization is reused as it is.
 //! - Active-set solutions are exact: multipliers and active rows to rounding, rather than an
 //!   interior point `1e-8` away from the boundary.
 //!
-//! Measured (release, x86-64 Xeon shared with other jobs, random condensed-MPC-like instances
-//! with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in `tests/qp_kkt.rs`; mean
-//! microseconds per call and working-set changes):
+//! Measured (release, x86-64 Xeon 2.6 GHz shared with other jobs, random condensed-MPC-like
+//! instances with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in
+//! `tests/qp_kkt.rs`; mean microseconds per call and working-set changes):
 //!
 //! ```text
 //! active    set_matrices   solve cold    solve warm   | RTI step: set_matrices + solve | clarabel
 //!  (mean)                                             |   cold          warm           | 1e-8
-//!  ~0 (2)        172 us    38 us  2.2    38 us  2.2   |   184 us  0.1   184 us  0.1    |  9.8 ms
-//! ~10 (13)       172 us   127 us 12.6    37 us  2.3   |   280 us 10.6   253 us  0.3    | 10.1 ms
-//! ~40 (42)       174 us   394 us 45.0    39 us  2.6   |   547 us 42.5   424 us  0.2    | 11.0 ms
+//!  ~0 (2)         72 us   102 us  2.2    102 us 2.2   |    87 us  0.1    86 us  0.1    | 11.1 ms
+//! ~10 (13)        74 us   200 us 12.6     37 us 2.3   |   247 us 10.6   227 us  0.3    | 12.1 ms
+//! ~40 (42)        72 us   457 us 45.0     38 us 2.6   |   498 us 42.5   391 us  0.2    | 11.7 ms
 //! ```
+//!
+//! Against the eager `L^{-T}` of the previous version, measured alongside (set_matrices 172 us,
+//! solve cold 38 / 126 / 387 us, RTI step cold 184 / 280 / 536 us): the matrix phase is the
+//! Cholesky alone (right-looking, ~60 us, was ~75), and `L^{-T}` (~68 us) moved into the solves
+//! that add a constraint, which is why "solve cold" (it starts each time from new matrices) and
+//! the ~0 row's "solve warm" (its base instance had no active constraint) grew by about that
+//! much. The RTI step without active constraints, the common case, went from 184 to 87 us.
 //!
 //! "solve warm": same matrices, `g` and bounds moved by up to 1 % from an instance whose solution
 //! is the warm start. "RTI step": `H`, `C`, `g` and bounds all moved by up to 1e-3; the warm
@@ -122,6 +140,7 @@ mod working_set;
 
 use bytemuck::Zeroable;
 
+use factor::Factor;
 use rows::{Bounds, Constraint, RowKind, Side, violation_tolerance};
 use working_set::{Blocking, Normal, WorkingSet};
 
@@ -258,9 +277,10 @@ fn oriented_normal<const NV: usize, const NC: usize>(
 /// Dense strictly convex QP `min 1/2 z^T H z + g^T z, lb <= z <= ub, lc <= C z <= uc`, solved by
 /// a dual active-set method with warm start. All memory is inline; create it with
 /// [`DenseQp::new_boxed`].
+#[derive(Zeroable)]
 pub struct DenseQp<const NV: usize, const NC: usize> {
-    /// `L^{-T}` with `H = L L^T`, column-major (`l_inv_t[col][row]`), upper triangular.
-    l_inv_t: [[f64; NV]; NV],
+    /// `H = L L^T`.
+    factor: Factor<NV>,
     /// Rows of `C` scaled to unit norm.
     c_unit: [[f64; NV]; NC],
     /// Norms of the rows of `C` (0 for an all-zero row).
@@ -268,7 +288,7 @@ pub struct DenseQp<const NV: usize, const NC: usize> {
     working_set: WorkingSet<NV, NC>,
     /// The current iterate; after a solve, the solution.
     z: [f64; NV],
-    /// The dual step `r` of the iteration (scratch column in the matrix phase).
+    /// The dual step `r` of the iteration.
     dual_step: [f64; NV],
     bound_multipliers: [f64; NV],
     general_multipliers: [f64; NC],
@@ -277,19 +297,15 @@ pub struct DenseQp<const NV: usize, const NC: usize> {
     refactor_pending: bool,
 }
 
-// SAFETY: every field is an array of (or a struct made only of) `f64`, `usize`, `bool` and
-// `#[repr(u8)]` enums with a zero discriminant, for all of which the all-zero bit pattern is a
-// valid value. (bytemuck's derive cannot see this through const-generic array lengths.)
-unsafe impl<const NV: usize, const NC: usize> Zeroable for DenseQp<NV, NC> {}
-
 impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// A solver without matrices, on the heap (its only allocation), never on the stack.
     pub fn new_boxed() -> Box<Self> {
         bytemuck::zeroed_box()
     }
 
-    /// Matrix phase: factors `H = L L^T`, forms `L^{-T}`, scales the rows of `C`. Cost
-    /// `NV^3 / 3` multiply-adds (Cholesky and triangular inverse, `NV^3 / 6` each) + `NC NV`.
+    /// Matrix phase: factors `H = L L^T` and scales the rows of `C`. Cost `NV^3 / 6`
+    /// multiply-adds (Cholesky) + `NC NV`. `L^{-T}` (another `NV^3 / 6`) is formed only when a
+    /// `solve` adds the first constraint to an empty working set (see the module documentation).
     ///
     /// Only the symmetric part of `h` matters (`(H + H^T) / 2` is factored). `Err(NonFinite)` for
     /// a non-finite entry, `Err(NotConvex)` when `H` is not numerically positive definite (a
@@ -302,6 +318,29 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         c: &[[f64; NV]; NC],
     ) -> Result<(), QpStatus> {
         let result = self.factor(h, c);
+        self.record_matrices(result)
+    }
+
+    /// Matrix phase with the Cholesky factor given: like [`Self::set_matrices`] for
+    /// `H = L L^T`, without the factorization (cost `NV^2 / 2` for the copy + `NC NV`).
+    ///
+    /// `l` is lower triangular (entries above the diagonal are ignored). `Err(NotConvex)` when
+    /// its lower triangle has a non-finite entry or a diagonal entry is not above
+    /// `sqrt(NV eps) * max_k L_kk` (the pivot test of `set_matrices`: `L L^T` not numerically
+    /// positive definite); `Err(NonFinite)` for a non-finite entry of `c`. Errors and the working
+    /// set behave as in `set_matrices`.
+    pub fn set_cholesky(
+        &mut self,
+        l: &[[f64; NV]; NV],
+        c: &[[f64; NV]; NC],
+    ) -> Result<(), QpStatus> {
+        let result = self.take_cholesky(l, c);
+        self.record_matrices(result)
+    }
+
+    /// Records the outcome of a matrix phase: whether `solve` may run, and that the working set
+    /// must be re-factored.
+    fn record_matrices(&mut self, result: Result<(), QpStatus>) -> Result<(), QpStatus> {
         self.matrices = match result {
             Ok(()) => MatrixState::Ready,
             Err(QpStatus::NonFinite) => MatrixState::NonFinite,
@@ -311,20 +350,30 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         result
     }
 
+    /// Checks the matrices, factors `H`, scales the rows of `C`.
     fn factor(&mut self, h: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
         let finite = |m: &[[f64; NV]]| m.iter().flatten().all(|v| v.is_finite());
         if !finite(h) || !finite(c) {
             return Err(QpStatus::NonFinite);
         }
-        factor::cholesky(h, &mut self.l_inv_t)?;
-        factor::invert_lower_in_place(&mut self.l_inv_t, &mut self.dual_step);
+        self.factor.factor(h)?;
+        factor::normalize_rows(c, &mut self.c_unit, &mut self.c_norm);
+        Ok(())
+    }
+
+    /// Checks `c`, takes `l` (see [`Self::set_cholesky`]), scales the rows of `C`.
+    fn take_cholesky(&mut self, l: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
+        if !c.iter().flatten().all(|v| v.is_finite()) {
+            return Err(QpStatus::NonFinite);
+        }
+        self.factor.set_cholesky(l)?;
         factor::normalize_rows(c, &mut self.c_unit, &mut self.c_norm);
         Ok(())
     }
 
     /// Forgets the working set: the next solve starts from the unconstrained minimizer.
     pub fn cold_start(&mut self) {
-        self.working_set.reset(&self.l_inv_t);
+        self.working_set.reset();
         self.refactor_pending = false;
     }
 
@@ -433,7 +482,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         if self.refactor_pending {
             let c_unit = &self.c_unit;
             self.working_set
-                .refactor(&self.l_inv_t, has_bound, |c| oriented_normal(c_unit, c));
+                .refactor(&self.factor, has_bound, |c| oriented_normal(c_unit, c));
             self.refactor_pending = false;
         } else {
             self.working_set.retain(has_bound);
@@ -449,8 +498,12 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         budget: &mut Budget,
     ) -> Result<(), QpStatus> {
         loop {
-            self.working_set
-                .minimize_on_working_set(g, |c| bounds.oriented_value(c), &mut self.z);
+            self.working_set.minimize_on_working_set(
+                g,
+                |c| bounds.oriented_value(c),
+                &self.factor,
+                &mut self.z,
+            );
             let Some(position) = self
                 .working_set
                 .most_negative_multiplier(|c| bounds.is_equality(c))
@@ -539,7 +592,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     ) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
         self.working_set
-            .load_candidate(oriented_normal(&self.c_unit, constraint));
+            .load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
         let mut slack = -violation.amount;
         let mut candidate_multiplier = 0.0;
         loop {
@@ -737,6 +790,30 @@ mod tests {
             qp.solve(&G, &lb, &ub, &lc, &uc, 10).iterations,
             cold.iterations
         );
+    }
+
+    #[test]
+    fn j_is_formed_only_when_a_constraint_is_added() {
+        let c = [[1.0, 1.0]];
+        let mut qp = solver(&c);
+        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[3.0], 10);
+        assert_eq!((outcome.status, outcome.iterations), (QpStatus::Optimal, 0));
+        assert!(!qp.working_set.has_j(), "no active constraint, no J");
+        qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10);
+        assert!(qp.working_set.has_j());
+        // New matrices: the warm member is re-added, which forms J again.
+        qp.set_matrices(&H, &c).expect("PD");
+        assert_eq!(
+            qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10)
+                .iterations,
+            0
+        );
+        assert!(qp.working_set.has_j());
+        // New matrices and the member's bound gone: nothing to re-add, no J.
+        qp.set_matrices(&H, &c).expect("PD");
+        qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[INF], 10);
+        assert!(!qp.working_set.has_j());
+        assert_close(qp.solution(), &[1.0, 1.0]);
     }
 
     #[test]
