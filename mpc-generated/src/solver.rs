@@ -183,7 +183,6 @@ struct Workspace {
     dx: [[f64; NX]; N + 1],
     /// Lower Cholesky factor of the condensed Hessian, QP order (zero above the diagonal).
     l: [[f64; NV]; NV],
-    h_shim: [[f64; NV]; NV],
     c: [[f64; NV]; NC],
     grad: [f64; NV],
     lb: [f64; NV],
@@ -339,16 +338,8 @@ impl Solver {
             self.ws.prepared = false;
             return Err(Status::NotConvex);
         }
-        // TEMPORARY until DenseQp::set_cholesky lands: H = L L' and the QP's own factorization.
-        let ws = &mut *self.ws;
-        for i in 0..NV {
-            for j in 0..=i {
-                let v: f64 = (0..=j).map(|k| ws.l[i][k] * ws.l[j][k]).sum();
-                ws.h_shim[i][j] = v;
-                ws.h_shim[j][i] = v;
-            }
-        }
-        if let Err(status) = self.qp.set_matrices(&ws.h_shim, &ws.c) {
+        let ws = &*self.ws;
+        if let Err(status) = self.qp.set_cholesky(&ws.l, &ws.c) {
             self.ws.prepared = false;
             return Err(qp_status(status));
         }

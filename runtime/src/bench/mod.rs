@@ -66,8 +66,10 @@ pub struct LoopBench {
 pub struct QpBench {
     /// Linearization: N calls of the generated `dynamics_jac` (us).
     pub linearize_us: f64,
-    /// Cholesky factor of H and the matrix phase of the dense QP (us).
+    /// The dense QP's matrix phase with the Riccati factor given (`set_cholesky`, us).
     pub factorize_us: f64,
+    /// The dense QP's own factorization of the same Hessian (`set_matrices`, us).
+    pub dense_cholesky_us: f64,
     /// Vector phase of the dense QP, cold and warm (us).
     pub solve_cold_us: f64,
     pub solve_warm_us: f64,
@@ -292,8 +294,12 @@ fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
     });
     let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();
     let factorize = time_median(reps, || {
+        let _ = dense.set_cholesky(qp.l, qp.c);
+    });
+    let dense_cholesky = time_median(reps, || {
         let _ = dense.set_matrices(&hessian, qp.c);
     });
+    let _ = dense.set_cholesky(qp.l, qp.c);
     let cold = time_median(reps, || {
         dense.cold_start();
         std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));
@@ -323,6 +329,7 @@ fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
     QpBench {
         linearize_us: lin,
         factorize_us: factorize,
+        dense_cholesky_us: dense_cholesky,
         solve_cold_us: cold,
         solve_warm_us: warm,
         active_constraints: outcome.active_constraints,
