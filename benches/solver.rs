@@ -1,10 +1,10 @@
 //! Criterion benchmarks of the generated solver, mirroring `windmpc bench` (which compares it
 //! side by side with the generic reference in one process): one RTI step along the
 //! acados-comparable loop, its phases, and the dense QP alone.
-use criterion::{criterion_group, criterion_main, Criterion};
-use mpc_generated::generated::{dynamics, dynamics_jac, TS};
+use criterion::{Criterion, criterion_group, criterion_main};
+use mpc_generated::generated::{TS, dynamics, dynamics_jac};
 use mpc_generated::qp::DenseQp;
-use mpc_generated::{Params, Solver, N, NC, NU, NV, NX};
+use mpc_generated::{N, NC, NU, NV, NX, Params, Solver};
 use windmpc::sim::nominal::gusts_around;
 
 /// A state with the wind preview the controller saw there.
@@ -29,7 +29,9 @@ fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<LoopPoint>, Solve
 }
 
 fn rti_step(c: &mut Criterion) {
-    for (name, x0, mean) in [("acados-comparable", [0.0; NX], 4.0), ("constrained", [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0)] {
+    for (name, x0, mean) in
+        [("acados-comparable", [0.0; NX], 4.0), ("constrained", [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0)]
+    {
         let (states, mut solver) = loop_states(x0, mean, 300);
         let mut k = 0;
         c.bench_function(&format!("rti_step/{name}"), |b| {
@@ -50,7 +52,14 @@ fn phases(c: &mut Criterion) {
         let (mut a, mut bm) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         b.iter(|| {
             for j in 0..N {
-                std::hint::black_box(dynamics_jac(&solver.states()[j], &solver.inputs()[j], w[j], &params, &mut a, &mut bm));
+                std::hint::black_box(dynamics_jac(
+                    &solver.states()[j],
+                    &solver.inputs()[j],
+                    w[j],
+                    &params,
+                    &mut a,
+                    &mut bm,
+                ));
                 std::hint::black_box((&mut a, &mut bm));
             }
         })
@@ -75,7 +84,9 @@ fn phases(c: &mut Criterion) {
     c.bench_function("qp/set_matrices", |b| b.iter(|| std::hint::black_box(dense.set_matrices(&hessian, qp.c))));
     c.bench_function("qp/set_cholesky", |b| b.iter(|| std::hint::black_box(dense.set_cholesky(qp.l, qp.c))));
     let _ = dense.set_cholesky(qp.l, qp.c);
-    c.bench_function("qp/solve_warm", |b| b.iter(|| std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200))));
+    c.bench_function("qp/solve_warm", |b| {
+        b.iter(|| std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200)))
+    });
 }
 
 criterion_group!(benches, rti_step, phases);

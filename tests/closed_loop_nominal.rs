@@ -1,7 +1,7 @@
 //! Closed loop on the nominal model (70 s, 4 m/s wind with sinusoidal gusts, perfect preview):
 //! the wind-aware MPC holds position better than the same MPC with zero preview, and no step fails.
 use mpc_generated::Params;
-use windmpc::sim::nominal::{gusty_wind, run, Preview};
+use windmpc::sim::nominal::{Preview, gusty_wind, run};
 
 #[test]
 fn wind_preview_lowers_the_x_error_and_no_step_fails() {

@@ -1,18 +1,22 @@
 //! The generated solver against the hand-written, runtime-sized reference (`windmpc::reference`):
 //! the RK4 step, the Jacobians, and the full SQP's u0.
 use mpc_codegen::model::Model;
-use mpc_generated::generated::{dynamics, dynamics_jac, GRAVITY, RK4_SUBSTEPS, TS};
-use mpc_generated::{Params, Solver, SqpOptions, Status, N, NU, NX};
+use mpc_generated::generated::{GRAVITY, RK4_SUBSTEPS, TS, dynamics, dynamics_jac};
+use mpc_generated::{N, NU, NX, Params, Solver, SqpOptions, Status};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use windmpc::reference::{rk4_jacobians, rk4_step, OcpSpec, PhysicalParams, ReferenceSqp};
+use windmpc::reference::{OcpSpec, PhysicalParams, ReferenceSqp, rk4_jacobians, rk4_step};
 
 fn phys(p: &Params) -> PhysicalParams {
     PhysicalParams { mass: p.mass, drag_area: p.drag_area, air_density: p.air_density }
 }
 
 fn random_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
-    let p = Params { mass: rng.random_range(1.5..3.0), drag_area: rng.random_range(0.02..0.1), air_density: rng.random_range(1.0..1.3) };
+    let p = Params {
+        mass: rng.random_range(1.5..3.0),
+        drag_area: rng.random_range(0.02..0.1),
+        air_density: rng.random_range(1.0..1.3),
+    };
     let mut x = [0.0; NX];
     for i in 0..3 {
         x[i] = rng.random_range(-5.0..5.0);
@@ -22,7 +26,12 @@ fn random_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
     x[7] = rng.random_range(-0.6..0.6);
     x[8] = rng.random_range(-3.1..3.1);
     let weight = p.mass * GRAVITY;
-    let u = [rng.random_range(0.3 * weight..2.0 * weight), rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0), rng.random_range(-1.0..1.0)];
+    let u = [
+        rng.random_range(0.3 * weight..2.0 * weight),
+        rng.random_range(-3.0..3.0),
+        rng.random_range(-3.0..3.0),
+        rng.random_range(-1.0..1.0),
+    ];
     (x, u, rng.random_range(0.0..12.0), p)
 }
 
@@ -53,10 +62,20 @@ fn generated_jacobians_equal_dual_number_jacobians() {
         let (_, ra, rb) = rk4_jacobians(&x, &u, w, &phys(&p), GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..NX {
             for j in 0..NX {
-                assert!((a[i][j] - ra[i][j]).abs() < 1e-11 * ra[i][j].abs().max(1.0), "A[{i}][{j}]: {} vs {}", a[i][j], ra[i][j]);
+                assert!(
+                    (a[i][j] - ra[i][j]).abs() < 1e-11 * ra[i][j].abs().max(1.0),
+                    "A[{i}][{j}]: {} vs {}",
+                    a[i][j],
+                    ra[i][j]
+                );
             }
             for j in 0..NU {
-                assert!((b[i][j] - rb[i][j]).abs() < 1e-11 * rb[i][j].abs().max(1.0), "B[{i}][{j}]: {} vs {}", b[i][j], rb[i][j]);
+                assert!(
+                    (b[i][j] - rb[i][j]).abs() < 1e-11 * rb[i][j].abs().max(1.0),
+                    "B[{i}][{j}]: {} vs {}",
+                    b[i][j],
+                    rb[i][j]
+                );
             }
         }
     }
@@ -112,8 +131,9 @@ fn full_sqp_matches_the_reference_sqp() {
         }
         assert!((ours.cost - theirs.cost).abs() < 1e-6 * theirs.cost.max(1.0), "cost {} vs {}", ours.cost, theirs.cost);
         let bounds = solver.bounds();
-        let at_bound = solver.inputs().iter().any(|u| (0..NU).any(|r| (u[r] - bounds.u_upper[r]).abs() < 1e-7 || (u[r] - bounds.u_lower[r]).abs() < 1e-7))
-            || solver.states().iter().any(|x| x[6].abs() > 0.6 - 1e-7 || x[7].abs() > 0.6 - 1e-7);
+        let at_bound = solver.inputs().iter().any(|u| {
+            (0..NU).any(|r| (u[r] - bounds.u_upper[r]).abs() < 1e-7 || (u[r] - bounds.u_lower[r]).abs() < 1e-7)
+        }) || solver.states().iter().any(|x| x[6].abs() > 0.6 - 1e-7 || x[7].abs() > 0.6 - 1e-7);
         active_cases += usize::from(at_bound);
     }
     assert!(active_cases >= 2, "the cases must exercise active bounds ({active_cases} did)");

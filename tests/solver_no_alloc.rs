@@ -1,7 +1,7 @@
 //! The control step allocates nothing: 1,000 RTI steps of the nominal closed loop under a
 //! counting global allocator.
-use mpc_generated::generated::{dynamics, TS};
-use mpc_generated::{Params, Solver, N, NX};
+use mpc_generated::generated::{TS, dynamics};
+use mpc_generated::{N, NX, Params, Solver};
 use windmpc_suite::CountingAllocator;
 
 #[global_allocator]

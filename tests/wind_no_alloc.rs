@@ -48,7 +48,9 @@ fn wind_step_path_allocates_nothing() {
                 Err(windmpc::wind::RejectReason::SourceError)
             }
             _ if (30_000..30_200).contains(&i) => p.push_dp(t, 9.8), // stuck, then recovers
-            _ => p.push_frame(t, &sensor.frame_for_wind(4.0 + (i as f64 * 0.01).sin(), &att, &Motion::default(), noise)),
+            _ => {
+                p.push_frame(t, &sensor.frame_for_wind(4.0 + (i as f64 * 0.01).sin(), &att, &Motion::default(), noise))
+            }
         };
         if r.is_ok() {
             good += 1;

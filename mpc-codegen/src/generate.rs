@@ -7,7 +7,7 @@
 //! inlined). The hand-written solver in `mpc-generated` loops over the horizon with these.
 
 use crate::diff::jacobian;
-use crate::emit::{block, f64_literal, OpCount};
+use crate::emit::{OpCount, block, f64_literal};
 use crate::expr::{Graph, Id};
 use crate::model::{Model, NU, NX};
 use crate::quadrotor::DiscreteModel;
@@ -371,33 +371,103 @@ fn kernels(sx: &[Vec<Entry>], su: &[Vec<Entry>]) -> TokenStream {
     // A m and A^T m for an NX x K matrix m, one loop over the K columns.
     let a_rows = (0..NX).map(|i| {
         let il = lit(i);
-        let dot = sparse_dot(sx[i].iter().copied().enumerate(), |j| { let jl = lit(j); quote!(a[#il][#jl]) }, |j| { let jl = lit(j); quote!(m[#jl][k]) });
+        let dot = sparse_dot(
+            sx[i].iter().copied().enumerate(),
+            |j| {
+                let jl = lit(j);
+                quote!(a[#il][#jl])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(m[#jl][k])
+            },
+        );
         quote!(out[#il][k] = #dot;)
     });
     let at_rows = (0..NX).map(|i| {
         let il = lit(i);
-        let dot = sparse_dot((0..NX).map(|j| (j, sx[j][i])), |j| { let jl = lit(j); quote!(a[#jl][#il]) }, |j| { let jl = lit(j); quote!(m[#jl][k]) });
+        let dot = sparse_dot(
+            (0..NX).map(|j| (j, sx[j][i])),
+            |j| {
+                let jl = lit(j);
+                quote!(a[#jl][#il])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(m[#jl][k])
+            },
+        );
         quote!(out[#il][k] = #dot;)
     });
     let a_vec = (0..NX).map(|i| {
         let il = lit(i);
-        sparse_dot(sx[i].iter().copied().enumerate(), |j| { let jl = lit(j); quote!(a[#il][#jl]) }, |j| { let jl = lit(j); quote!(v[#jl]) })
+        sparse_dot(
+            sx[i].iter().copied().enumerate(),
+            |j| {
+                let jl = lit(j);
+                quote!(a[#il][#jl])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(v[#jl])
+            },
+        )
     });
     let at_vec = (0..NX).map(|i| {
         let il = lit(i);
-        sparse_dot((0..NX).map(|j| (j, sx[j][i])), |j| { let jl = lit(j); quote!(a[#jl][#il]) }, |j| { let jl = lit(j); quote!(v[#jl]) })
+        sparse_dot(
+            (0..NX).map(|j| (j, sx[j][i])),
+            |j| {
+                let jl = lit(j);
+                quote!(a[#jl][#il])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(v[#jl])
+            },
+        )
     });
     let b_vec = (0..NX).map(|i| {
         let il = lit(i);
-        sparse_dot(su[i].iter().copied().enumerate(), |j| { let jl = lit(j); quote!(b[#il][#jl]) }, |j| { let jl = lit(j); quote!(v[#jl]) })
+        sparse_dot(
+            su[i].iter().copied().enumerate(),
+            |j| {
+                let jl = lit(j);
+                quote!(b[#il][#jl])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(v[#jl])
+            },
+        )
     });
     let bt_vec = (0..NU).map(|i| {
         let il = lit(i);
-        sparse_dot((0..NX).map(|j| (j, su[j][i])), |j| { let jl = lit(j); quote!(b[#jl][#il]) }, |j| { let jl = lit(j); quote!(v[#jl]) })
+        sparse_dot(
+            (0..NX).map(|j| (j, su[j][i])),
+            |j| {
+                let jl = lit(j);
+                quote!(b[#jl][#il])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(v[#jl])
+            },
+        )
     });
     let bt_rows = (0..NU).map(|i| {
         let il = lit(i);
-        let dot = sparse_dot((0..NX).map(|j| (j, su[j][i])), |j| { let jl = lit(j); quote!(b[#jl][#il]) }, |j| { let jl = lit(j); quote!(m[#jl][k]) });
+        let dot = sparse_dot(
+            (0..NX).map(|j| (j, su[j][i])),
+            |j| {
+                let jl = lit(j);
+                quote!(b[#jl][#il])
+            },
+            |j| {
+                let jl = lit(j);
+                quote!(m[#jl][k])
+            },
+        );
         quote!(out[#il][k] = #dot;)
     });
     let name_a = format_ident!("jac_x_mul");

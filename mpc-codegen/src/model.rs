@@ -34,14 +34,7 @@ impl fmt::Display for ModelError {
         if self.field.is_empty() {
             write!(f, "{}: {}", self.file.display(), self.reason)
         } else {
-            write!(
-                f,
-                "{}: field `{}` = {}: {}",
-                self.file.display(),
-                self.field,
-                self.value,
-                self.reason
-            )
+            write!(f, "{}: field `{}` = {}: {}", self.file.display(), self.field, self.value, self.reason)
         }
     }
 }
@@ -208,9 +201,7 @@ impl Model {
 
     /// Indices of the states with at least one finite bound: each becomes a QP row per stage.
     pub fn bounded_states(&self) -> Vec<usize> {
-        (0..NX)
-            .filter(|&i| self.bounds.state_lower[i].is_finite() || self.bounds.state_upper[i].is_finite())
-            .collect()
+        (0..NX).filter(|&i| self.bounds.state_lower[i].is_finite() || self.bounds.state_upper[i].is_finite()).collect()
     }
 
     fn validate(&self, file: &Path) -> Result<(), ModelError> {
@@ -255,14 +246,22 @@ impl Model {
         }
         for (i, &v) in self.weights.input.iter().enumerate() {
             if v <= 0.0 {
-                return Err(err(&format!("weights.input[{i}]"), fmt_f64(v), "must be > 0 (R must be positive definite)"));
+                return Err(err(
+                    &format!("weights.input[{i}]"),
+                    fmt_f64(v),
+                    "must be > 0 (R must be positive definite)",
+                ));
             }
         }
         let [tlo, thi] = self.bounds.thrust_over_weight;
         non_negative("bounds.thrust_over_weight[0]", tlo)?;
         positive("bounds.thrust_over_weight[1]", thi)?;
         if tlo > thi {
-            return Err(err("bounds.thrust_over_weight", format!("[{}, {}]", fmt_f64(tlo), fmt_f64(thi)), "lower bound > upper bound"));
+            return Err(err(
+                "bounds.thrust_over_weight",
+                format!("[{}, {}]", fmt_f64(tlo), fmt_f64(thi)),
+                "lower bound > upper bound",
+            ));
         }
         for (i, &v) in self.bounds.body_rate_max.iter().enumerate() {
             positive(&format!("bounds.body_rate_max[{i}]"), v)?;
@@ -307,7 +306,11 @@ impl Model {
         }
         for (i, w) in p.cp_alpha_deg.windows(2).enumerate() {
             if w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater) {
-                return Err(err(&format!("pitot.cp_alpha_deg[{}]", i + 1), fmt_f64(w[1]), "must be strictly increasing"));
+                return Err(err(
+                    &format!("pitot.cp_alpha_deg[{}]", i + 1),
+                    fmt_f64(w[1]),
+                    "must be strictly increasing",
+                ));
             }
         }
         for (i, &v) in p.cp_value.iter().enumerate() {
@@ -367,13 +370,10 @@ fn parse_error(file: &Path, text: &str, e: &toml::de::Error) -> ModelError {
 
 /// The `[table]` header in force at byte `pos`.
 fn table_at(text: &str, pos: usize) -> Option<String> {
-    text[..pos.min(text.len())]
-        .lines()
-        .rev()
-        .find_map(|l| {
-            let l = l.trim();
-            (l.starts_with('[') && l.ends_with(']')).then(|| l.trim_matches(['[', ']']).trim().to_string())
-        })
+    text[..pos.min(text.len())].lines().rev().find_map(|l| {
+        let l = l.trim();
+        (l.starts_with('[') && l.ends_with(']')).then(|| l.trim_matches(['[', ']']).trim().to_string())
+    })
 }
 
 /// The `key =` on the line holding byte `pos`, if that line is a key/value line.
@@ -422,7 +422,8 @@ mod tests {
 
     #[test]
     fn missing_field_is_named() {
-        let e = parse_edit("mass = 2.06               # kg, the drone without boom and sensor (m_drone)\n", "").unwrap_err();
+        let e = parse_edit("mass = 2.06               # kg, the drone without boom and sensor (m_drone)\n", "")
+            .unwrap_err();
         assert_eq!(e.field, "vehicle.mass", "{e}");
         assert!(e.to_string().contains("missing field"), "{e}");
     }

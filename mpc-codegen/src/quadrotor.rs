@@ -152,13 +152,8 @@ impl DiscreteModel {
     pub fn build(model: &Model) -> DiscreteModel {
         let mut graph = Graph::new();
         let sym = StageSymbols::declare(&mut graph);
-        let next = rk4(
-            &mut graph,
-            &sym,
-            model.horizon.sample_time,
-            model.horizon.rk4_substeps,
-            model.environment.gravity,
-        );
+        let next =
+            rk4(&mut graph, &sym, model.horizon.sample_time, model.horizon.rk4_substeps, model.environment.gravity);
         DiscreteModel { graph, sym, next }
     }
 

@@ -239,15 +239,11 @@ impl Step {
     /// i.e. the dual is unbounded and the QP infeasible.
     fn choose(full: Option<f64>, blocking: Option<Blocking>) -> Option<Self> {
         match (full, blocking) {
-            (Some(full), Some(blocking)) if blocking.step < full => Some(Step::Partial {
-                length: blocking.step,
-                position: blocking.position,
-            }),
+            (Some(full), Some(blocking)) if blocking.step < full => {
+                Some(Step::Partial { length: blocking.step, position: blocking.position })
+            }
             (Some(full), _) => Some(Step::Full(full)),
-            (None, Some(blocking)) => Some(Step::Partial {
-                length: blocking.step,
-                position: blocking.position,
-            }),
+            (None, Some(blocking)) => Some(Step::Partial { length: blocking.step, position: blocking.position }),
             (None, None) => None,
         }
     }
@@ -267,10 +263,7 @@ fn oriented_normal<const NV: usize, const NC: usize>(
     let sign = constraint.side.orientation();
     match (constraint.kind, c_unit.get(constraint.index)) {
         (RowKind::General, Some(row)) => Normal::Dense { row, sign },
-        _ => Normal::Unit {
-            index: constraint.index,
-            sign,
-        },
+        _ => Normal::Unit { index: constraint.index, sign },
     }
 }
 
@@ -312,11 +305,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// Cholesky pivot at most `NV * eps * max_i H_ii`). After an error, `solve` returns the same
     /// status until matrices are set successfully. The working set is kept: the next `solve`
     /// re-factors it for the new matrices (see the module documentation).
-    pub fn set_matrices(
-        &mut self,
-        h: &[[f64; NV]; NV],
-        c: &[[f64; NV]; NC],
-    ) -> Result<(), QpStatus> {
+    pub fn set_matrices(&mut self, h: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
         let result = self.factor(h, c);
         self.record_matrices(result)
     }
@@ -329,11 +318,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// `sqrt(NV eps) * max_k L_kk` (the pivot test of `set_matrices`: `L L^T` not numerically
     /// positive definite); `Err(NonFinite)` for a non-finite entry of `c`. Errors and the working
     /// set behave as in `set_matrices`.
-    pub fn set_cholesky(
-        &mut self,
-        l: &[[f64; NV]; NV],
-        c: &[[f64; NV]; NC],
-    ) -> Result<(), QpStatus> {
+    pub fn set_cholesky(&mut self, l: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
         let result = self.take_cholesky(l, c);
         self.record_matrices(result)
     }
@@ -419,11 +404,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         uc: &[f64; NC],
         max_iter: usize,
     ) -> QpOutcome {
-        let rejected = |status| QpOutcome {
-            status,
-            iterations: 0,
-            active_constraints: self.working_set.len(),
-        };
+        let rejected = |status| QpOutcome { status, iterations: 0, active_constraints: self.working_set.len() };
         if let Err(status) = self.matrices.check() {
             return rejected(status);
         }
@@ -434,17 +415,10 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
             Ok(bounds) => bounds,
             Err(status) => return rejected(status),
         };
-        let mut budget = Budget {
-            used: 0,
-            max: max_iter,
-        };
+        let mut budget = Budget { used: 0, max: max_iter };
         let status = self.run(g, &bounds, &mut budget);
         self.publish(&bounds);
-        QpOutcome {
-            status,
-            iterations: budget.used,
-            active_constraints: self.working_set.len(),
-        }
+        QpOutcome { status, iterations: budget.used, active_constraints: self.working_set.len() }
     }
 
     /// Passes of "exact start, then iterate": each pass recomputes the iterate from the
@@ -467,11 +441,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// `Optimal`, or `NonFinite` when the solution overflowed (finite data of extreme range).
     fn optimal_if_finite(&self) -> QpStatus {
-        if self.z.iter().all(|v| v.is_finite()) {
-            QpStatus::Optimal
-        } else {
-            QpStatus::NonFinite
-        }
+        if self.z.iter().all(|v| v.is_finite()) { QpStatus::Optimal } else { QpStatus::NonFinite }
     }
 
     /// Keeps the previous working set where it still makes sense: a constraint whose bound is
@@ -481,8 +451,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         let has_bound = |c: Constraint| bounds.value(c.kind, c.index, c.side).is_finite();
         if self.refactor_pending {
             let c_unit = &self.c_unit;
-            self.working_set
-                .refactor(&self.factor, has_bound, |c| oriented_normal(c_unit, c));
+            self.working_set.refactor(&self.factor, has_bound, |c| oriented_normal(c_unit, c));
             self.refactor_pending = false;
         } else {
             self.working_set.retain(has_bound);
@@ -498,16 +467,8 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         budget: &mut Budget,
     ) -> Result<(), QpStatus> {
         loop {
-            self.working_set.minimize_on_working_set(
-                g,
-                |c| bounds.oriented_value(c),
-                &self.factor,
-                &mut self.z,
-            );
-            let Some(position) = self
-                .working_set
-                .most_negative_multiplier(|c| bounds.is_equality(c))
-            else {
+            self.working_set.minimize_on_working_set(g, |c| bounds.oriented_value(c), &self.factor, &mut self.z);
+            let Some(position) = self.working_set.most_negative_multiplier(|c| bounds.is_equality(c)) else {
                 return Ok(());
             };
             if !budget.spend() {
@@ -519,12 +480,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// The dual active-set iteration: adds `first`, then the most violated constraint, until
     /// none is left.
-    fn iterate(
-        &mut self,
-        first: Violation,
-        bounds: &Bounds<NV, NC>,
-        budget: &mut Budget,
-    ) -> Result<(), QpStatus> {
+    fn iterate(&mut self, first: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let mut next = Some(first);
         while let Some(violation) = next {
             if !budget.spend() {
@@ -561,38 +517,22 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// The violated side of the row, if any, whose unit-normal product with `z` is `value`.
-    fn violation(
-        bounds: &Bounds<NV, NC>,
-        kind: RowKind,
-        index: usize,
-        value: f64,
-    ) -> Option<Violation> {
+    fn violation(bounds: &Bounds<NV, NC>, kind: RowKind, index: usize, value: f64) -> Option<Violation> {
         let lower = bounds.value(kind, index, Side::Lower);
         let upper = bounds.value(kind, index, Side::Upper);
         // At most one side is violated (lower <= upper); an absent side gives -inf.
         let (below, above) = (lower - value, value - upper);
-        let (side, amount, bound) = if below >= above {
-            (Side::Lower, below, lower)
-        } else {
-            (Side::Upper, above, upper)
-        };
-        (amount > violation_tolerance(bound)).then_some(Violation {
-            constraint: Constraint { kind, side, index },
-            amount,
-        })
+        let (side, amount, bound) =
+            if below >= above { (Side::Lower, below, lower) } else { (Side::Upper, above, upper) };
+        (amount > violation_tolerance(bound))
+            .then_some(Violation { constraint: Constraint { kind, side, index }, amount })
     }
 
     /// One Goldfarb-Idnani iteration: moves along the primal-dual direction of the violated
     /// constraint, dropping blocking members, until it is active and joins the working set.
-    fn add(
-        &mut self,
-        violation: Violation,
-        bounds: &Bounds<NV, NC>,
-        budget: &mut Budget,
-    ) -> Result<(), QpStatus> {
+    fn add(&mut self, violation: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
-        self.working_set
-            .load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
+        self.working_set.load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
         let mut slack = -violation.amount;
         let mut candidate_multiplier = 0.0;
         loop {
@@ -600,9 +540,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
             let independent = self.working_set.is_independent(pivot);
             let full = independent.then(|| -slack / (pivot * pivot));
             self.working_set.dual_step(&mut self.dual_step);
-            let blocking = self
-                .working_set
-                .blocking(&self.dual_step, |c| bounds.is_equality(c));
+            let blocking = self.working_set.blocking(&self.dual_step, |c| bounds.is_equality(c));
             let step = Step::choose(full, blocking).ok_or(QpStatus::Infeasible)?;
             let length = step.length();
             if independent {
@@ -613,8 +551,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
             candidate_multiplier += length;
             match step {
                 Step::Full(_) => {
-                    self.working_set
-                        .append_candidate(constraint, candidate_multiplier);
+                    self.working_set.append_candidate(constraint, candidate_multiplier);
                     return Ok(());
                 }
                 Step::Partial { position, .. } => {
@@ -642,11 +579,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         self.general_multipliers.fill(0.0);
         for (constraint, u) in self.working_set.members() {
             // Inequality multipliers are >= 0 up to rounding; report the exact sign.
-            let u = if bounds.is_equality(constraint) {
-                u
-            } else {
-                u.max(0.0)
-            };
+            let u = if bounds.is_equality(constraint) { u } else { u.max(0.0) };
             let lambda = -constraint.side.orientation() * u;
             let index = constraint.index;
             match constraint.kind {
@@ -656,10 +589,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
                     }
                 }
                 RowKind::General => {
-                    if let (Some(m), Some(&norm)) = (
-                        self.general_multipliers.get_mut(index),
-                        self.c_norm.get(index),
-                    ) {
+                    if let (Some(m), Some(&norm)) = (self.general_multipliers.get_mut(index), self.c_norm.get(index)) {
                         *m = lambda / norm;
                     }
                 }
@@ -687,10 +617,7 @@ mod tests {
     }
 
     fn assert_close(actual: &[f64], expected: &[f64]) {
-        let error = actual
-            .iter()
-            .zip(expected)
-            .fold(0.0, |m: f64, (a, e)| m.max((a - e).abs()));
+        let error = actual.iter().zip(expected).fold(0.0, |m: f64, (a, e)| m.max((a - e).abs()));
         assert!(error < 1e-12, "{actual:?} != {expected:?}");
     }
 
@@ -706,10 +633,7 @@ mod tests {
     fn box_multipliers_are_positive_at_upper_and_negative_at_lower_bounds() {
         let mut qp = solver::<0>(&[]);
         let outcome = qp.solve(&G, &[-INF, 2.0], &[0.5, INF], &[], &[], 10);
-        assert_eq!(
-            (outcome.status, outcome.active_constraints),
-            (QpStatus::Optimal, 2)
-        );
+        assert_eq!((outcome.status, outcome.active_constraints), (QpStatus::Optimal, 2));
         assert_close(qp.solution(), &[0.5, 2.0]);
         // H z + g + lambda = 0: lambda = (2 - 2 * 0.5, 4 - 4 * 2).
         assert_close(qp.bound_multipliers(), &[1.0, -4.0]);
@@ -750,8 +674,7 @@ mod tests {
     #[test]
     fn only_the_symmetric_part_of_h_matters() {
         let mut qp = DenseQp::<2, 0>::new_boxed();
-        qp.set_matrices(&[[2.0, 3.0], [-3.0, 4.0]], &[])
-            .expect("sym(H) = diag(2, 4)");
+        qp.set_matrices(&[[2.0, 3.0], [-3.0, 4.0]], &[]).expect("sym(H) = diag(2, 4)");
         qp.solve(&G, &FREE_LB, &FREE_UB, &[], &[], 10);
         assert_close(qp.solution(), &[1.0, 1.0]);
     }
@@ -759,8 +682,7 @@ mod tests {
     #[test]
     fn overflowing_solution_is_non_finite() {
         let mut qp = DenseQp::<2, 0>::new_boxed();
-        qp.set_matrices(&[[1e-300, 0.0], [0.0, 1e-300]], &[])
-            .expect("PD, if badly scaled");
+        qp.set_matrices(&[[1e-300, 0.0], [0.0, 1e-300]], &[]).expect("PD, if badly scaled");
         let outcome = qp.solve(&[1e10, 0.0], &FREE_LB, &FREE_UB, &[], &[], 10);
         assert_eq!(outcome.status, QpStatus::NonFinite);
     }
@@ -780,16 +702,10 @@ mod tests {
         // New matrices (here: the same): the working set is re-factored, still no iteration.
         qp.set_matrices(&H, &c).expect("PD");
         let refactored = qp.solve(&G, &lb, &ub, &lc, &uc, 10);
-        assert_eq!(
-            (refactored.status, refactored.iterations),
-            (QpStatus::Optimal, 0)
-        );
+        assert_eq!((refactored.status, refactored.iterations), (QpStatus::Optimal, 0));
         assert_close(qp.solution(), &solution);
         qp.cold_start();
-        assert_eq!(
-            qp.solve(&G, &lb, &ub, &lc, &uc, 10).iterations,
-            cold.iterations
-        );
+        assert_eq!(qp.solve(&G, &lb, &ub, &lc, &uc, 10).iterations, cold.iterations);
     }
 
     #[test]
@@ -803,11 +719,7 @@ mod tests {
         assert!(qp.working_set.has_j());
         // New matrices: the warm member is re-added, which forms J again.
         qp.set_matrices(&H, &c).expect("PD");
-        assert_eq!(
-            qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10)
-                .iterations,
-            0
-        );
+        assert_eq!(qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10).iterations, 0);
         assert!(qp.working_set.has_j());
         // New matrices and the member's bound gone: nothing to re-add, no J.
         qp.set_matrices(&H, &c).expect("PD");
@@ -821,10 +733,7 @@ mod tests {
         let mut qp = solver::<0>(&[]);
         qp.solve(&G, &[-INF, -INF], &[0.5, 0.5], &[], &[], 10);
         let outcome = qp.solve(&G, &[-INF, -INF], &[INF, 0.5], &[], &[], 10);
-        assert_eq!(
-            (outcome.status, outcome.active_constraints),
-            (QpStatus::Optimal, 1)
-        );
+        assert_eq!((outcome.status, outcome.active_constraints), (QpStatus::Optimal, 1));
         assert_close(qp.solution(), &[1.0, 0.5]);
     }
 }

@@ -5,11 +5,11 @@
 //! reports a [`Status`] instead of panicking.
 
 use crate::generated::{
-    dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_u_t_mul_vec, jac_x_mul, jac_x_mul_vec, jac_x_t_mul,
-    jac_x_t_mul_vec, BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, STATE_LOWER, STATE_UPPER, THRUST_OVER_WEIGHT,
+    BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, STATE_LOWER, STATE_UPPER, THRUST_OVER_WEIGHT, dynamics,
+    dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_u_t_mul_vec, jac_x_mul, jac_x_mul_vec, jac_x_t_mul, jac_x_t_mul_vec,
 };
 use crate::qp::{DenseQp, QpStatus};
-use crate::{Params, N, NB, NC, NU, NV, NX};
+use crate::{N, NB, NC, NU, NV, NX, Params};
 
 /// Outcome of a solver call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,7 +2,7 @@
 use mpc_codegen::model::Model;
 use mpc_codegen::quadrotor::DiscreteModel;
 use mpc_generated::generated::{dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul};
-use mpc_generated::{Params, NU, NX};
+use mpc_generated::{NU, NX, Params};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
@@ -68,7 +68,11 @@ fn jacobians_match_central_differences_across_the_envelope() {
             let h = 1e-6 * base.abs().max(1.0);
             let eval = |delta: f64| {
                 let (mut xp, mut up) = (x, u);
-                if j < NX { xp[j] += delta } else { up[j - NX] += delta }
+                if j < NX {
+                    xp[j] += delta
+                } else {
+                    up[j - NX] += delta
+                }
                 dynamics(&xp, &up, w, &p)
             };
             let (hi, lo) = (eval(h), eval(-h));

@@ -8,9 +8,7 @@
 //! C^T lambda_general`. So `z*` is the unique solution and the active fraction is known.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-};
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 use mpc_generated::qp::{DenseQp, QpOutcome, QpStatus};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -20,10 +18,7 @@ const CLARABEL_TOL: f64 = 1e-6;
 const MAX_ITER: usize = 1000;
 
 fn boxed_matrix<const R: usize, const C: usize>() -> Box<[[f64; C]; R]> {
-    vec![[0.0; C]; R]
-        .into_boxed_slice()
-        .try_into()
-        .expect("R rows")
+    vec![[0.0; C]; R].into_boxed_slice().try_into().expect("R rows")
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -111,9 +106,7 @@ fn random_hessian<const NV: usize>(rng: &mut StdRng, kind: Hessian) -> Box<[[f64
         Hessian::IllConditioned => {
             let u = random_orthogonal::<NV>(rng);
             let denominator = (NV.max(2) - 1) as f64;
-            let eigenvalues: Vec<f64> = (0..NV)
-                .map(|k| 10f64.powf(-6.0 * k as f64 / denominator))
-                .collect();
+            let eigenvalues: Vec<f64> = (0..NV).map(|k| 10f64.powf(-6.0 * k as f64 / denominator)).collect();
             for i in 0..NV {
                 for j in 0..NV {
                     h[i][j] = (0..NV).map(|k| u[k][i] * eigenvalues[k] * u[k][j]).sum();
@@ -124,19 +117,14 @@ fn random_hessian<const NV: usize>(rng: &mut StdRng, kind: Hessian) -> Box<[[f64
     h
 }
 
-fn random_rows<const NV: usize, const NC: usize>(
-    rng: &mut StdRng,
-    kind: Rows,
-) -> Box<[[f64; NV]; NC]> {
+fn random_rows<const NV: usize, const NC: usize>(rng: &mut StdRng, kind: Rows) -> Box<[[f64; NV]; NC]> {
     let mut c = boxed_matrix::<NC, NV>();
     for (j, row) in c.iter_mut().enumerate() {
         let width = match kind {
             Rows::Dense => NV,
             Rows::LowerBlockTriangular => ((j + 1) * NV).div_ceil(NC).min(NV),
         };
-        row[..width]
-            .iter_mut()
-            .for_each(|v| *v = uniform(rng, -1.0, 1.0));
+        row[..width].iter_mut().for_each(|v| *v = uniform(rng, -1.0, 1.0));
     }
     c
 }
@@ -144,57 +132,33 @@ fn random_rows<const NV: usize, const NC: usize>(
 /// Bounds around `value` for one row: `(lower, upper, multiplier)`. Active with the shape's
 /// probability (at a random side, multiplier of the right sign or zero); an inactive or the
 /// other side is strictly away from `value` or absent.
-fn bounds_around(
-    rng: &mut StdRng,
-    value: f64,
-    active_probability: f64,
-    weakly_active: f64,
-) -> (f64, f64, f64) {
+fn bounds_around(rng: &mut StdRng, value: f64, active_probability: f64, weakly_active: f64) -> (f64, f64, f64) {
     let mut away = |sign: f64| {
-        if rng.random_bool(0.2) {
-            sign * f64::INFINITY
-        } else {
-            value + sign * uniform(rng, 0.05, 2.0)
-        }
+        if rng.random_bool(0.2) { sign * f64::INFINITY } else { value + sign * uniform(rng, 0.05, 2.0) }
     };
     let (lower, upper) = (away(-1.0), away(1.0));
     if !rng.random_bool(active_probability) {
         return (lower, upper, 0.0);
     }
-    let multiplier = if rng.random_bool(weakly_active) {
-        0.0
-    } else {
-        uniform(rng, 0.05, 2.0)
-    };
-    if rng.random_bool(0.5) {
-        (lower, value, multiplier)
-    } else {
-        (value, upper, -multiplier)
-    }
+    let multiplier = if rng.random_bool(weakly_active) { 0.0 } else { uniform(rng, 0.05, 2.0) };
+    if rng.random_bool(0.5) { (lower, value, multiplier) } else { (value, upper, -multiplier) }
 }
 
-fn random_instance<const NV: usize, const NC: usize>(
-    rng: &mut StdRng,
-    shape: Shape,
-) -> Instance<NV, NC> {
+fn random_instance<const NV: usize, const NC: usize>(rng: &mut StdRng, shape: Shape) -> Instance<NV, NC> {
     let h = random_hessian::<NV>(rng, shape.hessian);
     let c = random_rows::<NV, NC>(rng, shape.rows);
     let mut solution = [0.0; NV];
-    solution
-        .iter_mut()
-        .for_each(|v| *v = uniform(rng, -1.0, 1.0));
+    solution.iter_mut().for_each(|v| *v = uniform(rng, -1.0, 1.0));
     let (mut lb, mut ub, mut lambda_box) = ([0.0; NV], [0.0; NV], [0.0; NV]);
     let mut active = 0;
     for i in 0..NV {
-        (lb[i], ub[i], lambda_box[i]) =
-            bounds_around(rng, solution[i], shape.box_active, shape.weakly_active);
+        (lb[i], ub[i], lambda_box[i]) = bounds_around(rng, solution[i], shape.box_active, shape.weakly_active);
         active += usize::from(lb[i] == solution[i] || ub[i] == solution[i]);
     }
     let (mut lc, mut uc, mut lambda_general) = ([0.0; NC], [0.0; NC], [0.0; NC]);
     for j in 0..NC {
         let value = dot(&c[j], &solution);
-        (lc[j], uc[j], lambda_general[j]) =
-            bounds_around(rng, value, shape.general_active, shape.weakly_active);
+        (lc[j], uc[j], lambda_general[j]) = bounds_around(rng, value, shape.general_active, shape.weakly_active);
         active += usize::from(lc[j] == value || uc[j] == value);
     }
     let mut g = [0.0; NV];
@@ -202,17 +166,7 @@ fn random_instance<const NV: usize, const NC: usize>(
         let general: f64 = (0..NC).map(|j| c[j][i] * lambda_general[j]).sum();
         g[i] = -dot(&h[i], &solution) - lambda_box[i] - general;
     }
-    Instance {
-        h,
-        c,
-        g,
-        lb,
-        ub,
-        lc,
-        uc,
-        solution,
-        active,
-    }
+    Instance { h, c, g, lb, ub, lc, uc, solution, active }
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -272,30 +226,22 @@ fn kkt_residuals<const NV: usize, const NC: usize>(
     let mut stationarity = 0.0f64;
     for (i, (h_row, &g_i)) in instance.h.iter().zip(&instance.g).enumerate() {
         let hz = dot(h_row, z);
-        let ct_lambda: f64 = (instance.c.iter().zip(lambda_general))
-            .map(|(row, lambda)| row[i] * lambda)
-            .sum();
+        let ct_lambda: f64 = (instance.c.iter().zip(lambda_general)).map(|(row, lambda)| row[i] * lambda).sum();
         let lambda_i = lambda_box[i];
         scale = scale.max(hz.abs()).max(ct_lambda.abs()).max(lambda_i.abs());
         stationarity = stationarity.max((hz + g_i + lambda_i + ct_lambda).abs());
     }
-    let mut residuals = KktResiduals {
-        stationarity: stationarity / scale,
-        ..KktResiduals::default()
-    };
+    let mut residuals = KktResiduals { stationarity: stationarity / scale, ..KktResiduals::default() };
     for i in 0..NV {
         let (l, u) = (instance.lb[i], instance.ub[i]);
         residuals.primal = residuals.primal.max(primal_violation(z[i], l, u));
-        residuals.complementarity = residuals
-            .complementarity
-            .max(complementarity(lambda_box[i], z[i], l, u) / scale);
+        residuals.complementarity = residuals.complementarity.max(complementarity(lambda_box[i], z[i], l, u) / scale);
     }
     for j in 0..NC {
         let (l, u) = (instance.lc[j], instance.uc[j]);
         residuals.primal = residuals.primal.max(primal_violation(cz[j], l, u));
-        residuals.complementarity = residuals
-            .complementarity
-            .max(complementarity(lambda_general[j], cz[j], l, u) / scale);
+        residuals.complementarity =
+            residuals.complementarity.max(complementarity(lambda_general[j], cz[j], l, u) / scale);
     }
     residuals
 }
@@ -346,14 +292,8 @@ impl ClarabelProblem {
                 rows.push((instance.c[j].iter().map(|v| -v).collect(), -instance.lc[j]));
             }
         }
-        let p = csc_from_columns(NV, NV, |col| {
-            (0..=col).map(move |row| (row, instance.h[row][col]))
-        });
-        let a = csc_from_columns(rows.len(), NV, |col| {
-            rows.iter()
-                .enumerate()
-                .map(move |(r, (row, _))| (r, row[col]))
-        });
+        let p = csc_from_columns(NV, NV, |col| (0..=col).map(move |row| (row, instance.h[row][col])));
+        let a = csc_from_columns(rows.len(), NV, |col| rows.iter().enumerate().map(move |(r, (row, _))| (r, row[col])));
         let b = rows.iter().map(|(_, bound)| *bound).collect();
         Self { p, a, b }
     }
@@ -368,8 +308,7 @@ impl ClarabelProblem {
             .build()
             .expect("settings");
         let cones = [NonnegativeConeT(self.b.len())];
-        let mut solver = DefaultSolver::new(&self.p, g, &self.a, &self.b, &cones, settings)
-            .expect("clarabel setup");
+        let mut solver = DefaultSolver::new(&self.p, g, &self.a, &self.b, &cones, settings).expect("clarabel setup");
         solver.solve();
         solver
     }
@@ -392,18 +331,8 @@ fn csc_from_columns<I: Iterator<Item = (usize, f64)>>(
     CscMatrix::new(m, n, colptr, rowval, nzval)
 }
 
-fn solve<const NV: usize, const NC: usize>(
-    solver: &mut DenseQp<NV, NC>,
-    instance: &Instance<NV, NC>,
-) -> QpOutcome {
-    solver.solve(
-        &instance.g,
-        &instance.lb,
-        &instance.ub,
-        &instance.lc,
-        &instance.uc,
-        MAX_ITER,
-    )
+fn solve<const NV: usize, const NC: usize>(solver: &mut DenseQp<NV, NC>, instance: &Instance<NV, NC>) -> QpOutcome {
+    solver.solve(&instance.g, &instance.lb, &instance.ub, &instance.lc, &instance.uc, MAX_ITER)
 }
 
 fn shapes(weakly_active: f64) -> Vec<Shape> {
@@ -411,13 +340,7 @@ fn shapes(weakly_active: f64) -> Vec<Shape> {
     for hessian in [Hessian::Random, Hessian::IllConditioned] {
         for rows in [Rows::Dense, Rows::LowerBlockTriangular] {
             for (box_active, general_active) in [(0.0, 0.0), (0.1, 0.1), (0.3, 0.3), (0.6, 0.5)] {
-                shapes.push(Shape {
-                    hessian,
-                    rows,
-                    box_active,
-                    general_active,
-                    weakly_active,
-                });
+                shapes.push(Shape { hessian, rows, box_active, general_active, weakly_active });
             }
         }
     }
@@ -470,10 +393,7 @@ fn check_random_instances<const NV: usize, const NC: usize>(
                     assert_eq!(outcome.active_constraints, instance.active, "{shape:?}");
                 }
                 let difference = max_difference(z, &clarabel_solution(&instance));
-                assert!(
-                    difference < CLARABEL_TOL,
-                    "{shape:?}: |z - clarabel| = {difference:e}"
-                );
+                assert!(difference < CLARABEL_TOL, "{shape:?}: |z - clarabel| = {difference:e}");
                 report.worst_clarabel_difference = report.worst_clarabel_difference.max(difference);
             }
             report.instances += 1;
@@ -514,19 +434,8 @@ fn perturbed_vectors<const NV: usize, const NC: usize>(
             *v += scale * (1.0 + v.abs()) * uniform(rng, -1.0, 1.0);
         }
     };
-    let (mut g, mut lb, mut ub, mut lc, mut uc) = (
-        instance.g,
-        instance.lb,
-        instance.ub,
-        instance.lc,
-        instance.uc,
-    );
-    g.iter_mut()
-        .chain(&mut lb)
-        .chain(&mut ub)
-        .chain(&mut lc)
-        .chain(&mut uc)
-        .for_each(&mut nudge);
+    let (mut g, mut lb, mut ub, mut lc, mut uc) = (instance.g, instance.lb, instance.ub, instance.lc, instance.uc);
+    g.iter_mut().chain(&mut lb).chain(&mut ub).chain(&mut lc).chain(&mut uc).for_each(&mut nudge);
     Instance {
         h: instance.h.clone(),
         c: instance.c.clone(),
@@ -557,9 +466,7 @@ fn perturbed_matrices<const NV: usize, const NC: usize>(
         }
     }
     for row in next.c.iter_mut() {
-        row.iter_mut()
-            .filter(|v| **v != 0.0)
-            .for_each(|v| *v += scale * uniform(rng, -1.0, 1.0));
+        row.iter_mut().filter(|v| **v != 0.0).for_each(|v| *v += scale * uniform(rng, -1.0, 1.0));
     }
     next
 }
@@ -591,10 +498,7 @@ impl WarmVersusCold {
 
     fn means(&self) -> (f64, f64) {
         let n = self.solves.max(1) as f64;
-        (
-            self.warm_iterations as f64 / n,
-            self.cold_iterations as f64 / n,
-        )
+        (self.warm_iterations as f64 / n, self.cold_iterations as f64 / n)
     }
 }
 
@@ -604,12 +508,8 @@ impl WarmVersusCold {
 #[test]
 fn warm_start_matches_cold_start_with_fewer_iterations() {
     let mut rng = StdRng::seed_from_u64(5);
-    let (mut warm, mut cold) = (
-        DenseQp::<120, 60>::new_boxed(),
-        DenseQp::<120, 60>::new_boxed(),
-    );
-    let (mut same_matrices, mut new_matrices) =
-        (WarmVersusCold::default(), WarmVersusCold::default());
+    let (mut warm, mut cold) = (DenseQp::<120, 60>::new_boxed(), DenseQp::<120, 60>::new_boxed());
+    let (mut same_matrices, mut new_matrices) = (WarmVersusCold::default(), WarmVersusCold::default());
     for shape in shapes(0.0) {
         for _ in 0..4 {
             let base = random_instance::<120, 60>(&mut rng, shape);
@@ -630,10 +530,7 @@ fn warm_start_matches_cold_start_with_fewer_iterations() {
             }
         }
     }
-    for (label, tally) in [
-        ("same matrices", &same_matrices),
-        ("new matrices", &new_matrices),
-    ] {
+    for (label, tally) in [("same matrices", &same_matrices), ("new matrices", &new_matrices)] {
         let (warm_mean, cold_mean) = tally.means();
         println!(
             "{label}: {} solves, mean iterations warm {warm_mean:.2} cold {cold_mean:.2}, |z_warm - z_cold| <= {:e}",
@@ -646,11 +543,7 @@ fn warm_start_matches_cold_start_with_fewer_iterations() {
 
 /// Runs `setup` then times `timed` on `solver`, a few times: the fastest time (the machine is
 /// shared) and the outcome.
-fn fastest<S: ?Sized>(
-    solver: &mut S,
-    setup: impl Fn(&mut S),
-    timed: impl Fn(&mut S) -> QpOutcome,
-) -> (f64, QpOutcome) {
+fn fastest<S: ?Sized>(solver: &mut S, setup: impl Fn(&mut S), timed: impl Fn(&mut S) -> QpOutcome) -> (f64, QpOutcome) {
     const REPEAT: usize = 5;
     let mut best = f64::INFINITY;
     let mut outcome = None;
@@ -682,11 +575,7 @@ impl Tally {
 
     fn report(&self) -> String {
         let n = self.count.max(1) as f64;
-        format!(
-            "{:6.0} us {:5.1} it",
-            self.seconds / n * 1e6,
-            self.iterations as f64 / n
-        )
+        format!("{:6.0} us {:5.1} it", self.seconds / n * 1e6, self.iterations as f64 / n)
     }
 }
 
@@ -727,11 +616,7 @@ fn timing_report() {
                 |_| {},
                 |qp| {
                     factor(qp, &vectors);
-                    QpOutcome {
-                        status: QpStatus::Optimal,
-                        iterations: 0,
-                        active_constraints: 0,
-                    }
+                    QpOutcome { status: QpStatus::Optimal, iterations: 0, active_constraints: 0 }
                 },
             ));
             // Vector phase, same matrices: cold vs warm from the solution of `base`.
@@ -839,14 +724,8 @@ fn contradictory_general_rows_are_infeasible() {
     // z0 + z1 >= 1 and 2 z0 + 2 z1 <= 1.
     qp.set_matrices(&h, &[[1.0, 1.0], [2.0, 2.0]]).expect("PD");
     let free = [f64::NEG_INFINITY, f64::NEG_INFINITY];
-    let outcome = qp.solve(
-        &[0.0; 2],
-        &free,
-        &[f64::INFINITY; 2],
-        &[1.0, f64::NEG_INFINITY],
-        &[f64::INFINITY, 1.0],
-        MAX_ITER,
-    );
+    let outcome =
+        qp.solve(&[0.0; 2], &free, &[f64::INFINITY; 2], &[1.0, f64::NEG_INFINITY], &[f64::INFINITY, 1.0], MAX_ITER);
     assert_eq!(outcome.status, QpStatus::Infeasible);
 }
 
@@ -861,17 +740,9 @@ fn invalid_vectors_are_rejected_before_iterating() {
         ("NaN in g", |p| p.g[3] = f64::NAN, QpStatus::NonFinite),
         ("inf in g", |p| p.g[0] = f64::INFINITY, QpStatus::NonFinite),
         ("NaN bound", |p| p.ub[2] = f64::NAN, QpStatus::NonFinite),
-        (
-            "NaN general bound",
-            |p| p.lc[0] = f64::NAN,
-            QpStatus::NonFinite,
-        ),
+        ("NaN general bound", |p| p.lc[0] = f64::NAN, QpStatus::NonFinite),
         ("lb > ub", |p| p.lb[1] = 2.0, QpStatus::Infeasible),
-        (
-            "lb = +inf",
-            |p| (p.lb[1], p.ub[1]) = (f64::INFINITY, f64::INFINITY),
-            QpStatus::Infeasible,
-        ),
+        ("lb = +inf", |p| (p.lb[1], p.ub[1]) = (f64::INFINITY, f64::INFINITY), QpStatus::Infeasible),
     ];
     for (label, corrupt, expected) in cases {
         let mut bad = Small::new();
@@ -888,33 +759,20 @@ fn invalid_vectors_are_rejected_before_iterating() {
 fn non_positive_definite_or_non_finite_matrices_are_rejected() {
     let problem = Small::new();
     let mut qp = DenseQp::<8, 1>::new_boxed();
-    assert_eq!(
-        problem.solve(&mut qp, MAX_ITER).status,
-        QpStatus::NotConvex,
-        "no matrices yet"
-    );
+    assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NotConvex, "no matrices yet");
     let mut indefinite = problem.h;
     indefinite[4][4] = -1.0;
-    assert_eq!(
-        qp.set_matrices(&indefinite, &problem.c),
-        Err(QpStatus::NotConvex)
-    );
+    assert_eq!(qp.set_matrices(&indefinite, &problem.c), Err(QpStatus::NotConvex));
     assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NotConvex);
     let mut singular = problem.h;
     singular[4][4] = 0.0;
-    assert_eq!(
-        qp.set_matrices(&singular, &problem.c),
-        Err(QpStatus::NotConvex)
-    );
+    assert_eq!(qp.set_matrices(&singular, &problem.c), Err(QpStatus::NotConvex));
     let mut nan = problem.h;
     nan[0][1] = f64::NAN;
     assert_eq!(qp.set_matrices(&nan, &problem.c), Err(QpStatus::NonFinite));
     assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NonFinite);
     let infinite_row = [[f64::INFINITY; 8]];
-    assert_eq!(
-        qp.set_matrices(&problem.h, &infinite_row),
-        Err(QpStatus::NonFinite)
-    );
+    assert_eq!(qp.set_matrices(&problem.h, &infinite_row), Err(QpStatus::NonFinite));
     qp.set_matrices(&problem.h, &problem.c).expect("PD again");
     assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
 }
@@ -1000,10 +858,7 @@ fn cholesky<const N: usize>(h: &[[f64; N]; N]) -> Box<[[f64; N]; N]> {
 #[test]
 fn given_cholesky_factor_solves_like_set_matrices() {
     let mut rng = StdRng::seed_from_u64(21);
-    let (mut own, mut given) = (
-        DenseQp::<120, 60>::new_boxed(),
-        DenseQp::<120, 60>::new_boxed(),
-    );
+    let (mut own, mut given) = (DenseQp::<120, 60>::new_boxed(), DenseQp::<120, 60>::new_boxed());
     let mut worst: f64 = 0.0;
     for rows in [Rows::Dense, Rows::LowerBlockTriangular] {
         for active in [0.0, 0.1, 0.3] {
@@ -1027,10 +882,7 @@ fn given_cholesky_factor_solves_like_set_matrices() {
                 assert_eq!(a.active_constraints, b.active_constraints);
                 worst = worst
                     .max(max_difference(own.solution(), given.solution()))
-                    .max(max_difference(
-                        own.bound_multipliers(),
-                        given.bound_multipliers(),
-                    ));
+                    .max(max_difference(own.bound_multipliers(), given.bound_multipliers()));
             }
         }
     }
@@ -1044,26 +896,13 @@ fn invalid_cholesky_factors_are_rejected() {
     let identity = problem.h;
     qp.set_cholesky(&identity, &problem.c).expect("L = I");
     assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
-    for (entry, value) in [
-        ((4, 4), 0.0),
-        ((4, 4), -1.0),
-        ((4, 4), 1e-9),
-        ((5, 2), f64::NAN),
-        ((7, 7), f64::INFINITY),
-    ] {
+    for (entry, value) in [((4, 4), 0.0), ((4, 4), -1.0), ((4, 4), 1e-9), ((5, 2), f64::NAN), ((7, 7), f64::INFINITY)] {
         let mut l = identity;
         l[entry.0][entry.1] = value;
-        assert_eq!(
-            qp.set_cholesky(&l, &problem.c),
-            Err(QpStatus::NotConvex),
-            "{entry:?} = {value}"
-        );
+        assert_eq!(qp.set_cholesky(&l, &problem.c), Err(QpStatus::NotConvex), "{entry:?} = {value}");
         assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::NotConvex);
     }
-    assert_eq!(
-        qp.set_cholesky(&identity, &[[f64::NAN; 8]]),
-        Err(QpStatus::NonFinite)
-    );
+    assert_eq!(qp.set_cholesky(&identity, &[[f64::NAN; 8]]), Err(QpStatus::NonFinite));
     qp.set_cholesky(&identity, &problem.c).expect("valid again");
     assert_eq!(problem.solve(&mut qp, MAX_ITER).status, QpStatus::Optimal);
 }

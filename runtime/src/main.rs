@@ -3,7 +3,11 @@ use clap::{Parser, Subcommand};
 use windmpc::cli;
 
 #[derive(Parser)]
-#[command(name = "windmpc", version, about = "Onboard wind-preview MPC for multirotors (pitot-static preview, generated SQP-RTI solver)")]
+#[command(
+    name = "windmpc",
+    version,
+    about = "Onboard wind-preview MPC for multirotors (pitot-static preview, generated SQP-RTI solver)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

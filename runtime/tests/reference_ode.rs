@@ -8,11 +8,7 @@ mod reference {
 
     const G: f64 = 9.81;
     const TS: f64 = 1.0 / 30.0;
-    const P: PhysicalParams = PhysicalParams {
-        mass: 2.106,
-        drag_area: 0.05,
-        air_density: 1.225,
-    };
+    const P: PhysicalParams = PhysicalParams { mass: 2.106, drag_area: 0.05, air_density: 1.225 };
 
     /// A random point of the flight envelope: `(x, u, wind)`.
     fn envelope_point(rng: &mut StdRng) -> ([f64; 9], [f64; 4], f64) {
@@ -48,10 +44,8 @@ mod reference {
                 up[col - 9] += h;
                 um[col - 9] -= h;
             }
-            let (fp, fm) = (
-                rk4_step(&xp, &up, wind, &P, G, TS, substeps),
-                rk4_step(&xm, &um, wind, &P, G, TS, substeps),
-            );
+            let (fp, fm) =
+                (rk4_step(&xp, &up, wind, &P, G, TS, substeps), rk4_step(&xm, &um, wind, &P, G, TS, substeps));
             for row in 0..9 {
                 j[row][col] = (fp[row] - fm[row]) / (2.0 * h);
             }
@@ -78,18 +72,11 @@ mod reference {
             let (x, u, wind) = envelope_point(&mut rng);
             let substeps = 1 + k % 3;
             let (next, a, b) = rk4_jacobians(&x, &u, wind, &P, G, TS, substeps);
-            assert_eq!(
-                next,
-                rk4_step(&x, &u, wind, &P, G, TS, substeps),
-                "dual value differs from f64 RK4"
-            );
+            assert_eq!(next, rk4_step(&x, &u, wind, &P, G, TS, substeps), "dual value differs from f64 RK4");
             let ad: [[f64; 13]; 9] =
                 std::array::from_fn(|r| std::array::from_fn(|c| if c < 9 { a[r][c] } else { b[r][c - 9] }));
             let err = worst_column_error(&ad, &central_differences(&x, &u, wind, substeps));
-            assert!(
-                err < 1e-6,
-                "point {k}: x = {x:?}, u = {u:?}, wind = {wind}: relative error {err:e}"
-            );
+            assert!(err < 1e-6, "point {k}: x = {x:?}, u = {u:?}, wind = {wind}: relative error {err:e}");
             worst = worst.max(err);
         }
         eprintln!("worst column-relative Jacobian error: {worst:e}");
@@ -108,11 +95,7 @@ mod reference {
         // h from 0.075 s down to 0.009 s, around the real Ts = 1/30 s: the asymptotic regime.
         for substeps in [4, 8, 16] {
             let ratio = error(substeps) / error(2 * substeps);
-            assert!(
-                (14.5..17.5).contains(&ratio),
-                "substeps {substeps} -> {}: error ratio {ratio}",
-                2 * substeps
-            );
+            assert!((14.5..17.5).contains(&ratio), "substeps {substeps} -> {}: error ratio {ratio}", 2 * substeps);
         }
     }
 
@@ -137,12 +120,7 @@ mod reference {
             let f = ode(&x, &u, wind, &P, G);
             let want = [expected * f64::cos(psi), expected * f64::sin(psi), 0.0];
             for i in 0..3 {
-                assert!(
-                    (f[3 + i] - want[i]).abs() < 1e-12,
-                    "psi {psi}: v'[{i}] = {} vs {}",
-                    f[3 + i],
-                    want[i]
-                );
+                assert!((f[3 + i] - want[i]).abs() < 1e-12, "psi {psi}: v'[{i}] = {} vs {}", f[3 + i], want[i]);
             }
         }
     }
@@ -160,12 +138,7 @@ mod reference {
             (phi.sin() * wy + phi.cos() * wz) / theta.cos(),
         ];
         for i in 0..3 {
-            assert!(
-                (f[6 + i] - want[i]).abs() < 1e-14,
-                "eta'[{i}] = {} vs {}",
-                f[6 + i],
-                want[i]
-            );
+            assert!((f[6 + i] - want[i]).abs() < 1e-14, "eta'[{i}] = {} vs {}", f[6 + i], want[i]);
         }
         // Zero thrust: free fall, v' = g e3.
         assert_eq!(&f[3..6], &[0.0, 0.0, G]);

@@ -15,16 +15,8 @@ mod reference {
         let h = DMatrix::identity(3, 3) * 2.0;
         let g = [-4.0, -2.0, 2.0];
         let c = DMatrix::from_row_slice(2, 3, &[0.0, 1.0, 1.0, 1.0, 0.0, -1.0]);
-        let sol = solve_dense_qp(
-            &h,
-            &g,
-            &[-INF, -INF, -5.0],
-            &[1.0, INF, 5.0],
-            &c,
-            &[1.0, -INF],
-            &[INF, 10.0],
-        )
-        .unwrap();
+        let sol =
+            solve_dense_qp(&h, &g, &[-INF, -INF, -5.0], &[1.0, INF, 5.0], &c, &[1.0, -INF], &[INF, 10.0]).unwrap();
         let want = [1.0, 1.5, -0.5];
         for (z, w) in sol.z.iter().zip(want) {
             assert!((z - w).abs() < 1e-8, "{:?} vs {want:?}", sol.z);
@@ -40,11 +32,7 @@ mod reference {
         let h = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
         let none = DMatrix::zeros(0, 2);
         let sol = solve_dense_qp(&h, &[-1.0, -8.0], &[-INF, -INF], &[INF, 3.0], &none, &[], &[]).unwrap();
-        assert!(
-            (sol.z[0] + 1.0).abs() < 1e-8 && (sol.z[1] - 3.0).abs() < 1e-8,
-            "{:?}",
-            sol.z
-        );
+        assert!((sol.z[0] + 1.0).abs() < 1e-8 && (sol.z[1] - 3.0).abs() < 1e-8, "{:?}", sol.z);
     }
 
     /// Equal bounds become an equality row: z0 = 0.25 exactly, z1 free: z1 = -(0.25 + g1) / 2.
@@ -53,11 +41,7 @@ mod reference {
         let h = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
         let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
         let sol = solve_dense_qp(&h, &[5.0, 1.0], &[-INF, -INF], &[INF, INF], &c, &[0.25], &[0.25]).unwrap();
-        assert!(
-            (sol.z[0] - 0.25).abs() < 1e-8 && (sol.z[1] + 0.625).abs() < 1e-8,
-            "{:?}",
-            sol.z
-        );
+        assert!((sol.z[0] - 0.25).abs() < 1e-8 && (sol.z[1] + 0.625).abs() < 1e-8, "{:?}", sol.z);
     }
 
     #[test]
@@ -67,48 +51,14 @@ mod reference {
         let free = [-INF, -INF];
         let open = [INF, INF];
         let e = solve_dense_qp(&h, &[0.0], &free, &open, &none, &[], &[]).unwrap_err();
-        assert_eq!(
-            e,
-            ReferenceError::WrongLength {
-                input: "h (rows)",
-                expected: 1,
-                got: 2
-            }
-        );
+        assert_eq!(e, ReferenceError::WrongLength { input: "h (rows)", expected: 1, got: 2 });
         let e = solve_dense_qp(&h, &[0.0, f64::NAN], &free, &open, &none, &[], &[]).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ReferenceError::NonFinite {
-                    input: "g",
-                    index: 1,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        assert!(matches!(e, ReferenceError::NonFinite { input: "g", index: 1, .. }), "{e}");
         let e = solve_dense_qp(&h, &[0.0, 0.0], &[0.0, 2.0], &[1.0, 1.0], &none, &[], &[]).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ReferenceError::CrossedBounds {
-                    input: "lb/ub",
-                    index: 1,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        assert!(matches!(e, ReferenceError::CrossedBounds { input: "lb/ub", index: 1, .. }), "{e}");
         let c = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
         let e = solve_dense_qp(&h, &[0.0, 0.0], &free, &open, &c, &[0.0], &[]).unwrap_err();
-        assert_eq!(
-            e,
-            ReferenceError::WrongLength {
-                input: "uc",
-                expected: 1,
-                got: 0
-            }
-        );
+        assert_eq!(e, ReferenceError::WrongLength { input: "uc", expected: 1, got: 0 });
     }
 
     /// z0 <= 1 and z0 >= 2 (as a row): clarabel's infeasibility status comes back as an error.

@@ -22,18 +22,13 @@ mod reference {
         let spec = default_spec();
         let wind: Vec<f64> = (0..=spec.n).map(|j| 3.0 + 0.1 * j as f64).collect();
         let x0 = [0.5, -0.2, 0.1, 0.0, 0.3, 0.0, 0.05, -0.02, 0.1];
-        let one = ReferenceSqp::new(spec.clone())
-            .solve(&x0, &wind, &HOVER, DEFAULT_TOL, 1)
-            .unwrap();
+        let one = ReferenceSqp::new(spec.clone()).solve(&x0, &wind, &HOVER, DEFAULT_TOL, 1).unwrap();
         let mut rti = ReferenceSqp::new(spec);
         let first = rti.rti_step(&x0, &wind, &HOVER).unwrap();
         assert_eq!(first.iterations, 1);
         assert_eq!(first.u, one.u);
         let shifted = rti.rti_step(&x0, &wind, &HOVER).unwrap();
-        assert!(
-            max_diff(&shifted.u0, &one.u0) > 1e-6,
-            "the second call must shift the guess"
-        );
+        assert!(max_diff(&shifted.u0, &one.u0) > 1e-6, "the second call must shift the guess");
         rti.reset();
         assert_eq!(rti.rti_step(&x0, &wind, &HOVER).unwrap().u, one.u);
     }
@@ -50,15 +45,7 @@ mod reference {
         for _ in 0..60 {
             let step = rti.rti_step(&x, &wind, &HOVER).unwrap();
             last_u0 = step.u0;
-            x = rk4_step(
-                &x,
-                &step.u0,
-                wind[0],
-                &spec.params,
-                spec.gravity,
-                spec.ts,
-                spec.substeps,
-            );
+            x = rk4_step(&x, &step.u0, wind[0], &spec.params, spec.gravity, spec.ts, spec.substeps);
             peak = peak.max(x[0].abs());
         }
         eprintln!("closed loop: |px| peak {peak:.3e}, end {:.3e}", x[0].abs());
@@ -67,9 +54,7 @@ mod reference {
         assert!(last_u0.iter().all(|u| u.is_finite()));
 
         let tracked = rti.rti_step(&x, &wind, &HOVER).unwrap();
-        let optimum = ReferenceSqp::new(spec)
-            .solve(&x, &wind, &HOVER, DEFAULT_TOL, 30)
-            .unwrap();
+        let optimum = ReferenceSqp::new(spec).solve(&x, &wind, &HOVER, DEFAULT_TOL, 30).unwrap();
         assert!(optimum.converged);
         let d = max_diff(&tracked.u0, &optimum.u0);
         eprintln!("RTI vs converged u0 at the last state: {d:.3e}");

@@ -24,13 +24,7 @@ mod reference {
 
     fn cases() -> Vec<Case> {
         vec![
-            Case {
-                name: "hover, 4 m/s, cold",
-                x0: HOVER,
-                wind: |_| 4.0,
-                iterations_before: 0,
-                bound_active: false,
-            },
+            Case { name: "hover, 4 m/s, cold", x0: HOVER, wind: |_| 4.0, iterations_before: 0, bound_active: false },
             Case {
                 name: "0.5 m off, yawed, 2..8 m/s ramp, after 2 iterations",
                 x0: [0.5, -0.3, 0.2, 0.4, 0.0, -0.2, 0.05, -0.1, 0.7],
@@ -57,17 +51,11 @@ mod reference {
 
     fn max_abs_diff<const K: usize>(a: &[[f64; K]], b: &[[f64; K]]) -> f64 {
         assert_eq!(a.len(), b.len());
-        a.iter()
-            .zip(b)
-            .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).abs()))
-            .fold(0.0, f64::max)
+        a.iter().zip(b).flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).abs())).fold(0.0, f64::max)
     }
 
     fn add<const K: usize>(a: &[[f64; K]], b: &[[f64; K]]) -> Vec<[f64; K]> {
-        a.iter()
-            .zip(b)
-            .map(|(a, b)| std::array::from_fn(|k| a[k] + b[k]))
-            .collect()
+        a.iter().zip(b).map(|(a, b)| std::array::from_fn(|k| a[k] + b[k])).collect()
     }
 
     /// Largest residual of `dx_0 = x0 - xbar_0`, `dx_{j+1} = A_j dx_j + B_j du_j + d_j`.
@@ -80,19 +68,10 @@ mod reference {
     ) -> f64 {
         let (dx, du) = (&step.dx, &step.du);
         assert_eq!((dx.len(), du.len()), (spec.n + 1, spec.n));
-        let mut residual = (0..9)
-            .map(|s| (dx[0][s] - (x0[s] - xbar[0][s])).abs())
-            .fold(0.0, f64::max);
+        let mut residual = (0..9).map(|s| (dx[0][s] - (x0[s] - xbar[0][s])).abs()).fold(0.0, f64::max);
         for j in 0..spec.n {
-            let (next, a, b) = rk4_jacobians(
-                &xbar[j],
-                &ubar[j],
-                wind[j],
-                &spec.params,
-                spec.gravity,
-                spec.ts,
-                spec.substeps,
-            );
+            let (next, a, b) =
+                rk4_jacobians(&xbar[j], &ubar[j], wind[j], &spec.params, spec.gravity, spec.ts, spec.substeps);
             for r in 0..9 {
                 let lin = (0..9).map(|c| a[r][c] * dx[j][c]).sum::<f64>()
                     + (0..4).map(|c| b[r][c] * du[j][c]).sum::<f64>()
@@ -141,12 +120,8 @@ mod reference {
 
             // The SQP's own iteration (condense.rs + clarabel_qp) from the same guess.
             let next = sqp.solve_warm(&case.x0, &wind, &HOVER, 0.0, 1).unwrap();
-            let du_sqp: Vec<[f64; 4]> = next
-                .u
-                .iter()
-                .zip(&ubar)
-                .map(|(a, b)| std::array::from_fn(|k| a[k] - b[k]))
-                .collect();
+            let du_sqp: Vec<[f64; 4]> =
+                next.u.iter().zip(&ubar).map(|(a, b)| std::array::from_fn(|k| a[k] - b[k])).collect();
 
             let du_diff = max_abs_diff(&sparse.du, &condensed.du);
             let sqp_diff = max_abs_diff(&sparse.du, &du_sqp);
@@ -163,34 +138,14 @@ mod reference {
                 case.name, sparse.cost, condensed.cost, sparse.iterations, condensed.iterations
             );
             assert!(du_diff < 1e-6, "{}: du differs by {du_diff:e}", case.name);
-            assert!(
-                sqp_diff < 1e-6,
-                "{}: du differs from the SQP's by {sqp_diff:e}",
-                case.name
-            );
-            assert!(
-                residual < 1e-8,
-                "{}: linearized dynamics residual {residual:e}",
-                case.name
-            );
+            assert!(sqp_diff < 1e-6, "{}: du differs from the SQP's by {sqp_diff:e}", case.name);
+            assert!(residual < 1e-8, "{}: linearized dynamics residual {residual:e}", case.name);
             let scale = exact_cost.abs().max(1.0);
-            assert!(
-                (sparse.cost - exact_cost).abs() < 1e-7 * scale,
-                "{}: sparse cost",
-                case.name
-            );
-            assert!(
-                (condensed.cost - exact_cost).abs() < 1e-6 * scale,
-                "{}: condensed cost",
-                case.name
-            );
+            assert!((sparse.cost - exact_cost).abs() < 1e-7 * scale, "{}: sparse cost", case.name);
+            assert!((condensed.cost - exact_cost).abs() < 1e-6 * scale, "{}: condensed cost", case.name);
             assert!(violation <= 1e-7, "{}: bound violated by {violation:e}", case.name);
             if case.bound_active {
-                assert!(
-                    activity > 1.0 - 1e-6,
-                    "{}: no rate or tilt bound active ({activity})",
-                    case.name
-                );
+                assert!(activity > 1.0 - 1e-6, "{}: no rate or tilt bound active ({activity})", case.name);
             }
         }
     }
@@ -236,10 +191,7 @@ mod reference {
                 .collect();
             let setup = median(runs.iter().map(|r| r.setup_us).collect());
             let solve = median(runs.iter().map(|r| r.solve_us).collect());
-            report.push(format!(
-                "{form}: setup {setup:.0} us, solve {solve:.0} us, {} iterations",
-                runs[0].iterations
-            ));
+            report.push(format!("{form}: setup {setup:.0} us, solve {solve:.0} us, {} iterations", runs[0].iterations));
         }
         eprintln!("clarabel at N = 30 (2 m off, 10 m/s): {}", report.join("; "));
     }

@@ -42,11 +42,7 @@ mod reference {
         assert_eq!(&sol.x[0], x0);
         for (j, (pair, (u, w))) in sol.x.windows(2).zip(sol.u.iter().zip(wind)).enumerate() {
             let next = rk4_step(&pair[0], u, *w, &spec.params, spec.gravity, spec.ts, spec.substeps);
-            let defect = next
-                .iter()
-                .zip(&pair[1])
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+            let defect = next.iter().zip(&pair[1]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             assert!(defect < 1e-9, "defect {defect:e} at stage {j}");
         }
     }
@@ -55,15 +51,7 @@ mod reference {
     fn shooting_cost(spec: &OcpSpec, x0: &[f64; 9], u: &[[f64; 4]], wind: &[f64]) -> f64 {
         let mut x = vec![*x0];
         for (j, uj) in u.iter().enumerate() {
-            x.push(rk4_step(
-                &x[j],
-                uj,
-                wind[j],
-                &spec.params,
-                spec.gravity,
-                spec.ts,
-                spec.substeps,
-            ));
+            x.push(rk4_step(&x[j], uj, wind[j], &spec.params, spec.gravity, spec.ts, spec.substeps));
         }
         spec.cost(&x, u, &HOVER)
     }
@@ -110,18 +98,12 @@ mod reference {
         let x0 = [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let mut sqp = ReferenceSqp::new(spec.clone());
         let sol = sqp.solve(&x0, &wind, &HOVER, DEFAULT_TOL, 40).unwrap();
-        eprintln!(
-            "10 m/s, 2 m off: {} iterations, cost {}, u0 {:?}",
-            sol.iterations, sol.cost, sol.u0
-        );
+        eprintln!("10 m/s, 2 m off: {} iterations, cost {}, u0 {:?}", sol.iterations, sol.cost, sol.u0);
         assert!(sol.converged, "{} iterations", sol.iterations);
         assert_dynamically_feasible(&spec, &sol, &x0, &wind);
         let (violation, activity) = bound_margins(&spec, &sol);
         assert!(violation <= 1e-7, "bound violated by {violation:e}");
-        assert!(
-            activity > 1.0 - 1e-6,
-            "no rate or tilt bound is active (largest ratio {activity})"
-        );
+        assert!(activity > 1.0 - 1e-6, "no rate or tilt bound is active (largest ratio {activity})");
 
         let again = sqp.solve_warm(&x0, &wind, &HOVER, DEFAULT_TOL, 40).unwrap();
         assert!(
@@ -151,91 +133,30 @@ mod reference {
         let mut sqp = ReferenceSqp::new(spec.clone());
         let wind = vec![4.0; n + 1];
         let e = sqp.solve(&HOVER, &wind[..n], &HOVER, DEFAULT_TOL, 5).unwrap_err();
-        assert_eq!(
-            e,
-            ReferenceError::WrongLength {
-                input: "wind",
-                expected: n + 1,
-                got: n
-            }
-        );
+        assert_eq!(e, ReferenceError::WrongLength { input: "wind", expected: n + 1, got: n });
         let mut x0 = HOVER;
         x0[4] = f64::NAN;
         let e = sqp.rti_step(&x0, &wind, &HOVER).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ReferenceError::NonFinite {
-                    input: "x0",
-                    index: 4,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        assert!(matches!(e, ReferenceError::NonFinite { input: "x0", index: 4, .. }), "{e}");
         let mut bad_wind = wind.clone();
         bad_wind[n] = f64::INFINITY;
         let e = sqp.solve(&HOVER, &bad_wind, &HOVER, DEFAULT_TOL, 5).unwrap_err();
-        assert!(
-            matches!(e, ReferenceError::NonFinite { input: "wind", index, .. } if index == n),
-            "{e}"
-        );
-        let e = sqp
-            .solve(&HOVER, &wind, &[f64::NEG_INFINITY; 9], DEFAULT_TOL, 5)
-            .unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ReferenceError::NonFinite {
-                    input: "xref",
-                    index: 0,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        assert!(matches!(e, ReferenceError::NonFinite { input: "wind", index, .. } if index == n), "{e}");
+        let e = sqp.solve(&HOVER, &wind, &[f64::NEG_INFINITY; 9], DEFAULT_TOL, 5).unwrap_err();
+        assert!(matches!(e, ReferenceError::NonFinite { input: "xref", index: 0, .. }), "{e}");
         let e = sqp.solve(&HOVER, &wind, &HOVER, f64::NAN, 5).unwrap_err();
         assert!(matches!(e, ReferenceError::NonFinite { input: "tol", .. }), "{e}");
         assert!(e.to_string().contains("tol"), "{e}");
 
         for (broken, field) in [
             (OcpSpec { n: 0, ..spec.clone() }, "n"),
-            (
-                OcpSpec {
-                    ts: -1.0,
-                    ..spec.clone()
-                },
-                "ts",
-            ),
-            (
-                OcpSpec {
-                    r: [0.1, 0.0, 1.0, 1.0],
-                    ..spec.clone()
-                },
-                "r",
-            ),
-            (
-                OcpSpec {
-                    thrust_over_weight: [2.0, 0.2],
-                    ..spec.clone()
-                },
-                "thrust_over_weight",
-            ),
-            (
-                OcpSpec {
-                    x_lower: [f64::NAN; 9],
-                    ..spec.clone()
-                },
-                "x_lower/x_upper",
-            ),
+            (OcpSpec { ts: -1.0, ..spec.clone() }, "ts"),
+            (OcpSpec { r: [0.1, 0.0, 1.0, 1.0], ..spec.clone() }, "r"),
+            (OcpSpec { thrust_over_weight: [2.0, 0.2], ..spec.clone() }, "thrust_over_weight"),
+            (OcpSpec { x_lower: [f64::NAN; 9], ..spec.clone() }, "x_lower/x_upper"),
         ] {
-            let e = ReferenceSqp::new(broken)
-                .solve(&HOVER, &wind[..1], &HOVER, DEFAULT_TOL, 5)
-                .unwrap_err();
-            assert!(
-                matches!(e, ReferenceError::InvalidSpec { field: f, .. } if f == field),
-                "{field}: {e}"
-            );
+            let e = ReferenceSqp::new(broken).solve(&HOVER, &wind[..1], &HOVER, DEFAULT_TOL, 5).unwrap_err();
+            assert!(matches!(e, ReferenceError::InvalidSpec { field: f, .. } if f == field), "{field}: {e}");
         }
     }
 
@@ -244,9 +165,7 @@ mod reference {
         let spec = default_spec();
         let wind = vec![4.0; spec.n + 1];
         let x0 = [1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
-        let sol = ReferenceSqp::new(spec.clone())
-            .solve(&x0, &wind, &HOVER, DEFAULT_TOL, 0)
-            .unwrap();
+        let sol = ReferenceSqp::new(spec.clone()).solve(&x0, &wind, &HOVER, DEFAULT_TOL, 0).unwrap();
         assert!(!sol.converged && sol.iterations == 0);
         assert!(sol.x.iter().all(|x| x == &x0));
         assert!(sol.u.iter().all(|u| u == &spec.u_hover()));

@@ -12,7 +12,11 @@ fn case_file(name: &str, text: &str) -> PathBuf {
 
 fn solve(path: &PathBuf) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_windmpc")).arg("solve").arg("--case").arg(path).output().unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
 }
 
 fn wind_json(n: usize, v: f64) -> String {
@@ -24,7 +28,10 @@ const N1: usize = mpc_generated::N + 1;
 #[test]
 fn sqp_and_rti_cases_print_the_contract() {
     for mode in ["", r#", "mode": "sqp""#, r#", "mode": "rti""#] {
-        let text = format!(r#"{{"x0": [0.5,0,0,0,0,0,0,0,0], "wind": {}, "xref": [0,0,0,0,0,0,0,0,0]{mode}}}"#, wind_json(N1, 4.0));
+        let text = format!(
+            r#"{{"x0": [0.5,0,0,0,0,0,0,0,0], "wind": {}, "xref": [0,0,0,0,0,0,0,0,0]{mode}}}"#,
+            wind_json(N1, 4.0)
+        );
         let (code, stdout, stderr) = solve(&case_file("ok.json", &text));
         assert_eq!(code, 0, "{stderr}");
         let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
@@ -45,13 +52,33 @@ fn sqp_and_rti_cases_print_the_contract() {
 #[test]
 fn bad_cases_exit_2_naming_the_problem() {
     let cases = [
-        ("short_x0.json", format!(r#"{{"x0": [1, 2], "wind": {}}}"#, wind_json(N1, 1.0)), "`x0` has 2 values, expected 9"),
+        (
+            "short_x0.json",
+            format!(r#"{{"x0": [1, 2], "wind": {}}}"#, wind_json(N1, 1.0)),
+            "`x0` has 2 values, expected 9",
+        ),
         ("short_wind.json", r#"{"x0": [0,0,0,0,0,0,0,0,0], "wind": [1, 2, 3]}"#.to_string(), "`wind` has 3 values"),
-        ("bad_xref.json", format!(r#"{{"x0": [0,0,0,0,0,0,0,0,0], "wind": {}, "xref": [0]}}"#, wind_json(N1, 1.0)), "`xref` has 1 values"),
+        (
+            "bad_xref.json",
+            format!(r#"{{"x0": [0,0,0,0,0,0,0,0,0], "wind": {}, "xref": [0]}}"#, wind_json(N1, 1.0)),
+            "`xref` has 1 values",
+        ),
         ("malformed.json", r#"{"x0": [0,0,"#.to_string(), "malformed case"),
-        ("overflow.json", format!(r#"{{"x0": [1e999,0,0,0,0,0,0,0,0], "wind": {}}}"#, wind_json(N1, 1.0)), "malformed case"),
-        ("bad_mode.json", format!(r#"{{"x0": [0,0,0,0,0,0,0,0,0], "wind": {}, "mode": "fast"}}"#, wind_json(N1, 1.0)), "unknown variant `fast`"),
-        ("unknown_field.json", format!(r#"{{"x0": [0,0,0,0,0,0,0,0,0], "wind": {}, "x_0": []}}"#, wind_json(N1, 1.0)), "unknown field `x_0`"),
+        (
+            "overflow.json",
+            format!(r#"{{"x0": [1e999,0,0,0,0,0,0,0,0], "wind": {}}}"#, wind_json(N1, 1.0)),
+            "malformed case",
+        ),
+        (
+            "bad_mode.json",
+            format!(r#"{{"x0": [0,0,0,0,0,0,0,0,0], "wind": {}, "mode": "fast"}}"#, wind_json(N1, 1.0)),
+            "unknown variant `fast`",
+        ),
+        (
+            "unknown_field.json",
+            format!(r#"{{"x0": [0,0,0,0,0,0,0,0,0], "wind": {}, "x_0": []}}"#, wind_json(N1, 1.0)),
+            "unknown field `x_0`",
+        ),
     ];
     for (name, text, expect) in cases {
         let path = case_file(name, &text);

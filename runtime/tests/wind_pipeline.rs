@@ -298,7 +298,10 @@ fn wind_stale_and_fault_frames_are_not_used() {
         let _ = p.push_frame(t_of(i), &d.encode(DlvrStatus::Fault, c, 20.0));
     }
     let mut out = [0.0; N + 1];
-    assert_eq!(p.preview(0.4, TS, &mut out), PreviewStatus::Degraded(DegradedReason::Rejecting(RejectReason::SensorFault)));
+    assert_eq!(
+        p.preview(0.4, TS, &mut out),
+        PreviewStatus::Degraded(DegradedReason::Rejecting(RejectReason::SensorFault))
+    );
 }
 
 #[test]

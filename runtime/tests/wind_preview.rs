@@ -7,8 +7,8 @@
 //! signal), so what is tested is the buffer, the delay estimate and the interpolation. The
 //! field's components have whole numbers of periods in T_MA, so the moving average is U itself.
 
-use std::f64::consts::PI;
 use mpc_codegen::model::Model;
+use std::f64::consts::PI;
 use windmpc::wind::{Pipeline, PipelineConfig};
 
 const RATE: f64 = 100.0;
@@ -21,10 +21,13 @@ const MODES: [(f64, f64, f64); 4] = [(3.0, 0.20, 0.3), (7.0, 0.10, 1.9), (13.0, 
 
 /// The frozen field: along-wind speed at position x (m, along the wind) and time t.
 fn field(u: f64, x: f64, t: f64) -> f64 {
-    u + MODES.iter().map(|&(m, a, ph)| {
-        let k = 2.0 * PI * m / (T_MA * u); // wavenumber: temporal frequency m / T_MA at speed U
-        a * u * (k * (x - u * t) + ph).sin()
-    }).sum::<f64>()
+    u + MODES
+        .iter()
+        .map(|&(m, a, ph)| {
+            let k = 2.0 * PI * m / (T_MA * u); // wavenumber: temporal frequency m / T_MA at speed U
+            a * u * (k * (x - u * t) + ph).sin()
+        })
+        .sum::<f64>()
 }
 
 /// Bound on the linear interpolation error at sample interval h: max|w''| h^2 / 8.

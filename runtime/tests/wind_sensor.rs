@@ -49,7 +49,8 @@ fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
         let t = i as f64 * h;
         w = u + phi * (w - u) + sigma * (1.0 - phi * phi).sqrt() * normal();
         truth.push(w);
-        let mut theta = -0.01 * u + 0.25 * (2.0 * std::f64::consts::PI * 0.25 * t).sin()
+        let mut theta = -0.01 * u
+            + 0.25 * (2.0 * std::f64::consts::PI * 0.25 * t).sin()
             + 0.12 * (2.0 * std::f64::consts::PI * 0.9 * t + 1.0).sin()
             + 0.08 * (2.0 * std::f64::consts::PI * 2.3 * t + 2.0).sin();
         if (60.0..60.3).contains(&t) {

@@ -156,11 +156,7 @@ fn cholesky<const NV: usize>(h: &[[f64; NV]; NV], u: &mut [[f64; NV]; NV]) -> Re
 
 /// Turns row `k` of the updated matrix into row `k` of `U`: checks the pivot, then divides the
 /// row by its square root.
-fn finish_row<const NV: usize>(
-    row: &mut [f64; NV],
-    k: usize,
-    min_pivot: f64,
-) -> Result<(), QpStatus> {
+fn finish_row<const NV: usize>(row: &mut [f64; NV], k: usize, min_pivot: f64) -> Result<(), QpStatus> {
     let pivot = row[k];
     if pivot.is_nan() || pivot <= min_pivot {
         return Err(QpStatus::NotConvex);
@@ -174,12 +170,7 @@ fn finish_row<const NV: usize>(
 
 /// `rows[t][i..] -= v[i] * v[i..] + w[i] * w[i..]` for row `t`, `i = first + t`: two rank-one
 /// updates of the trailing upper triangle in one pass.
-fn subtract_two_outer_products<const NV: usize>(
-    v: &[f64; NV],
-    w: &[f64; NV],
-    rows: &mut [[f64; NV]],
-    first: usize,
-) {
+fn subtract_two_outer_products<const NV: usize>(v: &[f64; NV], w: &[f64; NV], rows: &mut [[f64; NV]], first: usize) {
     for (i, row) in rows.iter_mut().enumerate().map(|(t, row)| (first + t, row)) {
         let (fv, fw) = (v[i], w[i]);
         for ((a, &b), &c) in row[i..].iter_mut().zip(&v[i..]).zip(&w[i..]) {
@@ -208,11 +199,7 @@ pub(super) fn normalize_rows<const NV: usize, const NC: usize>(
 ) {
     for ((row, unit_row), row_norm) in c.iter().zip(unit.iter_mut()).zip(norm.iter_mut()) {
         *row_norm = dot(row, row).sqrt();
-        let scale = if *row_norm > 0.0 {
-            1.0 / *row_norm
-        } else {
-            0.0
-        };
+        let scale = if *row_norm > 0.0 { 1.0 / *row_norm } else { 0.0 };
         for (u, &v) in unit_row.iter_mut().zip(row) {
             *u = v * scale;
         }
@@ -226,9 +213,7 @@ const DOT_LANES: usize = 8;
 /// `a^T b` over the common length.
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let (a_chunks, b_chunks) = (a.chunks_exact(DOT_LANES), b.chunks_exact(DOT_LANES));
-    let tail: f64 = (a_chunks.remainder().iter().zip(b_chunks.remainder()))
-        .map(|(x, y)| x * y)
-        .sum();
+    let tail: f64 = (a_chunks.remainder().iter().zip(b_chunks.remainder())).map(|(x, y)| x * y).sum();
     let mut lanes = [0.0; DOT_LANES];
     for (x, y) in a_chunks.zip(b_chunks) {
         for ((lane, xk), yk) in lanes.iter_mut().zip(x).zip(y) {
@@ -248,9 +233,7 @@ mod tests {
     /// `M M^T + I` for a random `M`: well conditioned, positive definite.
     fn random_hessian<const NV: usize>(rng: &mut StdRng) -> Box<[[f64; NV]; NV]> {
         let mut m = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
-        m.iter_mut()
-            .flatten()
-            .for_each(|v| *v = rng.random_range(-1.0..1.0));
+        m.iter_mut().flatten().for_each(|v| *v = rng.random_range(-1.0..1.0));
         let mut h = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         for i in 0..NV {
             for j in 0..NV {
@@ -327,16 +310,10 @@ mod tests {
         let mut best = [f64::INFINITY; 4];
         for _ in 0..20 {
             let times = [
-                fastest(10, || {
-                    cholesky_previous(std::hint::black_box(&h), &mut reference)
-                }),
+                fastest(10, || cholesky_previous(std::hint::black_box(&h), &mut reference)),
                 fastest(10, || factor.factor(std::hint::black_box(&h)).expect("PD")),
-                fastest(10, || {
-                    factor.write_inverse_transpose(std::hint::black_box(&mut out))
-                }),
-                fastest(10, || {
-                    factor.solve_unconstrained(std::hint::black_box(&h[0]), &mut z)
-                }),
+                fastest(10, || factor.write_inverse_transpose(std::hint::black_box(&mut out))),
+                fastest(10, || factor.solve_unconstrained(std::hint::black_box(&h[0]), &mut z)),
             ];
             best.iter_mut().zip(times).for_each(|(b, t)| *b = b.min(t));
         }

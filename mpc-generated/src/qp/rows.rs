@@ -68,10 +68,7 @@ fn check_pairs(lower: &[f64], upper: &[f64]) -> Result<(), QpStatus> {
     if pairs.clone().any(|(l, u)| l.is_nan() || u.is_nan()) {
         return Err(QpStatus::NonFinite);
     }
-    if pairs
-        .clone()
-        .any(|(&l, &u)| l > u || l == f64::INFINITY || u == f64::NEG_INFINITY)
-    {
+    if pairs.clone().any(|(&l, &u)| l > u || l == f64::INFINITY || u == f64::NEG_INFINITY) {
         return Err(QpStatus::Infeasible);
     }
     Ok(())
@@ -101,12 +98,7 @@ impl<'a, const NV: usize, const NC: usize> Bounds<'a, NV, NC> {
                 return Err(QpStatus::Infeasible);
             }
         }
-        Ok(Self {
-            lb,
-            ub,
-            lower_unit,
-            upper_unit,
-        })
+        Ok(Self { lb, ub, lower_unit, upper_unit })
     }
 
     /// The bound of `side` of the row in unit-normal scaling; infinite when absent.
@@ -123,8 +115,7 @@ impl<'a, const NV: usize, const NC: usize> Bounds<'a, NV, NC> {
 
     /// The right-hand side `b` of the oriented constraint `n^T z >= b`.
     pub(super) fn oriented_value(&self, constraint: Constraint) -> f64 {
-        constraint.side.orientation()
-            * self.value(constraint.kind, constraint.index, constraint.side)
+        constraint.side.orientation() * self.value(constraint.kind, constraint.index, constraint.side)
     }
 
     /// Whether both sides of the row coincide (`lower == upper`): an equality, whose multiplier

@@ -33,17 +33,7 @@ impl Rotation {
     /// entries here are bounded by `|J|`, far from overflow.)
     fn zeroing(x: f64, y: f64) -> (Self, f64) {
         let rho = (x * x + y * y).sqrt();
-        if rho == 0.0 {
-            (Self { c: 1.0, s: 0.0 }, 0.0)
-        } else {
-            (
-                Self {
-                    c: x / rho,
-                    s: y / rho,
-                },
-                rho,
-            )
-        }
+        if rho == 0.0 { (Self { c: 1.0, s: 0.0 }, 0.0) } else { (Self { c: x / rho, s: y / rho }, rho) }
     }
 
     fn apply(self, x: &mut f64, y: &mut f64) {
@@ -111,11 +101,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// The working constraints with their (oriented) multipliers.
     pub(super) fn members(&self) -> impl Iterator<Item = (Constraint, f64)> + '_ {
-        self.members
-            .iter()
-            .copied()
-            .zip(self.multipliers.iter().copied())
-            .take(self.len)
+        self.members.iter().copied().zip(self.multipliers.iter().copied()).take(self.len)
     }
 
     /// Whether `J` is formed (tests of the lazy factorization).
@@ -190,10 +176,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// The inequality member with the most negative multiplier below
     /// `-MULTIPLIER_TOL * max(1, |u|_inf)`, if any: the one to drop to regain dual feasibility.
-    pub(super) fn most_negative_multiplier(
-        &self,
-        is_equality: impl Fn(Constraint) -> bool,
-    ) -> Option<usize> {
+    pub(super) fn most_negative_multiplier(&self, is_equality: impl Fn(Constraint) -> bool) -> Option<usize> {
         let scale = self.members().fold(1.0, |m: f64, (_, u)| m.max(u.abs()));
         self.members()
             .enumerate()
@@ -274,11 +257,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// The inequality member whose multiplier reaches zero first along `u - t r`, if any
     /// (`is_equality` members are never dropped and not tested).
-    pub(super) fn blocking(
-        &self,
-        dual_step: &[f64; NV],
-        is_equality: impl Fn(Constraint) -> bool,
-    ) -> Option<Blocking> {
+    pub(super) fn blocking(&self, dual_step: &[f64; NV], is_equality: impl Fn(Constraint) -> bool) -> Option<Blocking> {
         let scale = dual_step.iter().fold(1.0, |m: f64, r| m.max(r.abs()));
         let mut blocking: Option<Blocking> = None;
         for (position, ((constraint, u), &r)) in self.members().zip(dual_step).enumerate() {
@@ -304,11 +283,9 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// `R` gains the column `d[0..=len]`.
     pub(super) fn append_candidate(&mut self, constraint: Constraint, multiplier: f64) {
         let len = self.len;
-        let (Some(column), Some(member), Some(u)) = (
-            self.r.get_mut(len),
-            self.members.get_mut(len),
-            self.multipliers.get_mut(len),
-        ) else {
+        let (Some(column), Some(member), Some(u)) =
+            (self.r.get_mut(len), self.members.get_mut(len), self.multipliers.get_mut(len))
+        else {
             return;
         };
         column[..=len].copy_from_slice(&self.candidate[..=len]);
@@ -384,12 +361,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             }
         }
         // u = R^{-1} (y1 + (J^T g)_1).
-        for (u, (&yk, &ck)) in self
-            .multipliers
-            .iter_mut()
-            .zip(y.iter().zip(&self.coordinates))
-            .take(len)
-        {
+        for (u, (&yk, &ck)) in self.multipliers.iter_mut().zip(y.iter().zip(&self.coordinates)).take(len) {
             *u = yk + ck;
         }
         for k in (0..len).rev() {
@@ -412,19 +384,11 @@ mod tests {
     const NV: usize = 6;
 
     fn member(index: usize, kind: RowKind) -> Constraint {
-        Constraint {
-            kind,
-            side: Side::Lower,
-            index,
-        }
+        Constraint { kind, side: Side::Lower, index }
     }
 
     /// Checks `J^T H J = I` and `J^T N = [R; 0]` for the current members.
-    fn assert_invariants(
-        ws: &WorkingSet<NV, 1>,
-        h: &[[f64; NV]; NV],
-        normals: &[(Constraint, [f64; NV])],
-    ) {
+    fn assert_invariants(ws: &WorkingSet<NV, 1>, h: &[[f64; NV]; NV], normals: &[(Constraint, [f64; NV])]) {
         for a in 0..NV {
             for b in 0..NV {
                 let jhj: f64 = (0..NV).map(|i| ws.j[a][i] * dot(&h[i], &ws.j[b])).sum();
@@ -433,11 +397,7 @@ mod tests {
             }
         }
         for (k, (constraint, _)) in ws.members().enumerate() {
-            let normal = &normals
-                .iter()
-                .find(|(c, _)| *c == constraint)
-                .expect("known")
-                .1;
+            let normal = &normals.iter().find(|(c, _)| *c == constraint).expect("known").1;
             for i in 0..NV {
                 let expected = if i <= k { ws.r[k][i] } else { 0.0 };
                 let actual = dot(&ws.j[i], normal);
@@ -450,9 +410,7 @@ mod tests {
     fn adds_and_drops_keep_the_factorization_invariants() {
         let mut rng = StdRng::seed_from_u64(11);
         let mut m = [[0.0; NV]; NV];
-        m.iter_mut()
-            .flatten()
-            .for_each(|v| *v = rng.random_range(-1.0..1.0));
+        m.iter_mut().flatten().for_each(|v| *v = rng.random_range(-1.0..1.0));
         let mut h = [[0.0; NV]; NV];
         for i in 0..NV {
             for j in 0..NV {
@@ -462,9 +420,7 @@ mod tests {
         let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
         factor.factor(&h).expect("PD");
         let mut dense = [0.0; NV];
-        dense
-            .iter_mut()
-            .for_each(|v| *v = rng.random_range(-1.0..1.0));
+        dense.iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
         let unit = |i: usize| {
             let mut e = [0.0; NV];
             e[i] = 1.0;
@@ -480,14 +436,8 @@ mod tests {
         ws.reset();
         let add = |ws: &mut WorkingSet<NV, 1>, (constraint, normal): &(Constraint, [f64; NV])| {
             let loaded = match constraint.kind {
-                RowKind::Bound => Normal::Unit {
-                    index: constraint.index,
-                    sign: 1.0,
-                },
-                RowKind::General => Normal::Dense {
-                    row: normal,
-                    sign: 1.0,
-                },
+                RowKind::Bound => Normal::Unit { index: constraint.index, sign: 1.0 },
+                RowKind::General => Normal::Dense { row: normal, sign: 1.0 },
             };
             ws.load_candidate(loaded, &factor);
             let pivot = ws.reduce_candidate();
@@ -506,13 +456,7 @@ mod tests {
         assert_invariants(&ws, &h, &normals);
         assert_eq!(ws.len(), 2);
         // A normal in the span of the members is dependent.
-        ws.load_candidate(
-            Normal::Unit {
-                index: 5,
-                sign: -1.0,
-            },
-            &factor,
-        );
+        ws.load_candidate(Normal::Unit { index: 5, sign: -1.0 }, &factor);
         let pivot = ws.reduce_candidate();
         assert!(!ws.is_independent(pivot));
     }

@@ -11,11 +11,11 @@
 //! inputs must agree step by step (the largest |u0 difference| is reported). Times are
 //! wall-clock per control step; the generated loop is repeated and the first run discarded as
 //! warm-up. The QP alone is timed on the condensed QP of one step of the constrained loop.
-use crate::reference::{solve_dense_qp, solve_sparse_subproblem, OcpSpec, ReferenceSqp};
-use crate::sim::nominal::{gusts_around, median, percentile, run_with, LoopResult, Preview};
+use crate::reference::{OcpSpec, ReferenceSqp, solve_dense_qp, solve_sparse_subproblem};
+use crate::sim::nominal::{LoopResult, Preview, gusts_around, median, percentile, run_with};
 use mpc_generated::generated::dynamics_jac;
 use mpc_generated::qp::DenseQp;
-use mpc_generated::{Params, Solver, N, NC, NU, NV, NX};
+use mpc_generated::{N, NC, NU, NV, NX, Params, Solver};
 use nalgebra::DMatrix;
 use serde::Serialize;
 use std::time::Instant;
@@ -161,7 +161,8 @@ const SCENARIOS: [Scenario; 2] = [
 
 /// Runs every benchmark; `progress` is told the name of each stage as it starts.
 pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str)) -> BenchReport {
-    let params = Params { mass: spec.params.mass, drag_area: spec.params.drag_area, air_density: spec.params.air_density };
+    let params =
+        Params { mass: spec.params.mass, drag_area: spec.params.drag_area, air_density: spec.params.air_density };
     let mut loops = Vec::new();
     for sc in &SCENARIOS {
         progress(&format!("{}: generated solver", sc.name));
@@ -183,16 +184,17 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         let mut reference = ReferenceSqp::new(spec.clone());
         let mut failures_generic = 0;
         let generic_duration = if config.generated_only { 0.0 } else { config.duration };
-        let generic = run_with(params, generic_duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
-            match reference.rti_step(x, w, &[0.0; NX]) {
-                Ok(s) => (s.u0, false),
-                Err(_) => {
-                    failures_generic += 1;
-                    reference.reset();
-                    (params.u_hover(), true)
+        let generic =
+            run_with(params, generic_duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+                match reference.rti_step(x, w, &[0.0; NX]) {
+                    Ok(s) => (s.u0, false),
+                    Err(_) => {
+                        failures_generic += 1;
+                        reference.reset();
+                        (params.u_hover(), true)
+                    }
                 }
-            }
-        });
+            });
         let max_u0_difference = max_input_difference(&generated, &generic);
         let (g, r) = (Timing::of(&generated_us), Timing::of(&generic.step_us));
         loops.push(LoopBench {
@@ -288,7 +290,14 @@ fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
     let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
     let lin = time_median(reps, || {
         for j in 0..N {
-            std::hint::black_box(dynamics_jac(&solver.states()[j], &solver.inputs()[j], last_wind[j], &params, &mut a, &mut b));
+            std::hint::black_box(dynamics_jac(
+                &solver.states()[j],
+                &solver.inputs()[j],
+                last_wind[j],
+                &params,
+                &mut a,
+                &mut b,
+            ));
             std::hint::black_box((&mut a, &mut b));
         }
     });
@@ -319,13 +328,19 @@ fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
     });
     let (mut sparse_setup, mut sparse_solve) = (Vec::new(), Vec::new());
     for _ in 0..clarabel_reps {
-        if let Ok(step) = solve_sparse_subproblem(spec, solver.states(), solver.inputs(), &last_wind, &last_x, &[0.0; NX]) {
+        if let Ok(step) =
+            solve_sparse_subproblem(spec, solver.states(), solver.inputs(), &last_wind, &last_x, &[0.0; NX])
+        {
             sparse_setup.push(step.setup_us);
             sparse_solve.push(step.solve_us);
         }
     }
-    let max_solution_difference =
-        dense.solution().iter().zip(&z).map(|(p, q)| (p - q).abs()).fold(if z.len() == NV { 0.0 } else { f64::NAN }, f64::max);
+    let max_solution_difference = dense
+        .solution()
+        .iter()
+        .zip(&z)
+        .map(|(p, q)| (p - q).abs())
+        .fold(if z.len() == NV { 0.0 } else { f64::NAN }, f64::max);
     QpBench {
         linearize_us: lin,
         factorize_us: factorize,

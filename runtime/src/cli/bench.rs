@@ -27,14 +27,22 @@ pub struct BenchArgs {
 }
 
 fn row(name: &str, solver: &str, t: &Timing, rmse: f64) {
-    println!("{name:<19} {solver:<10} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>12.5}", t.median, t.p90, t.p99, t.max, rmse);
+    println!(
+        "{name:<19} {solver:<10} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>12.5}",
+        t.median, t.p90, t.p99, t.max, rmse
+    );
 }
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.duration > 0.0 && args.duration.is_finite(), "--duration must be > 0 s, got {}", args.duration);
+    anyhow::ensure!(
+        args.duration > 0.0 && args.duration.is_finite(),
+        "--duration must be > 0 s, got {}",
+        args.duration
+    );
     let model = mpc_codegen::model::Model::load(&args.model)?;
     anyhow::ensure!(
-        mpc_codegen::generate::fnv1a64(&std::fs::read_to_string(&args.model)?) == u64::from_str_radix(mpc_generated::generated::MODEL_HASH, 16)?,
+        mpc_codegen::generate::fnv1a64(&std::fs::read_to_string(&args.model)?)
+            == u64::from_str_radix(mpc_generated::generated::MODEL_HASH, 16)?,
         "{} is not the model the solver was generated from ({}); rebuild with WINDMPC_MODEL={}",
         args.model.display(),
         mpc_generated::generated::MODEL_FILE,
@@ -53,21 +61,36 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     println!("per control step, us (generated: {} timed runs after a warm-up; generic: one run)", config.repetitions);
-    println!("{:<19} {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}", "loop", "solver", "median", "p90", "p99", "max", "x RMSE m");
+    println!(
+        "{:<19} {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}",
+        "loop", "solver", "median", "p90", "p99", "max", "x RMSE m"
+    );
     for l in &report.loops {
         row(l.name, "generated", &l.generated, l.x_rmse_generated);
         if args.generated_only {
-            println!("{:<19} prepare {:.1} us + feedback {:.1} us, failures {}", "", l.prepare_us, l.feedback_us, l.failures_generated);
+            println!(
+                "{:<19} prepare {:.1} us + feedback {:.1} us, failures {}",
+                "", l.prepare_us, l.feedback_us, l.failures_generated
+            );
             continue;
         }
         row(l.name, "generic", &l.generic, l.x_rmse_generic);
         println!(
             "{:<19} speedup {:.1}x, prepare {:.1} us + feedback {:.1} us, max |u0 diff| {:.1e}, failures {} / {}",
-            "", l.speedup_vs_generic, l.prepare_us, l.feedback_us, l.max_u0_difference, l.failures_generated, l.failures_generic
+            "",
+            l.speedup_vs_generic,
+            l.prepare_us,
+            l.feedback_us,
+            l.max_u0_difference,
+            l.failures_generated,
+            l.failures_generic
         );
     }
     if let Some(q) = &report.qp {
-        println!("one step's phases and the QP alone (constrained loop, {} active constraints), us:", q.active_constraints);
+        println!(
+            "one step's phases and the QP alone (constrained loop, {} active constraints), us:",
+            q.active_constraints
+        );
         println!(
             "  linearize (N x dynamics_jac) {:.1}, QP matrix phase with the Riccati factor {:.1} (its own Cholesky of H instead: {:.1}), dense QP cold {:.1} / warm {:.1}",
             q.linearize_us, q.factorize_us, q.dense_cholesky_us, q.solve_cold_us, q.solve_warm_us
@@ -81,7 +104,13 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let peak = c.peak_gflops_one_core.map_or("unknown".to_string(), |p| format!("{p:.0} GFLOP/s"));
     println!(
         "cost floor: {} operations per step ({} prepare + {} feedback), {:.2} GFLOP/s achieved against a one-core peak of {} ({}); solver memory {} kB",
-        c.ops_prepare + c.ops_feedback, c.ops_prepare, c.ops_feedback, c.achieved_gflops, peak, c.cpu, c.solver_memory_bytes / 1024
+        c.ops_prepare + c.ops_feedback,
+        c.ops_prepare,
+        c.ops_feedback,
+        c.achieved_gflops,
+        peak,
+        c.cpu,
+        c.solver_memory_bytes / 1024
     );
 
     if let Some(path) = &args.json {
@@ -94,7 +123,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             "cost_floor": report.cost_floor,
             "model": mpc_generated::generated::MODEL_FILE,
         });
-        std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(())

@@ -188,10 +188,9 @@ fn parse_field(record: &csv::StringRecord, idx: usize, name: &str, line: u64, fi
 fn csv_error(file: &Path, e: &csv::Error) -> anyhow::Error {
     let line = e.position().map(|p| p.line());
     match (e.kind(), line) {
-        (csv::ErrorKind::UnequalLengths { expected_len, len, .. }, Some(l)) => anyhow!(
-            "{}: line {l}: {len} fields where the header has {expected_len}",
-            file.display()
-        ),
+        (csv::ErrorKind::UnequalLengths { expected_len, len, .. }, Some(l)) => {
+            anyhow!("{}: line {l}: {len} fields where the header has {expected_len}", file.display())
+        }
         (_, Some(l)) => anyhow!("{}: line {l}: {e}", file.display()),
         (_, None) => anyhow!("{}: {e}", file.display()),
     }

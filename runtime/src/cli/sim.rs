@@ -3,7 +3,7 @@
 //! Until the full simulator lands, `hover` is the nominal-model closed loop ([`crate::sim::nominal`]):
 //! 70 s in gusty wind (`4 + 1.5 sin(0.7 t) + sin(2.3 t + 1)` m/s) with the default model's 1 m
 //! boom, the wind-aware MPC (perfect preview) against the same MPC with zero preview.
-use crate::sim::nominal::{self, gusty_wind, median, percentile, Preview};
+use crate::sim::nominal::{self, Preview, gusty_wind, median, percentile};
 use anyhow::Context;
 use mpc_generated::Params;
 use std::io::Write;
@@ -37,13 +37,23 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
 }
 
 fn hover(args: &SimArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.duration > 0.0 && args.duration.is_finite(), "--duration must be > 0 s, got {}", args.duration);
+    anyhow::ensure!(
+        args.duration > 0.0 && args.duration.is_finite(),
+        "--duration must be > 0 s, got {}",
+        args.duration
+    );
     let params = Params::default();
     let aware = nominal::run(params, args.duration, gusty_wind, Preview::Perfect);
     let unaware = nominal::run(params, args.duration, gusty_wind, Preview::None);
     let reduction = 100.0 * (1.0 - aware.rmse[0] / unaware.rmse[0]);
-    println!("hover, nominal model: {:.0} s in wind 4 + 1.5 sin(0.7 t) + sin(2.3 t + 1) m/s, 1 m boom, perfect preview", args.duration);
-    println!("{:<22} {:>10} {:>10} {:>10} {:>12} {:>10} {:>9}", "controller", "x RMSE m", "y RMSE m", "z RMSE m", "step med us", "p99 us", "failures");
+    println!(
+        "hover, nominal model: {:.0} s in wind 4 + 1.5 sin(0.7 t) + sin(2.3 t + 1) m/s, 1 m boom, perfect preview",
+        args.duration
+    );
+    println!(
+        "{:<22} {:>10} {:>10} {:>10} {:>12} {:>10} {:>9}",
+        "controller", "x RMSE m", "y RMSE m", "z RMSE m", "step med us", "p99 us", "failures"
+    );
     for (name, r) in [("MPC, wind preview", &aware), ("MPC, no preview", &unaware)] {
         println!(
             "{:<22} {:>10.4} {:>10.4} {:>10.4} {:>12.1} {:>10.1} {:>9}",
@@ -72,7 +82,9 @@ fn hover(args: &SimArgs) -> anyhow::Result<()> {
         std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)? + "\n")?;
         for (name, r) in [("hover_preview.csv", &aware), ("hover_no_preview.csv", &unaware)] {
             let path = dir.join(name);
-            let mut f = std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?);
+            let mut f = std::io::BufWriter::new(
+                std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?,
+            );
             writeln!(f, "t,px,py,pz,phi,theta,thrust,wind")?;
             for row in &r.trace {
                 let cells: Vec<String> = row.iter().map(|v| format!("{v}")).collect();

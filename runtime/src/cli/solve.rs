@@ -4,8 +4,8 @@
 //! the origin, level, psi = 0), optional `mode`: `"sqp"` (full SQP to convergence, default) or
 //! `"rti"` (one real-time iteration from a cold start). Output on stdout:
 //! `{"u0": [4], "status": "...", "iterations": n, "solve_us": t, "cost": c}`.
-use anyhow::{bail, Context};
-use mpc_generated::{Params, Solver, SqpOptions, N, NX};
+use anyhow::{Context, bail};
+use mpc_generated::{N, NX, Params, Solver, SqpOptions};
 use serde::Deserialize;
 use std::path::PathBuf;
 use std::time::Instant;

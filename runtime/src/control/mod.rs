@@ -4,7 +4,7 @@
 //! A failed step (infeasible QP, non-finite input) never reaches the vehicle as garbage: the
 //! controller resets the solver (the next step starts cold) and commands hover thrust with zero
 //! body rates for that period, and counts the failure.
-use mpc_generated::{Params, Solver, StepReport, N, NU, NX};
+use mpc_generated::{N, NU, NX, Params, Solver, StepReport};
 
 /// What one control step commands and how it got there.
 #[derive(Debug, Clone, Copy)]

@@ -98,10 +98,7 @@ pub(super) fn run_clarabel(
             setup_us,
             solve_us,
         }),
-        status => Err(ReferenceError::QpFailed {
-            status: status.to_string(),
-            iterations: s.iterations,
-        }),
+        status => Err(ReferenceError::QpFailed { status: status.to_string(), iterations: s.iterations }),
     }
 }
 
@@ -127,11 +124,7 @@ fn check_dimensions(
 ) -> Result<(), ReferenceError> {
     let (nv, nc) = (g.len(), c.nrows());
     let want = |input, expected, got| {
-        if expected == got {
-            Ok(())
-        } else {
-            Err(ReferenceError::WrongLength { input, expected, got })
-        }
+        if expected == got { Ok(()) } else { Err(ReferenceError::WrongLength { input, expected, got }) }
     };
     want("h (rows)", nv, h.nrows())?;
     want("h (columns)", nv, h.ncols())?;
@@ -146,11 +139,7 @@ fn check_dimensions(
 
 fn check_finite(input: &'static str, v: &[f64]) -> Result<(), ReferenceError> {
     match v.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(ReferenceError::NonFinite {
-            input,
-            index,
-            value: v[index],
-        }),
+        Some(index) => Err(ReferenceError::NonFinite { input, index, value: v[index] }),
         None => Ok(()),
     }
 }
@@ -159,12 +148,7 @@ fn check_finite(input: &'static str, v: &[f64]) -> Result<(), ReferenceError> {
 fn check_bounds(input: &'static str, lo: &[f64], hi: &[f64]) -> Result<(), ReferenceError> {
     for (index, (&lower, &upper)) in lo.iter().zip(hi).enumerate() {
         if lower.is_nan() || upper.is_nan() || lower > upper || lower == f64::INFINITY || upper == f64::NEG_INFINITY {
-            return Err(ReferenceError::CrossedBounds {
-                input,
-                index,
-                lower,
-                upper,
-            });
+            return Err(ReferenceError::CrossedBounds { input, index, lower, upper });
         }
     }
     Ok(())
@@ -198,29 +182,14 @@ fn constraint_rows(lb: &[f64], ub: &[f64], lc: &[f64], uc: &[f64]) -> Vec<Row> {
     let mut inequalities = Vec::new();
     for (lhs, lower, upper) in pairs {
         if lower == upper {
-            equalities.push(Row {
-                lhs,
-                sign: 1.0,
-                rhs: upper,
-                equality: true,
-            });
+            equalities.push(Row { lhs, sign: 1.0, rhs: upper, equality: true });
             continue;
         }
         if upper.is_finite() {
-            inequalities.push(Row {
-                lhs,
-                sign: 1.0,
-                rhs: upper,
-                equality: false,
-            });
+            inequalities.push(Row { lhs, sign: 1.0, rhs: upper, equality: false });
         }
         if lower.is_finite() {
-            inequalities.push(Row {
-                lhs,
-                sign: -1.0,
-                rhs: -lower,
-                equality: false,
-            });
+            inequalities.push(Row { lhs, sign: -1.0, rhs: -lower, equality: false });
         }
     }
     equalities.extend(inequalities);

@@ -26,21 +26,11 @@ pub(super) struct Linearization {
 
 /// `A_j = dF/dx`, `B_j = dF/du` at `(xbar_j, ubar_j, w_j)` and `d_j = F(..) - xbar_{j+1}`.
 pub(super) fn linearize(spec: &OcpSpec, xbar: &[[f64; NX]], ubar: &[[f64; NU]], wind: &[f64]) -> Linearization {
-    let mut lin = Linearization {
-        a: Vec::with_capacity(spec.n),
-        b: Vec::with_capacity(spec.n),
-        d: Vec::with_capacity(spec.n),
-    };
+    let mut lin =
+        Linearization { a: Vec::with_capacity(spec.n), b: Vec::with_capacity(spec.n), d: Vec::with_capacity(spec.n) };
     for j in 0..spec.n {
-        let (next, a, b) = rk4_jacobians(
-            &xbar[j],
-            &ubar[j],
-            wind[j],
-            &spec.params,
-            spec.gravity,
-            spec.ts,
-            spec.substeps,
-        );
+        let (next, a, b) =
+            rk4_jacobians(&xbar[j], &ubar[j], wind[j], &spec.params, spec.gravity, spec.ts, spec.substeps);
         lin.a.push(Mx::from_fn(|r, c| a[r][c]));
         lin.b.push(Mu::from_fn(|r, c| b[r][c]));
         lin.d.push(Vx::from(next) - Vx::from(xbar[j + 1]));
@@ -79,16 +69,8 @@ impl CondensedQp {
         let free = free_response(lin, Vx::from(*x0) - Vx::from(xbar[0]));
 
         // Stage weights and state errors at du = 0 for stages 1..=N, stacked.
-        let w = DVector::from_fn(NX * n, |r, _| {
-            if r / NX + 1 == n {
-                spec.p[r % NX]
-            } else {
-                spec.q[r % NX]
-            }
-        });
-        let e = DVector::from_fn(NX * n, |r, _| {
-            xbar[r / NX + 1][r % NX] + free[r / NX + 1][r % NX] - xref[r % NX]
-        });
+        let w = DVector::from_fn(NX * n, |r, _| if r / NX + 1 == n { spec.p[r % NX] } else { spec.q[r % NX] });
+        let e = DVector::from_fn(NX * n, |r, _| xbar[r / NX + 1][r % NX] + free[r / NX + 1][r % NX] - xref[r % NX]);
         let u_hover = spec.u_hover();
         let r_diag = DVector::from_fn(NU * n, |r, _| spec.r[r % NU]);
         let u_err = DVector::from_fn(NU * n, |r, _| ubar[r / NU][r % NU] - u_hover[r % NU]);
@@ -101,27 +83,14 @@ impl CondensedQp {
         let lb = (0..NU * n).map(|r| u_lower[r % NU] - ubar[r / NU][r % NU]).collect();
         let ub = (0..NU * n).map(|r| u_upper[r % NU] - ubar[r / NU][r % NU]).collect();
 
-        let rows: Vec<(usize, usize)> = (1..=n)
-            .flat_map(|j| spec.bounded_states().into_iter().map(move |s| (j, s)))
-            .collect();
-        let c = DMatrix::from_fn(rows.len(), NU * n, |k, col| {
-            gamma[((rows[k].0 - 1) * NX + rows[k].1, col)]
-        });
+        let rows: Vec<(usize, usize)> =
+            (1..=n).flat_map(|j| spec.bounded_states().into_iter().map(move |s| (j, s))).collect();
+        let c = DMatrix::from_fn(rows.len(), NU * n, |k, col| gamma[((rows[k].0 - 1) * NX + rows[k].1, col)]);
         let offset = |j: usize, s: usize| xbar[j][s] + free[j][s];
         let lc = rows.iter().map(|&(j, s)| spec.x_lower[s] - offset(j, s)).collect();
         let uc = rows.iter().map(|&(j, s)| spec.x_upper[s] - offset(j, s)).collect();
 
-        CondensedQp {
-            h,
-            g: g.as_slice().to_vec(),
-            lb,
-            ub,
-            c,
-            lc,
-            uc,
-            gamma,
-            free,
-        }
+        CondensedQp { h, g: g.as_slice().to_vec(), lb, ub, c, lc, uc, gamma, free }
     }
 
     /// The full step `(dx_0..N, du_0..N-1)` for the QP solution `z = du`.
@@ -131,15 +100,7 @@ impl CondensedQp {
             .free
             .iter()
             .enumerate()
-            .map(|(j, f)| {
-                std::array::from_fn(|s| {
-                    if j == 0 {
-                        f[s]
-                    } else {
-                        f[s] + dx_stacked[(j - 1) * NX + s]
-                    }
-                })
-            })
+            .map(|(j, f)| std::array::from_fn(|s| if j == 0 { f[s] } else { f[s] + dx_stacked[(j - 1) * NX + s] }))
             .collect();
         let du = z.chunks_exact(NU).map(|c| std::array::from_fn(|k| c[k])).collect();
         (dx, du)
@@ -182,11 +143,7 @@ mod tests {
 
     fn small_spec() -> OcpSpec {
         let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
-        OcpSpec {
-            n: 5,
-            substeps: 2,
-            ..OcpSpec::from_model(&model)
-        }
+        OcpSpec { n: 5, substeps: 2, ..OcpSpec::from_model(&model) }
     }
 
     fn jitter<const K: usize>(rng: &mut StdRng, base: [f64; K], scale: f64) -> [f64; K] {
@@ -213,15 +170,8 @@ mod tests {
             assert_eq!(dx[0][k], x0[k] - xbar[0][k]);
         }
         for j in 0..n {
-            let (next, a, b) = rk4_jacobians(
-                &xbar[j],
-                &ubar[j],
-                wind[j],
-                &spec.params,
-                spec.gravity,
-                spec.ts,
-                spec.substeps,
-            );
+            let (next, a, b) =
+                rk4_jacobians(&xbar[j], &ubar[j], wind[j], &spec.params, spec.gravity, spec.ts, spec.substeps);
             for r in 0..NX {
                 let lin_next = (0..NX).map(|c| a[r][c] * dx[j][c]).sum::<f64>()
                     + (0..NU).map(|c| b[r][c] * du[j][c]).sum::<f64>()
@@ -232,24 +182,14 @@ mod tests {
         }
 
         let add = |a: &[[f64; NX]], b: &[[f64; NX]]| -> Vec<[f64; NX]> {
-            a.iter()
-                .zip(b)
-                .map(|(a, b)| std::array::from_fn(|k| a[k] + b[k]))
-                .collect()
+            a.iter().zip(b).map(|(a, b)| std::array::from_fn(|k| a[k] + b[k])).collect()
         };
-        let ustep: Vec<[f64; NU]> = ubar
-            .iter()
-            .zip(&du)
-            .map(|(u, d)| std::array::from_fn(|k| u[k] + d[k]))
-            .collect();
+        let ustep: Vec<[f64; NU]> = ubar.iter().zip(&du).map(|(u, d)| std::array::from_fn(|k| u[k] + d[k])).collect();
         let free: Vec<[f64; NX]> = qp.free.iter().map(|f| (*f).into()).collect();
         let exact = spec.cost(&add(&xbar, &dx), &ustep, &xref) - spec.cost(&add(&xbar, &free), &ubar, &xref);
         let zv = DVector::from_column_slice(&z);
         let model = 0.5 * zv.dot(&(&qp.h * &zv)) + DVector::from_column_slice(&qp.g).dot(&zv);
-        assert!(
-            (exact - model).abs() < 1e-9 * exact.abs().max(1.0),
-            "exact {exact} vs condensed {model}"
-        );
+        assert!((exact - model).abs() < 1e-9 * exact.abs().max(1.0), "exact {exact} vs condensed {model}");
 
         let cz = &qp.c * &zv;
         let rows: Vec<(usize, usize)> = (1..=n).flat_map(|j| [(j, 6), (j, 7)]).collect();

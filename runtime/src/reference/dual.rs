@@ -57,30 +57,21 @@ impl<const P: usize> Dual<P> {
 
     /// Chain rule for a scalar function with value `f` and derivative `df` at `self.v`.
     fn chain(self, f: f64, df: f64) -> Self {
-        Dual {
-            v: f,
-            d: self.d.map(|di| df * di),
-        }
+        Dual { v: f, d: self.d.map(|di| df * di) }
     }
 }
 
 impl<const P: usize> Add for Dual<P> {
     type Output = Self;
     fn add(self, o: Self) -> Self {
-        Dual {
-            v: self.v + o.v,
-            d: std::array::from_fn(|i| self.d[i] + o.d[i]),
-        }
+        Dual { v: self.v + o.v, d: std::array::from_fn(|i| self.d[i] + o.d[i]) }
     }
 }
 
 impl<const P: usize> Sub for Dual<P> {
     type Output = Self;
     fn sub(self, o: Self) -> Self {
-        Dual {
-            v: self.v - o.v,
-            d: std::array::from_fn(|i| self.d[i] - o.d[i]),
-        }
+        Dual { v: self.v - o.v, d: std::array::from_fn(|i| self.d[i] - o.d[i]) }
     }
 }
 
@@ -89,10 +80,7 @@ impl<const P: usize> Sub for Dual<P> {
 impl<const P: usize> Mul for Dual<P> {
     type Output = Self;
     fn mul(self, o: Self) -> Self {
-        Dual {
-            v: self.v * o.v,
-            d: std::array::from_fn(|i| self.d[i] * o.v + self.v * o.d[i]),
-        }
+        Dual { v: self.v * o.v, d: std::array::from_fn(|i| self.d[i] * o.v + self.v * o.d[i]) }
     }
 }
 
@@ -102,20 +90,14 @@ impl<const P: usize> Div for Dual<P> {
     type Output = Self;
     fn div(self, o: Self) -> Self {
         let q = self.v / o.v;
-        Dual {
-            v: q,
-            d: std::array::from_fn(|i| (self.d[i] - q * o.d[i]) / o.v),
-        }
+        Dual { v: q, d: std::array::from_fn(|i| (self.d[i] - q * o.d[i]) / o.v) }
     }
 }
 
 impl<const P: usize> Neg for Dual<P> {
     type Output = Self;
     fn neg(self) -> Self {
-        Dual {
-            v: -self.v,
-            d: self.d.map(|di| -di),
-        }
+        Dual { v: -self.v, d: self.d.map(|di| -di) }
     }
 }
 

@@ -5,26 +5,13 @@
 pub enum ReferenceError {
     /// An input slice or matrix has the wrong size.
     #[error("`{input}` has length {got}, expected {expected}")]
-    WrongLength {
-        input: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    WrongLength { input: &'static str, expected: usize, got: usize },
     /// An input holds NaN or an infinity where a finite number is required.
     #[error("`{input}[{index}]` = {value} is not finite")]
-    NonFinite {
-        input: &'static str,
-        index: usize,
-        value: f64,
-    },
+    NonFinite { input: &'static str, index: usize, value: f64 },
     /// A lower bound above its upper bound (or a NaN bound).
     #[error("bounds `{input}[{index}]`: lower {lower} > upper {upper} (or NaN)")]
-    CrossedBounds {
-        input: &'static str,
-        index: usize,
-        lower: f64,
-        upper: f64,
-    },
+    CrossedBounds { input: &'static str, index: usize, lower: f64, upper: f64 },
     /// An [`OcpSpec`](super::OcpSpec) field outside its domain.
     #[error("OCP spec field `{field}`: {reason}")]
     InvalidSpec { field: &'static str, reason: String },

@@ -77,11 +77,7 @@ fn ode_generic<S: Scalar>(x: &[S; 9], u: &[S; 4], wind: f64, p: &PhysicalParams,
     let m = S::cst(p.mass);
 
     // Thrust direction R(eta) e3 in the inertial frame.
-    let re3 = [
-        cphi * sth * cpsi + sphi * spsi,
-        cphi * sth * spsi - sphi * cpsi,
-        cphi * cth,
-    ];
+    let re3 = [cphi * sth * cpsi + sphi * spsi, cphi * sth * spsi - sphi * cpsi, cphi * cth];
     // Air-relative velocity with the wind along the heading, and the smooth quadratic drag.
     let rel = [vx - S::cst(wind) * cpsi, vy - S::cst(wind) * spsi, vz];
     let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2] + S::cst(DRAG_EPS)).sqrt();

@@ -116,10 +116,7 @@ fn step(dx: Vec<[f64; NX]>, du: Vec<[f64; NU]>, cost: f64, run: ClarabelRun) -> 
 }
 
 fn add<const K: usize>(a: &[[f64; K]], b: &[[f64; K]]) -> Vec<[f64; K]> {
-    a.iter()
-        .zip(b)
-        .map(|(a, b)| std::array::from_fn(|k| a[k] + b[k]))
-        .collect()
+    a.iter().zip(b).map(|(a, b)| std::array::from_fn(|k| a[k] + b[k])).collect()
 }
 
 /// A valid spec, N+1 states, N inputs, N+1 winds, everything finite.
@@ -133,30 +130,16 @@ fn check_subproblem_inputs(
 ) -> Result<(), ReferenceError> {
     spec.validate()?;
     let n = spec.n;
-    for (input, expected, got) in [
-        ("xbar", n + 1, xbar.len()),
-        ("ubar", n, ubar.len()),
-        ("wind", n + 1, wind.len()),
-    ] {
+    for (input, expected, got) in [("xbar", n + 1, xbar.len()), ("ubar", n, ubar.len()), ("wind", n + 1, wind.len())] {
         if expected != got {
             return Err(ReferenceError::WrongLength { input, expected, got });
         }
     }
     let flat_x = xbar.as_flattened();
     let flat_u = ubar.as_flattened();
-    for (input, v) in [
-        ("xbar", flat_x),
-        ("ubar", flat_u),
-        ("wind", wind),
-        ("x0", &x0[..]),
-        ("xref", &xref[..]),
-    ] {
+    for (input, v) in [("xbar", flat_x), ("ubar", flat_u), ("wind", wind), ("x0", &x0[..]), ("xref", &xref[..])] {
         if let Some(index) = v.iter().position(|x| !x.is_finite()) {
-            return Err(ReferenceError::NonFinite {
-                input,
-                index,
-                value: v[index],
-            });
+            return Err(ReferenceError::NonFinite { input, index, value: v[index] });
         }
     }
     Ok(())
@@ -289,10 +272,7 @@ fn constraints(
         for r in 0..NX {
             let a = (0..NX).map(|c| (layout.x(j, c), -lin.a[j][(r, c)]));
             let b = (0..NU).map(|c| (layout.u(j, c), -lin.b[j][(r, c)]));
-            eq.push(
-                std::iter::once((layout.x(j + 1, r), 1.0)).chain(a).chain(b),
-                lin.d[j][r],
-            );
+            eq.push(std::iter::once((layout.x(j + 1, r), 1.0)).chain(a).chain(b), lin.d[j][r]);
         }
     }
     let (u_lower, u_upper) = (spec.u_lower(), spec.u_upper());
@@ -303,13 +283,7 @@ fn constraints(
     }
     for (j, x) in xbar.iter().enumerate().skip(1) {
         for s in spec.bounded_states() {
-            push_bound(
-                &mut eq,
-                &mut ineq,
-                layout.x(j, s),
-                spec.x_lower[s] - x[s],
-                spec.x_upper[s] - x[s],
-            );
+            push_bound(&mut eq, &mut ineq, layout.x(j, s), spec.x_lower[s] - x[s], spec.x_upper[s] - x[s]);
         }
     }
     let (n_eq, n_ineq) = (eq.len(), ineq.len());
@@ -317,12 +291,7 @@ fn constraints(
     if n_ineq > 0 {
         cones.push(SupportedConeT::NonnegativeConeT(n_ineq));
     }
-    let Rows {
-        mut row,
-        mut col,
-        mut val,
-        mut rhs,
-    } = eq;
+    let Rows { mut row, mut col, mut val, mut rhs } = eq;
     row.extend(ineq.row.iter().map(|r| r + n_eq));
     col.extend(ineq.col);
     val.extend(ineq.val);
@@ -338,10 +307,7 @@ mod tests {
 
     fn spec(n: usize) -> OcpSpec {
         let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
-        OcpSpec {
-            n,
-            ..OcpSpec::from_model(&model)
-        }
+        OcpSpec { n, ..OcpSpec::from_model(&model) }
     }
 
     /// One equality row per state component and stage, one bound row per finite bound, and the
@@ -355,13 +321,7 @@ mod tests {
         let layout = Layout { n };
         let (a, b, cones) = constraints(&spec, &xbar, &ubar, &[0.0; NX], &lin, layout);
         let n_ineq = 2 * NU * n + 2 * spec.bounded_states().len() * n;
-        assert_eq!(
-            cones,
-            vec![
-                SupportedConeT::ZeroConeT(NX * (n + 1)),
-                SupportedConeT::NonnegativeConeT(n_ineq)
-            ]
-        );
+        assert_eq!(cones, vec![SupportedConeT::ZeroConeT(NX * (n + 1)), SupportedConeT::NonnegativeConeT(n_ineq)]);
         assert_eq!((a.m, a.n, b.len()), (NX * (n + 1) + n_ineq, layout.len(), a.m));
         assert!(a.nnz() <= NX + NX * n * (1 + NX + NU) + n_ineq, "nnz {}", a.nnz());
         let (p, q) = cost_terms(&spec, &xbar, &ubar, &[0.0; NX], layout);
@@ -377,17 +337,7 @@ mod tests {
         let mut bad = ubar.clone();
         bad[2][1] = f64::NAN;
         let e = solve_sparse_subproblem(&spec, &xbar, &bad, &wind, &[0.0; NX], &[0.0; NX]).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ReferenceError::NonFinite {
-                    input: "ubar",
-                    index: 9,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        assert!(matches!(e, ReferenceError::NonFinite { input: "ubar", index: 9, .. }), "{e}");
         let e = solve_condensed_subproblem(&spec, &xbar, &ubar, &wind[..2], &[0.0; NX], &[0.0; NX]).unwrap_err();
         assert!(matches!(e, ReferenceError::WrongLength { input: "wind", .. }), "{e}");
         let invalid = OcpSpec { n: 0, ..spec };

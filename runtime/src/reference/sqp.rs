@@ -71,12 +71,7 @@ impl OcpSpec {
     /// Input lower bounds `(T_min, -wx_max, -wy_max, -wz_max)`.
     pub fn u_lower(&self) -> [f64; NU] {
         let [rx, ry, rz] = self.body_rate_max;
-        [
-            self.thrust_over_weight[0] * self.params.mass * self.gravity,
-            -rx,
-            -ry,
-            -rz,
-        ]
+        [self.thrust_over_weight[0] * self.params.mass * self.gravity, -rx, -ry, -rz]
     }
 
     /// Input upper bounds `(T_max, wx_max, wy_max, wz_max)`.
@@ -87,9 +82,7 @@ impl OcpSpec {
 
     /// Indices of the state components with at least one finite bound.
     pub fn bounded_states(&self) -> Vec<usize> {
-        (0..NX)
-            .filter(|&s| self.x_lower[s].is_finite() || self.x_upper[s].is_finite())
-            .collect()
+        (0..NX).filter(|&s| self.x_lower[s].is_finite() || self.x_upper[s].is_finite()).collect()
     }
 
     /// `sum_j (x_j - xref)'Q(x_j - xref) + (u_j - u_hover)'R(u_j - u_hover) + (x_N - xref)'P(x_N - xref)`
@@ -102,22 +95,13 @@ impl OcpSpec {
             w.iter().zip(v).zip(r).map(|((w, v), r)| w * (v - r) * (v - r)).sum()
         };
         let u_hover = self.u_hover();
-        let stages: f64 = x
-            .iter()
-            .zip(u)
-            .map(|(xj, uj)| quad(&self.q, xj, xref) + quad(&self.r, uj, &u_hover))
-            .sum();
+        let stages: f64 = x.iter().zip(u).map(|(xj, uj)| quad(&self.q, xj, xref) + quad(&self.r, uj, &u_hover)).sum();
         stages + quad(&self.p, &x[self.n], xref)
     }
 
     /// Checks every field's domain (the model loader's rules, for specs built by hand).
     pub fn validate(&self) -> Result<(), ReferenceError> {
-        let bad = |field, reason: &str| {
-            Err(ReferenceError::InvalidSpec {
-                field,
-                reason: reason.to_string(),
-            })
-        };
+        let bad = |field, reason: &str| Err(ReferenceError::InvalidSpec { field, reason: reason.to_string() });
         let finite_ge = |v: &[f64], lo: f64| v.iter().all(|x| x.is_finite() && *x >= lo);
         let finite_gt = |v: &[f64], lo: f64| v.iter().all(|x| x.is_finite() && *x > lo);
         if self.n == 0 {
@@ -132,31 +116,15 @@ impl OcpSpec {
             ("q", finite_ge(&self.q, 0.0), "entries must be finite and >= 0"),
             ("r", finite_gt(&self.r, 0.0), "entries must be finite and > 0"),
             ("p", finite_ge(&self.p, 0.0), "entries must be finite and >= 0"),
-            (
-                "params.mass",
-                finite_gt(&[self.params.mass], 0.0),
-                "must be finite and > 0",
-            ),
-            (
-                "params.drag_area",
-                finite_ge(&[self.params.drag_area], 0.0),
-                "must be finite and >= 0",
-            ),
-            (
-                "params.air_density",
-                finite_ge(&[self.params.air_density], 0.0),
-                "must be finite and >= 0",
-            ),
+            ("params.mass", finite_gt(&[self.params.mass], 0.0), "must be finite and > 0"),
+            ("params.drag_area", finite_ge(&[self.params.drag_area], 0.0), "must be finite and >= 0"),
+            ("params.air_density", finite_ge(&[self.params.air_density], 0.0), "must be finite and >= 0"),
             (
                 "thrust_over_weight",
                 finite_ge(&self.thrust_over_weight, 0.0) && self.thrust_over_weight[0] <= self.thrust_over_weight[1],
                 "must be finite, >= 0 and increasing",
             ),
-            (
-                "body_rate_max",
-                finite_ge(&self.body_rate_max, 0.0),
-                "entries must be finite and >= 0",
-            ),
+            ("body_rate_max", finite_ge(&self.body_rate_max, 0.0), "entries must be finite and >= 0"),
             (
                 "x_lower/x_upper",
                 self.x_lower
@@ -211,12 +179,7 @@ pub struct ReferenceSqp {
 impl ReferenceSqp {
     pub fn new(spec: OcpSpec) -> Self {
         let (xbar, ubar) = (vec![[0.0; NX]; spec.n + 1], vec![spec.u_hover(); spec.n]);
-        ReferenceSqp {
-            spec,
-            xbar,
-            ubar,
-            cold: true,
-        }
+        ReferenceSqp { spec, xbar, ubar, cold: true }
     }
 
     pub fn spec(&self) -> &OcpSpec {
@@ -230,10 +193,7 @@ impl ReferenceSqp {
 
     /// The current guess, `None` before the first call or after [`reset`](Self::reset).
     pub fn guess(&self) -> Option<Guess<'_>> {
-        (!self.cold).then_some(Guess {
-            x: &self.xbar,
-            u: &self.ubar,
-        })
+        (!self.cold).then_some(Guess { x: &self.xbar, u: &self.ubar })
     }
 
     /// The next iteration's subproblem at the current guess (cold-started if there is none, no
@@ -287,11 +247,7 @@ impl ReferenceSqp {
     ) -> Result<ReferenceSolution, ReferenceError> {
         self.check_inputs(x0, wind, xref)?;
         if tol.is_nan() {
-            return Err(ReferenceError::NonFinite {
-                input: "tol",
-                index: 0,
-                value: tol,
-            });
+            return Err(ReferenceError::NonFinite { input: "tol", index: 0, value: tol });
         }
         self.cold_start_if_needed(x0);
         let mut iterations = 0;
@@ -323,19 +279,11 @@ impl ReferenceSqp {
         self.spec.validate()?;
         let expected = self.spec.n + 1;
         if wind.len() != expected {
-            return Err(ReferenceError::WrongLength {
-                input: "wind",
-                expected,
-                got: wind.len(),
-            });
+            return Err(ReferenceError::WrongLength { input: "wind", expected, got: wind.len() });
         }
         for (input, v) in [("x0", &x0[..]), ("wind", wind), ("xref", &xref[..])] {
             if let Some(index) = v.iter().position(|x| !x.is_finite()) {
-                return Err(ReferenceError::NonFinite {
-                    input,
-                    index,
-                    value: v[index],
-                });
+                return Err(ReferenceError::NonFinite { input, index, value: v[index] });
             }
         }
         Ok(())
@@ -362,15 +310,8 @@ impl ReferenceSqp {
         }
         self.xbar.rotate_left(1);
         let s = &self.spec;
-        self.xbar[n] = rk4_step(
-            &self.xbar[n - 1],
-            &self.ubar[n - 1],
-            wind[n - 1],
-            &s.params,
-            s.gravity,
-            s.ts,
-            s.substeps,
-        );
+        self.xbar[n] =
+            rk4_step(&self.xbar[n - 1], &self.ubar[n - 1], wind[n - 1], &s.params, s.gravity, s.ts, s.substeps);
     }
 
     /// One Gauss-Newton iteration with a full step; returns `max(|du|_inf, |dx|_inf)`.
@@ -413,10 +354,7 @@ mod tests {
 
     fn spec_with_horizon(n: usize) -> OcpSpec {
         let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
-        OcpSpec {
-            n,
-            ..OcpSpec::from_model(&model)
-        }
+        OcpSpec { n, ..OcpSpec::from_model(&model) }
     }
 
     /// Stage `j` of the guess is tagged with `j` so that moves are visible.
@@ -443,15 +381,7 @@ mod tests {
                 assert_eq!(sqp.xbar[j], xbar[j + 1], "n {n}: xbar_{j}");
             }
             let s = &sqp.spec;
-            let tail = rk4_step(
-                &xbar[n],
-                &ubar[n - 1],
-                wind[n - 1],
-                &s.params,
-                s.gravity,
-                s.ts,
-                s.substeps,
-            );
+            let tail = rk4_step(&xbar[n], &ubar[n - 1], wind[n - 1], &s.params, s.gravity, s.ts, s.substeps);
             assert_eq!(sqp.xbar[n], tail, "n {n}: xbar_N = F(xbar_N-1, ubar_N-1, w_N-1)");
         }
     }

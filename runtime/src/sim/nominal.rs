@@ -8,9 +8,9 @@
 //! same solver with a zero preview. Nothing here is tuned: the weights, bounds and physics are
 //! the model file's.
 use crate::control::Controller;
-use crate::reference::{rk4_step, PhysicalParams};
+use crate::reference::{PhysicalParams, rk4_step};
 use mpc_generated::generated::{GRAVITY, RK4_SUBSTEPS, TS};
-use mpc_generated::{Params, N, NU, NX};
+use mpc_generated::{N, NU, NX, Params};
 use std::time::Instant;
 
 /// The gusty wind of the nominal loop: `mean + 1.5 sin(0.7 t) + sin(2.3 t + 1)` m/s.

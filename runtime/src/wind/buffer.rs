@@ -126,7 +126,11 @@ impl PreviewBuffer {
             return Lookup::BeforeStart;
         }
         if t >= t_new {
-            return if t == t_new { Lookup::Value(v_new) } else { Lookup::AfterEnd { t_newest: t_new, v_newest: v_new } };
+            return if t == t_new {
+                Lookup::Value(v_new)
+            } else {
+                Lookup::AfterEnd { t_newest: t_new, v_newest: v_new }
+            };
         }
         // First logical index whose time exceeds t: 1..len-1 here.
         let (mut lo, mut hi) = (0usize, self.len - 1);

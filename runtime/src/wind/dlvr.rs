@@ -155,12 +155,7 @@ impl Dlvr {
     pub fn encode(&self, status: DlvrStatus, pressure_count: u16, temperature_c: f64) -> [u8; 4] {
         let p = pressure_count.min(COUNT_MAX);
         let t = temperature_to_count(temperature_c);
-        [
-            (status.bits() << 6) | (p >> 8) as u8,
-            (p & 0xFF) as u8,
-            (t >> 3) as u8,
-            ((t & 0x7) << 5) as u8,
-        ]
+        [(status.bits() << 6) | (p >> 8) as u8, (p & 0xFF) as u8, (t >> 3) as u8, ((t & 0x7) << 5) as u8]
     }
 }
 

@@ -287,8 +287,12 @@ impl Pipeline {
             value: format!("{value}"),
             reason: reason.to_string(),
         };
-        let positive = |field, v: f64| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and > 0")) };
-        let non_negative = |field, v: f64| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and >= 0")) };
+        let positive = |field, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and > 0")) }
+        };
+        let non_negative = |field, v: f64| {
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and >= 0")) }
+        };
         positive("sample_rate", cfg.pitot.sample_rate)?;
         if !(cfg.pitot.ema_alpha > 0.0 && cfg.pitot.ema_alpha <= 1.0) {
             return Err(bad("ema_alpha", cfg.pitot.ema_alpha, "must be in (0, 1]"));
@@ -328,7 +332,12 @@ impl Pipeline {
             ema: Ema::new(cfg.pitot.ema_alpha, cfg.pitot.sample_rate),
             rolling_max: RollingMax::new(cfg.pitot.rolling_max_window, cfg.pitot.sample_rate),
             sigmoid: SigmoidWeight::new(cfg.pitot.v_threshold, cfg.pitot.sigmoid_width),
-            delay: DelayEstimator::new(cfg.boom_length, cfg.pitot.v_threshold, cfg.pitot.moving_average_window, cfg.pitot.sample_rate),
+            delay: DelayEstimator::new(
+                cfg.boom_length,
+                cfg.pitot.v_threshold,
+                cfg.pitot.moving_average_window,
+                cfg.pitot.sample_rate,
+            ),
             buffer: PreviewBuffer::for_duration(cfg.pitot.buffer_duration, cfg.pitot.sample_rate),
             attitude: Attitude::default(),
             motion: Motion::default(),

@@ -26,7 +26,13 @@ impl RollingMax {
     /// A window of `window` seconds for samples at about `sample_rate` Hz.
     pub fn new(window: f64, sample_rate: f64) -> RollingMax {
         let cap = (2.0 * window * sample_rate).ceil().max(0.0) as usize + 4;
-        RollingMax { window, t: vec![0.0; cap].into_boxed_slice(), v: vec![0.0; cap].into_boxed_slice(), head: 0, len: 0 }
+        RollingMax {
+            window,
+            t: vec![0.0; cap].into_boxed_slice(),
+            v: vec![0.0; cap].into_boxed_slice(),
+            head: 0,
+            len: 0,
+        }
     }
 
     fn idx(&self, i: usize) -> usize {

@@ -45,9 +45,8 @@ impl DlvrSensorModel {
         DlvrSensorModel {
             dlvr: Dlvr::new(p.full_scale),
             air_density: model.environment.air_density,
-            cp: CpTable::new(&p.cp_alpha_deg, &p.cp_value).unwrap_or_else(|_| {
-                CpTable::new(&[0.0, 90.0], &[1.0, 1.0]).expect("constant table is valid")
-            }),
+            cp: CpTable::new(&p.cp_alpha_deg, &p.cp_value)
+                .unwrap_or_else(|_| CpTable::new(&[0.0, 90.0], &[1.0, 1.0]).expect("constant table is valid")),
             noise_pa,
             offset_pa: 0.0,
             temperature_c: 20.0,

@@ -43,7 +43,13 @@ pub struct PushSource {
 impl PushSource {
     pub fn with_capacity(capacity: usize) -> PushSource {
         let cap = capacity.max(1);
-        PushSource { t: vec![0.0; cap].into_boxed_slice(), dp: vec![0.0; cap].into_boxed_slice(), head: 0, len: 0, dropped: 0 }
+        PushSource {
+            t: vec![0.0; cap].into_boxed_slice(),
+            dp: vec![0.0; cap].into_boxed_slice(),
+            head: 0,
+            len: 0,
+            dropped: 0,
+        }
     }
 
     /// Queues a differential pressure in Pa. Returns false if the oldest reading was dropped.
