@@ -28,8 +28,10 @@
 //! H_ik = sum_{s > max(i,k)} G_si' W_s G_sk + R delta_ik,   G_si = d x_s / d u_i
 //! ```
 //!
-//! `H` and `C` depend on the linearization only (the RTI *prepare* phase: O(N^2) condensing by
-//! a backward recursion `L_s = W_s G_sk + A_s' L_{s+1}`, then the QP's Cholesky factor). The
+//! `H` and `C` depend on the linearization only: the RTI *prepare* phase computes `C` from the
+//! sensitivities and the Cholesky factor of `H` directly by a backward Riccati recursion
+//! (eliminating `du_{N-1}` first; the QP's variables are ordered from the last stage to the
+//! first, [`qp_index`], so the factor comes out lower triangular), without forming `H`. The
 //! gradient and the bounds depend on `x0` (the *feedback* phase: one forward sweep for the
 //! free response, one backward sweep for `g`, then the QP solve), so the latency from a new
 //! state estimate to `u0` is the feedback phase alone.
@@ -49,7 +51,7 @@ pub mod qp;
 mod solver;
 
 pub use generated::{N, NB, NC, NU, NV, NX};
-pub use solver::{Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport};
+pub use solver::{qp_index, Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport};
 
 /// Physical parameters that can change at run time without regenerating.
 #[derive(Debug, Clone, Copy, PartialEq)]
