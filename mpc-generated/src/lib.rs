@@ -51,7 +51,7 @@ pub mod qp;
 mod solver;
 
 pub use generated::{N, NB, NC, NU, NV, NX};
-pub use solver::{qp_index, Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport};
+pub use solver::{Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport, qp_index};
 
 /// Physical parameters that can change at run time without regenerating.
 #[derive(Debug, Clone, Copy, PartialEq)]
