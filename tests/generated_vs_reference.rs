@@ -6,33 +6,10 @@ use mpc_generated::{N, NU, NX, Params, Solver, SqpOptions, Status};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use windmpc::reference::{OcpSpec, PhysicalParams, ReferenceSqp, rk4_jacobians, rk4_step};
+use windmpc_suite::random_flight_point;
 
 fn phys(p: &Params) -> PhysicalParams {
     PhysicalParams { mass: p.mass, drag_area: p.drag_area, air_density: p.air_density }
-}
-
-fn random_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
-    let p = Params {
-        mass: rng.random_range(1.5..3.0),
-        drag_area: rng.random_range(0.02..0.1),
-        air_density: rng.random_range(1.0..1.3),
-    };
-    let mut x = [0.0; NX];
-    for i in 0..3 {
-        x[i] = rng.random_range(-5.0..5.0);
-        x[i + 3] = rng.random_range(-10.0..10.0);
-    }
-    x[6] = rng.random_range(-0.6..0.6);
-    x[7] = rng.random_range(-0.6..0.6);
-    x[8] = rng.random_range(-3.1..3.1);
-    let weight = p.mass * GRAVITY;
-    let u = [
-        rng.random_range(0.3 * weight..2.0 * weight),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-1.0..1.0),
-    ];
-    (x, u, rng.random_range(0.0..12.0), p)
 }
 
 #[test]
@@ -40,7 +17,7 @@ fn generated_rk4_equals_the_hand_written_rk4() {
     let mut rng = StdRng::seed_from_u64(5);
     let mut worst = 0.0f64;
     for _ in 0..1000 {
-        let (x, u, w, p) = random_point(&mut rng);
+        let (x, u, w, p) = random_flight_point(&mut rng);
         let got = dynamics(&x, &u, w, &p);
         let want = rk4_step(&x, &u, w, &phys(&p), GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..NX {
@@ -56,7 +33,7 @@ fn generated_rk4_equals_the_hand_written_rk4() {
 fn generated_jacobians_equal_dual_number_jacobians() {
     let mut rng = StdRng::seed_from_u64(6);
     for _ in 0..300 {
-        let (x, u, w, p) = random_point(&mut rng);
+        let (x, u, w, p) = random_flight_point(&mut rng);
         let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
         let (_, ra, rb) = rk4_jacobians(&x, &u, w, &phys(&p), GRAVITY, TS, RK4_SUBSTEPS);

@@ -365,111 +365,45 @@ fn kernel_ops(sx: &[Vec<Entry>], su: &[Vec<Entry>]) -> TokenStream {
     }
 }
 
+/// The rows of `M x` (or `M' x` when `transpose`) for the matrix of structure `s`, named `name` in
+/// the emitted code, with `operand(j)` the emitted `x[j]`: one sparse dot per row.
+fn product_rows(
+    s: &[Vec<Entry>],
+    transpose: bool,
+    name: &Ident,
+    operand: impl Fn(Literal) -> TokenStream,
+) -> Vec<TokenStream> {
+    let (rows, cols) = if transpose { (s[0].len(), s.len()) } else { (s.len(), s[0].len()) };
+    (0..rows)
+        .map(|i| {
+            let entry = |j: usize| if transpose { s[j][i] } else { s[i][j] };
+            let coeff = |j: usize| {
+                let (r, c) = if transpose { (usize_lit(j), usize_lit(i)) } else { (usize_lit(i), usize_lit(j)) };
+                quote!(#name[#r][#c])
+            };
+            sparse_dot((0..cols).map(|j| (j, entry(j))), coeff, |j| operand(usize_lit(j)))
+        })
+        .collect()
+}
+
 /// Products with A and B over their structural nonzeros, as the condensing needs them.
 fn kernels(sx: &[Vec<Entry>], su: &[Vec<Entry>]) -> TokenStream {
-    let lit = usize_lit;
-    // A m and A^T m for an NX x K matrix m, one loop over the K columns.
-    let a_rows = (0..NX).map(|i| {
-        let il = lit(i);
-        let dot = sparse_dot(
-            sx[i].iter().copied().enumerate(),
-            |j| {
-                let jl = lit(j);
-                quote!(a[#il][#jl])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(m[#jl][k])
-            },
-        );
-        quote!(out[#il][k] = #dot;)
-    });
-    let at_rows = (0..NX).map(|i| {
-        let il = lit(i);
-        let dot = sparse_dot(
-            (0..NX).map(|j| (j, sx[j][i])),
-            |j| {
-                let jl = lit(j);
-                quote!(a[#jl][#il])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(m[#jl][k])
-            },
-        );
-        quote!(out[#il][k] = #dot;)
-    });
-    let a_vec = (0..NX).map(|i| {
-        let il = lit(i);
-        sparse_dot(
-            sx[i].iter().copied().enumerate(),
-            |j| {
-                let jl = lit(j);
-                quote!(a[#il][#jl])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(v[#jl])
-            },
-        )
-    });
-    let at_vec = (0..NX).map(|i| {
-        let il = lit(i);
-        sparse_dot(
-            (0..NX).map(|j| (j, sx[j][i])),
-            |j| {
-                let jl = lit(j);
-                quote!(a[#jl][#il])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(v[#jl])
-            },
-        )
-    });
-    let b_vec = (0..NX).map(|i| {
-        let il = lit(i);
-        sparse_dot(
-            su[i].iter().copied().enumerate(),
-            |j| {
-                let jl = lit(j);
-                quote!(b[#il][#jl])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(v[#jl])
-            },
-        )
-    });
-    let bt_vec = (0..NU).map(|i| {
-        let il = lit(i);
-        sparse_dot(
-            (0..NX).map(|j| (j, su[j][i])),
-            |j| {
-                let jl = lit(j);
-                quote!(b[#jl][#il])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(v[#jl])
-            },
-        )
-    });
-    let bt_rows = (0..NU).map(|i| {
-        let il = lit(i);
-        let dot = sparse_dot(
-            (0..NX).map(|j| (j, su[j][i])),
-            |j| {
-                let jl = lit(j);
-                quote!(b[#jl][#il])
-            },
-            |j| {
-                let jl = lit(j);
-                quote!(m[#jl][k])
-            },
-        );
-        quote!(out[#il][k] = #dot;)
-    });
+    let (a, b) = (format_ident!("a"), format_ident!("b"));
+    let column = |j: Literal| quote!(m[#j][k]);
+    let vector = |j: Literal| quote!(v[#j]);
+    let assign = |dots: Vec<TokenStream>| {
+        dots.into_iter().enumerate().map(|(i, dot)| {
+            let il = usize_lit(i);
+            quote!(out[#il][k] = #dot;)
+        })
+    };
+    let a_rows = assign(product_rows(sx, false, &a, column));
+    let at_rows = assign(product_rows(sx, true, &a, column));
+    let bt_rows = assign(product_rows(su, true, &b, column));
+    let a_vec = product_rows(sx, false, &a, vector);
+    let at_vec = product_rows(sx, true, &a, vector);
+    let b_vec = product_rows(su, false, &b, vector);
+    let bt_vec = product_rows(su, true, &b, vector);
     let name_a = format_ident!("jac_x_mul");
     quote! {
         /// `out = A m` over A's structural nonzeros.

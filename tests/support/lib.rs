@@ -1,6 +1,10 @@
 //! Shared helpers of the workspace-level integration tests and benchmarks (the root package's
 //! library, so that `tests/` and `benches/` sit at the top level of the design card's layout).
 
+use mpc_generated::generated::GRAVITY;
+use mpc_generated::{NU, NX, Params};
+use rand::RngExt;
+use rand::rngs::StdRng;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -47,4 +51,31 @@ unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
+}
+
+/// A random point of the flight envelope for the numeric checks of the generated model:
+/// |phi|, |theta| < 0.6 rad, any heading, |p| < 5 m, |v| < 10 m/s, wind 0..12 m/s, thrust
+/// 0.3..2 m g, rates within the default bounds, and mass, Cd*A, rho varied around the model's.
+pub fn random_flight_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
+    let p = Params {
+        mass: rng.random_range(1.5..3.0),
+        drag_area: rng.random_range(0.02..0.1),
+        air_density: rng.random_range(1.0..1.3),
+    };
+    let mut x = [0.0; NX];
+    for i in 0..3 {
+        x[i] = rng.random_range(-5.0..5.0);
+        x[i + 3] = rng.random_range(-10.0..10.0);
+    }
+    x[6] = rng.random_range(-0.6..0.6);
+    x[7] = rng.random_range(-0.6..0.6);
+    x[8] = rng.random_range(-3.1..3.1);
+    let weight = p.mass * GRAVITY;
+    let u = [
+        rng.random_range(0.3 * weight..2.0 * weight),
+        rng.random_range(-3.0..3.0),
+        rng.random_range(-3.0..3.0),
+        rng.random_range(-1.0..1.0),
+    ];
+    (x, u, rng.random_range(0.0..12.0), p)
 }

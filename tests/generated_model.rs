@@ -5,37 +5,10 @@ use mpc_generated::generated::{dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mu
 use mpc_generated::{NU, NX, Params};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-
-/// A random point of the flight envelope: |angles| < 0.6 rad (any heading), |v| < 10 m/s,
-/// wind 0..12 m/s, thrust 0.3..2 m g, rates within bounds, mass/drag varied around the model.
-fn random_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
-    let p = Params {
-        mass: rng.random_range(1.5..3.0),
-        drag_area: rng.random_range(0.02..0.1),
-        air_density: rng.random_range(1.0..1.3),
-    };
-    let mut x = [0.0; NX];
-    for v in &mut x[0..3] {
-        *v = rng.random_range(-5.0..5.0);
-    }
-    for v in &mut x[3..6] {
-        *v = rng.random_range(-10.0..10.0);
-    }
-    x[6] = rng.random_range(-0.6..0.6);
-    x[7] = rng.random_range(-0.6..0.6);
-    x[8] = rng.random_range(-3.1..3.1);
-    let weight = p.mass * 9.81;
-    let u = [
-        rng.random_range(0.3 * weight..2.0 * weight),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-1.0..1.0),
-    ];
-    (x, u, rng.random_range(0.0..12.0), p)
-}
+use windmpc_suite::random_flight_point;
 
 fn model() -> Model {
-    Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap()
+    Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap()
 }
 
 #[test]
@@ -43,7 +16,7 @@ fn generated_code_equals_the_graph_interpreter() {
     let dm = DiscreteModel::build(&model());
     let mut rng = StdRng::seed_from_u64(7);
     for _ in 0..200 {
-        let (x, u, w, p) = random_point(&mut rng);
+        let (x, u, w, p) = random_flight_point(&mut rng);
         let vars = DiscreteModel::var_values(&x, &u, w, [p.mass, p.drag_area, p.air_density]);
         let want = dm.graph.eval(&vars, &dm.next);
         let got = dynamics(&x, &u, w, &p);
@@ -58,7 +31,7 @@ fn jacobians_match_central_differences_across_the_envelope() {
     let mut rng = StdRng::seed_from_u64(11);
     let mut worst = 0.0f64;
     for _ in 0..1000 {
-        let (x, u, w, p) = random_point(&mut rng);
+        let (x, u, w, p) = random_flight_point(&mut rng);
         let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         let next = dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
         assert_eq!(next, dynamics(&x, &u, w, &p));
@@ -91,7 +64,7 @@ fn jacobians_match_central_differences_across_the_envelope() {
 #[test]
 fn sparse_kernels_equal_dense_products() {
     let mut rng = StdRng::seed_from_u64(3);
-    let (x, u, w, p) = random_point(&mut rng);
+    let (x, u, w, p) = random_flight_point(&mut rng);
     let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
     dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
     let m: [[f64; 3]; NX] = std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
