@@ -138,6 +138,62 @@ pub struct Pitot {
     pub delay_compensation: bool,
 }
 
+/// A field of one table that failed a check: the field's name within the table, its value, why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldIssue {
+    pub field: String,
+    pub value: String,
+    pub reason: String,
+}
+
+impl Pitot {
+    /// Checks the table's values (the model loader and the wind pipeline both call this).
+    pub fn check(&self) -> Result<(), FieldIssue> {
+        let err = |field: &str, value: String, reason: &str| FieldIssue {
+            field: field.to_string(),
+            value,
+            reason: reason.to_string(),
+        };
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number > 0")) }
+        };
+        let non_negative = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number >= 0")) }
+        };
+        let p = self;
+        positive("sample_rate", p.sample_rate)?;
+        if !(p.ema_alpha > 0.0 && p.ema_alpha <= 1.0) {
+            return Err(err("ema_alpha", fmt_f64(p.ema_alpha), "must be in (0, 1]"));
+        }
+        non_negative("rolling_max_window", p.rolling_max_window)?;
+        positive("v_threshold", p.v_threshold)?;
+        positive("sigmoid_width", p.sigmoid_width)?;
+        positive("moving_average_window", p.moving_average_window)?;
+        positive("buffer_duration", p.buffer_duration)?;
+        positive("full_scale", p.full_scale)?;
+        positive("max_gap", p.max_gap)?;
+        if p.stuck_window.is_nan() || p.stuck_window <= 0.0 {
+            return Err(err("stuck_window", fmt_f64(p.stuck_window), "must be > 0 (inf disables)"));
+        }
+        if p.cp_alpha_deg.len() < 2 || p.cp_alpha_deg.len() != p.cp_value.len() {
+            return Err(err(
+                "cp_value",
+                format!("{} entries", p.cp_value.len()),
+                &format!("needs at least 2 entries and as many as cp_alpha_deg ({})", p.cp_alpha_deg.len()),
+            ));
+        }
+        for (i, w) in p.cp_alpha_deg.windows(2).enumerate() {
+            if w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater) {
+                return Err(err(&format!("cp_alpha_deg[{}]", i + 1), fmt_f64(w[1]), "must be strictly increasing"));
+            }
+        }
+        for (i, &v) in p.cp_value.iter().enumerate() {
+            positive(&format!("cp_value[{i}]"), v)?;
+        }
+        Ok(())
+    }
+}
+
 /// Simulator-only data.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -282,40 +338,7 @@ impl Model {
                 ));
             }
         }
-        let p = &self.pitot;
-        positive("pitot.sample_rate", p.sample_rate)?;
-        if !(p.ema_alpha > 0.0 && p.ema_alpha <= 1.0) {
-            return Err(err("pitot.ema_alpha", fmt_f64(p.ema_alpha), "must be in (0, 1]"));
-        }
-        non_negative("pitot.rolling_max_window", p.rolling_max_window)?;
-        positive("pitot.v_threshold", p.v_threshold)?;
-        positive("pitot.sigmoid_width", p.sigmoid_width)?;
-        positive("pitot.moving_average_window", p.moving_average_window)?;
-        positive("pitot.buffer_duration", p.buffer_duration)?;
-        positive("pitot.full_scale", p.full_scale)?;
-        positive("pitot.max_gap", p.max_gap)?;
-        if p.stuck_window.is_nan() || p.stuck_window <= 0.0 {
-            return Err(err("pitot.stuck_window", fmt_f64(p.stuck_window), "must be > 0 (inf disables)"));
-        }
-        if p.cp_alpha_deg.len() < 2 || p.cp_alpha_deg.len() != p.cp_value.len() {
-            return Err(err(
-                "pitot.cp_value",
-                format!("{} entries", p.cp_value.len()),
-                &format!("needs at least 2 entries and as many as pitot.cp_alpha_deg ({})", p.cp_alpha_deg.len()),
-            ));
-        }
-        for (i, w) in p.cp_alpha_deg.windows(2).enumerate() {
-            if w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater) {
-                return Err(err(
-                    &format!("pitot.cp_alpha_deg[{}]", i + 1),
-                    fmt_f64(w[1]),
-                    "must be strictly increasing",
-                ));
-            }
-        }
-        for (i, &v) in p.cp_value.iter().enumerate() {
-            positive(&format!("pitot.cp_value[{i}]"), v)?;
-        }
+        self.pitot.check().map_err(|issue| err(&format!("pitot.{}", issue.field), issue.value, &issue.reason))?;
         let s = &self.simulator;
         for (i, &v) in s.inertia_drone.iter().enumerate() {
             positive(&format!("simulator.inertia_drone[{i}]"), v)?;

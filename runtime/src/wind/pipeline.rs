@@ -68,7 +68,7 @@ impl PipelineConfig {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("wind pipeline: `{field}` = {value}: {reason}")]
 pub struct ConfigError {
-    pub field: &'static str,
+    pub field: String,
     pub value: String,
     pub reason: String,
 }
@@ -282,8 +282,8 @@ pub struct Pipeline {
 impl Pipeline {
     /// Validates `cfg` and allocates all storage (the only allocation of the pipeline).
     pub fn new(cfg: PipelineConfig) -> Result<Pipeline, ConfigError> {
-        let bad = |field: &'static str, value: f64, reason: &str| ConfigError {
-            field,
+        let bad = |field: &str, value: f64, reason: &str| ConfigError {
+            field: field.to_string(),
             value: format!("{value}"),
             reason: reason.to_string(),
         };
@@ -293,25 +293,16 @@ impl Pipeline {
         let non_negative = |field, v: f64| {
             if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(bad(field, v, "must be finite and >= 0")) }
         };
-        positive("sample_rate", cfg.pitot.sample_rate)?;
-        if !(cfg.pitot.ema_alpha > 0.0 && cfg.pitot.ema_alpha <= 1.0) {
-            return Err(bad("ema_alpha", cfg.pitot.ema_alpha, "must be in (0, 1]"));
-        }
-        non_negative("rolling_max_window", cfg.pitot.rolling_max_window)?;
-        positive("v_threshold", cfg.pitot.v_threshold)?;
-        positive("sigmoid_width", cfg.pitot.sigmoid_width)?;
-        positive("moving_average_window", cfg.pitot.moving_average_window)?;
-        positive("buffer_duration", cfg.pitot.buffer_duration)?;
-        positive("full_scale_inh2o", cfg.pitot.full_scale)?;
+        cfg.pitot.check().map_err(|issue| ConfigError {
+            field: issue.field,
+            value: issue.value,
+            reason: issue.reason,
+        })?;
         non_negative("boom_length", cfg.boom_length)?;
         positive("air_density", cfg.air_density)?;
-        positive("max_gap", cfg.pitot.max_gap)?;
-        if cfg.pitot.stuck_window.is_nan() || cfg.pitot.stuck_window <= 0.0 {
-            return Err(bad("stuck_window", cfg.pitot.stuck_window, "must be > 0 (inf disables)"));
-        }
         if !cfg.tip_position_body.iter().all(|v| v.is_finite()) {
             return Err(ConfigError {
-                field: "tip_position_body",
+                field: "tip_position_body".into(),
                 value: format!("{:?}", cfg.tip_position_body),
                 reason: "must be finite".into(),
             });
@@ -322,7 +313,7 @@ impl Pipeline {
             return Err(bad("wind_from_heading", h, "must be finite"));
         }
         let cp = CpTable::new(&cfg.pitot.cp_alpha_deg, &cfg.pitot.cp_value).map_err(|e| ConfigError {
-            field: "cp_alpha_deg/cp_value",
+            field: "cp_alpha_deg/cp_value".into(),
             value: format!("{:?} / {:?}", cfg.pitot.cp_alpha_deg, cfg.pitot.cp_value),
             reason: e.0.into(),
         })?;
