@@ -149,17 +149,6 @@ pub struct FieldIssue {
 impl Pitot {
     /// Checks the table's values (the model loader and the wind pipeline both call this).
     pub fn check(&self) -> Result<(), FieldIssue> {
-        let err = |field: &str, value: String, reason: &str| FieldIssue {
-            field: field.to_string(),
-            value,
-            reason: reason.to_string(),
-        };
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number > 0")) }
-        };
-        let non_negative = |field: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number >= 0")) }
-        };
         let p = self;
         positive("sample_rate", p.sample_rate)?;
         if !(p.ema_alpha > 0.0 && p.ema_alpha <= 1.0) {
@@ -261,18 +250,16 @@ impl Model {
     }
 
     fn validate(&self, file: &Path) -> Result<(), ModelError> {
-        let err = |field: &str, value: String, reason: &str| ModelError {
+        self.check().map_err(|i| ModelError {
             file: file.to_path_buf(),
-            field: field.to_string(),
-            value,
-            reason: reason.to_string(),
-        };
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number > 0")) }
-        };
-        let non_negative = |field: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number >= 0")) }
-        };
+            field: i.field,
+            value: i.value,
+            reason: i.reason,
+        })
+    }
+
+    /// Checks every field; the issue names the field by its dotted path.
+    fn check(&self) -> Result<(), FieldIssue> {
         positive("vehicle.mass", self.vehicle.mass)?;
         positive("vehicle.drag_coefficient", self.vehicle.drag_coefficient)?;
         positive("vehicle.frontal_area", self.vehicle.frontal_area)?;
@@ -338,7 +325,7 @@ impl Model {
                 ));
             }
         }
-        self.pitot.check().map_err(|issue| err(&format!("pitot.{}", issue.field), issue.value, &issue.reason))?;
+        self.pitot.check().map_err(|i| FieldIssue { field: format!("pitot.{}", i.field), ..i })?;
         let s = &self.simulator;
         for (i, &v) in s.inertia_drone.iter().enumerate() {
             positive(&format!("simulator.inertia_drone[{i}]"), v)?;
@@ -347,6 +334,18 @@ impl Model {
         positive("simulator.motor_time_constant", s.motor_time_constant)?;
         Ok(())
     }
+}
+
+fn err(field: &str, value: String, reason: &str) -> FieldIssue {
+    FieldIssue { field: field.to_string(), value, reason: reason.to_string() }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), FieldIssue> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number > 0")) }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), FieldIssue> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, fmt_f64(v), "must be a finite number >= 0")) }
 }
 
 /// Formats a float the way TOML writes it (`inf`, `-inf`, `nan`).
