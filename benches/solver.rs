@@ -30,7 +30,7 @@ fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<LoopPoint>, Solve
 
 fn rti_step(c: &mut Criterion) {
     for (name, x0, mean) in
-        [("acados-comparable", [0.0; NX], 4.0), ("constrained", [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0)]
+        [("acados-comparable", [0.0; NX], 4.0), ("constrained", [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0)]
     {
         let (states, mut solver) = loop_states(x0, mean, 300);
         let mut k = 0;

@@ -13,7 +13,7 @@ fn main() {
     // The header names the model as given (relative to the workspace), so output is reproducible.
     let label = path.strip_prefix(&root).map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
 
-    let model = match mpc_codegen::model::Model::load(&path) {
+    let model = match windmpc_model::Model::load(&path) {
         Ok(m) => m,
         Err(e) => fail(&format!("{e}").replace(&format!("{}/", root.display()), "")),
     };

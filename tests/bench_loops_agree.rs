@@ -1,9 +1,9 @@
 //! On the benchmark loops, the generated solver and the generic reference command the same
 //! inputs (< 1e-6) at every step: the speed comparison compares equals.
-use mpc_codegen::model::Model;
 use mpc_generated::{NX, Params, Solver};
 use windmpc::reference::{OcpSpec, ReferenceSqp};
 use windmpc::sim::nominal::{Preview, gusts_around, run_with};
+use windmpc_model::Model;
 
 fn both_loops(x0: [f64; NX], mean_wind: f64, duration: f64) -> f64 {
     let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap();
@@ -33,6 +33,6 @@ fn acados_comparable_loop_inputs_agree() {
 
 #[test]
 fn constrained_loop_inputs_agree() {
-    let diff = both_loops([2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0, 4.0);
+    let diff = both_loops([-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0, 4.0);
     assert!(diff < 1e-6, "max |u0 difference| = {diff:e}");
 }

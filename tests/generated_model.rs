@@ -1,10 +1,10 @@
 //! The generated RK4 step and Jacobians: against the graph interpreter and finite differences.
-use mpc_codegen::model::Model;
 use mpc_codegen::quadrotor::DiscreteModel;
 use mpc_generated::generated::{dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul};
 use mpc_generated::{NU, NX, Params};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use windmpc_model::Model;
 use windmpc_suite::random_flight_point;
 
 fn model() -> Model {

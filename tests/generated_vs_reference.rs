@@ -1,11 +1,11 @@
 //! The generated solver against the hand-written, runtime-sized reference (`windmpc::reference`):
 //! the RK4 step, the Jacobians, and the full SQP's u0.
-use mpc_codegen::model::Model;
 use mpc_generated::generated::{GRAVITY, RK4_SUBSTEPS, TS, dynamics, dynamics_jac};
 use mpc_generated::{N, NU, NX, Params, Solver, SqpOptions, Status};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use windmpc::reference::{OcpSpec, PhysicalParams, ReferenceSqp, rk4_jacobians, rk4_step};
+use windmpc_model::Model;
 use windmpc_suite::random_flight_point;
 
 fn phys(p: &Params) -> PhysicalParams {
@@ -84,8 +84,8 @@ fn cases() -> Vec<([f64; NX], [f64; N + 1])> {
     }
     // Hard cases: far off the reference in strong wind, near the tilt bound, yawed.
     let strong: [f64; N + 1] = std::array::from_fn(|j| 11.0 + 2.0 * (2.0 * j as f64 * TS).sin());
-    out.push(([3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], strong));
-    out.push(([-2.5, 1.5, 0.5, 2.0, -1.0, 0.0, 0.5, -0.5, 0.2], strong));
+    out.push(([-3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], strong));
+    out.push(([2.5, 1.5, 0.5, -2.0, -1.0, 0.0, 0.5, -0.5, 0.2], strong));
     out.push(([0.0, 0.0, 0.0, -3.0, 3.0, 1.0, 0.55, 0.55, -0.4], [2.0; N + 1]));
     out
 }

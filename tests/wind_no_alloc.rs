@@ -1,10 +1,10 @@
 //! The wind pipeline's step path allocates nothing: samples (good, bad, stale, stuck, out of
 //! range, backwards, after gaps), source draining and previews, counted by a global allocator.
 
-use mpc_codegen::model::Model;
 use std::hint::black_box;
 use windmpc::wind::sensor_model::DlvrSensorModel;
 use windmpc::wind::{Attitude, Motion, Pipeline, PipelineConfig, PushSource};
+use windmpc_model::Model;
 
 #[global_allocator]
 static ALLOC: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocator::new();

@@ -9,7 +9,7 @@
 use crate::diff::jacobian;
 use crate::emit::{OpCount, block, f64_literal};
 use crate::expr::{Graph, Id};
-use crate::model::{Model, NU, NX};
+use crate::model::{Model, NU, NX, fnv1a64};
 use crate::quadrotor::DiscreteModel;
 use proc_macro2::{Ident, Literal, Span, TokenStream};
 use quote::{format_ident, quote};
@@ -100,11 +100,6 @@ pub fn generate(model: &Model, model_label: &str, model_text: &str) -> Generated
         lines: source.lines().count(),
     };
     Generated { source, stats }
-}
-
-/// 64-bit FNV-1a of a text (identifies the model file's content in the header).
-pub fn fnv1a64(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// Formats a token stream as a Rust file.

@@ -1,6 +1,6 @@
 //! mpc-codegen: the build-time generator of windmpc.
 //!
-//! It reads a model file (`models/*.toml`, see [`model`]), builds the paper's prediction model
+//! It reads a model file (`models/*.toml`, through the `windmpc-model` crate), builds the paper's prediction model
 //! (quadrotor with drag, eqs. 1-3, RK4-discretized, eq. 4) on a hash-consed expression graph
 //! ([`expr`]), differentiates it symbolically ([`diff`]) and emits formatted Rust ([`emit`],
 //! [`generate`]): the sizes and weights as constants, the discrete dynamics and its Jacobians
@@ -12,7 +12,7 @@
 //! Use from a `build.rs` (this is what `mpc-generated` does):
 //!
 //! ```no_run
-//! let model = mpc_codegen::model::Model::load("models/s500.toml").unwrap();
+//! let model = windmpc_model::Model::load("models/s500.toml").unwrap();
 //! let text = std::fs::read_to_string("models/s500.toml").unwrap();
 //! let generated = mpc_codegen::generate::generate(&model, "models/s500.toml", &text);
 //! mpc_codegen::write_if_changed("solver_generated.rs".as_ref(), &generated.source).unwrap();
@@ -24,8 +24,10 @@ pub mod diff;
 pub mod emit;
 pub mod expr;
 pub mod generate;
-pub mod model;
 pub mod quadrotor;
+
+/// The model file schema lives in its own crate (`models/`), shared with the runtime.
+pub use windmpc_model as model;
 
 use std::path::Path;
 

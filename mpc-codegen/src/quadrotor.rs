@@ -5,10 +5,11 @@
 //! p'   = v
 //! v'   = g e3 - (T/m) R(eta) e3 + F_A / m
 //! eta' = W(eta)^-1 omega
-//! F_A  = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w),   v^w = w Rz(psi) e1
+//! F_A  = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w),   v^w = -w Rz(psi) e1
 //! ```
 //! NED inertial frame, FRD body frame, ZYX Euler angles `R = Rz(psi) Ry(theta) Rx(phi)`. The wind
-//! `w` is the scalar along-boom preview of one stage, held over the interval; each RK4 stage
+//! `w` is the scalar along-boom preview of one stage (the headwind, positive when air flows into
+//! the probe, so it pushes the vehicle away from the probe), held over the interval; each RK4 stage
 //! rotates it with its own `psi`. Mass, Cd*A and rho are run-time parameters (symbols); g, Ts and
 //! the number of RK4 substeps are baked.
 
@@ -73,10 +74,11 @@ pub fn ode(g: &mut Graph, s: &StageSymbols, x: &[Id; NX], gravity: f64) -> [Id; 
     let r23 = g.sub(a, b);
     let r33 = g.mul(cphi, cth);
 
-    // Air-relative velocity with the heading-rotated wind, and the smooth-norm drag.
+    // Air-relative velocity `v - v^w` with `v^w = -w Rz(psi) e1` (w is the headwind into the
+    // probe, which faces along +x body), and the smooth-norm drag.
     let wxi = g.mul(s.wind, cpsi);
     let wyi = g.mul(s.wind, spsi);
-    let rel = [g.sub(vx, wxi), g.sub(vy, wyi), vz];
+    let rel = [g.add(vx, wxi), g.add(vy, wyi), vz];
     let sq: Vec<Id> = rel.iter().map(|&r| g.powi(r, 2)).collect();
     let eps = g.constant(DRAG_NORM_EPS);
     let norm2 = g.sum(&[sq[0], sq[1], sq[2], eps]);

@@ -86,7 +86,8 @@ mod reference {
     fn rk4_error_shrinks_sixteenfold_when_the_step_halves() {
         let x = [0.5, -0.3, -1.0, 4.0, -2.0, 1.0, 0.4, -0.3, 0.8];
         let u = [1.3 * P.mass * G, 2.0, -1.5, 0.8];
-        let (ts, wind) = (0.3, 8.0);
+        // A tailwind of 8 m/s against vx = 4 m/s: 4 m/s of air-relative speed along -x.
+        let (ts, wind) = (0.3, -8.0);
         let fine = rk4_step(&x, &u, wind, &P, G, ts, 1024);
         let error = |substeps| {
             let xs = rk4_step(&x, &u, wind, &P, G, ts, substeps);
@@ -110,15 +111,16 @@ mod reference {
     }
 
     #[test]
-    fn wind_blows_along_the_states_own_heading() {
-        // At rest and level, the drag accelerates along w [cos psi, sin psi, 0]; thrust balances g.
+    fn a_headwind_blows_against_the_states_own_heading() {
+        // At rest and level, a headwind w (into the probe, which faces Rz(psi) e1) accelerates the
+        // vehicle along -w [cos psi, sin psi, 0], away from its probe; thrust balances g.
         let u = [P.mass * G, 0.0, 0.0, 0.0];
         let wind: f64 = 6.0;
         let expected = 0.5 * P.air_density * P.drag_area * (wind * wind + 1e-6).sqrt() * wind / P.mass;
         for psi in [0.0, 1.0, -2.5] {
             let x = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, psi];
             let f = ode(&x, &u, wind, &P, G);
-            let want = [expected * f64::cos(psi), expected * f64::sin(psi), 0.0];
+            let want = [-expected * f64::cos(psi), -expected * f64::sin(psi), 0.0];
             for i in 0..3 {
                 assert!((f[3 + i] - want[i]).abs() < 1e-12, "psi {psi}: v'[{i}] = {} vs {}", f[3 + i], want[i]);
             }

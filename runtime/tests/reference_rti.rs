@@ -2,8 +2,8 @@
 
 // Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
 mod reference {
-    use mpc_codegen::model::Model;
     use windmpc::reference::{DEFAULT_TOL, OcpSpec, ReferenceSqp, rk4_step};
+    use windmpc_model::Model;
 
     const HOVER: [f64; 9] = [0.0; 9];
 

@@ -2,8 +2,8 @@
 
 // Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
 mod reference {
-    use mpc_codegen::model::Model;
     use windmpc::reference::{OcpSpec, ReferenceSqp, SubproblemStep, rk4_jacobians, solve_sparse_subproblem};
+    use windmpc_model::Model;
 
     const HOVER: [f64; 9] = [0.0; 9];
 
@@ -34,14 +34,14 @@ mod reference {
             },
             Case {
                 name: "2.5 m off, 10 m/s, cold",
-                x0: [2.5, -2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                x0: [-2.5, -2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 wind: |_| 10.0,
                 iterations_before: 0,
                 bound_active: true,
             },
             Case {
                 name: "2 m off, 10 m/s gusts, after 3 iterations",
-                x0: [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                x0: [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 wind: |j| 10.0 + 2.0 * (0.7 * j as f64).sin(),
                 iterations_before: 3,
                 bound_active: true,
@@ -170,7 +170,7 @@ mod reference {
     fn sparse_and_condensed_clarabel_times_at_n30() {
         let spec = default_spec();
         assert_eq!(spec.n, 30);
-        let x0 = [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let x0 = [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let wind = vec![10.0; spec.n + 1];
         let mut sqp = ReferenceSqp::new(spec);
         sqp.solve(&x0, &wind, &HOVER, 0.0, 2).unwrap();

@@ -2,8 +2,8 @@
 
 // Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
 mod reference {
-    use mpc_codegen::model::Model;
     use windmpc::reference::{DEFAULT_TOL, OcpSpec, ReferenceError, ReferenceSolution, ReferenceSqp, rk4_step};
+    use windmpc_model::Model;
 
     const HOVER: [f64; 9] = [0.0; 9];
 
@@ -95,7 +95,7 @@ mod reference {
     fn strong_wind_and_offset_activate_a_bound_that_is_respected() {
         let spec = default_spec();
         let wind = vec![10.0; spec.n + 1];
-        let x0 = [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let x0 = [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let mut sqp = ReferenceSqp::new(spec.clone());
         let sol = sqp.solve(&x0, &wind, &HOVER, DEFAULT_TOL, 40).unwrap();
         eprintln!("10 m/s, 2 m off: {} iterations, cost {}, u0 {:?}", sol.iterations, sol.cost, sol.u0);

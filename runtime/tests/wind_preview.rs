@@ -7,9 +7,9 @@
 //! signal), so what is tested is the buffer, the delay estimate and the interpolation. The
 //! field's components have whole numbers of periods in T_MA, so the moving average is U itself.
 
-use mpc_codegen::model::Model;
 use std::f64::consts::PI;
 use windmpc::wind::{Pipeline, PipelineConfig};
+use windmpc_model::Model;
 
 const RATE: f64 = 100.0;
 const T_MA: f64 = 10.0;

@@ -8,11 +8,11 @@
 //! tilts the boom by up to about 26 deg (inside the Cp fall-off), with one 0.3 s excursion to
 //! 45 deg (outside the table: those samples are unusable and skipped).
 
-use mpc_codegen::model::Model;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use windmpc::wind::sensor_model::{DlvrSensorModel, standard_normal};
 use windmpc::wind::{Attitude, Motion, Pipeline, PipelineConfig};
+use windmpc_model::Model;
 
 const RATE: f64 = 100.0;
 const DURATION: f64 = 120.0;

@@ -4,7 +4,7 @@
 //! hand-written RK4 of the model at Ts, perfect preview, one RTI step per control step):
 //! - `acados-comparable`: 70 s (2100 steps) from hover at the origin in
 //!   `w(t) = 4 + 1.5 sin(0.7 t) + sin(2.3 t + 1)` m/s, the loop of the acados anchors;
-//! - `constrained`: 2 m off the reference in 10 m/s wind with the same gusts, so rate and tilt
+//! - `constrained`: 2 m behind the reference (downwind) in 10 m/s of headwind with the same gusts, so rate and tilt
 //!   bounds become active.
 //!
 //! Each loop runs as its own closed loop per solver; since the algorithms are the same, their
@@ -156,7 +156,7 @@ struct Scenario {
 
 const SCENARIOS: [Scenario; 2] = [
     Scenario { name: "acados-comparable", x0: [0.0; NX], mean_wind: 4.0 },
-    Scenario { name: "constrained", x0: [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], mean_wind: 10.0 },
+    Scenario { name: "constrained", x0: [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], mean_wind: 10.0 },
 ];
 
 /// Runs every benchmark; `progress` is told the name of each stage as it starts.

@@ -39,9 +39,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         "--duration must be > 0 s, got {}",
         args.duration
     );
-    let model = mpc_codegen::model::Model::load(&args.model)?;
+    let model = windmpc_model::Model::load(&args.model)?;
     anyhow::ensure!(
-        mpc_codegen::generate::fnv1a64(&std::fs::read_to_string(&args.model)?)
+        windmpc_model::fnv1a64(&std::fs::read_to_string(&args.model)?)
             == u64::from_str_radix(mpc_generated::generated::MODEL_HASH, 16)?,
         "{} is not the model the solver was generated from ({}); rebuild with WINDMPC_MODEL={}",
         args.model.display(),

@@ -21,7 +21,7 @@ use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow, bail};
-use mpc_codegen::model::Model;
+use windmpc_model::Model;
 
 use crate::wind::{Attitude, Motion, Pipeline, PipelineStats, RejectReason};
 

@@ -1,6 +1,7 @@
 //! `windmpc solve --case F.json`: one OCP solve with the generated solver, JSON in and out.
 //!
-//! Input: `x0` (9 numbers), `wind` (N+1 along-boom wind values, m/s), optional `xref` (9, default
+//! Input: `x0` (9 numbers), `wind` (N+1 along-boom headwind values, m/s, positive
+//! when air flows into the probe), optional `xref` (9, default
 //! the origin, level, psi = 0), optional `mode`: `"sqp"` (full SQP to convergence, default) or
 //! `"rti"` (one real-time iteration from a cold start). Output on stdout:
 //! `{"u0": [4], "status": "...", "iterations": n, "solve_us": t, "cost": c}`.

@@ -137,9 +137,9 @@ fn free_response(lin: &Linearization, dx0: Vx) -> Vec<Vx> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mpc_codegen::model::Model;
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
+    use windmpc_model::Model;
 
     fn small_spec() -> OcpSpec {
         let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();

@@ -12,7 +12,7 @@
 //! ```text
 //! p'   = v
 //! v'   = g e3 - (T/m) R(eta) e3 + F_A/m,          R = Rz(psi) Ry(theta) Rx(phi)
-//! F_A  = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w),   v^w = w [cos psi, sin psi, 0]
+//! F_A  = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w),   v^w = -w [cos psi, sin psi, 0]
 //! eta' = W(eta)^{-1} omega:  phi'   = wx + sin(phi) tan(theta) wy + cos(phi) tan(theta) wz
 //!                            theta' = cos(phi) wy - sin(phi) wz
 //!                            psi'   = (sin(phi) wy + cos(phi) wz) / cos(theta)

@@ -26,7 +26,7 @@ const NZ: usize = 13;
 /// The continuous-time model `x' = f(x, u, w)`.
 ///
 /// `p' = v`; `v' = g e3 - (T/m) R e3 + F_A/m` with `R = Rz(psi) Ry(theta) Rx(phi)` and
-/// `F_A = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w)`, `v^w = w [cos psi, sin psi, 0]`;
+/// `F_A = -1/2 rho CdA sqrt(|v - v^w|^2 + 1e-6) (v - v^w)`, `v^w = -w [cos psi, sin psi, 0]`;
 /// `eta' = W^{-1} omega`.
 pub fn ode(x: &[f64; 9], u: &[f64; 4], wind: f64, p: &PhysicalParams, gravity: f64) -> [f64; 9] {
     ode_generic(x, u, wind, p, gravity)
@@ -78,8 +78,9 @@ fn ode_generic<S: Scalar>(x: &[S; 9], u: &[S; 4], wind: f64, p: &PhysicalParams,
 
     // Thrust direction R(eta) e3 in the inertial frame.
     let re3 = [cphi * sth * cpsi + sphi * spsi, cphi * sth * spsi - sphi * cpsi, cphi * cth];
-    // Air-relative velocity with the wind along the heading, and the smooth quadratic drag.
-    let rel = [vx - S::cst(wind) * cpsi, vy - S::cst(wind) * spsi, vz];
+    // Air-relative velocity `v - v^w`, `v^w = -w Rz(psi) e1` (w the headwind into the probe),
+    // and the smooth quadratic drag.
+    let rel = [vx + S::cst(wind) * cpsi, vy + S::cst(wind) * spsi, vz];
     let speed = (rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2] + S::cst(DRAG_EPS)).sqrt();
     let drag_over_m = S::cst(-0.5 * p.air_density * p.drag_area) * speed / m;
     let t_over_m = thrust / m;

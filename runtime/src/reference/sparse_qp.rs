@@ -303,7 +303,7 @@ fn constraints(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mpc_codegen::model::Model;
+    use windmpc_model::Model;
 
     fn spec(n: usize) -> OcpSpec {
         let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();

@@ -6,7 +6,7 @@ use super::condense::{CondensedQp, linearize};
 pub use super::error::ReferenceError;
 use super::ode::{PhysicalParams, rk4_step};
 use super::sparse_qp::{SubproblemStep, solve_condensed_subproblem, solve_sparse_subproblem};
-use mpc_codegen::model::Model;
+use windmpc_model::Model;
 
 const NX: usize = 9;
 const NU: usize = 4;

@@ -2,9 +2,9 @@
 //!
 //! Plant: the model's RK4 step at Ts with the true wind held over each interval, computed by the
 //! hand-written reference implementation ([`crate::reference::rk4_step`], not the generated
-//! code, so a generator bug cannot hide in both controller and plant); the wind blows
-//! along the inertial x axis (the vehicle faces it at psi = 0), so the along-boom preview is
-//! exactly the wind. Perfect preview: `w_j = w(t_k + j Ts)`. The wind-unaware controller is the
+//! code, so a generator bug cannot hide in both controller and plant); the vehicle faces the
+//! wind at psi = 0 and the wind blows toward -x, into the probe, so the along-boom headwind
+//! preview is exactly the wind speed. Perfect preview: `w_j = w(t_k + j Ts)`. The wind-unaware controller is the
 //! same solver with a zero preview. Nothing here is tuned: the weights, bounds and physics are
 //! the model file's.
 use crate::control::Controller;

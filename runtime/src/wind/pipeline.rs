@@ -24,7 +24,7 @@ use super::ema::Ema;
 use super::rolling_max::RollingMax;
 use super::sigmoid::SigmoidWeight;
 use super::source::PressureSource;
-use mpc_codegen::model::{Model, Pitot};
+use windmpc_model::{Model, Pitot};
 
 /// A raw reading bit-identical for `pitot.stuck_window` and at least this many consecutive
 /// samples means the sensor is stuck.

@@ -16,7 +16,7 @@
 use super::airspeed::{Attitude, Motion, boom_wind_angle, tip_velocity_along_boom};
 use super::cp::CpTable;
 use super::dlvr::{Dlvr, DlvrStatus};
-use mpc_codegen::model::Model;
+use windmpc_model::Model;
 
 /// See the module doc.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,4 +1,5 @@
-//! The model file (`models/*.toml`): parsing and validation.
+//! windmpc-model: the model file (`models/*.toml`), its one schema: the types, TOML loading,
+//! validation and the content hash, shared by the generator (build time) and the runtime.
 //!
 //! One file describes one vehicle. The generator reads the prediction model, the horizon and the
 //! weights from it at build time; the runtime reads the same file for the physical parameters,
@@ -336,6 +337,12 @@ impl Model {
     }
 }
 
+/// 64-bit FNV-1a of a model file's text: identifies its content in the generated header, and
+/// lets the runtime check that a model file is the one its solver was generated from.
+pub fn fnv1a64(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
 fn err(field: &str, value: String, reason: &str) -> FieldIssue {
     FieldIssue { field: field.to_string(), value, reason: reason.to_string() }
 }
@@ -412,7 +419,7 @@ mod tests {
     use super::*;
 
     fn default_text() -> String {
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap()
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/s500.toml")).unwrap()
     }
 
     fn parse_edit(from: &str, to: &str) -> Result<Model, ModelError> {
