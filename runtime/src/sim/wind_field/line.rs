@@ -1,0 +1,258 @@
+//! Turbulence known along the mean-wind line: spectral synthesis on a grid of planes
+//! (upstream distance `x`) by time, then O(1) interpolated queries.
+//!
+//! The field is `u_c(x, t) = q_c(x, t + x / U)`: the Taylor delay `x / U` carries the flow from
+//! upstream (`x > 0`) to the vehicle (`x = 0`), and `q_c(x, s)` is what changes on the way (wind
+//! evolution). At every plane `x_p = x_min + p dx`, `q_c(x_p, .)` is a stationary Gaussian series
+//! with the one-sided spectrum `S_c(f)`; two planes `d` apart have the coherence magnitude
+//! `gamma(f, d)` of the chosen [`Coherence`] model and no phase difference.
+//!
+//! Synthesis (the spectral method of Veers (1988) that TurbSim and evoTurb use, along one line,
+//! with the Cholesky factor replaced by a circulant eigen-factorization):
+//! - the record has period `T = n dt`, frequencies `f_k = k / T`, `k = 1 .. n/2 - 1`
+//!   (no mean, no Nyquist term), amplitudes `a_k = sqrt(2 S_c(f_k) / T)`;
+//! - the phases `theta`, uniform on `[0, 2 pi)`, come from one `Xoshiro256PlusPlus` stream
+//!   per component seeded by `(seed, component)`, drawn in a fixed order (frequency, then
+//!   eigenvector): bit-identical for a seed, on every platform;
+//! - at each `f_k` the planes are correlated through the circulant embedding of their
+//!   coherence (Dietrich and Newsam 1997): the sequence `gamma(f_k, j dx)`, `j = 0 .. P - 1`,
+//!   wrapped onto a circle of `M = 2 (P - 1)` planes, has eigenvalues `lambda_m` (its FFT);
+//!   plane `p` gets `X_p = a_k sum_m sqrt(lambda_m / M) e^{i theta_m} e^{2 pi i m p / M}`, one
+//!   unit phasor per eigenvector, so `E[X_p X_q^*] = a_k^2 gamma(f_k, |p - q| dx)` exactly when
+//!   every `lambda_m >= 0`. That holds for a coherence that is convex and decreasing in `d`,
+//!   such as the exponential `simley-pao`. Kristensen's is not convex in `d`: on a
+//!   0.05 m grid its matrix has negative eigenvalues above about 1 to 3 Hz (the smallest about
+//!   -0.4 of 91 planes at 4 m/s), so no field has exactly that coherence; the synthesis keeps
+//!   the nonnegative part (`lambda_m < 0` set to 0, then all scaled so each plane keeps unit
+//!   variance), and its realized coherence falls below the formula there (`tests/wind_field.rs`
+//!   measures by how much). Cost: four FFTs of `M` points per frequency, O(P log P);
+//! - one inverse FFT (rustfft) per plane and component gives the series at `s = m dt`.
+//!
+//! Under [`Coherence::Taylor`] every plane would be the same series, so one plane is stored
+//! and the field is exactly frozen at every `x`.
+//!
+//! Queries wrap `s = t + x / U` onto the period (the record is periodic by construction, so any
+//! time is valid and the field repeats after `T`), interpolate linearly in `s` between samples
+//! and in `x` between planes, and clamp `x` to `[x_min, x_max]` (beyond it the field is the end
+//! plane's, still a valid realization, no longer evolving). Lateral and vertical position is not
+//! read: the field is the line's. Linear interpolation lowers the variance of content that
+//! changes within one step: by `cos^2(pi f dt)` at mid-sample in time, and by
+//! `(1 + gamma(f, dx)) / 2` midway between planes.
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use rustfft::FftPlanner;
+use rustfft::num_complex::Complex;
+
+use super::coherence::{Coherence, CoherenceInputs};
+
+/// Kaimal spectra of the three components (IEC 61400-1 Annex C form, one-sided, Hz):
+/// `S_c(f) = 4 sigma_c^2 (L_c / U) / (1 + 6 f L_c / U)^(5/3)`, which integrates to `sigma_c^2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kaimal {
+    /// Mean speed `U` (m/s).
+    pub mean_speed: f64,
+    /// Standard deviations of `u, v, w` (m/s).
+    pub sigma: [f64; 3],
+    /// Integral scales `L_u, L_v, L_w` (m).
+    pub length: [f64; 3],
+}
+
+impl Kaimal {
+    /// One-sided power spectral density of component `c` at `f` Hz ((m/s)^2/Hz).
+    pub fn psd(&self, c: usize, f: f64) -> f64 {
+        let tl = self.length[c] / self.mean_speed;
+        4.0 * self.sigma[c] * self.sigma[c] * tl / (1.0 + 6.0 * f * tl).powf(5.0 / 3.0)
+    }
+
+    fn coherence_inputs(&self) -> CoherenceInputs {
+        CoherenceInputs {
+            mean_speed: self.mean_speed,
+            sigma_total: self.sigma.iter().map(|s| s * s).sum::<f64>().sqrt(),
+            length_u: self.length[0],
+        }
+    }
+}
+
+/// Where and how finely the field is known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineGrid {
+    /// Nearest plane (m along +x; negative is downstream of the vehicle).
+    pub x_min: f64,
+    /// Farthest plane upstream (m).
+    pub x_max: f64,
+    /// Plane spacing (m).
+    pub dx: f64,
+    /// Sample interval in time (s).
+    pub dt: f64,
+    /// The shortest period the record may have (s); the synthesis rounds it up to an FFT size.
+    pub min_period: f64,
+}
+
+/// A synthesized turbulence record on the line (fluctuations only, zero mean).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineTurbulence {
+    advection: f64,
+    x_min: f64,
+    dx: f64,
+    planes: usize,
+    dt: f64,
+    samples: usize,
+    /// `[plane][sample][component]`, so one query reads two short runs of memory.
+    data: Vec<f32>,
+}
+
+/// The smallest even `n >= target` whose prime factors are 2, 3 and 5 (a fast FFT size).
+fn fft_size(target: usize) -> usize {
+    let mut n = target.max(2);
+    loop {
+        let mut m = n;
+        for p in [2, 3, 5] {
+            while m.is_multiple_of(p) {
+                m /= p;
+            }
+        }
+        if m == 1 && n.is_multiple_of(2) {
+            return n;
+        }
+        n += 1;
+    }
+}
+
+impl LineTurbulence {
+    /// Synthesizes one realization. The caller has checked the inputs (finite, positive
+    /// spacing and speed, `x_max >= x_min`).
+    pub fn synthesize(spec: &Kaimal, coherence: Coherence, grid: &LineGrid, seed: u64) -> LineTurbulence {
+        let n = fft_size((grid.min_period / grid.dt).ceil() as usize);
+        let df = 1.0 / (n as f64 * grid.dt);
+        let planes = match coherence {
+            Coherence::Taylor => 1,
+            _ => ((grid.x_max - grid.x_min) / grid.dx).ceil() as usize + 1,
+        };
+        // Circulant embedding of the planes' coherence: period `embed` planes along x.
+        let embed = if planes == 1 { 1 } else { 2 * (planes - 1) };
+        let nf = n / 2; // frequencies 1 .. nf - 1
+        let inputs = spec.coherence_inputs();
+        let mut planner = FftPlanner::<f64>::new();
+        let fft_x = planner.plan_fft_forward(embed);
+        let ifft_x = planner.plan_fft_inverse(embed);
+        let ifft_t = planner.plan_fft_inverse(n);
+
+        // Per frequency: sqrt(lambda_m / embed), lambda the circulant's eigenvalues (clipped at
+        // 0, renormalized to unit variance per plane).
+        let mut weights = vec![0.0; nf * embed];
+        let mut buf_x = vec![Complex::new(0.0, 0.0); embed];
+        for k in 1..nf {
+            let f = k as f64 * df;
+            for j in 0..planes {
+                let r = Complex::new(coherence.magnitude(f, j as f64 * grid.dx, &inputs), 0.0);
+                buf_x[j] = r;
+                buf_x[(embed - j) % embed] = r;
+            }
+            fft_x.process(&mut buf_x);
+            let w = &mut weights[k * embed..(k + 1) * embed];
+            let mut trace = 0.0;
+            for (wm, z) in w.iter_mut().zip(&buf_x) {
+                *wm = z.re.max(0.0);
+                trace += *wm;
+            }
+            for wm in w.iter_mut() {
+                *wm = (*wm / trace).sqrt();
+            }
+        }
+
+        let mut data = vec![0.0f32; planes * n * 3];
+        let mut series = vec![Complex::new(0.0, 0.0); planes * n];
+        // Frequencies in blocks, so the scatter into plane-major `series` writes whole lines.
+        const BLOCK: usize = 16;
+        let mut block = vec![Complex::new(0.0, 0.0); BLOCK * embed];
+        for c in 0..3 {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15u64.wrapping_mul(c as u64 + 1));
+            series.fill(Complex::new(0.0, 0.0));
+            for k0 in (1..nf).step_by(BLOCK) {
+                let kn = BLOCK.min(nf - k0);
+                for (b, row) in block.chunks_exact_mut(embed).take(kn).enumerate() {
+                    let k = k0 + b;
+                    let amp = (2.0 * spec.psd(c, k as f64 * df) * df).sqrt();
+                    for (z, wm) in row.iter_mut().zip(&weights[k * embed..(k + 1) * embed]) {
+                        let theta = std::f64::consts::TAU * rng.random::<f64>();
+                        *z = Complex::from_polar(amp * wm, theta);
+                    }
+                    ifft_x.process(row);
+                }
+                for p in 0..planes {
+                    for b in 0..kn {
+                        series[p * n + k0 + b] = block[b * embed + p];
+                    }
+                }
+            }
+            ifft_t.process(&mut series);
+            for (i, z) in series.iter().enumerate() {
+                data[i * 3 + c] = z.re as f32;
+            }
+        }
+        LineTurbulence {
+            advection: spec.mean_speed,
+            x_min: grid.x_min,
+            dx: grid.dx,
+            planes,
+            dt: grid.dt,
+            samples: n,
+            data,
+        }
+    }
+
+    /// The record's period `T` (s): the field repeats after it.
+    pub fn period(&self) -> f64 {
+        self.samples as f64 * self.dt
+    }
+
+    /// Sample interval `dt` (s).
+    pub fn sample_interval(&self) -> f64 {
+        self.dt
+    }
+
+    /// Number of planes stored (1 under Taylor's frozen turbulence).
+    pub fn planes(&self) -> usize {
+        self.planes
+    }
+
+    /// Fluctuation `[u, v, w]` (m/s) at upstream distance `x` (m) and time `t` (s): `u` along
+    /// the mean wind, `v` lateral, `w` up. O(1): two planes, two samples, no allocation.
+    pub fn fluctuation(&self, x: f64, t: f64) -> [f64; 3] {
+        let n = self.samples;
+        let s = ((t + x / self.advection) / self.dt).rem_euclid(n as f64);
+        let i0 = (s as usize).min(n - 1); // NaN casts to 0: a NaN query returns NaN, never panics
+        let a = s - i0 as f64;
+        let i1 = if i0 + 1 == n { 0 } else { i0 + 1 };
+        let (p0, b) = if self.planes == 1 {
+            (0, 0.0)
+        } else {
+            let q = ((x - self.x_min) / self.dx).clamp(0.0, (self.planes - 1) as f64);
+            let p0 = (q as usize).min(self.planes - 2);
+            (p0, q - p0 as f64)
+        };
+        let at = |p: usize, i: usize, c: usize| self.data[(p * n + i) * 3 + c] as f64;
+        std::array::from_fn(|c| {
+            let lo = at(p0, i0, c) + a * (at(p0, i1, c) - at(p0, i0, c));
+            if b == 0.0 {
+                return lo;
+            }
+            let hi = at(p0 + 1, i0, c) + a * (at(p0 + 1, i1, c) - at(p0 + 1, i0, c));
+            lo + b * (hi - lo)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fft_sizes_are_smooth_and_even() {
+        assert_eq!(fft_size(7000), 7200);
+        assert_eq!(fft_size(1), 2);
+        assert_eq!(fft_size(8192), 8192);
+        assert_eq!(fft_size(7291), 7500);
+    }
+}
