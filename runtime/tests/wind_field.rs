@@ -224,7 +224,9 @@ fn evolution_coherence_follows_each_models_formula() {
     // taken out), from cross-spectra summed over a band, 4 seeds, u, v and w; against the same
     // sums of the model (gamma S summed over the band, squared, over the summed S squared).
     // A band holds >= 4 x 3 x 20 bins: estimator bias (1 - gamma^2)^2 / M < 0.01 and spread
-    // < 0.05. Margin 0.06 absolute.
+    // < 0.03. Margin 0.06 absolute; 0.1 for `kristensen` above 0.6 Hz, where its matrix is not
+    // positive semi-definite and the synthesis realizes only its nonnegative part (module doc
+    // of `line`), measured 0.02 to 0.05 below the formula there.
     let bands = [(0.05, 0.2), (0.2, 0.6), (0.6, 1.5), (1.5, 3.0)];
     for coherence in [Coherence::SimleyPao, Coherence::Kristensen, Coherence::Taylor] {
         for d in [0.5, 1.0, 2.5] {
@@ -265,7 +267,8 @@ fn evolution_coherence_follows_each_models_formula() {
                     "{coherence} d {d} m band {:.2}-{:.2} Hz: coherence^2 {measured:.3} model {model:.3}",
                     bands[i].0, bands[i].1
                 );
-                assert!((measured - model).abs() < 0.06, "{coherence} d {d} band {i}: {measured} vs {model}");
+                let margin = if coherence == Coherence::Kristensen && bands[i].0 >= 0.6 { 0.1 } else { 0.06 };
+                assert!((measured - model).abs() < margin, "{coherence} d {d} band {i}: {measured} vs {model}");
             }
         }
     }
@@ -363,4 +366,21 @@ fn bad_configs_name_the_field() {
     assert!(e.to_string().contains("x_max = -2"), "{e}");
     let e = FanGust::new(&FanGustConfig { jet_radius: f64::NAN, ..FanGustConfig::default() }).unwrap_err();
     assert_eq!(e.field, "jet_radius");
+}
+
+#[test]
+fn one_seed_shares_its_large_eddies_across_coherence_models() {
+    // The phases of a seed are the same under every model, so `taylor` and `simley-pao` of one
+    // seed share the mean-eigenvector part of the field: at the vehicle their u series are
+    // correlated (measured 0.82 to 0.85 at 4 m/s, seeds 21-24; margin: > 0.65). Two independent 72 s records
+    // dominated by a few slow eddies have a sample correlation of spread ~0.3 around 0, so a
+    // single seed's 0.65 is not chance.
+    let series = |coherence, seed| record(&field(4.0, coherence, seed), 0.0, 0.0)[0].clone();
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+    for seed in [21, 22, 23, 24] {
+        let (a, b) = (series(Coherence::Taylor, seed), series(Coherence::SimleyPao, seed));
+        let rho = dot(&a, &b) / (dot(&a, &a) * dot(&b, &b)).sqrt();
+        println!("seed {seed}: taylor vs simley-pao at the vehicle, rho {rho:.3}");
+        assert!(rho > 0.65, "seed {seed}: {rho}");
+    }
 }

@@ -11,7 +11,8 @@
 //! with the Cholesky factor replaced by a circulant eigen-factorization):
 //! - the record has period `T = n dt`, frequencies `f_k = k / T`, `k = 1 .. n/2 - 1`
 //!   (no mean, no Nyquist term), amplitudes `a_k = sqrt(2 S_c(f_k) / T)`;
-//! - the phases `theta`, uniform on `[0, 2 pi)`, come from one `Xoshiro256PlusPlus` stream
+//! - the unit phasors `e^{i theta}`, `theta` uniform on `[0, 2 pi)` (a point uniform on the unit
+//!   disk, normalized), come from one `Xoshiro256PlusPlus` stream
 //!   per component seeded by `(seed, component)`, drawn in a fixed order (frequency, then
 //!   eigenvector): bit-identical for a seed, on every platform;
 //! - at each `f_k` the planes are correlated through the circulant embedding of their
@@ -29,7 +30,11 @@
 //! - one inverse FFT (rustfft) per plane and component gives the series at `s = m dt`.
 //!
 //! Under [`Coherence::Taylor`] every plane would be the same series, so one plane is stored
-//! and the field is exactly frozen at every `x`.
+//! and the field is exactly frozen at every `x`. The phases drawn for a seed do not depend on
+//! the model (the embedding's size is the grid's), so the Taylor field of a seed is the
+//! mean-eigenvector part of the evolving fields of that seed: common random numbers across
+//! coherence models too, and at low frequency, where the energy is, that part carries most
+//! of the variance.
 //!
 //! Queries wrap `s = t + x / U` onto the period (the record is periodic by construction, so any
 //! time is valid and the field repeats after `T`), interpolate linearly in `s` between samples
@@ -102,6 +107,20 @@ pub struct LineTurbulence {
     data: Vec<f32>,
 }
 
+/// `e^{i theta}` with `theta` uniform on `[0, 2 pi)`: a point uniform on the unit disk
+/// (rejection from the square), normalized. Exact, and cheaper than a `sin_cos`.
+fn unit_phasor(rng: &mut Xoshiro256PlusPlus) -> Complex<f64> {
+    loop {
+        let x = 2.0 * rng.random::<f64>() - 1.0;
+        let y = 2.0 * rng.random::<f64>() - 1.0;
+        let r2 = x * x + y * y;
+        if r2 > 1e-12 && r2 <= 1.0 {
+            let inv = 1.0 / r2.sqrt();
+            return Complex::new(x * inv, y * inv);
+        }
+    }
+}
+
 /// The smallest even `n >= target` whose prime factors are 2, 3 and 5 (a fast FFT size).
 fn fft_size(target: usize) -> usize {
     let mut n = target.max(2);
@@ -125,12 +144,11 @@ impl LineTurbulence {
     pub fn synthesize(spec: &Kaimal, coherence: Coherence, grid: &LineGrid, seed: u64) -> LineTurbulence {
         let n = fft_size((grid.min_period / grid.dt).ceil() as usize);
         let df = 1.0 / (n as f64 * grid.dt);
-        let planes = match coherence {
-            Coherence::Taylor => 1,
-            _ => ((grid.x_max - grid.x_min) / grid.dx).ceil() as usize + 1,
-        };
-        // Circulant embedding of the planes' coherence: period `embed` planes along x.
-        let embed = if planes == 1 { 1 } else { 2 * (planes - 1) };
+        let grid_planes = (((grid.x_max - grid.x_min) / grid.dx).ceil() as usize + 1).max(2);
+        // Circulant embedding of the planes' coherence: period `embed` planes along x. Its size
+        // is the grid's under every model, so the phases drawn for a seed are the same.
+        let embed = 2 * (grid_planes - 1);
+        let planes = if coherence == Coherence::Taylor { 1 } else { grid_planes };
         let nf = n / 2; // frequencies 1 .. nf - 1
         let inputs = spec.coherence_inputs();
         let mut planner = FftPlanner::<f64>::new();
@@ -139,10 +157,16 @@ impl LineTurbulence {
         let ifft_t = planner.plan_fft_inverse(n);
 
         // Per frequency: sqrt(lambda_m / embed), lambda the circulant's eigenvalues (clipped at
-        // 0, renormalized to unit variance per plane).
+        // 0, renormalized to unit variance per plane). Under Taylor (coherence 1) exactly the
+        // mean eigenvector: every plane is the same series.
         let mut weights = vec![0.0; nf * embed];
         let mut buf_x = vec![Complex::new(0.0, 0.0); embed];
         for k in 1..nf {
+            let w = &mut weights[k * embed..(k + 1) * embed];
+            if coherence == Coherence::Taylor {
+                w[0] = 1.0;
+                continue;
+            }
             let f = k as f64 * df;
             for j in 0..planes {
                 let r = Complex::new(coherence.magnitude(f, j as f64 * grid.dx, &inputs), 0.0);
@@ -150,7 +174,6 @@ impl LineTurbulence {
                 buf_x[(embed - j) % embed] = r;
             }
             fft_x.process(&mut buf_x);
-            let w = &mut weights[k * embed..(k + 1) * embed];
             let mut trace = 0.0;
             for (wm, z) in w.iter_mut().zip(&buf_x) {
                 *wm = z.re.max(0.0);
@@ -175,10 +198,13 @@ impl LineTurbulence {
                     let k = k0 + b;
                     let amp = (2.0 * spec.psd(c, k as f64 * df) * df).sqrt();
                     for (z, wm) in row.iter_mut().zip(&weights[k * embed..(k + 1) * embed]) {
-                        let theta = std::f64::consts::TAU * rng.random::<f64>();
-                        *z = Complex::from_polar(amp * wm, theta);
+                        *z = unit_phasor(&mut rng) * (amp * wm);
                     }
-                    ifft_x.process(row);
+                    if planes == 1 {
+                        row[0] = row.iter().sum(); // plane 0 of the inverse FFT
+                    } else {
+                        ifft_x.process(row);
+                    }
                 }
                 for p in 0..planes {
                     for b in 0..kn {
@@ -221,7 +247,8 @@ impl LineTurbulence {
     /// the mean wind, `v` lateral, `w` up. O(1): two planes, two samples, no allocation.
     pub fn fluctuation(&self, x: f64, t: f64) -> [f64; 3] {
         let n = self.samples;
-        let s = ((t + x / self.advection) / self.dt).rem_euclid(n as f64);
+        let raw = (t + x / self.advection) / self.dt;
+        let s = raw - (raw / n as f64).floor() * n as f64; // wrapped onto [0, n]
         let i0 = (s as usize).min(n - 1); // NaN casts to 0: a NaN query returns NaN, never panics
         let a = s - i0 as f64;
         let i1 = if i0 + 1 == n { 0 } else { i0 + 1 };
