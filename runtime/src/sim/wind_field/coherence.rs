@@ -7,20 +7,29 @@
 //! ([`super::line`]) uses the magnitude `gamma = sqrt(gamma^2)` in the cross-spectral matrix, as
 //! evoTurb does (`Cohx = sqrt(Cohx_squared)` in its `CalcCohx.m`).
 //!
-//! | name (`--coherence`) | `gamma^2(f, d)` | source |
-//! | --- | --- | --- |
-//! | `taylor` | `1` | Taylor (1938), frozen turbulence: no evolution |
-//! | `simley-pao` (default) | `exp(-a sqrt((f d / U)^2 + (b d)^2))`, `a = 8.4 sigma_total / U + 0.05`, `b = 0.25 L_u^-1.24` (1/m) | Simley and Pao (2015, ACC, doi 10.1109/ACC.2015.7171906), eqs. 4 and 7; evoTurb `Exp-Simley` |
-//! | `kristensen` | `exp(-2 alpha G(xi)) (1 - exp(-1 / (2 alpha^m xi^2)))^2`, `xi = f L_u / U`, `alpha = (sigma_total / U)(d / L_u)`, `m = 2` if `alpha <= 1` else `1`, `G(xi) = 33^(-2/3) (33 xi)^2 (33 xi + 3/11)^(1/2) / (33 xi + 1)^(11/6)` | Kristensen (1979, Boundary-Layer Meteorology 16, 145-153), eqs. 20 and 29; evoTurb `Kristensen` |
+//! The models, by the name `--coherence` takes:
+//! - `taylor`: `gamma^2 = 1`. Taylor (1938), frozen turbulence: no evolution.
+//! - `simley-pao` (the default): `gamma^2 = exp(-a sqrt((f d / U)^2 + (b d)^2))` with
+//!   `a = 8.4 sigma_total / U + 0.05` and `b = 0.25 L_u^-1.24` (1/m). Simley and Pao (2015),
+//!   "A longitudinal spatial coherence model for wind evolution based on large-eddy
+//!   simulation", ACC, doi 10.1109/ACC.2015.7171906, eqs. 4 and 7; evoTurb's `Exp-Simley`.
+//! - `kristensen`: `gamma^2 = exp(-2 alpha G(xi)) (1 - exp(-1 / (2 alpha^m xi^2)))^2` with
+//!   `xi = f L_u / U`, `alpha = (sigma_total / U)(d / L_u)`, `m = 2` if `alpha <= 1` else 1,
+//!   `G(xi) = 33^(-2/3) (33 xi)^2 (33 xi + 3/11)^(1/2) / (33 xi + 1)^(11/6)`. Kristensen
+//!   (1979), "On longitudinal spectral coherence", Boundary-Layer Meteorology 16, 145-153,
+//!   eqs. 20 and 29; evoTurb's `Kristensen`.
 //!
 //! `sigma_total = sqrt(sigma_u^2 + sigma_v^2 + sigma_w^2)`, `L_u` the longitudinal integral
 //! scale (`8.1 Lambda_1` in the IEC field), `U` the mean speed.
 //!
-//! Range of validity: Simley and Pao fitted large-eddy simulations of turbine-scale flow and
-//! Kristensen's model was checked against tower data, both at separations of tens of metres;
-//! a boom is 0.25-2.5 m. At these separations the models are extrapolations, and they disagree:
-//! this is why the choice is named and the sweep reports it. The fits are for the longitudinal
-//! component `u`; the field applies the same coherence to `v` and `w`.
+//! Range of validity: Simley and Pao fitted large-eddy simulations of turbine-scale flow at
+//! separations of tens of metres; Kristensen's model comes from an argument on the lifetime of
+//! eddies (evoTurb: "based on physical deduction") and is applied at those separations too. A
+//! boom is 0.25-2.5 m. At these separations both are extrapolations, and they disagree: for
+//! class A at 4 m/s and `d = 1 m`, `gamma^2` over 0.6-1.5 Hz is 0.39 under `simley-pao` and 0.85
+//! under `kristensen` (`tests/wind_field.rs`). This is why the choice is named and the sweep
+//! reports it. Both are written for the longitudinal component `u`; the field applies the same
+//! coherence to `v` and `w`.
 
 use std::fmt;
 use std::str::FromStr;

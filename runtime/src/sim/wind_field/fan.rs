@@ -22,21 +22,26 @@
 //! `axis_spread N` laterally and vertically, and the turbulence has its own phases. So the
 //! non-uniform profile adds to the spread, as the paper says it did.
 //!
-//! # Assumptions (not from the paper; every one is a field of [`FanGustConfig`])
+//! # Numbers
+//!
+//! Two come from the paper (marked); every other one is an assumption, named here and set by
+//! a field of [`FanGustConfig`].
 //!
 //! | number | default | why |
 //! | --- | --- | --- |
-//! | plateau speed on the axis at the hover point, low / high | 2.0 / 4.0 m/s | the paper's "approximately 2" and "approximately 4 m/s" |
-//! | fan distance | 2.5 m | the paper |
-//! | centreline speed independent of x between fan and vehicle | | 2.5 m is about 2.5 fan diameters, inside a free jet's potential core (about 5 diameters) |
-//! | front speed ratio `k_front` | 1.0 | the front is carried by the flow behind it at the plateau speed, the Taylor assumption the preview itself makes (`tau = D / V`); a starting jet's head is known to travel slower, so lower it to test a preview that arrives early |
-//! | rise time `T_rise` (0 to 100 %) | 0.5 s | a sheet pulled away by hand in a few tenths of a second plus mixing at the jet head |
-//! | nominal `t_open`, jitter | 3.0 s, +-0.5 s | time to settle in hover before the gust; the runs are aligned on onset anyway |
+//! | plateau speed on the axis at the hover point, low / high | 2.0 / 4.0 m/s | paper: "approximately 2" and "approximately 4 m/s" |
+//! | fan distance | 2.5 m | paper |
+//! | jet axis through the hover point (up to the offset spread) | | the fan is aimed at the drone |
+//! | centreline speed the same from fan to vehicle | | a round free jet keeps it for about 4 to 6 diameters (its potential core) and a 13 000 CFM fan is about 1 m across; a fan's swirling jet keeps it less far, so this is optimistic |
+//! | front speed ratio `k_front` | 1.0 | the front is carried at the speed of the flow behind it, the Taylor assumption the preview itself makes (`tau = D / V`); a starting jet's head may travel slower: lower it to give the preview an arrival that comes later than it predicts |
+//! | rise time `T_rise` (0 to 100 %) | 0.5 s | a sheet pulled away by hand in a few tenths of a second, plus mixing at the jet head |
+//! | nominal `t_open`, jitter | 3.0 s, +-0.5 s | time to settle in hover first; the runs are aligned on onset anyway |
 //! | plateau spread `speed_spread` | 5 % (1 sigma) | fan speed and room repeatability |
-//! | jet radius `R` (Gaussian e-folding) | 0.6 m | a 13 000 CFM drum fan is about 1 m across; at 2.5 m its jet has spread to about that radius |
+//! | jet radius `R` (Gaussian e-folding) | 0.6 m | the fan's radius plus the spreading of its jet over 2.5 m |
 //! | axis offset `axis_spread` | 0.1 m (1 sigma, y and z each) | the drone is placed by hand in front of the fan |
-//! | turbulence intensity | 5 % of `U_p` in each component | "small turbulence": a fan jet a few diameters out |
+//! | turbulence intensity | 5 % of `U_p` in each component | "small turbulence" in the jet a few diameters out |
 //! | turbulence integral scale | 0.5 m, all components | about half the fan diameter |
+//! | turbulence record period | `duration` = 30 s | longer than a gust run; the record repeats after it |
 
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};

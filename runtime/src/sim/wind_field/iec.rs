@@ -1,7 +1,8 @@
 //! Gusty outdoor wind: the IEC 61400-1 (Ed. 3) normal turbulence model with Kaimal spectra,
 //! known along the mean-wind line by Taylor's hypothesis plus wind evolution.
 //!
-//! Parameters (IEC 61400-1 Ed. 3, sections 6.3.1.3 and Annex B/C; facts.md section 5.1):
+//! Parameters (IEC 61400-1 Ed. 3: the normal turbulence model and the Kaimal model of its
+//! turbulence annex; as evoTurb's `CalcCohx.m` and TurbSim's `Spec_IECKAI` implement them):
 //! - `sigma_1 = I_ref (0.75 V_hub + b)`, `b = 5.6 m/s`, `I_ref` = 0.16 (class A), 0.14 (B),
 //!   0.12 (C); `sigma_2 = 0.8 sigma_1` (lateral), `sigma_3 = 0.5 sigma_1` (vertical);
 //! - turbulence scale parameter `Lambda_1 = 0.7 z` for `z < 60 m` (42 m above);
@@ -9,14 +10,17 @@
 //! - Kaimal spectra `S_k(f) = 4 sigma_k^2 (L_k / V) / (1 + 6 f L_k / V)^(5/3)` ([`Kaimal`]).
 //!
 //! Height: the vehicle hovers at `z` = 2 m (the paper's simulations), far below the hub heights
-//! the standard was written for, and `z` is used as the hub height as it stands:
-//! `Lambda_1 = 1.4 m`, `L_u = 11.3 m`, `L_v = 3.8 m`, `L_w = 0.92 m`. This is not an
-//! extrapolation of the length scale: with `L_1 = 8.1 * 0.7 z`, `6 f L_1 / V = 34 f z / V`, so
-//! the IEC form is Kaimal's (1972) surface-layer spectrum, `(1 + 33 f z / U)^(-5/3)`, at
-//! height `z`, where it was measured. The standard deviations are not scaled with height (the
-//! standard's are not, and surface-layer `sigma_u ~ 2.5 u_*` is nearly height-independent);
-//! `I_ref (0.75 V + 5.6)` is the 90 % quantile at `V`, so the field is gustier than a median
-//! site, as the paper's class A fields were.
+//! the standard was written for (the paper does not say which hub height its TurbSim fields
+//! used). The field takes `z` as the hub height as it stands: `Lambda_1 = 1.4 m`,
+//! `L_u = 11.3 m`, `L_v = 3.8 m`, `L_w = 0.92 m`. That is the natural reading rather than a
+//! stretch: with `L_1 = 8.1 * 0.7 z`, `6 f L_1 / V = 34 f z / V`, so the IEC form is Kaimal's
+//! (1972) surface-layer spectrum, `(1 + 33 f z / U)^(-5/3)`, whose scaling with `z` is
+//! surface-layer similarity (measured at a few to tens of metres; 2 m is at its lower edge,
+//! where roughness and the ground start to matter). The standard deviations are not scaled
+//! with height (the standard's are not, and surface-layer `sigma_u ~ 2.5 u_*` is nearly
+//! height-independent); `I_ref (0.75 V + 5.6)` is the 90 % quantile at `V`, so the field is
+//! gustier than a median site, as the paper's class A fields were. The small scales make the
+//! spectra broad: at 10 m/s `L_w / V = 0.09 s`.
 //!
 //! The field is [`LineTurbulence`] with those spectra, advected at `V_hub` toward `-x`. Air
 //! velocity (NED) at `p` and `t`: `[-(V + u), v, -w]`, with `u, v, w` the fluctuation of
@@ -27,13 +31,16 @@
 //! vehicle and at the probe is, if anything, too well correlated.
 //!
 //! The record's period is the smallest FFT size at `dt` that covers `duration` plus the Taylor
-//! delay across the grid (`(x_max - x_min) / V`): within the run the field does not repeat. The
-//! variance of frequencies below `1 / period` is not synthesized (it would be a drift of the
-//! mean wind over the run): with a 70 s run at 4 m/s, `sigma_u` is about 3 % below `sigma_1`.
+//! delay across the grid (`(x_max - x_min) / V`): within the run the field does not repeat.
+//! What the record does not hold, and what the measured standard deviations show
+//! (`tests/wind_field.rs`, 70 s, class A): frequencies below `1 / period` (a drift of the mean
+//! wind over the run; `sigma_u` 3 to 5 % below `sigma_1` at 4 m/s) and above the Nyquist
+//! frequency `1 / (2 dt)` (11 % of `sigma_w^2` at 10 m/s with `dt = 0.01 s`: `sigma_w` 5 to 8 %
+//! low, with interpolation). Both are outside what a hovering multirotor responds to.
 
 use super::coherence::Coherence;
 use super::line::{Kaimal, LineGrid, LineTurbulence};
-use super::{WindField, WindFieldError, check_positive, check_range};
+use super::{WindField, WindFieldError, check_range};
 
 /// IEC 61400-1 turbulence class (the reference turbulence intensity `I_ref`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -70,7 +77,7 @@ pub struct IecConfig {
     pub height: f64,
     /// Longitudinal coherence (wind evolution) model.
     pub coherence: Coherence,
-    /// Simulated time the field must cover without repeating (s, > 0).
+    /// Simulated time the field must cover without repeating (s, 0.01 to 3600).
     pub duration: f64,
     /// Random seed; the same seed gives a bit-identical field.
     pub seed: u64,
@@ -78,9 +85,9 @@ pub struct IecConfig {
     pub x_min: f64,
     /// Farthest point known upstream (m; the longest boom plus drift).
     pub x_max: f64,
-    /// Plane spacing along x (m).
+    /// Plane spacing along x (m, 0.005 to 1).
     pub dx: f64,
-    /// Sample interval in time (s).
+    /// Sample interval in time (s, 1e-4 to 0.1).
     pub dt: f64,
 }
 
@@ -114,8 +121,8 @@ impl IecTurbulence {
     pub fn new(config: &IecConfig) -> Result<IecTurbulence, WindFieldError> {
         check_range("mean_speed", config.mean_speed, 0.5, 50.0)?;
         check_range("height", config.height, 0.5, 200.0)?;
-        check_positive("duration", config.duration)?;
-        check_positive("dx", config.dx)?;
+        check_range("duration", config.duration, 0.01, 3600.0)?;
+        check_range("dx", config.dx, 0.005, 1.0)?;
         check_range("dt", config.dt, 1e-4, 0.1)?;
         check_range("x_min", config.x_min, -100.0, 100.0)?;
         check_range("x_max", config.x_max, config.x_min, 100.0)?;

@@ -12,9 +12,9 @@
 //! - the record has period `T = n dt`, frequencies `f_k = k / T`, `k = 1 .. n/2 - 1`
 //!   (no mean, no Nyquist term), amplitudes `a_k = sqrt(2 S_c(f_k) / T)`;
 //! - the unit phasors `e^{i theta}`, `theta` uniform on `[0, 2 pi)` (a point uniform on the unit
-//!   disk, normalized), come from one `Xoshiro256PlusPlus` stream
-//!   per component seeded by `(seed, component)`, drawn in a fixed order (frequency, then
-//!   eigenvector): bit-identical for a seed, on every platform;
+//!   disk, normalized), come from one `Xoshiro256PlusPlus` stream per component seeded by
+//!   `(seed, component)`, drawn in a fixed order (frequency, then
+//!   eigenvector), the same on every platform;
 //! - at each `f_k` the planes are correlated through the circulant embedding of their
 //!   coherence (Dietrich and Newsam 1997): the sequence `gamma(f_k, j dx)`, `j = 0 .. P - 1`,
 //!   wrapped onto a circle of `M = 2 (P - 1)` planes, has eigenvalues `lambda_m` (its FFT);
@@ -38,9 +38,9 @@
 //!
 //! Queries wrap `s = t + x / U` onto the period (the record is periodic by construction, so any
 //! time is valid and the field repeats after `T`), interpolate linearly in `s` between samples
-//! and in `x` between planes, and clamp `x` to `[x_min, x_max]` (beyond it the field is the end
-//! plane's, still a valid realization, no longer evolving). Lateral and vertical position is not
-//! read: the field is the line's. Linear interpolation lowers the variance of content that
+//! and in `x` between planes, and clamp `x` to the grid, which covers `[x_min, x_max]` (beyond
+//! it the field is the end plane's, still a valid realization, no longer evolving). Lateral and
+//! vertical position is not read: the field is the line's. Linear interpolation lowers the variance of content that
 //! changes within one step: by `cos^2(pi f dt)` at mid-sample in time, and by
 //! `(1 + gamma(f, dx)) / 2` midway between planes.
 
@@ -144,7 +144,7 @@ impl LineTurbulence {
     pub fn synthesize(spec: &Kaimal, coherence: Coherence, grid: &LineGrid, seed: u64) -> LineTurbulence {
         let n = fft_size((grid.min_period / grid.dt).ceil() as usize);
         let df = 1.0 / (n as f64 * grid.dt);
-        let grid_planes = (((grid.x_max - grid.x_min) / grid.dx).ceil() as usize + 1).max(2);
+        let grid_planes = (((grid.x_max - grid.x_min) / grid.dx - 1e-9).ceil().max(1.0) as usize + 1).max(2);
         // Circulant embedding of the planes' coherence: period `embed` planes along x. Its size
         // is the grid's under every model, so the phases drawn for a seed are the same.
         let embed = 2 * (grid_planes - 1);
@@ -274,6 +274,40 @@ impl LineTurbulence {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn small(coherence: Coherence) -> LineTurbulence {
+        let spec = Kaimal { mean_speed: 4.0, sigma: [1.0, 0.8, 0.5], length: [11.0, 3.8, 0.9] };
+        let grid = LineGrid { x_min: -0.5, x_max: 1.0, dx: 0.1, dt: 0.01, min_period: 10.0 };
+        LineTurbulence::synthesize(&spec, coherence, &grid, 3)
+    }
+
+    #[test]
+    fn queries_wrap_in_time_clamp_in_x_and_never_panic() {
+        let line = small(Coherence::SimleyPao);
+        let period = line.period();
+        let a = line.fluctuation(0.3, 1.234);
+        let b = line.fluctuation(0.3, 1.234 + 3.0 * period);
+        let c = line.fluctuation(0.3, 1.234 - period);
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() < 1e-9 && (a[i] - c[i]).abs() < 1e-9, "{a:?} {b:?} {c:?}");
+        }
+        // Beyond the grid, the end plane (at its own Taylor time).
+        let far = line.fluctuation(5.0, 2.0 - 5.0 / 4.0);
+        let end = line.fluctuation(1.0, 2.0 - 1.0 / 4.0);
+        assert_eq!(far, end);
+        assert!(line.fluctuation(f64::NAN, 1.0).iter().all(|v| v.is_nan()));
+        assert!(line.fluctuation(0.0, f64::NAN).iter().all(|v| v.is_nan()));
+        assert!(line.fluctuation(0.0, f64::INFINITY).iter().all(|v| v.is_nan()));
+        assert!(line.fluctuation(0.0, 1e300).iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn taylor_stores_one_plane_and_is_frozen() {
+        let line = small(Coherence::Taylor);
+        assert_eq!(line.planes(), 1);
+        assert_eq!(small(Coherence::Kristensen).planes(), 16);
+        assert_eq!(line.fluctuation(0.8, 3.0), line.fluctuation(0.0, 3.0 + 0.8 / 4.0));
+    }
 
     #[test]
     fn fft_sizes_are_smooth_and_even() {

@@ -5,8 +5,10 @@
 //! blows toward `-x`: a field of mean speed `U` has mean air velocity `-U e1`, which the probe
 //! reads as a headwind of `+U` (the project's sign, `v^w = -w Rz(psi) e1`).
 //!
-//! Every field is deterministic given its seed (bit-identical on every platform: phases and
-//! spreads come from `Xoshiro256PlusPlus`), `Send + Sync`, and cheap to query: the closed loop
+//! Every field is deterministic given its seed: the phases and spreads come from
+//! `Xoshiro256PlusPlus`, the same on every platform, and the same seed gives a bit-identical
+//! field on one build and machine (rustfft picks its SIMD path from the CPU, so another CPU may
+//! differ in the last bits). Fields are `Send + Sync` and cheap to query: the closed loop
 //! asks for the wind at the vehicle and at the probe tip at every plant step, and a query is a
 //! few loads and multiplies, no allocation, no panic (a NaN position or time gives NaN).
 //!
