@@ -47,14 +47,23 @@
 //! IEC field is the only costly step (an FFT per plane and component, once per field: build it
 //! once per mean wind and seed and share it by reference).
 
+// The fields (rand, rustfft) are the simulator's; the trait and `Steady` stay in the lean build.
+#[cfg(feature = "simulator")]
 pub mod coherence;
+#[cfg(feature = "simulator")]
 pub mod fan;
+#[cfg(feature = "simulator")]
 pub mod iec;
+#[cfg(feature = "simulator")]
 pub mod line;
 
+#[cfg(feature = "simulator")]
 pub use coherence::{Coherence, UnknownCoherence};
+#[cfg(feature = "simulator")]
 pub use fan::{FanGust, FanGustConfig, FanSetting};
+#[cfg(feature = "simulator")]
 pub use iec::{IecClass, IecConfig, IecTurbulence};
+#[cfg(feature = "simulator")]
 pub use line::{Kaimal, LineTurbulence};
 
 /// A wind field: the air's velocity at a point and time.
@@ -96,6 +105,7 @@ pub struct WindFieldError {
 }
 
 /// `value` finite and in `[lo, hi]`.
+#[cfg(feature = "simulator")]
 fn check_range(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), WindFieldError> {
     if value.is_finite() && (lo..=hi).contains(&value) {
         Ok(())
@@ -105,6 +115,7 @@ fn check_range(field: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), 
 }
 
 /// `value` finite and > 0.
+#[cfg(feature = "simulator")]
 fn check_positive(field: &'static str, value: f64) -> Result<(), WindFieldError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -113,7 +124,7 @@ fn check_positive(field: &'static str, value: f64) -> Result<(), WindFieldError>
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "simulator"))]
 mod tests {
     use super::*;
 
