@@ -23,6 +23,13 @@ fn main() {
     if let Err(e) = mpc_codegen::write_if_changed(&out, &generated.source) {
         fail(&format!("cannot write {}: {e}", out.display()));
     }
+
+    // The same model as instruction tapes (data, not code), for the interpreted baseline.
+    let tape = mpc_codegen::tape::emit(&mpc_codegen::tape::model_tapes(&model), &label);
+    let tape_out = out.with_file_name("model_tape.rs");
+    if let Err(e) = mpc_codegen::write_if_changed(&tape_out, &tape) {
+        fail(&format!("cannot write {}: {e}", tape_out.display()));
+    }
 }
 
 fn fail(message: &str) -> ! {

@@ -25,6 +25,7 @@ pub mod emit;
 pub mod expr;
 pub mod generate;
 pub mod quadrotor;
+pub mod tape;
 
 /// The model file schema lives in its own crate (`models/`), shared with the runtime.
 pub use windmpc_model as model;

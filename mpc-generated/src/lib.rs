@@ -46,6 +46,13 @@ pub mod generated {
     include!(concat!(env!("OUT_DIR"), "/solver_generated.rs"));
 }
 
+/// The model's RK4 step and its Jacobians as instruction tapes (`static` data lowered by
+/// `mpc_codegen::tape` from the graphs the generated code comes from), for the interpreted
+/// baseline that evaluates them at run time.
+pub mod tape {
+    include!(concat!(env!("OUT_DIR"), "/model_tape.rs"));
+}
+
 pub mod flops;
 pub mod qp;
 mod solver;
