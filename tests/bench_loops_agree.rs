@@ -1,38 +1,85 @@
-//! On the benchmark loops, the generated solver and the generic reference command the same
-//! inputs (< 1e-6) at every step: the speed comparison compares equals.
-use mpc_generated::{NX, Params, Solver};
-use windmpc::reference::{OcpSpec, ReferenceSqp};
-use windmpc::sim::nominal::{Preview, gusts_around, run_with};
+//! The benchmark's own loops (`windmpc::bench::loops`) compare equals: on both loops, at every
+//! step, the generated solver and its baselines command the same inputs, and the bench's
+//! reading of a constrained step (an input or a bounded state at its bound) is the QP's working
+//! set being non-empty.
+use mpc_generated::Params;
+use windmpc::bench::loops::{self, SolverRun, max_input_difference};
+use windmpc::bench::{SCENARIOS, Scenario};
+use windmpc::reference::OcpSpec;
 use windmpc_model::Model;
 
-fn both_loops(x0: [f64; NX], mean_wind: f64, duration: f64) -> f64 {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap();
-    let params = Params::default();
-    let mut solver = Solver::new(params);
-    let ours = run_with(params, duration, x0, gusts_around(mean_wind), Preview::Perfect, |x, w| {
-        let report = solver.rti_step(x, w, &[0.0; NX]);
-        assert!(report.status.is_usable(), "{report:?}");
-        (solver.u0(), false)
-    });
-    let mut reference = ReferenceSqp::new(OcpSpec::from_model(&model));
-    let theirs = run_with(params, duration, x0, gusts_around(mean_wind), Preview::Perfect, |x, w| {
-        (reference.rti_step(x, w, &[0.0; NX]).unwrap().u0, false)
-    });
-    ours.inputs
-        .iter()
-        .zip(&theirs.inputs)
-        .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).abs()))
-        .fold(0.0, f64::max)
+/// The model the solver was built from (`WINDMPC_MODEL`).
+fn spec(sc: &Scenario) -> OcpSpec {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(mpc_generated::generated::MODEL_FILE);
+    sc.spec(&OcpSpec::from_model(&Model::load(&path).unwrap()))
+}
+
+fn params(spec: &OcpSpec) -> Params {
+    Params { mass: spec.params.mass, drag_area: spec.params.drag_area, air_density: spec.params.air_density }
+}
+
+type Loop = fn(Params, &OcpSpec, &Scenario, f64) -> SolverRun;
+
+/// Largest |u0 difference| between the generated solver and `baseline` over `duration` s of
+/// loop `k`, both without a failure.
+fn agreement(k: usize, baseline: Loop, duration: f64) -> f64 {
+    let sc = &SCENARIOS[k];
+    let spec = spec(sc);
+    let generated = loops::generated(params(&spec), &spec, sc, duration);
+    let other = baseline(params(&spec), &spec, sc, duration);
+    assert_eq!((generated.result.failures, other.result.failures), (0, 0), "{}", sc.name);
+    max_input_difference(&generated.result, &other.result)
 }
 
 #[test]
-fn acados_comparable_loop_inputs_agree() {
-    let diff = both_loops([0.0; NX], 4.0, 4.0);
-    assert!(diff < 1e-6, "max |u0 difference| = {diff:e}");
+fn generic_reference_agrees_on_both_loops() {
+    for k in 0..SCENARIOS.len() {
+        let diff = agreement(k, loops::generic, 4.0);
+        assert!(diff < 1e-6, "{}: max |u0 difference| = {diff:e}", SCENARIOS[k].name);
+    }
 }
 
+/// Same algorithm, same operations up to the order of sums: agreement to rounding.
 #[test]
-fn constrained_loop_inputs_agree() {
-    let diff = both_loops([-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0, 4.0);
-    assert!(diff < 1e-6, "max |u0 difference| = {diff:e}");
+fn interpreted_baseline_agrees_on_both_loops() {
+    for k in 0..SCENARIOS.len() {
+        let diff = agreement(k, loops::interpreted, 20.0);
+        assert!(diff < 1e-9, "{}: max |u0 difference| = {diff:e}", SCENARIOS[k].name);
+    }
+}
+
+/// clarabel at its default tolerances (1e-8): the inputs agree to 1e-6 (measured ~2e-8).
+#[test]
+fn sparse_clarabel_baseline_agrees_on_both_loops() {
+    for k in 0..SCENARIOS.len() {
+        let diff = agreement(k, loops::sparse_clarabel, 4.0);
+        assert!(diff < 1e-6, "{}: max |u0 difference| = {diff:e}", SCENARIOS[k].name);
+    }
+}
+
+/// The constrained-step count of `windmpc bench` reads activity off the generated iterate; the
+/// interpreted solver reports its QP's working set. They agree at every step, and the
+/// constrained loop is constrained throughout (in each quarter of a 70 s run), the
+/// acados-comparable loop never.
+#[test]
+fn constrained_steps_are_the_steps_with_a_working_set() {
+    for (k, sc) in SCENARIOS.iter().enumerate() {
+        let spec = spec(sc);
+        let generated = loops::generated(params(&spec), &spec, sc, 70.0);
+        let interpreted = loops::interpreted(params(&spec), &spec, sc, 70.0);
+        assert_eq!(generated.active.len(), interpreted.active.len());
+        for (step, (g, i)) in generated.active.iter().zip(&interpreted.active).enumerate() {
+            assert_eq!(g, i, "{}: step {step}: bound at the iterate {g}, QP working set non-empty {i}", sc.name);
+        }
+        let quarters: Vec<usize> = generated
+            .active
+            .chunks(generated.active.len().div_ceil(4))
+            .map(|q| q.iter().filter(|a| **a).count())
+            .collect();
+        if k == 0 {
+            assert_eq!(quarters, [0, 0, 0, 0], "{}", sc.name);
+        } else {
+            assert!(quarters.iter().all(|&c| c > 0), "{}: constrained steps per quarter {quarters:?}", sc.name);
+        }
+    }
 }

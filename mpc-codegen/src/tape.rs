@@ -188,7 +188,8 @@ impl Tape {
                 Op::Tan => quote!(Op::Tan),
                 Op::Sqrt => quote!(Op::Sqrt),
             };
-            let (d, a, b) = (Literal::u32_unsuffixed(ins.dst), Literal::u32_unsuffixed(ins.a), Literal::u32_unsuffixed(ins.b));
+            let (d, a, b) =
+                (Literal::u32_unsuffixed(ins.dst), Literal::u32_unsuffixed(ins.a), Literal::u32_unsuffixed(ins.b));
             quote!(I(#op, #d, #a, #b))
         });
         let outputs = self.outputs.iter().map(|&o| Literal::u32_unsuffixed(o));

@@ -1,24 +1,46 @@
-//! Side-by-side benchmarks: the generated solver against the generic reference, in one process.
+//! Side-by-side benchmarks: the generated solver against its baselines, in one process.
 //!
-//! Both solvers run the same closed loops ([`crate::sim::nominal::run_with`], plant = the
-//! hand-written RK4 of the model at Ts, perfect preview, one RTI step per control step):
-//! - `acados-comparable`: 70 s (2100 steps) from hover at the origin in
-//!   `w(t) = 4 + 1.5 sin(0.7 t) + sin(2.3 t + 1)` m/s, the loop of the acados anchors;
-//! - `constrained`: 2 m behind the reference (downwind) in 10 m/s of headwind with the same gusts, so rate and tilt
-//!   bounds become active.
+//! Every solver flies the same closed loops ([`crate::sim::nominal::run_with`], plant = the
+//! hand-written RK4 of the model at Ts, perfect preview, one RTI step per control step) as its
+//! own closed loop:
+//! - `acados-comparable`: from hover at the origin in `w(t) = 4 + 1.5 sin(0.7 t) + sin(2.3 t +
+//!   1)` m/s, the loop of the acados anchors;
+//! - `constrained`: 2 m behind the reference in the same gusts around 10 m/s, with the tilt
+//!   bound tightened at run time to [`CONSTRAINED_TILT`] rad (`Solver::set_bounds`, the
+//!   baselines' `OcpSpec`), below the pitch that the gust peaks need: the tilt rows become active
+//!   at the start and again at every gust peak, so constrained steps recur through the loop
+//!   instead of only at its start.
 //!
-//! Each loop runs as its own closed loop per solver; since the algorithms are the same, their
-//! inputs must agree step by step (the largest |u0 difference| is reported). Times are
-//! wall-clock per control step; the generated loop is repeated and the first run discarded as
-//! warm-up. The QP alone is timed on the condensed QP of one step of the constrained loop.
-use crate::reference::{OcpSpec, ReferenceSqp, solve_dense_qp, solve_sparse_subproblem};
-use crate::sim::nominal::{LoopResult, Preview, gusts_around, median, percentile, run_with};
-use mpc_generated::generated::dynamics_jac;
-use mpc_generated::qp::DenseQp;
-use mpc_generated::{N, NC, NU, NV, NX, Params, Solver};
-use nalgebra::DMatrix;
+//! The solvers ([`loops`]):
+//! - `generated`: the generated solver, prepare and feedback timed apart;
+//! - `interpreted`: the same algorithm over runtime-sized matrices with the model evaluated by
+//!   a tape interpreter ([`crate::reference::interpreted`]): the ratio to it is what code
+//!   generation buys;
+//! - `sparse_clarabel`: SQP-RTI on the sparse multiple-shooting QP, clarabel at its default
+//!   tolerances, set up once and updated between steps ([`crate::reference::sparse_rti`]): the
+//!   best generic QP route;
+//! - `generic`: the clarity reference ([`crate::reference::ReferenceSqp`]: dual-number
+//!   Jacobians, O(N^3) dense condensing into fresh matrices, clarabel rebuilt each step at 1e-12);
+//!   it differs from the generated solver in every inner algorithm.
+//!
+//! The baselines time their phases (linearization, condensing or QP assembly, QP). A step of the
+//! generated solver counts as constrained when its QP ends with a non-empty working set, read
+//! off the new iterate ([`loops::has_active_bound`]: an input or a bounded state at its bound).
+//! The generated loop is repeated after a warm-up run, every repetition's steps pooled (medians
+//! of one pooled sample, never the best of several); the interpreted loop likewise; the two
+//! clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
+//! ([`qp`]).
+pub mod loops;
+mod qp;
+
+use crate::reference::{OcpSpec, PhaseTimes};
+use crate::sim::nominal::{median, percentile};
+use loops::SolverRun;
+use mpc_generated::{NX, Params, Solver};
 use serde::Serialize;
-use std::time::Instant;
+
+/// The tilt bound (rad, |phi| and |theta|) of the `constrained` loop.
+pub const CONSTRAINED_TILT: f64 = 0.2;
 
 /// Distribution of per-step times (us).
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -42,23 +64,59 @@ impl Timing {
     }
 }
 
-/// One closed loop, both solvers.
+/// The steps whose QP ended with a non-empty working set, and their times (us).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ConstrainedSteps {
+    /// Such steps in one run of the loop.
+    pub count: usize,
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// Medians of the phases (us).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PhaseMedians {
+    pub linearize: f64,
+    pub condense: f64,
+    pub qp: f64,
+}
+
+impl PhaseMedians {
+    fn of(phases: &[PhaseTimes]) -> PhaseMedians {
+        let pick = |f: fn(&PhaseTimes) -> f64| median(&phases.iter().map(f).collect::<Vec<_>>());
+        PhaseMedians { linearize: pick(|p| p.linearize_us), condense: pick(|p| p.condense_us), qp: pick(|p| p.qp_us) }
+    }
+}
+
+/// One baseline on one loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct BaselineBench {
+    pub timing: Timing,
+    pub phases: PhaseMedians,
+    pub x_rmse: f64,
+    pub failures: usize,
+    /// Largest |u0 - u0 generated| over the loop.
+    pub max_u0_difference: f64,
+    /// Its median over the generated solver's.
+    pub ratio_to_generated: f64,
+}
+
+/// One closed loop, every solver.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopBench {
     pub name: &'static str,
     pub steps: usize,
     pub generated: Timing,
-    pub generic: Timing,
     /// RTI phases of the generated solver (medians, us).
     pub prepare_us: f64,
     pub feedback_us: f64,
+    pub constrained_steps: ConstrainedSteps,
     pub x_rmse_generated: f64,
-    pub x_rmse_generic: f64,
-    /// Largest |u0 generated - u0 generic| over the loop.
-    pub max_u0_difference: f64,
     pub failures_generated: usize,
-    pub failures_generic: usize,
-    pub speedup_vs_generic: f64,
+    pub interpreted: Option<BaselineBench>,
+    pub sparse_clarabel: Option<BaselineBench>,
+    pub generic: Option<BaselineBench>,
 }
 
 /// The QP alone, on one condensed QP.
@@ -133,12 +191,12 @@ pub fn machine_peak() -> (Option<f64>, String) {
 pub struct BenchConfig {
     /// Simulated seconds per loop.
     pub duration: f64,
-    /// Timed repetitions of the generated loop (after one warm-up run).
+    /// Timed repetitions of the generated and interpreted loops (after one warm-up run).
     pub repetitions: usize,
     /// Repetitions of each QP timing.
     pub qp_repetitions: usize,
-    /// Only the generated solver (the generic loops and the clarabel QP are skipped; for the
-    /// scaling table).
+    /// Only the generated solver (the baselines and the QP timings are skipped; for the scaling
+    /// table).
     pub generated_only: bool,
 }
 
@@ -148,16 +206,40 @@ impl Default for BenchConfig {
     }
 }
 
-struct Scenario {
-    name: &'static str,
-    x0: [f64; NX],
-    mean_wind: f64,
+/// One benchmark loop: start, mean wind, and the tilt bound if the loop tightens it.
+#[derive(Debug, Clone, Copy)]
+pub struct Scenario {
+    pub name: &'static str,
+    pub x0: [f64; NX],
+    pub mean_wind: f64,
+    /// |phi|, |theta| bound (rad) replacing the model file's, when set.
+    pub tilt_bound: Option<f64>,
 }
 
-const SCENARIOS: [Scenario; 2] = [
-    Scenario { name: "acados-comparable", x0: [0.0; NX], mean_wind: 4.0 },
-    Scenario { name: "constrained", x0: [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], mean_wind: 10.0 },
+/// The benchmark loops.
+pub const SCENARIOS: [Scenario; 2] = [
+    Scenario { name: "acados-comparable", x0: [0.0; NX], mean_wind: 4.0, tilt_bound: None },
+    Scenario {
+        name: "constrained",
+        x0: [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        mean_wind: 10.0,
+        tilt_bound: Some(CONSTRAINED_TILT),
+    },
 ];
+
+impl Scenario {
+    /// The OCP of this loop: `spec` with the loop's tilt bound.
+    pub fn spec(&self, spec: &OcpSpec) -> OcpSpec {
+        let mut s = spec.clone();
+        if let Some(t) = self.tilt_bound {
+            for i in [6, 7] {
+                s.x_lower[i] = -t;
+                s.x_upper[i] = t;
+            }
+        }
+        s
+    }
+}
 
 /// Runs every benchmark; `progress` is told the name of each stage as it starts.
 pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str)) -> BenchReport {
@@ -165,58 +247,62 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         Params { mass: spec.params.mass, drag_area: spec.params.drag_area, air_density: spec.params.air_density };
     let mut loops = Vec::new();
     for sc in &SCENARIOS {
+        let sc_spec = sc.spec(spec);
         progress(&format!("{}: generated solver", sc.name));
-        let mut prepare = Vec::new();
-        let mut feedback = Vec::new();
-        let mut generated_us = Vec::new();
-        let mut generated = None;
-        for rep in 0..=config.repetitions {
-            let (r, p, f) = generated_loop(params, sc, config.duration);
-            if rep > 0 {
-                generated_us.extend_from_slice(&r.step_us);
-                prepare.extend(p);
-                feedback.extend(f);
+        let generated = loops::repeated(config.repetitions, || loops::generated(params, &sc_spec, sc, config.duration));
+        let constrained: Vec<f64> = generated
+            .step_us
+            .iter()
+            .zip(generated.last.active.iter().cycle())
+            .filter_map(|(&us, &active)| active.then_some(us))
+            .collect();
+        let constrained_steps = ConstrainedSteps {
+            count: generated.last.active.iter().filter(|a| **a).count(),
+            p50: median(&constrained),
+            p99: percentile(&constrained, 0.99),
+            max: constrained.iter().copied().fold(f64::NAN, f64::max),
+        };
+        let g = Timing::of(&generated.step_us);
+        let mut baseline = |label: &str, run: &dyn Fn() -> SolverRun, repetitions: usize| {
+            if config.generated_only {
+                return None;
             }
-            generated = Some(r);
-        }
-        let generated = generated.expect("at least one run");
-        progress(&format!("{}: generic reference", sc.name));
-        let mut reference = ReferenceSqp::new(spec.clone());
-        let mut failures_generic = 0;
-        let generic_duration = if config.generated_only { 0.0 } else { config.duration };
-        let generic =
-            run_with(params, generic_duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
-                match reference.rti_step(x, w, &[0.0; NX]) {
-                    Ok(s) => (s.u0, false),
-                    Err(_) => {
-                        failures_generic += 1;
-                        reference.reset();
-                        (params.u_hover(), true)
-                    }
-                }
-            });
-        let max_u0_difference = max_input_difference(&generated, &generic);
-        let (g, r) = (Timing::of(&generated_us), Timing::of(&generic.step_us));
+            progress(&format!("{}: {label}", sc.name));
+            let r = loops::repeated(repetitions, run);
+            let timing = Timing::of(&r.step_us);
+            Some(BaselineBench {
+                timing,
+                phases: PhaseMedians::of(&r.phases),
+                x_rmse: r.last.result.rmse[0],
+                failures: r.last.result.failures,
+                max_u0_difference: loops::max_input_difference(&generated.last.result, &r.last.result),
+                ratio_to_generated: timing.median / g.median,
+            })
+        };
+        let interpreted =
+            baseline("interpreted", &|| loops::interpreted(params, &sc_spec, sc, config.duration), config.repetitions);
+        let sparse_clarabel =
+            baseline("sparse clarabel", &|| loops::sparse_clarabel(params, &sc_spec, sc, config.duration), 0);
+        let generic = baseline("generic reference", &|| loops::generic(params, &sc_spec, sc, config.duration), 0);
         loops.push(LoopBench {
             name: sc.name,
-            steps: generated.step_us.len(),
+            steps: generated.last.result.step_us.len(),
             generated: g,
-            generic: r,
-            prepare_us: median(&prepare),
-            feedback_us: median(&feedback),
-            x_rmse_generated: generated.rmse[0],
-            x_rmse_generic: generic.rmse[0],
-            max_u0_difference,
-            failures_generated: generated.failures,
-            failures_generic,
-            speedup_vs_generic: r.median / g.median,
+            prepare_us: median(&generated.phases.iter().map(|p| p.linearize_us).collect::<Vec<_>>()),
+            feedback_us: median(&generated.phases.iter().map(|p| p.qp_us).collect::<Vec<_>>()),
+            constrained_steps,
+            x_rmse_generated: generated.last.result.rmse[0],
+            failures_generated: generated.last.result.failures,
+            interpreted,
+            sparse_clarabel,
+            generic,
         });
     }
     let qp = if config.generated_only {
         None
     } else {
         progress("QP alone");
-        Some(qp_bench(spec, params, config))
+        Some(qp::qp_bench(spec, params, config))
     };
     let ops = mpc_generated::flops::rti_step();
     let (peak, cpu) = machine_peak();
@@ -229,139 +315,4 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         solver_memory_bytes: Solver::memory_bytes(),
     };
     BenchReport { loops, qp, cost_floor }
-}
-
-/// The generated loop with prepare and feedback timed apart.
-fn generated_loop(params: Params, sc: &Scenario, duration: f64) -> (LoopResult, Vec<f64>, Vec<f64>) {
-    let mut solver = Solver::new(params);
-    let (mut prepare, mut feedback) = (Vec::new(), Vec::new());
-    let r = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
-        let t0 = Instant::now();
-        if solver.prepare(w, &[0.0; NX]).is_err() {
-            solver.reset();
-            return (params.u_hover(), true);
-        }
-        let t1 = Instant::now();
-        let report = solver.feedback(x);
-        let t2 = Instant::now();
-        prepare.push((t1 - t0).as_secs_f64() * 1e6);
-        feedback.push((t2 - t1).as_secs_f64() * 1e6);
-        if report.status.is_usable() {
-            (solver.u0(), false)
-        } else {
-            solver.reset();
-            (params.u_hover(), true)
-        }
-    });
-    (r, prepare, feedback)
-}
-
-/// Largest difference of the commanded inputs between two runs of one loop.
-fn max_input_difference(a: &LoopResult, b: &LoopResult) -> f64 {
-    a.inputs
-        .iter()
-        .zip(&b.inputs)
-        .map(|(p, q)| (0..NU).map(|i| (p[i] - q[i]).abs()).fold(0.0, f64::max))
-        .fold(0.0, f64::max)
-}
-
-/// Times the phases of one step and the QP against clarabel on the first condensed QP of the
-/// constrained loop with an active constraint.
-fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> QpBench {
-    let sc = &SCENARIOS[1];
-    let mut solver = Solver::new(params);
-    let mut last_wind = [0.0; N + 1];
-    let mut last_x = [0.0; NX];
-    let mut captured = false;
-    run_with(params, 2.0, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
-        if !captured {
-            let report = solver.rti_step(x, w, &[0.0; NX]);
-            last_wind = *w;
-            last_x = *x;
-            // Keep the first QP with an active constraint (the constrained loop's start).
-            captured = report.qp_iterations > 0;
-        }
-        (solver.u0(), false)
-    });
-    let qp = solver.condensed_qp();
-    let hessian = qp.hessian();
-    let reps = config.qp_repetitions.max(1);
-
-    let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
-    let lin = time_median(reps, || {
-        for j in 0..N {
-            std::hint::black_box(dynamics_jac(
-                &solver.states()[j],
-                &solver.inputs()[j],
-                last_wind[j],
-                &params,
-                &mut a,
-                &mut b,
-            ));
-            std::hint::black_box((&mut a, &mut b));
-        }
-    });
-    let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();
-    let factorize = time_median(reps, || {
-        let _ = dense.set_cholesky(qp.l, qp.c);
-    });
-    let dense_cholesky = time_median(reps, || {
-        let _ = dense.set_matrices(&hessian, qp.c);
-    });
-    let _ = dense.set_cholesky(qp.l, qp.c);
-    let cold = time_median(reps, || {
-        dense.cold_start();
-        std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));
-    });
-    let outcome = dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200);
-    let warm = time_median(reps, || {
-        std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));
-    });
-    let h = DMatrix::from_fn(NV, NV, |i, j| hessian[i][j]);
-    let c = DMatrix::from_fn(NC, NV, |i, j| qp.c[i][j]);
-    let clarabel_reps = (reps / 10).max(3);
-    let mut z = Vec::new();
-    let clarabel = time_median(clarabel_reps, || {
-        if let Ok(s) = solve_dense_qp(&h, qp.g, qp.lb, qp.ub, &c, qp.lc, qp.uc) {
-            z = s.z;
-        }
-    });
-    let (mut sparse_setup, mut sparse_solve) = (Vec::new(), Vec::new());
-    for _ in 0..clarabel_reps {
-        if let Ok(step) =
-            solve_sparse_subproblem(spec, solver.states(), solver.inputs(), &last_wind, &last_x, &[0.0; NX])
-        {
-            sparse_setup.push(step.setup_us);
-            sparse_solve.push(step.solve_us);
-        }
-    }
-    let max_solution_difference = dense
-        .solution()
-        .iter()
-        .zip(&z)
-        .map(|(p, q)| (p - q).abs())
-        .fold(if z.len() == NV { 0.0 } else { f64::NAN }, f64::max);
-    QpBench {
-        linearize_us: lin,
-        factorize_us: factorize,
-        dense_cholesky_us: dense_cholesky,
-        solve_cold_us: cold,
-        solve_warm_us: warm,
-        active_constraints: outcome.active_constraints,
-        clarabel_condensed_us: clarabel,
-        clarabel_sparse_setup_us: median(&sparse_setup),
-        clarabel_sparse_solve_us: median(&sparse_solve),
-        max_solution_difference,
-    }
-}
-
-/// Median wall-clock time of `f` over `reps` calls (us).
-fn time_median(reps: usize, mut f: impl FnMut()) -> f64 {
-    let mut us = Vec::with_capacity(reps);
-    for _ in 0..reps {
-        let t = Instant::now();
-        f();
-        us.push(t.elapsed().as_secs_f64() * 1e6);
-    }
-    median(&us)
 }

@@ -1,6 +1,6 @@
 //! `windmpc bench [--json F]`: the generated solver against the generic reference, side by side
 //! in one process (see [`crate::bench`] for what is measured).
-use crate::bench::{self, BenchConfig, Timing};
+use crate::bench::{self, BaselineBench, BenchConfig, Timing};
 use crate::reference::OcpSpec;
 use anyhow::Context;
 use std::path::PathBuf;
@@ -8,17 +8,18 @@ use std::path::PathBuf;
 /// Arguments of `windmpc bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// Also write the results as JSON (`rti_step_us.generated/generic` with median, p90, p99,
-    /// max; `speedup_vs_generic`; every loop and the QP figures).
+    /// Also write the results as JSON (`rti_step_us.generated/interpreted/sparse_clarabel/generic`
+    /// with median, p90, p99, max on the acados-comparable loop; `speedup_vs_*`; every loop with
+    /// its phases and `constrained_steps: {count, p50, p99, max}`; the QP figures).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Simulated seconds per closed loop (2100 steps at 70 s).
     #[arg(long, default_value_t = 70.0)]
     pub duration: f64,
-    /// Timed repetitions of the generated loops (after one warm-up run).
+    /// Timed repetitions of the generated and interpreted loops (after one warm-up run).
     #[arg(long, default_value_t = 5)]
     pub repetitions: usize,
-    /// Only the generated solver (no generic loops, no clarabel): for the scaling table.
+    /// Only the generated solver (no baselines, no QP timings): for the scaling table.
     #[arg(long)]
     pub generated_only: bool,
     /// Model file the generic reference reads (must be the one the solver was generated from).
@@ -26,11 +27,28 @@ pub struct BenchArgs {
     pub model: PathBuf,
 }
 
-fn row(name: &str, solver: &str, t: &Timing, rmse: f64) {
+/// One table row: times, accuracy, ratio, phases.
+#[allow(clippy::too_many_arguments)]
+fn row(name: &str, solver: &str, t: &Timing, rmse: f64, diff: Option<f64>, ratio: f64, phases: &str) {
+    let diff = diff.map_or("-".to_string(), |d| format!("{d:.1e}"));
     println!(
-        "{name:<19} {solver:<10} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>12.5}",
-        t.median, t.p90, t.p99, t.max, rmse
+        "{name:<18} {solver:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.5} {:>9} {:>7.1}x  {phases}",
+        t.median, t.p90, t.p99, t.max, rmse, diff, ratio
     );
+}
+
+fn baseline_row(name: &str, solver: &str, b: &Option<BaselineBench>) {
+    if let Some(b) = b {
+        let p = &b.phases;
+        let phases = format!(
+            "linearize {:.1} + condense {:.1} + QP {:.1}{}",
+            p.linearize,
+            p.condense,
+            p.qp,
+            if b.failures > 0 { format!(", {} failures", b.failures) } else { String::new() }
+        );
+        row(name, solver, &b.timing, b.x_rmse, Some(b.max_u0_difference), b.ratio_to_generated, &phases);
+    }
 }
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
@@ -60,30 +78,24 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let report = bench::run(&spec, &config, |stage| bar.set_message(stage.to_string()));
     bar.finish_and_clear();
 
-    println!("per control step, us (generated: {} timed runs after a warm-up; generic: one run)", config.repetitions);
     println!(
-        "{:<19} {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}",
-        "loop", "solver", "median", "p90", "p99", "max", "x RMSE m"
+        "per control step, us (generated, interpreted: {} timed runs after a warm-up, pooled; sparse clarabel, generic: one run)",
+        config.repetitions
+    );
+    println!(
+        "{:<18} {:<16} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}  phases (medians)",
+        "loop", "solver", "median", "p90", "p99", "max", "x RMSE m", "max|du0|", "ratio"
     );
     for l in &report.loops {
-        row(l.name, "generated", &l.generated, l.x_rmse_generated);
-        if args.generated_only {
-            println!(
-                "{:<19} prepare {:.1} us + feedback {:.1} us, failures {}",
-                "", l.prepare_us, l.feedback_us, l.failures_generated
-            );
-            continue;
-        }
-        row(l.name, "generic", &l.generic, l.x_rmse_generic);
+        let split = format!("prepare {:.1} + feedback {:.1}", l.prepare_us, l.feedback_us);
+        row(l.name, "generated", &l.generated, l.x_rmse_generated, None, 1.0, &split);
+        baseline_row("", "interpreted", &l.interpreted);
+        baseline_row("", "sparse clarabel", &l.sparse_clarabel);
+        baseline_row("", "generic", &l.generic);
+        let c = &l.constrained_steps;
         println!(
-            "{:<19} speedup {:.1}x, prepare {:.1} us + feedback {:.1} us, max |u0 diff| {:.1e}, failures {} / {}",
-            "",
-            l.speedup_vs_generic,
-            l.prepare_us,
-            l.feedback_us,
-            l.max_u0_difference,
-            l.failures_generated,
-            l.failures_generic
+            "{:<18} constrained steps (non-empty working set) of the generated solver: {} of {}, p50 {:.1} p99 {:.1} max {:.1}; failures {}",
+            "", c.count, l.steps, c.p50, c.p99, c.max, l.failures_generated
         );
     }
     if let Some(q) = &report.qp {
@@ -115,9 +127,18 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
 
     if let Some(path) = &args.json {
         let main = &report.loops[0];
+        let timing = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.timing);
+        let ratio = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.ratio_to_generated);
         let json = serde_json::json!({
-            "rti_step_us": { "generated": main.generated, "generic": main.generic },
-            "speedup_vs_generic": main.speedup_vs_generic,
+            "rti_step_us": {
+                "generated": main.generated,
+                "interpreted": timing(&main.interpreted),
+                "sparse_clarabel": timing(&main.sparse_clarabel),
+                "generic": timing(&main.generic),
+            },
+            "speedup_vs_interpreted": ratio(&main.interpreted),
+            "speedup_vs_sparse_clarabel": ratio(&main.sparse_clarabel),
+            "speedup_vs_generic": ratio(&main.generic),
             "loops": report.loops,
             "qp": report.qp,
             "cost_floor": report.cost_floor,

@@ -62,13 +62,18 @@ pub mod clarabel_qp;
 mod condense;
 pub mod dual;
 mod error;
+pub mod interpreted;
 pub mod ode;
+mod phases;
 pub mod sparse_qp;
+pub mod sparse_rti;
 pub mod sqp;
 
 pub use clarabel_qp::{DenseQpSolution, solve_dense_qp};
 pub use dual::{Dual, Scalar};
 pub use error::ReferenceError;
 pub use ode::{PhysicalParams, ode, rk4_jacobians, rk4_step};
+pub use phases::PhaseTimes;
 pub use sparse_qp::{SubproblemStep, solve_condensed_subproblem, solve_sparse_subproblem};
+pub use sparse_rti::{SparseClarabelRti, SparseStep};
 pub use sqp::{DEFAULT_TOL, Guess, OcpSpec, ReferenceSolution, ReferenceSqp};

@@ -147,20 +147,20 @@ fn check_subproblem_inputs(
 
 /// Where each step component sits in `z`.
 #[derive(Debug, Clone, Copy)]
-struct Layout {
-    n: usize,
+pub(super) struct Layout {
+    pub(super) n: usize,
 }
 
 impl Layout {
-    fn x(self, j: usize, s: usize) -> usize {
+    pub(super) fn x(self, j: usize, s: usize) -> usize {
         NX * j + s
     }
 
-    fn u(self, j: usize, k: usize) -> usize {
+    pub(super) fn u(self, j: usize, k: usize) -> usize {
         NX * (self.n + 1) + NU * j + k
     }
 
-    fn len(self) -> usize {
+    pub(super) fn len(self) -> usize {
         NX * (self.n + 1) + NU * self.n
     }
 

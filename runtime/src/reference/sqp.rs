@@ -5,7 +5,9 @@ use super::clarabel_qp::solve_dense_qp;
 use super::condense::{CondensedQp, linearize};
 pub use super::error::ReferenceError;
 use super::ode::{PhysicalParams, rk4_step};
+use super::phases::PhaseTimes;
 use super::sparse_qp::{SubproblemStep, solve_condensed_subproblem, solve_sparse_subproblem};
+use std::time::Instant;
 use windmpc_model::Model;
 
 const NX: usize = 9;
@@ -174,16 +176,25 @@ pub struct ReferenceSqp {
     ubar: Vec<[f64; NU]>,
     /// No guess yet: the next call starts from `xbar_j = x0`, `ubar_j = u_hover`.
     cold: bool,
+    /// Wall-clock time of the last iteration's phases.
+    last_phases: PhaseTimes,
 }
 
 impl ReferenceSqp {
     pub fn new(spec: OcpSpec) -> Self {
         let (xbar, ubar) = (vec![[0.0; NX]; spec.n + 1], vec![spec.u_hover(); spec.n]);
-        ReferenceSqp { spec, xbar, ubar, cold: true }
+        ReferenceSqp { spec, xbar, ubar, cold: true, last_phases: PhaseTimes::default() }
     }
 
     pub fn spec(&self) -> &OcpSpec {
         &self.spec
+    }
+
+    /// Time of the last SQP iteration by phase: linearization (dual-number Jacobians),
+    /// condensing (dense, into fresh matrices), QP (clarabel at 1e-12, set up anew, and the
+    /// step). A shift before it is not included.
+    pub fn last_phases(&self) -> PhaseTimes {
+        self.last_phases
     }
 
     /// Forgets the guess: the next call cold-starts.
@@ -316,8 +327,11 @@ impl ReferenceSqp {
 
     /// One Gauss-Newton iteration with a full step; returns `max(|du|_inf, |dx|_inf)`.
     fn iterate(&mut self, x0: &[f64; NX], wind: &[f64], xref: &[f64; NX]) -> Result<f64, ReferenceError> {
+        let t0 = Instant::now();
         let lin = linearize(&self.spec, &self.xbar, &self.ubar, wind);
+        let t1 = Instant::now();
         let qp = CondensedQp::build(&self.spec, &self.xbar, &self.ubar, x0, xref, &lin);
+        let t2 = Instant::now();
         let sol = solve_dense_qp(&qp.h, &qp.g, &qp.lb, &qp.ub, &qp.c, &qp.lc, &qp.uc)?;
         let (dx, du) = qp.expand(&sol.z);
         let mut step: f64 = 0.0;
@@ -333,6 +347,9 @@ impl ReferenceSqp {
                 step = step.max(di.abs());
             }
         }
+        let us = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e6;
+        self.last_phases =
+            PhaseTimes { linearize_us: us(t0, t1), condense_us: us(t1, t2), qp_us: us(t2, Instant::now()) };
         Ok(step)
     }
 

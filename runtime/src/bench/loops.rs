@@ -1,0 +1,177 @@
+//! The benchmark's closed loops, one function per solver, each timing its steps (and the phases
+//! the solver reports) on [`run_with`]; and [`has_active_bound`], how a generated step is
+//! classified as constrained.
+use super::Scenario;
+use crate::reference::interpreted::InterpretedRti;
+use crate::reference::{OcpSpec, PhaseTimes, ReferenceSqp, SparseClarabelRti};
+use crate::sim::nominal::{LoopResult, Preview, gusts_around, run_with};
+use mpc_generated::generated::BOUNDED_STATES;
+use mpc_generated::{Bounds, NB, NU, NX, Params, Solver};
+use std::time::Instant;
+
+/// One run of a loop by one solver.
+#[derive(Debug, Clone)]
+pub struct SolverRun {
+    pub result: LoopResult,
+    /// The phases of each step, where the solver reports them (the generated solver: prepare
+    /// as `linearize_us`, feedback as `qp_us`, see [`generated`]).
+    pub phases: Vec<PhaseTimes>,
+    /// Whether each step's QP ended with a non-empty working set.
+    pub active: Vec<bool>,
+}
+
+/// Several runs of a loop, pooled.
+#[derive(Debug, Clone)]
+pub struct Repeated {
+    /// The last run (trajectories, RMSE, failures, activity).
+    pub last: SolverRun,
+    /// Every timed run's step times and phases, in order.
+    pub step_us: Vec<f64>,
+    pub phases: Vec<PhaseTimes>,
+}
+
+/// `run` once as warm-up, then `repetitions` timed runs pooled; with 0 repetitions, one run
+/// that is timed.
+pub fn repeated(repetitions: usize, run: impl Fn() -> SolverRun) -> Repeated {
+    let mut last = run();
+    let (mut step_us, mut phases) = (Vec::new(), Vec::new());
+    if repetitions == 0 {
+        step_us.extend_from_slice(&last.result.step_us);
+        phases.extend_from_slice(&last.phases);
+    }
+    for _ in 0..repetitions {
+        last = run();
+        step_us.extend_from_slice(&last.result.step_us);
+        phases.extend_from_slice(&last.phases);
+    }
+    Repeated { last, step_us, phases }
+}
+
+/// The generated solver's bounds for `spec` (the model file's, with the loop's tilt bound).
+pub fn generated_bounds(params: &Params, spec: &OcpSpec) -> Bounds {
+    let mut b = Bounds::from_model(params);
+    for (bi, &s) in BOUNDED_STATES.iter().enumerate() {
+        b.x_lower[bi] = spec.x_lower[s];
+        b.x_upper[bi] = spec.x_upper[s];
+    }
+    b
+}
+
+/// Whether the generated solver's current iterate has an input or a bounded state at a bound
+/// (relative tolerance 1e-9): after a feedback, whether its QP ended with a non-empty working
+/// set (an active dual active-set solution sits on its bounds to rounding; an inactive one
+/// does not touch them). `tests/bench_loops_agree.rs` checks this against the working set of
+/// the interpreted solver's QP on both loops.
+pub fn has_active_bound(solver: &Solver) -> bool {
+    let b = solver.bounds();
+    let at = |v: f64, bound: f64| bound.is_finite() && (v - bound).abs() <= 1e-9 * bound.abs().max(1.0);
+    let inputs = solver.inputs().iter().any(|u| (0..NU).any(|r| at(u[r], b.u_lower[r]) || at(u[r], b.u_upper[r])));
+    let states = solver.states()[1..].iter().any(|x| {
+        (0..NB).any(|bi| at(x[BOUNDED_STATES[bi]], b.x_lower[bi]) || at(x[BOUNDED_STATES[bi]], b.x_upper[bi]))
+    });
+    inputs || states
+}
+
+/// The generated solver, prepare and feedback timed apart (`linearize_us` holds prepare,
+/// `qp_us` feedback).
+pub fn generated(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
+    let mut solver = Solver::new(params);
+    let bounds_ok = solver.set_bounds(generated_bounds(&params, spec)).is_ok();
+    let (mut phases, mut active) = (Vec::new(), Vec::new());
+    let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        let t0 = Instant::now();
+        if !bounds_ok || solver.prepare(w, &[0.0; NX]).is_err() {
+            solver.reset();
+            active.push(false);
+            return (params.u_hover(), true);
+        }
+        let t1 = Instant::now();
+        let report = solver.feedback(x);
+        let t2 = Instant::now();
+        phases.push(PhaseTimes {
+            linearize_us: (t1 - t0).as_secs_f64() * 1e6,
+            condense_us: 0.0,
+            qp_us: (t2 - t1).as_secs_f64() * 1e6,
+        });
+        if report.status.is_usable() {
+            active.push(has_active_bound(&solver));
+            (solver.u0(), false)
+        } else {
+            active.push(false);
+            solver.reset();
+            (params.u_hover(), true)
+        }
+    });
+    SolverRun { result, phases, active }
+}
+
+/// The interpreted baseline ([`InterpretedRti`]).
+pub fn interpreted(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
+    let mut solver = InterpretedRti::new(spec).ok();
+    let (mut phases, mut active) = (Vec::new(), Vec::new());
+    let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        let Some(s) = solver.as_mut() else { return (params.u_hover(), true) };
+        match s.rti_step(x, w, &[0.0; NX]) {
+            Ok(step) => {
+                phases.push(step.phases);
+                active.push(step.active_constraints > 0);
+                (step.u0, false)
+            }
+            Err(_) => {
+                s.reset();
+                active.push(false);
+                (params.u_hover(), true)
+            }
+        }
+    });
+    SolverRun { result, phases, active }
+}
+
+/// clarabel on the sparse QP, updated between steps ([`SparseClarabelRti`]).
+pub fn sparse_clarabel(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
+    let mut solver = SparseClarabelRti::new(spec).ok();
+    let mut phases = Vec::new();
+    let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        let Some(s) = solver.as_mut() else { return (params.u_hover(), true) };
+        match s.rti_step(x, w, &[0.0; NX]) {
+            Ok(step) => {
+                phases.push(step.phases);
+                (step.u0, false)
+            }
+            Err(_) => {
+                s.reset();
+                (params.u_hover(), true)
+            }
+        }
+    });
+    SolverRun { result, phases, active: Vec::new() }
+}
+
+/// The generic reference ([`ReferenceSqp`]).
+pub fn generic(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
+    let mut reference = ReferenceSqp::new(spec.clone());
+    let mut phases = Vec::new();
+    let result =
+        run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+            match reference.rti_step(x, w, &[0.0; NX]) {
+                Ok(s) => {
+                    phases.push(reference.last_phases());
+                    (s.u0, false)
+                }
+                Err(_) => {
+                    reference.reset();
+                    (params.u_hover(), true)
+                }
+            }
+        });
+    SolverRun { result, phases, active: Vec::new() }
+}
+
+/// Largest difference of the commanded inputs between two runs of one loop.
+pub fn max_input_difference(a: &LoopResult, b: &LoopResult) -> f64 {
+    a.inputs
+        .iter()
+        .zip(&b.inputs)
+        .map(|(p, q)| (0..NU).map(|i| (p[i] - q[i]).abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max)
+}
