@@ -1,22 +1,33 @@
 //! Criterion benchmarks of the generated solver, mirroring `windmpc bench` (which compares it
-//! side by side with the generic reference in one process): one RTI step along the
-//! acados-comparable loop, its phases, and the dense QP alone.
+//! side by side with its baselines in one process): one RTI step along both benchmark loops, the
+//! interpreted baseline's step along them, the generated step's phases, and the dense QP alone.
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_generated::generated::{TS, dynamics, dynamics_jac};
 use mpc_generated::qp::DenseQp;
 use mpc_generated::{N, NC, NU, NV, NX, Params, Solver};
+use windmpc::bench::{SCENARIOS, Scenario, loops::generated_bounds};
+use windmpc::reference::OcpSpec;
+use windmpc::reference::interpreted::InterpretedRti;
 use windmpc::sim::nominal::gusts_around;
+
+/// The OCP of loop `sc` for the model the solver was built from.
+fn spec(sc: &Scenario) -> OcpSpec {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(mpc_generated::generated::MODEL_FILE);
+    let model = windmpc_model::Model::load(&path).expect("the model the solver was built from loads");
+    sc.spec(&OcpSpec::from_model(&model))
+}
 
 /// A state with the wind preview the controller saw there.
 type LoopPoint = ([f64; NX], [f64; N + 1]);
 
-/// States and previews of the first `steps` steps of the closed loop from `x0` in gusts around
-/// `mean` m/s (plant: the model itself), and a solver warmed up on them.
-fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<LoopPoint>, Solver) {
+/// States and previews of the first `steps` steps of loop `sc` (plant: the model itself), and a
+/// solver with the loop's bounds warmed up on them.
+fn loop_states(sc: &Scenario, steps: usize) -> (Vec<LoopPoint>, Solver) {
     let params = Params::default();
-    let wind = gusts_around(mean);
+    let wind = gusts_around(sc.mean_wind);
     let mut solver = Solver::new(params);
-    let mut x = x0;
+    solver.set_bounds(generated_bounds(&params, &spec(sc))).expect("the loop's bounds are valid");
+    let mut x = sc.x0;
     let mut out = Vec::with_capacity(steps);
     for k in 0..steps {
         let t = k as f64 * TS;
@@ -29,23 +40,30 @@ fn loop_states(x0: [f64; NX], mean: f64, steps: usize) -> (Vec<LoopPoint>, Solve
 }
 
 fn rti_step(c: &mut Criterion) {
-    for (name, x0, mean) in
-        [("acados-comparable", [0.0; NX], 4.0), ("constrained", [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 10.0)]
-    {
-        let (states, mut solver) = loop_states(x0, mean, 300);
+    for sc in &SCENARIOS {
+        let (states, mut solver) = loop_states(sc, 300);
         let mut k = 0;
-        c.bench_function(&format!("rti_step/{name}"), |b| {
+        c.bench_function(&format!("rti_step/{}", sc.name), |b| {
             b.iter(|| {
                 let (x, w) = &states[k % states.len()];
                 k += 1;
                 std::hint::black_box(solver.rti_step(x, w, &[0.0; NX]))
             })
         });
+        let mut interpreted = InterpretedRti::new(&spec(sc)).expect("the spec fits the compiled QP");
+        let mut k = 0;
+        c.bench_function(&format!("rti_step_interpreted/{}", sc.name), |b| {
+            b.iter(|| {
+                let (x, w) = &states[k % states.len()];
+                k += 1;
+                std::hint::black_box(interpreted.rti_step(x, w, &[0.0; NX]).is_ok())
+            })
+        });
     }
 }
 
 fn phases(c: &mut Criterion) {
-    let (states, mut solver) = loop_states([0.0; NX], 4.0, 120);
+    let (states, mut solver) = loop_states(&SCENARIOS[0], 120);
     let (x, w) = states[100];
     let params = Params::default();
     c.bench_function("phase/linearize_N_dynamics_jac", |b| {

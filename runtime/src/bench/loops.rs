@@ -2,6 +2,7 @@
 //! the solver reports) on [`run_with`]; and [`has_active_bound`], how a generated step is
 //! classified as constrained.
 use super::Scenario;
+use super::cpu_clock::thread_cpu_us;
 use crate::reference::interpreted::InterpretedRti;
 use crate::reference::{OcpSpec, PhaseTimes, ReferenceSqp, SparseClarabelRti};
 use crate::sim::nominal::{LoopResult, Preview, gusts_around, run_with};
@@ -18,6 +19,8 @@ pub struct SolverRun {
     pub phases: Vec<PhaseTimes>,
     /// Whether each step's QP ended with a non-empty working set.
     pub active: Vec<bool>,
+    /// CPU time of the calling thread per step (us), the wall-clock times being in `result`.
+    pub cpu_us: Vec<f64>,
 }
 
 /// Several runs of a loop, pooled.
@@ -27,6 +30,7 @@ pub struct Repeated {
     pub last: SolverRun,
     /// Every timed run's step times and phases, in order.
     pub step_us: Vec<f64>,
+    pub cpu_us: Vec<f64>,
     pub phases: Vec<PhaseTimes>,
 }
 
@@ -34,17 +38,16 @@ pub struct Repeated {
 /// that is timed.
 pub fn repeated(repetitions: usize, run: impl Fn() -> SolverRun) -> Repeated {
     let mut last = run();
-    let (mut step_us, mut phases) = (Vec::new(), Vec::new());
-    if repetitions == 0 {
+    let (mut step_us, mut cpu_us, mut phases) = (Vec::new(), Vec::new(), Vec::new());
+    for rep in 0..repetitions.max(1) {
+        if rep > 0 || repetitions > 0 {
+            last = run();
+        }
         step_us.extend_from_slice(&last.result.step_us);
+        cpu_us.extend_from_slice(&last.cpu_us);
         phases.extend_from_slice(&last.phases);
     }
-    for _ in 0..repetitions {
-        last = run();
-        step_us.extend_from_slice(&last.result.step_us);
-        phases.extend_from_slice(&last.phases);
-    }
-    Repeated { last, step_us, phases }
+    Repeated { last, step_us, cpu_us, phases }
 }
 
 /// The generated solver's bounds for `spec` (the model file's, with the loop's tilt bound).
@@ -77,17 +80,20 @@ pub fn has_active_bound(solver: &Solver) -> bool {
 pub fn generated(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
     let mut solver = Solver::new(params);
     let bounds_ok = solver.set_bounds(generated_bounds(&params, spec)).is_ok();
-    let (mut phases, mut active) = (Vec::new(), Vec::new());
+    let (mut phases, mut active, mut cpu_us) = (Vec::new(), Vec::new(), Vec::new());
     let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        let cpu = thread_cpu_us();
         let t0 = Instant::now();
         if !bounds_ok || solver.prepare(w, &[0.0; NX]).is_err() {
             solver.reset();
             active.push(false);
+            cpu_us.push(thread_cpu_us() - cpu);
             return (params.u_hover(), true);
         }
         let t1 = Instant::now();
         let report = solver.feedback(x);
         let t2 = Instant::now();
+        cpu_us.push(thread_cpu_us() - cpu);
         phases.push(PhaseTimes {
             linearize_us: (t1 - t0).as_secs_f64() * 1e6,
             condense_us: 0.0,
@@ -102,16 +108,19 @@ pub fn generated(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -
             (params.u_hover(), true)
         }
     });
-    SolverRun { result, phases, active }
+    SolverRun { result, phases, active, cpu_us }
 }
 
 /// The interpreted baseline ([`InterpretedRti`]).
 pub fn interpreted(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
     let mut solver = InterpretedRti::new(spec).ok();
-    let (mut phases, mut active) = (Vec::new(), Vec::new());
+    let (mut phases, mut active, mut cpu_us) = (Vec::new(), Vec::new(), Vec::new());
     let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
         let Some(s) = solver.as_mut() else { return (params.u_hover(), true) };
-        match s.rti_step(x, w, &[0.0; NX]) {
+        let cpu = thread_cpu_us();
+        let step = s.rti_step(x, w, &[0.0; NX]);
+        cpu_us.push(thread_cpu_us() - cpu);
+        match step {
             Ok(step) => {
                 phases.push(step.phases);
                 active.push(step.active_constraints > 0);
@@ -124,16 +133,19 @@ pub fn interpreted(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64)
             }
         }
     });
-    SolverRun { result, phases, active }
+    SolverRun { result, phases, active, cpu_us }
 }
 
 /// clarabel on the sparse QP, updated between steps ([`SparseClarabelRti`]).
 pub fn sparse_clarabel(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
     let mut solver = SparseClarabelRti::new(spec).ok();
-    let mut phases = Vec::new();
+    let (mut phases, mut cpu_us) = (Vec::new(), Vec::new());
     let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
         let Some(s) = solver.as_mut() else { return (params.u_hover(), true) };
-        match s.rti_step(x, w, &[0.0; NX]) {
+        let cpu = thread_cpu_us();
+        let step = s.rti_step(x, w, &[0.0; NX]);
+        cpu_us.push(thread_cpu_us() - cpu);
+        match step {
             Ok(step) => {
                 phases.push(step.phases);
                 (step.u0, false)
@@ -144,27 +156,29 @@ pub fn sparse_clarabel(params: Params, spec: &OcpSpec, sc: &Scenario, duration: 
             }
         }
     });
-    SolverRun { result, phases, active: Vec::new() }
+    SolverRun { result, phases, active: Vec::new(), cpu_us }
 }
 
 /// The generic reference ([`ReferenceSqp`]).
 pub fn generic(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
     let mut reference = ReferenceSqp::new(spec.clone());
-    let mut phases = Vec::new();
-    let result =
-        run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
-            match reference.rti_step(x, w, &[0.0; NX]) {
-                Ok(s) => {
-                    phases.push(reference.last_phases());
-                    (s.u0, false)
-                }
-                Err(_) => {
-                    reference.reset();
-                    (params.u_hover(), true)
-                }
+    let (mut phases, mut cpu_us) = (Vec::new(), Vec::new());
+    let result = run_with(params, duration, sc.x0, gusts_around(sc.mean_wind), Preview::Perfect, |x, w| {
+        let cpu = thread_cpu_us();
+        let step = reference.rti_step(x, w, &[0.0; NX]);
+        cpu_us.push(thread_cpu_us() - cpu);
+        match step {
+            Ok(s) => {
+                phases.push(reference.last_phases());
+                (s.u0, false)
             }
-        });
-    SolverRun { result, phases, active: Vec::new() }
+            Err(_) => {
+                reference.reset();
+                (params.u_hover(), true)
+            }
+        }
+    });
+    SolverRun { result, phases, active: Vec::new(), cpu_us }
 }
 
 /// Largest difference of the commanded inputs between two runs of one loop.

@@ -30,6 +30,7 @@
 //! of one pooled sample, never the best of several); the interpreted loop likewise; the two
 //! clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
 //! ([`qp`]).
+mod cpu_clock;
 pub mod loops;
 mod qp;
 
@@ -74,6 +75,19 @@ pub struct ConstrainedSteps {
     pub max: f64,
 }
 
+impl ConstrainedSteps {
+    /// `us` holds whole runs of the loop, `active` one run's activity.
+    fn of(us: &[f64], active: &[bool]) -> ConstrainedSteps {
+        let times: Vec<f64> = us.iter().zip(active.iter().cycle()).filter_map(|(&t, &a)| a.then_some(t)).collect();
+        ConstrainedSteps {
+            count: active.iter().filter(|a| **a).count(),
+            p50: median(&times),
+            p99: percentile(&times, 0.99),
+            max: times.iter().copied().fold(f64::NAN, f64::max),
+        }
+    }
+}
+
 /// Medians of the phases (us).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct PhaseMedians {
@@ -92,14 +106,21 @@ impl PhaseMedians {
 /// One baseline on one loop.
 #[derive(Debug, Clone, Serialize)]
 pub struct BaselineBench {
+    /// Wall-clock time per step.
     pub timing: Timing,
+    /// The thread's CPU time per step (the wall-clock time less any wait while preempted).
+    pub cpu: Timing,
     pub phases: PhaseMedians,
     pub x_rmse: f64,
     pub failures: usize,
     /// Largest |u0 - u0 generated| over the loop.
     pub max_u0_difference: f64,
-    /// Its median over the generated solver's.
+    /// Its steps with a non-empty working set (CPU time), where it reports its QP's working set
+    /// (the interpreted baseline).
+    pub constrained_steps_cpu: Option<ConstrainedSteps>,
+    /// Its median over the generated solver's, wall-clock and CPU time.
     pub ratio_to_generated: f64,
+    pub cpu_ratio_to_generated: f64,
 }
 
 /// One closed loop, every solver.
@@ -107,11 +128,15 @@ pub struct BaselineBench {
 pub struct LoopBench {
     pub name: &'static str,
     pub steps: usize,
+    /// The generated solver's wall-clock and CPU time per step.
     pub generated: Timing,
+    pub generated_cpu: Timing,
     /// RTI phases of the generated solver (medians, us).
     pub prepare_us: f64,
     pub feedback_us: f64,
+    /// The generated solver's steps with a non-empty working set: wall-clock and CPU time.
     pub constrained_steps: ConstrainedSteps,
+    pub constrained_steps_cpu: ConstrainedSteps,
     pub x_rmse_generated: f64,
     pub failures_generated: usize,
     pub interpreted: Option<BaselineBench>,
@@ -250,33 +275,25 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         let sc_spec = sc.spec(spec);
         progress(&format!("{}: generated solver", sc.name));
         let generated = loops::repeated(config.repetitions, || loops::generated(params, &sc_spec, sc, config.duration));
-        let constrained: Vec<f64> = generated
-            .step_us
-            .iter()
-            .zip(generated.last.active.iter().cycle())
-            .filter_map(|(&us, &active)| active.then_some(us))
-            .collect();
-        let constrained_steps = ConstrainedSteps {
-            count: generated.last.active.iter().filter(|a| **a).count(),
-            p50: median(&constrained),
-            p99: percentile(&constrained, 0.99),
-            max: constrained.iter().copied().fold(f64::NAN, f64::max),
-        };
-        let g = Timing::of(&generated.step_us);
+        let (g, g_cpu) = (Timing::of(&generated.step_us), Timing::of(&generated.cpu_us));
         let mut baseline = |label: &str, run: &dyn Fn() -> SolverRun, repetitions: usize| {
             if config.generated_only {
                 return None;
             }
             progress(&format!("{}: {label}", sc.name));
             let r = loops::repeated(repetitions, run);
-            let timing = Timing::of(&r.step_us);
+            let (timing, cpu) = (Timing::of(&r.step_us), Timing::of(&r.cpu_us));
             Some(BaselineBench {
                 timing,
+                cpu,
+                constrained_steps_cpu: (!r.last.active.is_empty())
+                    .then(|| ConstrainedSteps::of(&r.cpu_us, &r.last.active)),
                 phases: PhaseMedians::of(&r.phases),
                 x_rmse: r.last.result.rmse[0],
                 failures: r.last.result.failures,
                 max_u0_difference: loops::max_input_difference(&generated.last.result, &r.last.result),
                 ratio_to_generated: timing.median / g.median,
+                cpu_ratio_to_generated: cpu.median / g_cpu.median,
             })
         };
         let interpreted =
@@ -288,9 +305,11 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
             name: sc.name,
             steps: generated.last.result.step_us.len(),
             generated: g,
+            generated_cpu: g_cpu,
             prepare_us: median(&generated.phases.iter().map(|p| p.linearize_us).collect::<Vec<_>>()),
             feedback_us: median(&generated.phases.iter().map(|p| p.qp_us).collect::<Vec<_>>()),
-            constrained_steps,
+            constrained_steps: ConstrainedSteps::of(&generated.step_us, &generated.last.active),
+            constrained_steps_cpu: ConstrainedSteps::of(&generated.cpu_us, &generated.last.active),
             x_rmse_generated: generated.last.result.rmse[0],
             failures_generated: generated.last.result.failures,
             interpreted,

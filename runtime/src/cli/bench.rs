@@ -27,17 +27,24 @@ pub struct BenchArgs {
     pub model: PathBuf,
 }
 
-/// One table row: times, accuracy, ratio, phases.
-#[allow(clippy::too_many_arguments)]
-fn row(name: &str, solver: &str, t: &Timing, rmse: f64, diff: Option<f64>, ratio: f64, phases: &str) {
+/// The times of one table row: wall-clock, then CPU time.
+struct Times<'a> {
+    wall: &'a Timing,
+    cpu: &'a Timing,
+    ratio: f64,
+    cpu_ratio: f64,
+}
+
+/// One table row: times, accuracy, ratios, phases.
+fn row(name: &str, solver: &str, t: &Times, rmse: f64, diff: Option<f64>, phases: &str) {
     let diff = diff.map_or("-".to_string(), |d| format!("{d:.1e}"));
     println!(
-        "{name:<18} {solver:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.5} {:>9} {:>7.1}x  {phases}",
-        t.median, t.p90, t.p99, t.max, rmse, diff, ratio
+        "{name:<18} {solver:<16} {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.5} {:>8} {:>6.1}x {:>6.1}x  {phases}",
+        t.wall.median, t.wall.p99, t.wall.max, t.cpu.median, t.cpu.p99, t.cpu.max, rmse, diff, t.ratio, t.cpu_ratio
     );
 }
 
-fn baseline_row(name: &str, solver: &str, b: &Option<BaselineBench>) {
+fn baseline_row(solver: &str, b: &Option<BaselineBench>) {
     if let Some(b) = b {
         let p = &b.phases;
         let phases = format!(
@@ -47,7 +54,15 @@ fn baseline_row(name: &str, solver: &str, b: &Option<BaselineBench>) {
             p.qp,
             if b.failures > 0 { format!(", {} failures", b.failures) } else { String::new() }
         );
-        row(name, solver, &b.timing, b.x_rmse, Some(b.max_u0_difference), b.ratio_to_generated, &phases);
+        let t =
+            Times { wall: &b.timing, cpu: &b.cpu, ratio: b.ratio_to_generated, cpu_ratio: b.cpu_ratio_to_generated };
+        row("", solver, &t, b.x_rmse, Some(b.max_u0_difference), &phases);
+        if let Some(k) = &b.constrained_steps_cpu {
+            println!(
+                "{:<18} {solver}, steps with a non-empty working set: {}; CPU p50 {:.1} p99 {:.1} max {:.1}",
+                "", k.count, k.p50, k.p99, k.max
+            );
+        }
     }
 }
 
@@ -79,23 +94,24 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     println!(
-        "per control step, us (generated, interpreted: {} timed runs after a warm-up, pooled; sparse clarabel, generic: one run)",
+        "per control step, us: wall-clock | CPU time of the thread (generated, interpreted: {} timed runs after a warm-up, pooled; sparse clarabel, generic: one run); ratios of the medians to the generated solver's",
         config.repetitions
     );
     println!(
-        "{:<18} {:<16} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}  phases (medians)",
-        "loop", "solver", "median", "p90", "p99", "max", "x RMSE m", "max|du0|", "ratio"
+        "{:<18} {:<16} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>7} {:>7}  phases (medians, wall-clock)",
+        "loop", "solver", "median", "p99", "max", "median", "p99", "max", "x RMSE m", "max|du0|", "ratio", "cpu"
     );
     for l in &report.loops {
         let split = format!("prepare {:.1} + feedback {:.1}", l.prepare_us, l.feedback_us);
-        row(l.name, "generated", &l.generated, l.x_rmse_generated, None, 1.0, &split);
-        baseline_row("", "interpreted", &l.interpreted);
-        baseline_row("", "sparse clarabel", &l.sparse_clarabel);
-        baseline_row("", "generic", &l.generic);
-        let c = &l.constrained_steps;
+        let t = Times { wall: &l.generated, cpu: &l.generated_cpu, ratio: 1.0, cpu_ratio: 1.0 };
+        row(l.name, "generated", &t, l.x_rmse_generated, None, &split);
+        baseline_row("interpreted", &l.interpreted);
+        baseline_row("sparse clarabel", &l.sparse_clarabel);
+        baseline_row("generic", &l.generic);
+        let (c, k) = (&l.constrained_steps, &l.constrained_steps_cpu);
         println!(
-            "{:<18} constrained steps (non-empty working set) of the generated solver: {} of {}, p50 {:.1} p99 {:.1} max {:.1}; failures {}",
-            "", c.count, l.steps, c.p50, c.p99, c.max, l.failures_generated
+            "{:<18} generated, steps with a non-empty working set: {} of {}; wall p50 {:.1} p99 {:.1} max {:.1} | CPU p50 {:.1} p99 {:.1} max {:.1}; failures {}",
+            "", c.count, l.steps, c.p50, c.p99, c.max, k.p50, k.p99, k.max, l.failures_generated
         );
     }
     if let Some(q) = &report.qp {
@@ -128,7 +144,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         let main = &report.loops[0];
         let timing = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.timing);
+        let cpu = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.cpu);
         let ratio = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.ratio_to_generated);
+        let cpu_ratio = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.cpu_ratio_to_generated);
         let json = serde_json::json!({
             "rti_step_us": {
                 "generated": main.generated,
@@ -136,9 +154,18 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 "sparse_clarabel": timing(&main.sparse_clarabel),
                 "generic": timing(&main.generic),
             },
+            "rti_step_cpu_us": {
+                "generated": main.generated_cpu,
+                "interpreted": cpu(&main.interpreted),
+                "sparse_clarabel": cpu(&main.sparse_clarabel),
+                "generic": cpu(&main.generic),
+            },
             "speedup_vs_interpreted": ratio(&main.interpreted),
             "speedup_vs_sparse_clarabel": ratio(&main.sparse_clarabel),
             "speedup_vs_generic": ratio(&main.generic),
+            "cpu_speedup_vs_interpreted": cpu_ratio(&main.interpreted),
+            "cpu_speedup_vs_sparse_clarabel": cpu_ratio(&main.sparse_clarabel),
+            "cpu_speedup_vs_generic": cpu_ratio(&main.generic),
             "loops": report.loops,
             "qp": report.qp,
             "cost_floor": report.cost_floor,
