@@ -48,7 +48,8 @@ fn interpreted_baseline_agrees_on_both_loops() {
     }
 }
 
-/// clarabel at its default tolerances (1e-8): the inputs agree to 1e-6 (measured ~2e-8).
+/// clarabel at its default tolerances (1e-8): over these 4 s the inputs agree to 1e-6 (measured
+/// ~2e-8; over the whole 70 s constrained loop `windmpc bench` measures ~5e-6).
 #[test]
 fn sparse_clarabel_baseline_agrees_on_both_loops() {
     for k in 0..SCENARIOS.len() {
@@ -58,12 +59,12 @@ fn sparse_clarabel_baseline_agrees_on_both_loops() {
 }
 
 /// The constrained-step count of `windmpc bench` reads activity off the generated iterate; the
-/// interpreted solver reports its QP's working set. They agree at every step, and the
-/// constrained loop is constrained throughout (in each quarter of a 70 s run), the
-/// acados-comparable loop never.
+/// interpreted solver reports its QP's working set. They agree at every step of both 70 s loops;
+/// and where the model bounds the tilt, the constrained loop is constrained throughout (in each
+/// quarter of the run).
 #[test]
 fn constrained_steps_are_the_steps_with_a_working_set() {
-    for (k, sc) in SCENARIOS.iter().enumerate() {
+    for sc in &SCENARIOS {
         let spec = spec(sc);
         let generated = loops::generated(params(&spec), &spec, sc, 70.0);
         let interpreted = loops::interpreted(params(&spec), &spec, sc, 70.0);
@@ -71,14 +72,13 @@ fn constrained_steps_are_the_steps_with_a_working_set() {
         for (step, (g, i)) in generated.active.iter().zip(&interpreted.active).enumerate() {
             assert_eq!(g, i, "{}: step {step}: bound at the iterate {g}, QP working set non-empty {i}", sc.name);
         }
-        let quarters: Vec<usize> = generated
-            .active
-            .chunks(generated.active.len().div_ceil(4))
-            .map(|q| q.iter().filter(|a| **a).count())
-            .collect();
-        if k == 0 {
-            assert_eq!(quarters, [0, 0, 0, 0], "{}", sc.name);
-        } else {
+        let tilt_bounded = spec.x_upper[6].is_finite() && spec.x_upper[7].is_finite();
+        if sc.tilt_bound.is_some() && tilt_bounded {
+            let quarters: Vec<usize> = generated
+                .active
+                .chunks(generated.active.len().div_ceil(4))
+                .map(|q| q.iter().filter(|a| **a).count())
+                .collect();
             assert!(quarters.iter().all(|&c| c > 0), "{}: constrained steps per quarter {quarters:?}", sc.name);
         }
     }

@@ -253,13 +253,17 @@ pub const SCENARIOS: [Scenario; 2] = [
 ];
 
 impl Scenario {
-    /// The OCP of this loop: `spec` with the loop's tilt bound.
+    /// The OCP of this loop: `spec` with the loop's tilt bound on phi and theta (states 6, 7)
+    /// where the model bounds them (the generated solver can bound only the states its model
+    /// file bounds; a model without tilt bounds keeps none).
     pub fn spec(&self, spec: &OcpSpec) -> OcpSpec {
         let mut s = spec.clone();
         if let Some(t) = self.tilt_bound {
             for i in [6, 7] {
-                s.x_lower[i] = -t;
-                s.x_upper[i] = t;
+                if s.x_lower[i].is_finite() || s.x_upper[i].is_finite() {
+                    s.x_lower[i] = -t;
+                    s.x_upper[i] = t;
+                }
             }
         }
         s
