@@ -57,6 +57,18 @@
 //! `xbar_j = xbar_{j+1}` for `j < N`; `xbar_N = F(xbar_{N-1}, ubar_{N-1}, w_{N-1})` with the new
 //! call's wind), and the new `x0` enters through `dx_0` (initial-value embedding). `u0 = ubar_0`
 //! after the step. After an error the guess is the last successful iterate.
+//!
+//! # The benchmark's baselines
+//!
+//! Beside this clarity reference, two runtime-sized solvers that `windmpc bench` holds the
+//! generated one against, closer to it by design:
+//! - [`interpreted`]: the generated solver's algorithm (Riccati factor, the compiled dense QP)
+//!   over runtime-sized matrices, the model evaluated from instruction tapes by a small virtual
+//!   machine: what a CasADi user without code generation gets;
+//! - [`sparse_rti`]: RTI on the sparse QP ([`sparse_qp`]'s form) with one clarabel solver set up
+//!   once and its data updated between steps, at clarabel's default tolerances.
+//!
+//! Each reports its time by phase ([`PhaseTimes`]), as [`ReferenceSqp::last_phases`] does.
 
 pub mod clarabel_qp;
 mod condense;
