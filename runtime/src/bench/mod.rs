@@ -29,7 +29,7 @@
 //! The generated loop is repeated after a warm-up run, every repetition's steps pooled (medians
 //! of one pooled sample, never the best of several); the interpreted loop likewise; the two
 //! clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
-//! ([`qp`]).
+//! (`bench/qp.rs`).
 mod cpu_clock;
 pub mod loops;
 mod qp;
