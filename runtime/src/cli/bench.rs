@@ -1,6 +1,6 @@
 //! `windmpc bench [--json F]`: the generated solver against the generic reference, side by side
 //! in one process (see [`crate::bench`] for what is measured).
-use crate::bench::{self, BenchConfig, Timing};
+use crate::bench::{self, BaselineBench, BenchConfig, Timing};
 use crate::reference::OcpSpec;
 use anyhow::Context;
 use std::path::PathBuf;
@@ -8,17 +8,18 @@ use std::path::PathBuf;
 /// Arguments of `windmpc bench`.
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// Also write the results as JSON (`rti_step_us.generated/generic` with median, p90, p99,
-    /// max; `speedup_vs_generic`; every loop and the QP figures).
+    /// Also write the results as JSON (`rti_step_us.generated/interpreted/sparse_clarabel/generic`
+    /// with median, p90, p99, max on the acados-comparable loop; `speedup_vs_*`; every loop with
+    /// its phases and `constrained_steps: {count, p50, p99, max}`; the QP figures).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Simulated seconds per closed loop (2100 steps at 70 s).
     #[arg(long, default_value_t = 70.0)]
     pub duration: f64,
-    /// Timed repetitions of the generated loops (after one warm-up run).
+    /// Timed repetitions of the generated and interpreted loops (after one warm-up run).
     #[arg(long, default_value_t = 5)]
     pub repetitions: usize,
-    /// Only the generated solver (no generic loops, no clarabel): for the scaling table.
+    /// Only the generated solver (no baselines, no QP timings): for the scaling table.
     #[arg(long)]
     pub generated_only: bool,
     /// Model file the generic reference reads (must be the one the solver was generated from).
@@ -26,11 +27,43 @@ pub struct BenchArgs {
     pub model: PathBuf,
 }
 
-fn row(name: &str, solver: &str, t: &Timing, rmse: f64) {
+/// The times of one table row: wall-clock, then CPU time.
+struct Times<'a> {
+    wall: &'a Timing,
+    cpu: &'a Timing,
+    ratio: f64,
+    cpu_ratio: f64,
+}
+
+/// One table row: times, accuracy, ratios, phases.
+fn row(name: &str, solver: &str, t: &Times, rmse: f64, diff: Option<f64>, phases: &str) {
+    let diff = diff.map_or("-".to_string(), |d| format!("{d:.1e}"));
     println!(
-        "{name:<19} {solver:<10} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>12.5}",
-        t.median, t.p90, t.p99, t.max, rmse
+        "{name:<18} {solver:<16} {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.5} {:>8} {:>6.1}x {:>6.1}x  {phases}",
+        t.wall.median, t.wall.p99, t.wall.max, t.cpu.median, t.cpu.p99, t.cpu.max, rmse, diff, t.ratio, t.cpu_ratio
     );
+}
+
+fn baseline_row(solver: &str, b: &Option<BaselineBench>) {
+    if let Some(b) = b {
+        let p = &b.phases;
+        let phases = format!(
+            "linearize {:.1} + condense {:.1} + QP {:.1}{}",
+            p.linearize,
+            p.condense,
+            p.qp,
+            if b.failures > 0 { format!(", {} failures", b.failures) } else { String::new() }
+        );
+        let t =
+            Times { wall: &b.timing, cpu: &b.cpu, ratio: b.ratio_to_generated, cpu_ratio: b.cpu_ratio_to_generated };
+        row("", solver, &t, b.x_rmse, Some(b.max_u0_difference), &phases);
+        if let Some(k) = &b.constrained_steps_cpu {
+            println!(
+                "{:<18} {solver}, steps with a non-empty working set: {}; CPU p50 {:.1} p99 {:.1} max {:.1}",
+                "", k.count, k.p50, k.p99, k.max
+            );
+        }
+    }
 }
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
@@ -60,30 +93,25 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let report = bench::run(&spec, &config, |stage| bar.set_message(stage.to_string()));
     bar.finish_and_clear();
 
-    println!("per control step, us (generated: {} timed runs after a warm-up; generic: one run)", config.repetitions);
     println!(
-        "{:<19} {:<10} {:>10} {:>10} {:>10} {:>10} {:>12}",
-        "loop", "solver", "median", "p90", "p99", "max", "x RMSE m"
+        "per control step, us: wall-clock | CPU time of the thread (generated, interpreted: {} timed runs after a warm-up, pooled; sparse clarabel, generic: one run); ratios of the medians to the generated solver's",
+        config.repetitions
+    );
+    println!(
+        "{:<18} {:<16} {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>7} {:>7}  phases (medians, wall-clock)",
+        "loop", "solver", "median", "p99", "max", "median", "p99", "max", "x RMSE m", "max|du0|", "ratio", "cpu"
     );
     for l in &report.loops {
-        row(l.name, "generated", &l.generated, l.x_rmse_generated);
-        if args.generated_only {
-            println!(
-                "{:<19} prepare {:.1} us + feedback {:.1} us, failures {}",
-                "", l.prepare_us, l.feedback_us, l.failures_generated
-            );
-            continue;
-        }
-        row(l.name, "generic", &l.generic, l.x_rmse_generic);
+        let split = format!("prepare {:.1} + feedback {:.1}", l.prepare_us, l.feedback_us);
+        let t = Times { wall: &l.generated, cpu: &l.generated_cpu, ratio: 1.0, cpu_ratio: 1.0 };
+        row(l.name, "generated", &t, l.x_rmse_generated, None, &split);
+        baseline_row("interpreted", &l.interpreted);
+        baseline_row("sparse clarabel", &l.sparse_clarabel);
+        baseline_row("generic", &l.generic);
+        let (c, k) = (&l.constrained_steps, &l.constrained_steps_cpu);
         println!(
-            "{:<19} speedup {:.1}x, prepare {:.1} us + feedback {:.1} us, max |u0 diff| {:.1e}, failures {} / {}",
-            "",
-            l.speedup_vs_generic,
-            l.prepare_us,
-            l.feedback_us,
-            l.max_u0_difference,
-            l.failures_generated,
-            l.failures_generic
+            "{:<18} generated, steps with a non-empty working set: {} of {}; wall p50 {:.1} p99 {:.1} max {:.1} | CPU p50 {:.1} p99 {:.1} max {:.1}; failures {}",
+            "", c.count, l.steps, c.p50, c.p99, c.max, k.p50, k.p99, k.max, l.failures_generated
         );
     }
     if let Some(q) = &report.qp {
@@ -115,9 +143,29 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
 
     if let Some(path) = &args.json {
         let main = &report.loops[0];
+        let timing = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.timing);
+        let cpu = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.cpu);
+        let ratio = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.ratio_to_generated);
+        let cpu_ratio = |b: &Option<BaselineBench>| b.as_ref().map(|b| b.cpu_ratio_to_generated);
         let json = serde_json::json!({
-            "rti_step_us": { "generated": main.generated, "generic": main.generic },
-            "speedup_vs_generic": main.speedup_vs_generic,
+            "rti_step_us": {
+                "generated": main.generated,
+                "interpreted": timing(&main.interpreted),
+                "sparse_clarabel": timing(&main.sparse_clarabel),
+                "generic": timing(&main.generic),
+            },
+            "rti_step_cpu_us": {
+                "generated": main.generated_cpu,
+                "interpreted": cpu(&main.interpreted),
+                "sparse_clarabel": cpu(&main.sparse_clarabel),
+                "generic": cpu(&main.generic),
+            },
+            "speedup_vs_interpreted": ratio(&main.interpreted),
+            "speedup_vs_sparse_clarabel": ratio(&main.sparse_clarabel),
+            "speedup_vs_generic": ratio(&main.generic),
+            "cpu_speedup_vs_interpreted": cpu_ratio(&main.interpreted),
+            "cpu_speedup_vs_sparse_clarabel": cpu_ratio(&main.sparse_clarabel),
+            "cpu_speedup_vs_generic": cpu_ratio(&main.generic),
             "loops": report.loops,
             "qp": report.qp,
             "cost_floor": report.cost_floor,
