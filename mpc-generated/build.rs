@@ -1,15 +1,18 @@
 //! Regenerates the solver from the model file: `WINDMPC_MODEL` (relative paths are taken from
 //! the workspace root), default `models/s500.toml`. A bad model file fails the build with one
-//! line naming the file, the field and the value.
-use std::path::{Path, PathBuf};
+//! line naming the file, the field and the value. The model file's absolute path is passed to
+//! the crate as `WINDMPC_MODEL_PATH` (`generated::MODEL_PATH`), so tests and tools load the
+//! file the solver was generated from.
+use std::path::PathBuf;
 
 fn main() {
     println!("cargo::rerun-if-env-changed=WINDMPC_MODEL");
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     let root = manifest.parent().unwrap_or(&manifest).to_path_buf();
-    let given = std::env::var("WINDMPC_MODEL").unwrap_or_else(|_| "models/s500.toml".to_string());
-    let path = if Path::new(&given).is_absolute() { PathBuf::from(&given) } else { root.join(&given) };
+    let given = std::env::var("WINDMPC_MODEL").ok();
+    let path = mpc_codegen::model_path(&root, given.as_deref());
     println!("cargo::rerun-if-changed={}", path.display());
+    println!("cargo::rustc-env=WINDMPC_MODEL_PATH={}", path.display());
     // The header names the model as given (relative to the workspace), so output is reproducible.
     let label = path.strip_prefix(&root).map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
 

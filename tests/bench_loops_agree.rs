@@ -6,7 +6,7 @@ use windmpc::sim::nominal::{Preview, gusts_around, run_with};
 use windmpc_model::Model;
 
 fn both_loops(x0: [f64; NX], mean_wind: f64, duration: f64) -> f64 {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap();
+    let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
     let params = Params::default();
     let mut solver = Solver::new(params);
     let ours = run_with(params, duration, x0, gusts_around(mean_wind), Preview::Perfect, |x, w| {

@@ -7,7 +7,6 @@ use windmpc::sim::nominal::{Preview, gusty_wind, run};
 fn wind_preview_lowers_the_x_error_and_no_step_fails() {
     let aware = run(Params::default(), 70.0, gusty_wind, Preview::Perfect);
     let unaware = run(Params::default(), 70.0, gusty_wind, Preview::None);
-    eprintln!("x RMSE: preview {:.4} m, no preview {:.4} m", aware.rmse[0], unaware.rmse[0]);
     assert_eq!(aware.failures, 0);
     assert_eq!(unaware.failures, 0);
     assert!(aware.rmse[0] < unaware.rmse[0], "preview {:?} vs none {:?}", aware.rmse, unaware.rmse);

@@ -1,6 +1,9 @@
-//! The generated RK4 step and Jacobians: against the graph interpreter and finite differences.
+//! The generated RK4 step and Jacobians of the built model (`generated::MODEL_PATH`): against the
+//! graph interpreter and finite differences.
 use mpc_codegen::quadrotor::DiscreteModel;
-use mpc_generated::generated::{dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul};
+use mpc_generated::generated::{
+    MODEL_PATH, dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul,
+};
 use mpc_generated::{NU, NX, Params};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -8,7 +11,7 @@ use windmpc_model::Model;
 use windmpc_suite::random_flight_point;
 
 fn model() -> Model {
-    Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap()
+    Model::load(MODEL_PATH).unwrap()
 }
 
 #[test]
@@ -58,7 +61,7 @@ fn jacobians_match_central_differences_across_the_envelope() {
             }
         }
     }
-    eprintln!("worst relative Jacobian error vs central differences: {worst:.2e}");
+    eprintln!("worst relative Jacobian error vs central differences: {worst:.2e} (asserted < 1e-6 at every point)");
 }
 
 #[test]
@@ -89,6 +92,60 @@ fn sparse_kernels_equal_dense_products() {
     for i in 0..NX {
         let dense: f64 = (0..NU).map(|j| b[i][j] * v[j]).sum();
         assert!((bv[i] - dense).abs() < 1e-12 * (1.0 + dense.abs()));
+    }
+}
+
+/// The Jacobians' structure that the generator exploits (`JAC_X_STRUCTURE`, `JAC_U_STRUCTURE`:
+/// 0 structural zero, 1 constant, 2 varying) holds exactly against the independent dual-number
+/// Jacobians of `windmpc::reference`: a structural zero is exactly 0 in both at every point, a
+/// constant is the same number in both at every point, and a varying entry takes more than one
+/// value over the points (so no nonzero the kernels carry is wasted).
+#[test]
+fn jacobian_structure_is_exact_against_the_reference() {
+    use mpc_generated::generated::{GRAVITY, JAC_U_STRUCTURE, JAC_X_STRUCTURE, RK4_SUBSTEPS, TS};
+    use windmpc::reference::{PhysicalParams, rk4_jacobians};
+    let mut rng = StdRng::seed_from_u64(13);
+    let structure = |i: usize, j: usize| if j < NX { JAC_X_STRUCTURE[i][j] } else { JAC_U_STRUCTURE[i][j - NX] };
+    let mut first: Option<Vec<f64>> = None;
+    let mut varies = vec![false; NX * (NX + NU)];
+    for _ in 0..200 {
+        let (x, u, w, p) = random_flight_point(&mut rng);
+        let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
+        dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
+        let phys = PhysicalParams { mass: p.mass, drag_area: p.drag_area, air_density: p.air_density };
+        let (_, ra, rb) = rk4_jacobians(&x, &u, w, &phys, GRAVITY, TS, RK4_SUBSTEPS);
+        let ours: Vec<f64> = (0..NX)
+            .flat_map(|i| (0..NX + NU).map(move |j| (i, j)))
+            .map(|(i, j)| if j < NX { a[i][j] } else { b[i][j - NX] })
+            .collect();
+        let theirs: Vec<f64> = (0..NX)
+            .flat_map(|i| (0..NX + NU).map(move |j| (i, j)))
+            .map(|(i, j)| if j < NX { ra[i][j] } else { rb[i][j - NX] })
+            .collect();
+        let base = first.get_or_insert_with(|| ours.clone());
+        for k in 0..ours.len() {
+            let (i, j) = (k / (NX + NU), k % (NX + NU));
+            match structure(i, j) {
+                0 => assert!(
+                    ours[k] == 0.0 && theirs[k] == 0.0,
+                    "[{i}][{j}] structural zero: {} / {}",
+                    ours[k],
+                    theirs[k]
+                ),
+                1 => assert!(
+                    ours[k] == base[k] && theirs[k] == base[k],
+                    "[{i}][{j}] constant {}: {} / {}",
+                    base[k],
+                    ours[k],
+                    theirs[k]
+                ),
+                _ => varies[k] |= ours[k] != base[k],
+            }
+        }
+    }
+    for (k, &v) in varies.iter().enumerate() {
+        let (i, j) = (k / (NX + NU), k % (NX + NU));
+        assert!(v || structure(i, j) != 2, "[{i}][{j}] is marked varying but took one value at 200 points");
     }
 }
 

@@ -1,6 +1,6 @@
-//! The generated solver against the hand-written, runtime-sized reference (`windmpc::reference`):
-//! the RK4 step, the Jacobians, and the full SQP's u0.
-use mpc_generated::generated::{GRAVITY, RK4_SUBSTEPS, TS, dynamics, dynamics_jac};
+//! The generated solver against the hand-written, runtime-sized reference (`windmpc::reference`)
+//! on the built model (`generated::MODEL_PATH`): the RK4 step, the Jacobians, and the full SQP's u0.
+use mpc_generated::generated::{BOUNDED_STATES, GRAVITY, MODEL_PATH, RK4_SUBSTEPS, TS, dynamics, dynamics_jac};
 use mpc_generated::{N, NU, NX, Params, Solver, SqpOptions, Status};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -26,7 +26,7 @@ fn generated_rk4_equals_the_hand_written_rk4() {
             assert!(err < 1e-12, "state {i}: generated {} vs reference {} at x {x:?} u {u:?} w {w}", got[i], want[i]);
         }
     }
-    eprintln!("worst relative difference of the RK4 step: {worst:.1e}");
+    eprintln!("worst relative difference of the RK4 step: {worst:.1e} (asserted < 1e-12 at every point)");
 }
 
 #[test]
@@ -59,7 +59,7 @@ fn generated_jacobians_equal_dual_number_jacobians() {
 }
 
 fn default_spec() -> OcpSpec {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap();
+    let model = Model::load(MODEL_PATH).unwrap();
     OcpSpec::from_model(&model)
 }
 
@@ -96,7 +96,7 @@ fn full_sqp_matches_the_reference_sqp() {
     let mut reference = ReferenceSqp::new(spec);
     let mut solver = Solver::new(Params::default());
     let xref = [0.0; NX];
-    let mut active_cases = 0;
+    let (mut active_cases, mut worst_u0) = (0, 0.0f64);
     for (x0, wind) in cases() {
         let ours = solver.solve(&x0, &wind, &xref, &SqpOptions::default());
         assert_eq!(ours.status, Status::Converged, "x0 {x0:?}: {ours:?}");
@@ -104,14 +104,23 @@ fn full_sqp_matches_the_reference_sqp() {
         assert!(theirs.converged);
         let u0 = solver.u0();
         for r in 0..NU {
+            worst_u0 = worst_u0.max((u0[r] - theirs.u0[r]).abs());
             assert!((u0[r] - theirs.u0[r]).abs() < 1e-6, "x0 {x0:?}: u0 {u0:?} vs reference {:?}", theirs.u0);
         }
         assert!((ours.cost - theirs.cost).abs() < 1e-6 * theirs.cost.max(1.0), "cost {} vs {}", ours.cost, theirs.cost);
         let bounds = solver.bounds();
         let at_bound = solver.inputs().iter().any(|u| {
             (0..NU).any(|r| (u[r] - bounds.u_upper[r]).abs() < 1e-7 || (u[r] - bounds.u_lower[r]).abs() < 1e-7)
-        }) || solver.states().iter().any(|x| x[6].abs() > 0.6 - 1e-7 || x[7].abs() > 0.6 - 1e-7);
+        }) || solver.states()[1..].iter().any(|x| {
+            BOUNDED_STATES
+                .iter()
+                .enumerate()
+                .any(|(b, &s)| (x[s] - bounds.x_upper[b]).abs() < 1e-7 || (x[s] - bounds.x_lower[b]).abs() < 1e-7)
+        });
         active_cases += usize::from(at_bound);
     }
     assert!(active_cases >= 2, "the cases must exercise active bounds ({active_cases} did)");
+    eprintln!(
+        "{MODEL_PATH}: worst |u0 - reference u0| = {worst_u0:.1e} (asserted < 1e-6), {active_cases} cases at a bound"
+    );
 }

@@ -27,24 +27,27 @@ fn invalid_model_is_a_build_error_naming_file_field_and_value() {
     assert!(!stderr.contains("panicked"), "no panic backtrace:\n{stderr}");
 }
 
-/// Another horizon, two RK4 substeps and no state bounds (NC = 0): the generated crate still
-/// type-checks (same separate target folder).
+/// The extreme of the schema's shapes, 8 RK4 substeps (and N = 7, no state bounds), generates
+/// code that rustc compiles to machine code (`cargo build --release`, not only `check`: code
+/// generation is where one `let` per graph node overflowed rustc's stack; same separate target
+/// folder).
 #[test]
-fn other_model_shapes_generate_code_that_compiles() {
+fn eight_rk4_substeps_generate_code_that_builds() {
     let root = env!("CARGO_MANIFEST_DIR");
     let text = std::fs::read_to_string(format!("{root}/models/s500.toml")).unwrap();
     let edited = text
         .replace("steps = 30", "steps = 7")
-        .replace("rk4_substeps = 1 ", "rk4_substeps = 2 ")
+        .replace("rk4_substeps = 1 ", "rk4_substeps = 8 ")
         .replace("-0.6, -0.6, -inf]", "-inf, -inf, -inf]")
         .replace("0.6, 0.6, inf]", "inf, inf, inf]");
+    assert!(edited.contains("rk4_substeps = 8 ") && !edited.contains("0.6, 0.6"), "s500.toml edit targets moved");
     let dir = std::env::temp_dir().join(format!("windmpc-other-model-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("n7_unbounded.toml");
+    let path = dir.join("n7_rk8_unbounded.toml");
     std::fs::write(&path, edited).unwrap();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
-        .args(["check", "--quiet", "-p", "mpc-generated", "--lib"])
+        .args(["build", "--release", "--quiet", "-p", "mpc-generated", "--lib"])
         .current_dir(root)
         .env("WINDMPC_MODEL", &path)
         .env("CARGO_TARGET_DIR", format!("{root}/target/model-error-check"))

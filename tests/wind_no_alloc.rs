@@ -1,6 +1,7 @@
 //! The wind pipeline's step path allocates nothing: samples (good, bad, stale, stuck, out of
 //! range, backwards, after gaps), source draining and previews, counted by a global allocator.
 
+use mpc_generated::generated::MODEL_PATH;
 use std::hint::black_box;
 use windmpc::wind::sensor_model::DlvrSensorModel;
 use windmpc::wind::{Attitude, Motion, Pipeline, PipelineConfig, PushSource};
@@ -11,7 +12,7 @@ static ALLOC: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocato
 
 #[test]
 fn wind_step_path_allocates_nothing() {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/models/s500.toml")).unwrap();
+    let model = Model::load(MODEL_PATH).unwrap();
     let mut cfg = PipelineConfig::from_model(&model);
     cfg.pitot.motion_compensation = true;
     cfg.pitot.delay_compensation = true;

@@ -29,7 +29,18 @@ pub mod quadrotor;
 /// The model file schema lives in its own crate (`models/`), shared with the runtime.
 pub use windmpc_model as model;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// The model file built when `WINDMPC_MODEL` is not set, relative to the workspace root.
+pub const DEFAULT_MODEL: &str = "models/s500.toml";
+
+/// The model file a build uses: `WINDMPC_MODEL` as `given` (a relative path is taken from the
+/// workspace root), else [`DEFAULT_MODEL`]. `mpc-generated/build.rs` and this crate's tests
+/// resolve it the same way, so both read the file the solver is generated from.
+pub fn model_path(workspace_root: &Path, given: Option<&str>) -> PathBuf {
+    let given = given.filter(|g| !g.is_empty()).unwrap_or(DEFAULT_MODEL);
+    if Path::new(given).is_absolute() { PathBuf::from(given) } else { workspace_root.join(given) }
+}
 
 /// Writes `contents` to `path` unless the file already holds exactly that (so an unchanged
 /// model does not trigger a rebuild of the generated crate). Returns whether it wrote.

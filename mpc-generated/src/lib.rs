@@ -36,14 +36,14 @@
 //! free response, one backward sweep for `g`, then the QP solve), so the latency from a new
 //! state estimate to `u0` is the feedback phase alone.
 
-#[allow(
-    clippy::all,
-    clippy::pedantic,
-    unused_variables,
-    reason = "generated straight-line code: one let per graph node, literals as emitted"
-)]
+/// The generated code (`$OUT_DIR/solver_generated.rs`; `cargo run -p mpc-codegen --features cli`
+/// writes the same file for reading). Linted like hand-written code.
 pub mod generated {
     include!(concat!(env!("OUT_DIR"), "/solver_generated.rs"));
+
+    /// Absolute path of the model file this solver was generated from (`WINDMPC_MODEL`, default
+    /// `models/s500.toml`): what tests and tools load to describe the same vehicle.
+    pub const MODEL_PATH: &str = env!("WINDMPC_MODEL_PATH");
 }
 
 pub mod flops;

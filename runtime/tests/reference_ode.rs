@@ -79,7 +79,7 @@ mod reference {
             assert!(err < 1e-6, "point {k}: x = {x:?}, u = {u:?}, wind = {wind}: relative error {err:e}");
             worst = worst.max(err);
         }
-        eprintln!("worst column-relative Jacobian error: {worst:e}");
+        eprintln!("worst column-relative Jacobian error: {worst:e} (asserted < 1e-6 at every point)");
     }
 
     #[test]

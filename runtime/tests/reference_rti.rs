@@ -8,7 +8,7 @@ mod reference {
     const HOVER: [f64; 9] = [0.0; 9];
 
     fn default_spec() -> OcpSpec {
-        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+        let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
         OcpSpec::from_model(&model)
     }
 
@@ -48,7 +48,6 @@ mod reference {
             x = rk4_step(&x, &step.u0, wind[0], &spec.params, spec.gravity, spec.ts, spec.substeps);
             peak = peak.max(x[0].abs());
         }
-        eprintln!("closed loop: |px| peak {peak:.3e}, end {:.3e}", x[0].abs());
         assert!(peak > 1e-3, "the wind must push the vehicle (peak {peak})");
         assert!(x[0].abs() < 0.5 * peak, "|px| end {} vs peak {peak}", x[0].abs());
         assert!(last_u0.iter().all(|u| u.is_finite()));
@@ -57,7 +56,6 @@ mod reference {
         let optimum = ReferenceSqp::new(spec).solve(&x, &wind, &HOVER, DEFAULT_TOL, 30).unwrap();
         assert!(optimum.converged);
         let d = max_diff(&tracked.u0, &optimum.u0);
-        eprintln!("RTI vs converged u0 at the last state: {d:.3e}");
         assert!(d < 1e-2, "RTI u0 {:?} vs optimum {:?}", tracked.u0, optimum.u0);
     }
 }

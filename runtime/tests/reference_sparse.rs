@@ -8,7 +8,7 @@ mod reference {
     const HOVER: [f64; 9] = [0.0; 9];
 
     fn default_spec() -> OcpSpec {
-        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+        let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
         OcpSpec::from_model(&model)
     }
 
@@ -163,36 +163,5 @@ mod reference {
         assert!(sqp.sparse_subproblem(&HOVER, &wind[1..], &HOVER).is_err());
         assert!(sqp.guess().is_none(), "a refused call does not cold-start");
         assert!(solve_sparse_subproblem(&sqp.spec().clone(), &xbar, &ubar, &wind, &HOVER, &HOVER).is_ok());
-    }
-
-    /// Measured, not asserted: clarabel's setup and solve on the two forms at N = 30, median of 5.
-    #[test]
-    fn sparse_and_condensed_clarabel_times_at_n30() {
-        let spec = default_spec();
-        assert_eq!(spec.n, 30);
-        let x0 = [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let wind = vec![10.0; spec.n + 1];
-        let mut sqp = ReferenceSqp::new(spec);
-        sqp.solve(&x0, &wind, &HOVER, 0.0, 2).unwrap();
-        let median = |mut v: Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        let mut report = Vec::new();
-        for (form, sparse) in [("sparse", true), ("condensed", false)] {
-            let runs: Vec<SubproblemStep> = (0..5)
-                .map(|_| {
-                    if sparse {
-                        sqp.sparse_subproblem(&x0, &wind, &HOVER).unwrap()
-                    } else {
-                        sqp.condensed_subproblem(&x0, &wind, &HOVER).unwrap()
-                    }
-                })
-                .collect();
-            let setup = median(runs.iter().map(|r| r.setup_us).collect());
-            let solve = median(runs.iter().map(|r| r.solve_us).collect());
-            report.push(format!("{form}: setup {setup:.0} us, solve {solve:.0} us, {} iterations", runs[0].iterations));
-        }
-        eprintln!("clarabel at N = 30 (2 m off, 10 m/s): {}", report.join("; "));
     }
 }

@@ -8,7 +8,7 @@ mod reference {
     const HOVER: [f64; 9] = [0.0; 9];
 
     fn default_spec() -> OcpSpec {
-        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+        let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
         OcpSpec::from_model(&model)
     }
 
@@ -62,7 +62,6 @@ mod reference {
         let wind = vec![4.0; spec.n + 1];
         let mut sqp = ReferenceSqp::new(spec.clone());
         let sol = sqp.solve(&HOVER, &wind, &HOVER, DEFAULT_TOL, 20).unwrap();
-        eprintln!("hover, 4 m/s: {} iterations, cost {}", sol.iterations, sol.cost);
         assert!(sol.converged && sol.iterations <= 20, "{} iterations", sol.iterations);
         assert_eq!(sol.u0, sol.u[0]);
         assert_dynamically_feasible(&spec, &sol, &HOVER, &wind);
@@ -73,7 +72,8 @@ mod reference {
         assert!(activity < 0.5, "no bound is near active here ({activity})");
         // No active bound: the gradient of the single-shooting cost vanishes (central differences).
         let h = 1e-6;
-        for (j, k) in [(0, 0), (0, 2), (3, 1), (10, 2), (29, 0), (29, 3)] {
+        let last = spec.n - 1;
+        for (j, k) in [(0, 0), (0, 2), (3, 1), (10, 2), (last, 0), (last, 3)] {
             let (mut up, mut um) = (sol.u.clone(), sol.u.clone());
             up[j][k] += h;
             um[j][k] -= h;
@@ -98,7 +98,6 @@ mod reference {
         let x0 = [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let mut sqp = ReferenceSqp::new(spec.clone());
         let sol = sqp.solve(&x0, &wind, &HOVER, DEFAULT_TOL, 40).unwrap();
-        eprintln!("10 m/s, 2 m off: {} iterations, cost {}, u0 {:?}", sol.iterations, sol.cost, sol.u0);
         assert!(sol.converged, "{} iterations", sol.iterations);
         assert_dynamically_feasible(&spec, &sol, &x0, &wind);
         let (violation, activity) = bound_margins(&spec, &sol);
@@ -114,16 +113,23 @@ mod reference {
     }
 
     #[test]
-    fn from_model_reads_the_default_ocp() {
-        let spec = default_spec();
-        assert_eq!((spec.n, spec.substeps), (30, 1));
-        assert!((spec.params.mass - 2.106).abs() < 1e-12);
-        let weight = spec.params.mass * 9.81;
+    fn from_model_reads_the_built_model_file() {
+        let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
+        let spec = OcpSpec::from_model(&model);
+        assert_eq!(
+            (spec.n, spec.substeps, spec.ts),
+            (model.horizon.steps, model.horizon.rk4_substeps, model.horizon.sample_time)
+        );
+        assert_eq!(spec.params.mass, model.mpc_mass());
+        assert_eq!(spec.params.drag_area, model.drag_area());
+        let weight = spec.params.mass * model.environment.gravity;
+        let [lo, hi] = model.bounds.thrust_over_weight;
+        let [rx, ry, rz] = model.bounds.body_rate_max;
         assert_eq!(spec.u_hover(), [weight, 0.0, 0.0, 0.0]);
-        assert_eq!(spec.u_lower(), [0.2 * weight, -3.0, -3.0, -1.0]);
-        assert_eq!(spec.u_upper(), [2.0 * weight, 3.0, 3.0, 1.0]);
-        assert_eq!(spec.bounded_states(), vec![6, 7]);
-        assert_eq!(spec.p, spec.q.map(|q| 2.0 * q));
+        assert_eq!(spec.u_lower(), [lo * weight, -rx, -ry, -rz]);
+        assert_eq!(spec.u_upper(), [hi * weight, rx, ry, rz]);
+        assert_eq!(spec.bounded_states(), model.bounded_states());
+        assert_eq!((spec.q, spec.r, spec.p), (model.weights.state, model.weights.input, model.weights.terminal));
     }
 
     #[test]

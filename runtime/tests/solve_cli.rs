@@ -1,4 +1,6 @@
-//! `windmpc solve --case F.json`: the JSON contract and its errors (exit code 2, field named).
+//! `windmpc solve --case F.json`: the JSON contract, its `u0` against `Solver`, and its errors
+//! (exit code 2, field named).
+use mpc_generated::{NX, Params, Solver, SqpOptions};
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -25,8 +27,13 @@ fn wind_json(n: usize, v: f64) -> String {
 
 const N1: usize = mpc_generated::N + 1;
 
+/// The CLI's `u0` is `Solver::solve` (or one `Solver::rti_step` from a cold start) on the same
+/// case with the default parameters and options: the same code on the same inputs, and JSON
+/// numbers round-trip exactly, so the two agree bit for bit.
 #[test]
-fn sqp_and_rti_cases_print_the_contract() {
+fn sqp_and_rti_cases_print_the_contract_and_the_solvers_u0() {
+    let x0 = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let (wind, xref) = ([4.0; N1], [0.0; NX]);
     for mode in ["", r#", "mode": "sqp""#, r#", "mode": "rti""#] {
         let text = format!(
             r#"{{"x0": [0.5,0,0,0,0,0,0,0,0], "wind": {}, "xref": [0,0,0,0,0,0,0,0,0]{mode}}}"#,
@@ -35,17 +42,22 @@ fn sqp_and_rti_cases_print_the_contract() {
         let (code, stdout, stderr) = solve(&case_file("ok.json", &text));
         assert_eq!(code, 0, "{stderr}");
         let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-        assert_eq!(v["u0"].as_array().unwrap().len(), 4);
         assert_eq!(v["status"], "converged", "{stdout}");
         assert!(v["iterations"].as_u64().unwrap() >= 1);
         assert!(v["solve_us"].as_f64().unwrap() > 0.0);
         assert!(v["cost"].as_f64().unwrap() > 0.0);
-        if mode.contains("rti") {
+
+        let mut solver = Solver::new(Params::default());
+        let report = if mode.contains("rti") {
             assert_eq!(v["iterations"], 1);
-        }
-        // Thrust near hover weight, pitching back against the offset and the wind.
-        let t = v["u0"][0].as_f64().unwrap();
-        assert!(t > 10.0 && t < 40.0, "{stdout}");
+            solver.rti_step(&x0, &wind, &xref)
+        } else {
+            solver.solve(&x0, &wind, &xref, &SqpOptions::default())
+        };
+        let cli: Vec<f64> = v["u0"].as_array().unwrap().iter().map(|u| u.as_f64().unwrap()).collect();
+        assert_eq!(cli, solver.u0().to_vec(), "mode `{mode}`: CLI u0 against Solver on the same case");
+        assert_eq!(v["iterations"].as_u64().unwrap(), report.sqp_iterations as u64, "{stdout}: {report:?}");
+        assert!((v["cost"].as_f64().unwrap() - report.cost).abs() <= 1e-12 * report.cost, "{stdout}: {report:?}");
     }
 }
 

@@ -3,8 +3,9 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+/// The model the solver was built from.
 fn model() -> String {
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml").to_string()
+    mpc_generated::generated::MODEL_PATH.to_string()
 }
 
 fn scratch(name: &str) -> PathBuf {

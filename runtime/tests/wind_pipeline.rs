@@ -13,7 +13,7 @@ const TS: f64 = 1.0 / 30.0;
 const N: usize = 30;
 
 fn model() -> Model {
-    Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap()
+    Model::load(mpc_generated::generated::MODEL_PATH).unwrap()
 }
 
 fn config() -> PipelineConfig {

@@ -37,7 +37,7 @@ fn interp_bound(u: f64, h: f64) -> f64 {
 }
 
 fn config(boom: f64) -> PipelineConfig {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+    let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
     let mut cfg = PipelineConfig::from_model(&model);
     cfg.pitot.sample_rate = RATE;
     cfg.pitot.ema_alpha = 1.0;

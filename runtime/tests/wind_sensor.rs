@@ -30,7 +30,7 @@ struct Result {
 }
 
 fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+    let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
     let cfg = PipelineConfig::from_model(&model);
     let mut p = Pipeline::new(cfg).unwrap();
     let sensor = DlvrSensorModel::from_model(&model, noise_pa);

@@ -1,7 +1,11 @@
 //! Shared helpers of the workspace-level integration tests and benchmarks (the root package's
 //! library, so that `tests/` and `benches/` sit at the top level of the design card's layout).
+//!
+//! A test that depends on the vehicle loads the model the solver was built from:
+//! `windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH)` (`WINDMPC_MODEL`, default
+//! `models/s500.toml`); only tests of a model file itself name the file.
 
-use mpc_generated::generated::GRAVITY;
+use mpc_generated::generated::{BODY_RATE_MAX, GRAVITY};
 use mpc_generated::{NU, NX, Params};
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -53,13 +57,15 @@ unsafe impl GlobalAlloc for CountingAllocator {
     }
 }
 
-/// A random point of the flight envelope for the numeric checks of the generated model:
-/// |phi|, |theta| < 0.6 rad, any heading, |p| < 5 m, |v| < 10 m/s, wind 0..12 m/s, thrust
-/// 0.3..2 m g, rates within the default bounds, and mass, Cd*A, rho varied around the model's.
+/// A random point of the flight envelope of the built model, for the numeric checks of the
+/// generated model: |phi|, |theta| < 0.6 rad, any heading, |p| < 5 m, |v| < 10 m/s, wind
+/// 0..12 m/s, thrust 0.3..2 m g, rates within the model's bounds, mass from 0.7 to 1.4 times the
+/// model's, Cd*A from 0.4 to 2 times, rho from 1.0 to 1.3 kg/m^3.
 pub fn random_flight_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
+    let nominal = Params::default();
     let p = Params {
-        mass: rng.random_range(1.5..3.0),
-        drag_area: rng.random_range(0.02..0.1),
+        mass: nominal.mass * rng.random_range(0.7..1.4),
+        drag_area: nominal.drag_area * rng.random_range(0.4..2.0),
         air_density: rng.random_range(1.0..1.3),
     };
     let mut x = [0.0; NX];
@@ -71,11 +77,12 @@ pub fn random_flight_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Para
     x[7] = rng.random_range(-0.6..0.6);
     x[8] = rng.random_range(-3.1..3.1);
     let weight = p.mass * GRAVITY;
+    let [rx, ry, rz] = BODY_RATE_MAX;
     let u = [
         rng.random_range(0.3 * weight..2.0 * weight),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-1.0..1.0),
+        rng.random_range(-rx..rx),
+        rng.random_range(-ry..ry),
+        rng.random_range(-rz..rz),
     ];
     (x, u, rng.random_range(0.0..12.0), p)
 }

@@ -1,7 +1,11 @@
 //! The generic reference solver: runtime-sized, no generated code.
 //!
-//! Tests and benchmarks hold the generated SQP-RTI solver against this hand-written one, so it
-//! solves exactly the same problem with exactly the same algorithm, written for clarity.
+//! Tests and benchmarks hold the generated SQP-RTI solver against this hand-written one. It
+//! solves the same problem with the same outer algorithm (Gauss-Newton SQP, full steps, the same
+//! cold start and shift), written for clarity; its inner algorithms differ from the generated
+//! solver's: dual-number Jacobians instead of generated derivative code, plain O(N^3) condensing
+//! into runtime-sized matrices instead of a Riccati factor, and clarabel (interior point, 1e-12
+//! tolerances, set up afresh for every subproblem) instead of the warm-started dual active-set QP.
 //!
 //! # The OCP
 //!
