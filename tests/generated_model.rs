@@ -107,7 +107,7 @@ fn jacobian_structure_is_exact_against_the_reference() {
     let mut rng = StdRng::seed_from_u64(13);
     let structure = |i: usize, j: usize| if j < NX { JAC_X_STRUCTURE[i][j] } else { JAC_U_STRUCTURE[i][j - NX] };
     let mut first: Option<Vec<f64>> = None;
-    let mut varies = vec![false; NX * (NX + NU)];
+    let mut varies = [false; NX * (NX + NU)];
     for _ in 0..200 {
         let (x, u, w, p) = random_flight_point(&mut rng);
         let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);

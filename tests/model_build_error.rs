@@ -41,10 +41,14 @@ fn eight_rk4_substeps_generate_code_that_builds() {
         .replace("-0.6, -0.6, -inf]", "-inf, -inf, -inf]")
         .replace("0.6, 0.6, inf]", "inf, inf, inf]");
     assert!(edited.contains("rk4_substeps = 8 ") && !edited.contains("0.6, 0.6"), "s500.toml edit targets moved");
-    let dir = std::env::temp_dir().join(format!("windmpc-other-model-{}", std::process::id()));
+    // A fixed path, written only when it changes: the generated header and `MODEL_PATH` name it,
+    // so a second run (the CI's second model pass) finds the build up to date.
+    let dir = std::env::temp_dir().join("windmpc-rk8-model");
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("n7_rk8_unbounded.toml");
-    std::fs::write(&path, edited).unwrap();
+    if std::fs::read_to_string(&path).ok().as_deref() != Some(edited.as_str()) {
+        std::fs::write(&path, &edited).unwrap();
+    }
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .args(["build", "--release", "--quiet", "-p", "mpc-generated", "--lib"])

@@ -7,7 +7,11 @@
 //! `A = dF/dx`, `B = dF/du` as straight-line code, and the Jacobian products of the condensing
 //! unrolled over their structural nonzeros.
 //!
-//! Stages: validate model -> build graph -> differentiate -> emit -> format -> write if changed.
+//! Stages: validate model -> build graph -> differentiate -> lower and schedule (negations
+//! absorbed, only what the outputs read) -> emit over reused registers -> format -> write if
+//! changed. The emitted code is linted like hand-written code (no blanket `allow`), its reported
+//! operation counts are checked against its text (`tests/op_counts.rs`), and a toy model's output
+//! is kept as a golden file (`tests/golden/`).
 //!
 //! Use from a `build.rs` (this is what `mpc-generated` does):
 //!

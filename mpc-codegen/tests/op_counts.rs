@@ -27,10 +27,11 @@ fn count(tokens: TokenStream) -> OpCount {
                     ops.arithmetic += 1;
                 }
             }
-            TokenTree::Ident(id) if matches!(prev, Some(TokenTree::Punct(p)) if p.as_char() == '.') => {
-                if ["sin", "cos", "tan", "sqrt", "powi"].contains(&id.to_string().as_str()) {
-                    ops.calls += 1;
-                }
+            TokenTree::Ident(id)
+                if matches!(prev, Some(TokenTree::Punct(p)) if p.as_char() == '.')
+                    && ["sin", "cos", "tan", "sqrt", "powi"].contains(&id.to_string().as_str()) =>
+            {
+                ops.calls += 1;
             }
             _ => {}
         }

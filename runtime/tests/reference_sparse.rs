@@ -131,13 +131,8 @@ mod reference {
             let u_new = add(&ubar, &sparse.du);
             let exact_cost = spec.cost(&x_new, &u_new, &HOVER);
             let (violation, activity) = bound_margins(&spec, &x_new, &u_new);
-            eprintln!(
-                "{}: |du_s - du_c| {du_diff:.1e}, vs SQP {sqp_diff:.1e}, |dx_s - dx_c| {dx_diff:.1e}, \
-                 dynamics {residual:.1e}, cost {} / {} / {exact_cost}, activity {activity:.6}, \
-                 clarabel {} / {} iterations",
-                case.name, sparse.cost, condensed.cost, sparse.iterations, condensed.iterations
-            );
             assert!(du_diff < 1e-6, "{}: du differs by {du_diff:e}", case.name);
+            assert!(dx_diff < 1e-5, "{}: dx differs by {dx_diff:e}", case.name);
             assert!(sqp_diff < 1e-6, "{}: du differs from the SQP's by {sqp_diff:e}", case.name);
             assert!(residual < 1e-8, "{}: linearized dynamics residual {residual:e}", case.name);
             let scale = exact_cost.abs().max(1.0);

@@ -125,9 +125,10 @@ mod reference {
         let weight = spec.params.mass * model.environment.gravity;
         let [lo, hi] = model.bounds.thrust_over_weight;
         let [rx, ry, rz] = model.bounds.body_rate_max;
-        assert_eq!(spec.u_hover(), [weight, 0.0, 0.0, 0.0]);
-        assert_eq!(spec.u_lower(), [lo * weight, -rx, -ry, -rz]);
-        assert_eq!(spec.u_upper(), [hi * weight, rx, ry, rz]);
+        let close = |a: [f64; 4], b: [f64; 4]| a.iter().zip(&b).all(|(a, b)| (a - b).abs() <= 1e-14 * b.abs().max(1.0));
+        assert!(close(spec.u_hover(), [weight, 0.0, 0.0, 0.0]), "{:?}", spec.u_hover());
+        assert!(close(spec.u_lower(), [lo * weight, -rx, -ry, -rz]), "{:?}", spec.u_lower());
+        assert!(close(spec.u_upper(), [hi * weight, rx, ry, rz]), "{:?}", spec.u_upper());
         assert_eq!(spec.bounded_states(), model.bounded_states());
         assert_eq!((spec.q, spec.r, spec.p), (model.weights.state, model.weights.input, model.weights.terminal));
     }

@@ -9,6 +9,7 @@ use windmpc::wind::{
 use windmpc_model::Model;
 
 const RATE: f64 = 100.0;
+/// The preview horizon these tests ask for (the pipeline takes any; not the solver's).
 const TS: f64 = 1.0 / 30.0;
 const N: usize = 30;
 
@@ -126,20 +127,23 @@ fn wind_switches_off_reproduce_the_paper_chain() {
 
 #[test]
 fn wind_empty_buffer_at_start_up_is_degraded_with_zeros() {
-    let p = Pipeline::new(config()).unwrap();
+    let cfg = config();
+    let tau = cfg.boom_length / cfg.pitot.v_threshold; // D / V_th before any sample
+    let p = Pipeline::new(cfg).unwrap();
     let mut out = [7.0; N + 1];
     assert_eq!(p.preview(0.0, TS, &mut out), PreviewStatus::Degraded(DegradedReason::NoData));
     assert!(out.iter().all(|&w| w == 0.0));
-    assert_eq!(p.tau(), 1.0); // D / V_th before any sample
+    assert_eq!(p.tau(), tau);
 }
 
 #[test]
 fn wind_preview_is_degraded_until_the_buffer_covers_t_k_minus_tau() {
     let mut cfg = config();
     cfg.pitot.moving_average_window = 0.1; // the paper's indoor setting: tau follows the wind fast
+    // 4 m/s: tau = D / 4 once the average has settled.
+    let settled_tau = cfg.boom_length / 4.0;
     let mut p = Pipeline::new(cfg).unwrap();
     let mut out = [0.0; N + 1];
-    // 4 m/s: tau = 0.25 s once the average has settled.
     let mut first_good = None;
     for i in 0..100 {
         let t = t_of(i);
@@ -155,7 +159,7 @@ fn wind_preview_is_degraded_until_the_buffer_covers_t_k_minus_tau() {
         }
     }
     let t0 = first_good.unwrap();
-    assert!((t0 - 0.25).abs() < 0.02, "first good preview at {t0}");
+    assert!((t0 - settled_tau).abs() < 0.02, "first good preview at {t0}, tau {settled_tau}");
 }
 
 #[test]

@@ -87,10 +87,11 @@ fn wind_filtered_estimate_rmse_against_the_true_wind() {
     for noise in [NOISE_PA, 2.0 * NOISE_PA] {
         for (u, seed) in [(2.0, 11), (4.0, 12), (7.0, 13)] {
             let r = run(u, noise, seed);
-            println!(
-                "noise {noise} Pa, U = {u} m/s: RMSE(v_filtered, true wind) = {:.3} m/s; against the wind one EMA \
-                 group delay earlier (the delay-compensated stamp) = {:.3} m/s; {} of {} frames rejected",
-                r.rmse, r.rmse_shifted, r.rejected, r.samples
+            // 5 % stale and 0.2 % fault frames, and the 0.3 s at 45 deg outside the Cp table.
+            let rejected = r.rejected as f64 / r.samples as f64;
+            assert!(
+                (0.04..0.08).contains(&rejected),
+                "noise {noise} Pa, U = {u} m/s: {rejected:.3} of frames rejected"
             );
             assert!(r.rmse.is_finite() && r.rmse_shifted.is_finite());
             if u >= 4.0 {

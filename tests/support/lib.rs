@@ -10,16 +10,25 @@ use mpc_generated::{NU, NX, Params};
 use rand::RngExt;
 use rand::rngs::StdRng;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A global allocator that counts allocations, for the zero-allocation tests of the hot paths.
 ///
 /// A test binary installs it with
 /// `#[global_allocator] static A: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocator::new();`
-/// and reads [`CountingAllocator::allocations`] around the code under test. Counts are global to
-/// the process, so such a binary should hold one test (or run its tests single-threaded).
+/// and reads [`CountingAllocator::allocations`] around the code under test. The count is the
+/// calling thread's: the test harness's main thread allocates its own bookkeeping while a test's
+/// thread runs (on a loaded machine that landed inside the measured window, 4 allocations that were
+/// not the code's), and the code under test is single-threaded.
 pub struct CountingAllocator {
     allocations: AtomicUsize,
+}
+
+thread_local! {
+    /// Allocations made by this thread (const-initialized and without a destructor, so reading it
+    /// from inside the allocator never allocates).
+    static THREAD_ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 impl CountingAllocator {
@@ -27,9 +36,19 @@ impl CountingAllocator {
         CountingAllocator { allocations: AtomicUsize::new(0) }
     }
 
-    /// Allocations (including reallocations) since the process started.
+    /// Allocations (including reallocations) made by the calling thread since it started.
     pub fn allocations(&self) -> usize {
+        THREAD_ALLOCATIONS.with(Cell::get)
+    }
+
+    /// Allocations made by every thread of the process since it started.
+    pub fn process_allocations(&self) -> usize {
         self.allocations.load(Ordering::SeqCst)
+    }
+
+    fn count(&self) {
+        self.allocations.fetch_add(1, Ordering::SeqCst);
+        let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
     }
 }
 
@@ -41,15 +60,15 @@ impl Default for CountingAllocator {
 
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        self.allocations.fetch_add(1, Ordering::SeqCst);
+        self.count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        self.allocations.fetch_add(1, Ordering::SeqCst);
+        self.count();
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        self.allocations.fetch_add(1, Ordering::SeqCst);
+        self.count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
