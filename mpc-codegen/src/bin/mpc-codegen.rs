@@ -10,7 +10,7 @@ use std::process::ExitCode;
 #[command(name = "mpc-codegen", version)]
 struct Args {
     /// Model file (TOML).
-    #[arg(long, default_value = "models/s500.toml")]
+    #[arg(long, default_value = mpc_codegen::DEFAULT_MODEL)]
     model: PathBuf,
     /// Folder to write `solver_generated.rs` into.
     #[arg(long, default_value = "out/generated")]
