@@ -1,8 +1,8 @@
 //! Symbolic differentiation over the [`Graph`] (forward mode, one sweep per variable).
 //!
 //! Derivatives are built with the graph's own constructors, so they are simplified and shared
-//! like any other expression; a derivative that is structurally zero stays the constant 0 and
-//! the emitter writes nothing for it.
+//! like any other expression; a derivative that is structurally zero stays the constant 0: the
+//! emitter computes nothing for it and writes the literal `0.0` into the Jacobian.
 
 use crate::expr::{Func, Graph, Id, Node};
 
