@@ -10,8 +10,7 @@ use windmpc_model::Model;
 
 /// The model the solver was built from (`WINDMPC_MODEL`).
 fn spec(sc: &Scenario) -> OcpSpec {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(mpc_generated::generated::MODEL_FILE);
-    sc.spec(&OcpSpec::from_model(&Model::load(&path).unwrap()))
+    sc.spec(&OcpSpec::from_model(&Model::load(mpc_generated::generated::MODEL_PATH).unwrap()))
 }
 
 fn params(spec: &OcpSpec) -> Params {

@@ -8,7 +8,7 @@ mod reference {
     const HOVER: [f64; 9] = [0.0; 9];
 
     fn default_spec() -> OcpSpec {
-        let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+        let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
         OcpSpec::from_model(&model)
     }
 
@@ -131,13 +131,8 @@ mod reference {
             let u_new = add(&ubar, &sparse.du);
             let exact_cost = spec.cost(&x_new, &u_new, &HOVER);
             let (violation, activity) = bound_margins(&spec, &x_new, &u_new);
-            eprintln!(
-                "{}: |du_s - du_c| {du_diff:.1e}, vs SQP {sqp_diff:.1e}, |dx_s - dx_c| {dx_diff:.1e}, \
-                 dynamics {residual:.1e}, cost {} / {} / {exact_cost}, activity {activity:.6}, \
-                 clarabel {} / {} iterations",
-                case.name, sparse.cost, condensed.cost, sparse.iterations, condensed.iterations
-            );
             assert!(du_diff < 1e-6, "{}: du differs by {du_diff:e}", case.name);
+            assert!(dx_diff < 1e-5, "{}: dx differs by {dx_diff:e}", case.name);
             assert!(sqp_diff < 1e-6, "{}: du differs from the SQP's by {sqp_diff:e}", case.name);
             assert!(residual < 1e-8, "{}: linearized dynamics residual {residual:e}", case.name);
             let scale = exact_cost.abs().max(1.0);
@@ -163,36 +158,5 @@ mod reference {
         assert!(sqp.sparse_subproblem(&HOVER, &wind[1..], &HOVER).is_err());
         assert!(sqp.guess().is_none(), "a refused call does not cold-start");
         assert!(solve_sparse_subproblem(&sqp.spec().clone(), &xbar, &ubar, &wind, &HOVER, &HOVER).is_ok());
-    }
-
-    /// Measured, not asserted: clarabel's setup and solve on the two forms at N = 30, median of 5.
-    #[test]
-    fn sparse_and_condensed_clarabel_times_at_n30() {
-        let spec = default_spec();
-        assert_eq!(spec.n, 30);
-        let x0 = [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let wind = vec![10.0; spec.n + 1];
-        let mut sqp = ReferenceSqp::new(spec);
-        sqp.solve(&x0, &wind, &HOVER, 0.0, 2).unwrap();
-        let median = |mut v: Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        let mut report = Vec::new();
-        for (form, sparse) in [("sparse", true), ("condensed", false)] {
-            let runs: Vec<SubproblemStep> = (0..5)
-                .map(|_| {
-                    if sparse {
-                        sqp.sparse_subproblem(&x0, &wind, &HOVER).unwrap()
-                    } else {
-                        sqp.condensed_subproblem(&x0, &wind, &HOVER).unwrap()
-                    }
-                })
-                .collect();
-            let setup = median(runs.iter().map(|r| r.setup_us).collect());
-            let solve = median(runs.iter().map(|r| r.solve_us).collect());
-            report.push(format!("{form}: setup {setup:.0} us, solve {solve:.0} us, {} iterations", runs[0].iterations));
-        }
-        eprintln!("clarabel at N = 30 (2 m off, 10 m/s): {}", report.join("; "));
     }
 }

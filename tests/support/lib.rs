@@ -1,21 +1,34 @@
 //! Shared helpers of the workspace-level integration tests and benchmarks (the root package's
 //! library, so that `tests/` and `benches/` sit at the top level of the design card's layout).
+//!
+//! A test that depends on the vehicle loads the model the solver was built from:
+//! `windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH)` (`WINDMPC_MODEL`, default
+//! `models/s500.toml`); only tests of a model file itself name the file.
 
-use mpc_generated::generated::GRAVITY;
+use mpc_generated::generated::{BODY_RATE_MAX, GRAVITY};
 use mpc_generated::{NU, NX, Params};
 use rand::RngExt;
 use rand::rngs::StdRng;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A global allocator that counts allocations, for the zero-allocation tests of the hot paths.
 ///
 /// A test binary installs it with
 /// `#[global_allocator] static A: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocator::new();`
-/// and reads [`CountingAllocator::allocations`] around the code under test. Counts are global to
-/// the process, so such a binary should hold one test (or run its tests single-threaded).
+/// and reads [`CountingAllocator::allocations`] around the code under test. The count is the
+/// calling thread's: the test harness's main thread allocates its own bookkeeping while a test's
+/// thread runs (on a loaded machine that landed inside the measured window, 4 allocations that were
+/// not the code's), and the code under test is single-threaded.
 pub struct CountingAllocator {
     allocations: AtomicUsize,
+}
+
+thread_local! {
+    /// Allocations made by this thread (const-initialized and without a destructor, so reading it
+    /// from inside the allocator never allocates).
+    static THREAD_ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 impl CountingAllocator {
@@ -23,9 +36,19 @@ impl CountingAllocator {
         CountingAllocator { allocations: AtomicUsize::new(0) }
     }
 
-    /// Allocations (including reallocations) since the process started.
+    /// Allocations (including reallocations) made by the calling thread since it started.
     pub fn allocations(&self) -> usize {
+        THREAD_ALLOCATIONS.with(Cell::get)
+    }
+
+    /// Allocations made by every thread of the process since it started.
+    pub fn process_allocations(&self) -> usize {
         self.allocations.load(Ordering::SeqCst)
+    }
+
+    fn count(&self) {
+        self.allocations.fetch_add(1, Ordering::SeqCst);
+        let _ = THREAD_ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
     }
 }
 
@@ -37,15 +60,15 @@ impl Default for CountingAllocator {
 
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        self.allocations.fetch_add(1, Ordering::SeqCst);
+        self.count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        self.allocations.fetch_add(1, Ordering::SeqCst);
+        self.count();
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        self.allocations.fetch_add(1, Ordering::SeqCst);
+        self.count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -53,13 +76,15 @@ unsafe impl GlobalAlloc for CountingAllocator {
     }
 }
 
-/// A random point of the flight envelope for the numeric checks of the generated model:
-/// |phi|, |theta| < 0.6 rad, any heading, |p| < 5 m, |v| < 10 m/s, wind 0..12 m/s, thrust
-/// 0.3..2 m g, rates within the default bounds, and mass, Cd*A, rho varied around the model's.
+/// A random point of the flight envelope of the built model, for the numeric checks of the
+/// generated model: |phi|, |theta| < 0.6 rad, any heading, |p| < 5 m, |v| < 10 m/s, wind
+/// 0..12 m/s, thrust 0.3..2 m g, rates within the model's bounds, mass from 0.7 to 1.4 times the
+/// model's, Cd*A from 0.4 to 2 times, rho from 1.0 to 1.3 kg/m^3.
 pub fn random_flight_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
+    let nominal = Params::default();
     let p = Params {
-        mass: rng.random_range(1.5..3.0),
-        drag_area: rng.random_range(0.02..0.1),
+        mass: nominal.mass * rng.random_range(0.7..1.4),
+        drag_area: nominal.drag_area * rng.random_range(0.4..2.0),
         air_density: rng.random_range(1.0..1.3),
     };
     let mut x = [0.0; NX];
@@ -71,11 +96,12 @@ pub fn random_flight_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Para
     x[7] = rng.random_range(-0.6..0.6);
     x[8] = rng.random_range(-3.1..3.1);
     let weight = p.mass * GRAVITY;
+    let [rx, ry, rz] = BODY_RATE_MAX;
     let u = [
         rng.random_range(0.3 * weight..2.0 * weight),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-3.0..3.0),
-        rng.random_range(-1.0..1.0),
+        rng.random_range(-rx..rx),
+        rng.random_range(-ry..ry),
+        rng.random_range(-rz..rz),
     ];
     (x, u, rng.random_range(0.0..12.0), p)
 }
