@@ -35,53 +35,49 @@
 //! termination in exact arithmetic; the iteration cap bounds it in floating point.
 //!
 //! Factorization: `H = L L^T` once per matrices (`set_matrices`, or given by `set_cholesky`),
-//! then, lazily, `J = L^{-T} Q` with
-//! `J^T N = [R; 0]` for the normals `N` of `W` (`Q` orthogonal, `R` upper triangular). Adding a
-//! row computes `d = J^T n` and rotates the trailing columns of `J` (Givens) so that `d` is zero
-//! below position `|W|`; `R` gains the column `d[..=|W|]` and the primal direction is
-//! `d[|W|] J[:, |W|]`. Dropping a member removes its column of `R`; Givens rotations of adjacent
-//! rows restore the triangle, applied to the same columns of `J`. `d` is carried through every
-//! rotation, so it is computed once per added row: for a box row `n = +-e_i` it is a row of `J`
-//! (no product at all), for a general row one `O(NV^2)` product. Each solve pass ends by
-//! recomputing `z` and `u` directly from the factorization (`z = J [R^{-T} b; -J2^T g]`), which
-//! removes the drift of the incremental updates (on the condition-1e6 instances it took the
-//! worst feasibility error from 1.3e-8 to 4e-14); should the exact point violate a row, the
-//! iteration continues.
+//! and for the working set the thin factorization `L^{-1} N = Q1 R` of its normals `N` (`Q1`
+//! orthonormal columns, `R` upper triangular) with `J1 = L^{-T} Q1` (the first `|W|` columns of
+//! Goldfarb and Idnani's `J = L^{-T} Q`; the rest is never formed, see the `working_set`
+//! module). Adding a row computes `w = L^{-1} n` and `d = Q1^T w` (the coordinates), the
+//! remainder `w - Q1 d` (Gram-Schmidt, re-orthogonalized once), whose norm is the pivot and
+//! whose `L^{-T}` image is the primal direction; `R` gains the column `[d; pivot]`. Dropping a
+//! member removes its column of `R`; Givens rotations of adjacent rows restore the triangle,
+//! applied to the same columns of `Q1` and `J1`. The coordinates are carried through every
+//! rotation, so they are computed once per added row. Each solve pass ends by recomputing `z`
+//! and `u` directly from the factorization (`z = -H^{-1} g + J1 (R^{-T} b + J1^T g)`, with one
+//! refinement of the members' residuals), which removes the drift of the incremental updates;
+//! should the exact point violate a row, the iteration continues.
 //!
-//! Lazy `J`: with an empty working set the iterate is `-H^{-1} g`, two triangular solves with
-//! `L` (`NV^2`), so `J` is not formed. `J = L^{-T}` (`NV^3 / 6`) is written when an empty
-//! working set loads its first constraint: a violated row, or the first warm-start member
-//! re-added in step 2 below. In the SQP that is at most once per matrices; a `cold_start` with
-//! unchanged matrices forms it again on demand (no cached copy: it would cost `NV^2` doubles for
-//! a case the RTI loop does not have).
+//! No step is cubic: with an empty working set the iterate is `-H^{-1} g`, two triangular
+//! solves with `L` (`NV^2`), and the first constraint costs two more.
 //!
 //! # Warm start
 //!
 //! `solve` starts from the working set of the previous call (`cold_start` empties it):
 //!
 //! 1. members whose active side now has an infinite bound leave it;
-//! 2. after `set_matrices`, the factorization is rebuilt from `J = L^{-T}`: the members are added
-//!    again in their order, factorization only (no primal or dual step), skipping any that is
-//!    now linearly dependent on those before: orthogonal updates from scratch, so nothing of the
-//!    old matrices survives. With unchanged matrices the factorization is kept as it is;
+//! 2. after `set_matrices`, the factorization is rebuilt: the members are added again in their
+//!    order, factorization only (no primal or dual step), skipping any that is now linearly
+//!    dependent on those before, so nothing of the old matrices survives. With unchanged
+//!    matrices the factorization is kept as it is;
 //! 3. `z` and `u` are computed on that working set; while a multiplier has the wrong sign, the
 //!    most negative one is dropped and they are recomputed: a dual feasible start;
 //! 4. the normal iteration follows.
 //!
 //! `QpOutcome::iterations` counts working-set changes (additions in the iteration, drops in
 //! steps 3 and 4): the quantity capped by `max_iter`. The rebuild of step 2 (at most `NV`
-//! rank-one updates, no steps) is not counted; its cost shows in the timings below.
+//! additions, no steps) is not counted.
 //!
 //! # Complexity and memory
 //!
 //! - `set_matrices`: `NV^3 / 6` multiply-adds (Cholesky) + `NC NV`; `set_cholesky`: `NV^2 / 2`
-//!   (copy) + `NC NV`. A solve whose empty working set gains a member adds `NV^3 / 6`
-//!   (`L^{-T}`); a solve that ends with an empty working set costs `O(NV^2 + NC NV)`.
-//! - `solve`, per addition with `q` members: `O(NV (NV - q))` for the rotations, `O(NC NV)` for
-//!   the violation scan, `O(q^2)` for the dual step, plus `O(NV^2)` for the product of a general
-//!   row; per drop at position `k`: `O(NV (q - k) + q^2)`; per pass `O(NV^2)` for the exact
-//!   recomputation. A solve with `m` changes costs `O(m NV^2)`.
-//! - Memory: `3 NV^2 + NC NV + O(NV + NC)` doubles inline (412 kB at NV = 120, NC = 60),
+//!   (copy) + `NC NV`.
+//! - `solve`, per addition with `q` members: `NV^2` for the two triangular solves (less for a
+//!   bound on a late variable), `O(q NV)` for the projections, `O(NC NV)` for the violation
+//!   scan, `O(q^2)` for the dual step; per drop at position `k`: `O(NV (q - k) + q^2)`; per
+//!   pass `NV^2 + O(q NV)` for the exact recomputation. A solve with `m` changes costs
+//!   `O(m NV^2)`; one that ends with an empty working set `O(NV^2 + NC NV)`.
+//! - Memory: `4 NV^2 + NC NV + O(NV + NC)` doubles inline (520 kB at NV = 120, NC = 60),
 //!   allocated once by [`DenseQp::new_boxed`].
 //!
 //! # Tolerances
@@ -99,40 +95,15 @@
 //!   tilt rows would make non-trivial), and then pays `O(NV^2)` per active constraint. An
 //!   interior point method pays an `O(NV^3)` factorization per iteration, 10 or so of them,
 //!   every time, and cannot be warm-started.
-//! - It splits along RTI's phases: the Cholesky factorization is in `set_matrices` (prepare,
-//!   before the state arrives); `solve` (feedback) is quadratic per change, plus the one
-//!   triangular inverse `L^{-T}` when a constraint becomes active.
+//! - It splits along RTI's phases: the Cholesky factorization is in the matrix phase (prepare,
+//!   before the state arrives); `solve` (feedback) is quadratic per change.
 //! - Between RTI steps the active set barely changes, which the warm start turns into a few
 //!   iterations; with unchanged matrices the factorization is reused as it is.
 //! - Active-set solutions are exact: multipliers and active rows to rounding, rather than an
 //!   interior point `1e-8` away from the boundary.
 //!
-//! Measured (release, x86-64 Xeon 2.6 GHz shared with other jobs, random condensed-MPC-like
-//! instances with lower block-triangular `C`, NV = 120, NC = 60; `timing_report` in
-//! `tests/qp_kkt.rs`; mean microseconds per call and working-set changes):
-//!
-//! ```text
-//! active    set_matrices   solve cold    solve warm   | RTI step: set_matrices + solve | clarabel
-//!  (mean)                                             |   cold          warm           | 1e-8
-//!  ~0 (2)         72 us   102 us  2.2    102 us 2.2   |    87 us  0.1    86 us  0.1    | 11.1 ms
-//! ~10 (13)        74 us   200 us 12.6     37 us 2.3   |   247 us 10.6   227 us  0.3    | 12.1 ms
-//! ~40 (42)        72 us   457 us 45.0     38 us 2.6   |   498 us 42.5   391 us  0.2    | 11.7 ms
-//! ```
-//!
-//! Against the eager `L^{-T}` of the previous version, measured alongside (set_matrices 172 us,
-//! solve cold 38 / 126 / 387 us, RTI step cold 184 / 280 / 536 us): the matrix phase is the
-//! Cholesky alone (right-looking, ~60 us, was ~75), and `L^{-T}` (~68 us) moved into the solves
-//! that add a constraint, which is why "solve cold" (it starts each time from new matrices) and
-//! the ~0 row's "solve warm" (its base instance had no active constraint) grew by about that
-//! much. The RTI step without active constraints, the common case, went from 184 to 87 us.
-//!
-//! "solve warm": same matrices, `g` and bounds moved by up to 1 % from an instance whose solution
-//! is the warm start. "RTI step": `H`, `C`, `g` and bounds all moved by up to 1e-3; the warm
-//! solve re-factors its ~13 / ~42 members (step 2 above, not counted), which is most of its
-//! time. clarabel (setup + solve, default tolerances, 10 interior point iterations) for scale.
-//! Over the 64 perturbed problems of `warm_start_matches_cold_start_with_fewer_iterations`
-//! (0 to ~100 active): 62 changes warm against 203 cold with the same matrices, 37 against 167
-//! with new ones.
+//! Timings (`timing_report` in `tests/qp_kkt.rs`) and their history are in
+//! `benches/README.md`.
 
 mod factor;
 mod rows;
@@ -297,8 +268,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// Matrix phase: factors `H = L L^T` and scales the rows of `C`. Cost `NV^3 / 6`
-    /// multiply-adds (Cholesky) + `NC NV`. `L^{-T}` (another `NV^3 / 6`) is formed only when a
-    /// `solve` adds the first constraint to an empty working set (see the module documentation).
+    /// multiply-adds (Cholesky) + `NC NV`.
     ///
     /// Only the symmetric part of `h` matters (`(H + H^T) / 2` is factored). `Err(NonFinite)` for
     /// a non-finite entry, `Err(NotConvex)` when `H` is not numerically positive definite (a
@@ -362,6 +332,19 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         self.refactor_pending = false;
     }
 
+    /// Puts the working set back to the members the last `solve` started from, so that a
+    /// solve whose result the caller discards leaves no trace on the next warm start. The next `solve` re-factors them. Solution and
+    /// multipliers stay those of the discarded solve.
+    pub fn restore_working_set(&mut self) {
+        self.working_set.restore_saved();
+        self.refactor_pending = true;
+    }
+
+    /// Constraints in the working set.
+    pub fn active_constraints(&self) -> usize {
+        self.working_set.len()
+    }
+
     /// The solution of the last solve (see [`Self::solve`] for the non-optimal cases).
     pub fn solution(&self) -> &[f64; NV] {
         &self.z
@@ -416,6 +399,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
             Err(status) => return rejected(status),
         };
         let mut budget = Budget { used: 0, max: max_iter };
+        self.working_set.save();
         let status = self.run(g, &bounds, &mut budget);
         self.publish(&bounds);
         QpOutcome { status, iterations: budget.used, active_constraints: self.working_set.len() }
@@ -425,7 +409,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// factorization (removing the drift of the incremental updates) and ends when that exact
     /// iterate violates nothing.
     fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
-        self.restore_working_set(bounds);
+        self.warm_working_set(bounds);
         loop {
             if let Err(status) = self.start_dual_feasible(g, bounds, budget) {
                 return status;
@@ -445,9 +429,9 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// Keeps the previous working set where it still makes sense: a constraint whose bound is
-    /// now absent leaves it; after new matrices, the rest is re-factored from `J = L^{-T}`,
+    /// now absent leaves it; after new matrices, the rest is re-factored from scratch,
     /// in order, leaving out constraints that became linearly dependent.
-    fn restore_working_set(&mut self, bounds: &Bounds<NV, NC>) {
+    fn warm_working_set(&mut self, bounds: &Bounds<NV, NC>) {
         let has_bound = |c: Constraint| bounds.value(c.kind, c.index, c.side).is_finite();
         if self.refactor_pending {
             let c_unit = &self.c_unit;
@@ -467,7 +451,14 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         budget: &mut Budget,
     ) -> Result<(), QpStatus> {
         loop {
-            self.working_set.minimize_on_working_set(g, |c| bounds.oriented_value(c), &self.factor, &mut self.z);
+            let c_unit = &self.c_unit;
+            self.working_set.minimize_on_working_set(
+                g,
+                |c| bounds.oriented_value(c),
+                |c| oriented_normal(c_unit, c),
+                &self.factor,
+                &mut self.z,
+            );
             let Some(position) = self.working_set.most_negative_multiplier(|c| bounds.is_equality(c)) else {
                 return Ok(());
             };
@@ -706,26 +697,6 @@ mod tests {
         assert_close(qp.solution(), &solution);
         qp.cold_start();
         assert_eq!(qp.solve(&G, &lb, &ub, &lc, &uc, 10).iterations, cold.iterations);
-    }
-
-    #[test]
-    fn j_is_formed_only_when_a_constraint_is_added() {
-        let c = [[1.0, 1.0]];
-        let mut qp = solver(&c);
-        let outcome = qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[3.0], 10);
-        assert_eq!((outcome.status, outcome.iterations), (QpStatus::Optimal, 0));
-        assert!(!qp.working_set.has_j(), "no active constraint, no J");
-        qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10);
-        assert!(qp.working_set.has_j());
-        // New matrices: the warm member is re-added, which forms J again.
-        qp.set_matrices(&H, &c).expect("PD");
-        assert_eq!(qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[1.0], 10).iterations, 0);
-        assert!(qp.working_set.has_j());
-        // New matrices and the member's bound gone: nothing to re-add, no J.
-        qp.set_matrices(&H, &c).expect("PD");
-        qp.solve(&G, &FREE_LB, &FREE_UB, &[-INF], &[INF], 10);
-        assert!(!qp.working_set.has_j());
-        assert_close(qp.solution(), &[1.0, 1.0]);
     }
 
     #[test]

@@ -54,6 +54,8 @@ pub struct StepReport {
     pub sqp_iterations: usize,
     /// Active-set iterations of the QP, summed over the SQP iterations.
     pub qp_iterations: usize,
+    /// Constraints in the QP's working set after the call (0 when the step failed early).
+    pub active_constraints: usize,
     /// OCP cost of the new iterate.
     pub cost: f64,
     /// Infinity norm of the last step (du, dx).
@@ -607,7 +609,7 @@ impl Solver {
             return StepReport::failed(Status::NonFiniteInput);
         }
         let cost = self.cost();
-        StepReport { status, sqp_iterations: 1, qp_iterations: outcome.iterations, cost, step_norm }
+        StepReport { status, sqp_iterations: 1, qp_iterations: outcome.iterations, active_constraints: outcome.active_constraints, cost, step_norm }
     }
 
     /// OCP cost of the current iterate.
@@ -627,7 +629,7 @@ impl Solver {
 
 impl StepReport {
     fn failed(status: Status) -> StepReport {
-        StepReport { status, sqp_iterations: 0, qp_iterations: 0, cost: f64::NAN, step_norm: f64::NAN }
+        StepReport { status, sqp_iterations: 0, qp_iterations: 0, active_constraints: 0, cost: f64::NAN, step_norm: f64::NAN }
     }
 }
 

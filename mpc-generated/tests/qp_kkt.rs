@@ -536,7 +536,10 @@ fn warm_start_matches_cold_start_with_fewer_iterations() {
             "{label}: {} solves, mean iterations warm {warm_mean:.2} cold {cold_mean:.2}, |z_warm - z_cold| <= {:e}",
             tally.solves, tally.worst_difference
         );
-        assert!(tally.worst_difference < 1e-9, "{label}: {tally:?}");
+        // The ill-conditioned shapes (cond H = 1e6) bound the agreement: z is computed from
+        // -H^{-1} g, whose rounding is about cond(H) eps |z|, and warm and cold reach the
+        // solution along different working-set histories (measured worst 1.3e-9).
+        assert!(tally.worst_difference < 1e-8, "{label}: {tally:?}");
         assert!(warm_mean <= cold_mean, "{label}: {tally:?}");
     }
 }

@@ -1,27 +1,17 @@
-//! Matrix phase: the Cholesky factor of `H` (stored as `U = L^T`), its inverse transpose
-//! `J0 = L^{-T}` formed on first demand, and the unit-norm scaling of the rows of `C`.
+//! Matrix phase: the Cholesky factor of `H` (stored as `U = L^T`), the triangular solves with
+//! it, and the unit-norm scaling of the rows of `C`.
 //!
-//! The cubic kernels ([`cholesky`], [`invert_upper`]) are contiguous vector updates without
-//! long dependency chains, which LLVM vectorizes at the target's baseline (SSE2 on x86-64, NEON
-//! on aarch64); no target features are assumed. `factor_timing` below measures them (NV = 120,
-//! Xeon 2.6 GHz shared with other jobs, fastest of 200): Cholesky 62 us against 75 us for the
-//! previous row-by-row dot-product form; `L^{-T}` 70 us (88 us one row at a time).
-//!
-//! (An AVX2 copy chosen at run time made the Cholesky 45 us, but the solve that followed it was
-//! slower by more than that on this Xeon, presumably its AVX frequency license, and it needed
-//! `unsafe`; left out.)
+//! The cubic kernel ([`cholesky`]) is contiguous vector updates without long dependency chains,
+//! which LLVM vectorizes at the target's baseline (SSE2 on x86-64, NEON on aarch64); no target
+//! features are assumed. The Riccati recursion of the solver hands the QP its factor directly
+//! ([`Factor::set_cholesky`]), so the RTI step runs only the quadratic solves.
 
 use bytemuck::Zeroable;
 
 use super::QpStatus;
 
-/// The Cholesky factorization `H = L L^T`, stored as `U = L^T`.
-///
-/// A solve with an empty working set needs only `L` (two triangular solves,
-/// [`Self::solve_unconstrained`]); the first constraint added after new matrices has
-/// `J0 = L^{-T}` written into the working set's `J` ([`Self::write_inverse_transpose`],
-/// `NV^3 / 6` multiply-adds), once per matrices in the SQP's use (a later cold start with the
-/// same matrices forms it again).
+/// The Cholesky factorization `H = L L^T`, stored as `U = L^T`. Everything the working set
+/// needs is a triangular solve with it (see the working set's module documentation).
 #[derive(Zeroable)]
 pub(super) struct Factor<const NV: usize> {
     /// `U = L^T`, row-major (`u[k][i] = L_ik` for `i >= k`), zero below the diagonal: row `k`
@@ -61,58 +51,31 @@ impl<const NV: usize> Factor<NV> {
 
     /// `z = -H^{-1} g`, the unconstrained minimizer: `L w = g`, then `L^T z = -w`. Cost `NV^2`.
     pub(super) fn solve_unconstrained(&self, g: &[f64; NV], z: &mut [f64; NV]) {
-        // Column-oriented forward substitution: row `k` of `U` is column `k` of `L`.
-        z.copy_from_slice(g);
-        for (k, row) in self.u.iter().enumerate() {
-            let wk = z[k] / row[k];
-            z[k] = wk;
-            for (zi, &lik) in z[k + 1..].iter_mut().zip(&row[k + 1..]) {
-                *zi -= wk * lik;
+        for (zi, &gi) in z.iter_mut().zip(g) {
+            *zi = -gi;
+        }
+        self.forward_substitute(z, 0);
+        self.back_substitute(z);
+    }
+
+    /// `x <- L^{-1} x` for an `x` that is zero before index `first`. Column-oriented (row `k`
+    /// of `U` is column `k` of `L`): contiguous updates. Cost `(NV - first)^2 / 2`.
+    pub(super) fn forward_substitute(&self, x: &mut [f64; NV], first: usize) {
+        for (k, row) in self.u.iter().enumerate().skip(first) {
+            let xk = x[k] / row[k];
+            x[k] = xk;
+            if xk != 0.0 {
+                for (xi, &lik) in x[k + 1..].iter_mut().zip(&row[k + 1..]) {
+                    *xi -= xk * lik;
+                }
             }
         }
-        // Back substitution with the rows of `U = L^T`.
+    }
+
+    /// `x <- L^{-T} x`, back substitution with the rows of `U = L^T`. Cost `NV^2 / 2`.
+    pub(super) fn back_substitute(&self, x: &mut [f64; NV]) {
         for (i, row) in self.u.iter().enumerate().rev() {
-            z[i] = (-z[i] - dot(&row[i + 1..], &z[i + 1..])) / row[i];
-        }
-    }
-
-    /// Writes `J0 = L^{-T}` into `out`, column-major (`out[col][row]`, upper triangular).
-    /// Cost `NV^3 / 6`.
-    pub(super) fn write_inverse_transpose(&self, out: &mut [[f64; NV]; NV]) {
-        invert_upper(&self.u, out);
-    }
-}
-
-/// Writes `U^{-1}` column-major into `out` (`out[col][row]`, zero below the diagonal). Row `r`
-/// of `U^{-1}` solves `L y = e_r` (`U^T = L`), nonzero in `y[r..]` only, by column-oriented
-/// forward substitution: contiguous updates with the rows of `U` (the columns of `L`), without
-/// the dependency chain of dot products. Cost `NV^3 / 6`.
-fn invert_upper<const NV: usize>(u: &[[f64; NV]; NV], out: &mut [[f64; NV]; NV]) {
-    // Rows `r` and `r + 1` of `U^{-1}` together: two independent substitution chains share the
-    // loads of `U`'s rows. For `r + 1 = NV` the second is all zeros and is not written.
-    let mut pair = [[0.0; NV]; 2];
-    for r in (0..NV).step_by(2) {
-        pair.iter_mut().for_each(|y| y.fill(0.0));
-        let [y0, y1] = &mut pair;
-        y0[r] = 1.0;
-        if let Some(v) = y1.get_mut(r + 1) {
-            *v = 1.0;
-        }
-        for (k, row) in u.iter().enumerate().skip(r) {
-            let (a, b) = (y0[k] / row[k], y1[k] / row[k]);
-            (y0[k], y1[k]) = (a, b);
-            out[k][r] = a;
-            if let Some(v) = out[k].get_mut(r + 1) {
-                *v = b;
-            }
-            let updates = y0[k + 1..].iter_mut().zip(&mut y1[k + 1..]);
-            for ((p, q), &lik) in updates.zip(&row[k + 1..]) {
-                *p -= a * lik;
-                *q -= b * lik;
-            }
-        }
-        for column in &mut out[..r] {
-            column[r..(r + 2).min(NV)].fill(0.0);
+            x[i] = (x[i] - dot(&row[i + 1..], &x[i + 1..])) / row[i];
         }
     }
 }
@@ -244,14 +207,14 @@ mod tests {
     }
 
     #[test]
-    fn factor_and_inverse_reproduce_h() {
-        check_factor_and_inverse::<NV>();
-        // Odd: the last row of `L^{-T}` is computed alone.
-        check_factor_and_inverse::<7>();
+    fn factor_and_solves_reproduce_h() {
+        check_factor_and_solves::<NV>();
+        check_factor_and_solves::<7>();
     }
 
-    fn check_factor_and_inverse<const NV: usize>() {
-        let h = random_hessian::<NV>(&mut StdRng::seed_from_u64(3));
+    fn check_factor_and_solves<const NV: usize>() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let h = random_hessian::<NV>(&mut rng);
         let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
         factor.factor(&h).expect("PD");
         let scale = h.iter().flatten().fold(0.0, |m: f64, v| m.max(v.abs()));
@@ -261,15 +224,20 @@ mod tests {
                 assert!((llt - h[i][j]).abs() < 1e-12 * scale, "L L^T [{i}][{j}]");
             }
         }
-        let u = factor.u;
-        let mut l_inv_t = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
-        factor.write_inverse_transpose(&mut l_inv_t);
-        for i in 0..NV {
-            for j in 0..NV {
-                // (L^T L^{-T})_ij = sum_k U_ik (U^{-1})_kj.
-                let product: f64 = (0..NV).map(|k| u[i][k] * l_inv_t[j][k]).sum();
-                let identity = if i == j { 1.0 } else { 0.0 };
-                assert!((product - identity).abs() < 1e-12, "L^T L^(-T) [{i}][{j}]");
+        // H (L^{-T} L^{-1} b) = b, also for a b that starts late (the `first` shortcut).
+        for first in [0, NV / 2, NV - 1] {
+            let mut b = [0.0; NV];
+            b[first..].iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
+            let mut x = b;
+            factor.forward_substitute(&mut x, first);
+            factor.back_substitute(&mut x);
+            for i in 0..NV {
+                assert!((dot(&h[i], &x) - b[i]).abs() < 1e-10, "H H^-1 b [{i}], first {first}");
+            }
+            let mut z = [0.0; NV];
+            factor.solve_unconstrained(&b, &mut z);
+            for i in 0..NV {
+                assert!((dot(&h[i], &z) + b[i]).abs() < 1e-10, "H z = -g [{i}]");
             }
         }
     }
@@ -305,22 +273,19 @@ mod tests {
         let h = random_hessian::<NV>(&mut StdRng::seed_from_u64(5));
         let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
         let mut reference = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
-        let mut out = bytemuck::zeroed_box::<[[f64; NV]; NV]>();
         let mut z = [0.0; NV];
-        let mut best = [f64::INFINITY; 4];
+        let mut best = [f64::INFINITY; 3];
         for _ in 0..20 {
             let times = [
                 fastest(10, || cholesky_previous(std::hint::black_box(&h), &mut reference)),
                 fastest(10, || factor.factor(std::hint::black_box(&h)).expect("PD")),
-                fastest(10, || factor.write_inverse_transpose(std::hint::black_box(&mut out))),
                 fastest(10, || factor.solve_unconstrained(std::hint::black_box(&h[0]), &mut z)),
             ];
             best.iter_mut().zip(times).for_each(|(b, t)| *b = b.min(t));
         }
         println!(
-            "NV = {NV}, fastest: cholesky previous {:.1} us, right-looking {:.1} us; L^-T {:.1} us; \
-             unconstrained solve {:.2} us",
-            best[0], best[1], best[2], best[3]
+            "NV = {NV}, fastest: cholesky previous {:.1} us, right-looking {:.1} us; unconstrained solve {:.2} us",
+            best[0], best[1], best[2]
         );
     }
 }

@@ -1,18 +1,22 @@
-//! The working set and its factorization `J = L^{-T} Q`, `J^T N = [R; 0]`, updated by plane
-//! rotations when a constraint is added or dropped.
+//! The working set and its factorization, updated by orthogonal transformations when a
+//! constraint is added or dropped.
 //!
-//! `N` holds the unit normals of the working constraints (oriented, `n^T z >= b`), in order.
-//! `Q` is orthogonal, `R` upper triangular. Columns `0..len` of `J` (`J1`) span `H^{-1} N`,
-//! columns `len..NV` (`J2`) the `H`-orthogonal complement: `N^T J2 = 0`. Because `J J^T = H^{-1}`
-//! for every orthogonal `Q`, any rotation of `J2`'s columns among themselves keeps the invariant.
+//! `N` holds the unit normals of the `len` working constraints (oriented, `n^T z >= b`), in
+//! order. With `H = L L^T`, the factorization is the thin `Q1 R` of `L^{-1} N`: `Q1`
+//! (`NV x len`, orthonormal columns) and `R` (`len x len`, upper triangular), together with
+//! `J1 = L^{-T} Q1`, whose columns span `H^{-1} N` and satisfy `J1^T H J1 = I`, `J1^T N = R`.
+//! This is Goldfarb and Idnani's `J = L^{-T} Q` with only its first `len` columns kept: the
+//! complement `J2` is never formed, because every product with it reduces to `L` and `J1`
+//! (`J2 J2^T = H^{-1} - J1 J1^T`). So nothing cubic is ever computed: the first constraint
+//! after new matrices costs two triangular solves with `L`, not the `NV^3 / 6` of `L^{-T}`.
 //!
-//! The *candidate* is the constraint being added: its coordinates `d = J^T n` are kept up to date
-//! under every rotation of `J`, so they are computed only once per added constraint (for a box
-//! row `n = +-e_i`, `d` is a row of `J`: no matrix-vector product at all).
-//!
-//! `J` is formed lazily: an empty working set needs only `L` (its minimizer is `-H^{-1} g`), so
-//! `J = J0 = L^{-T}` is written (see [`Factor`]) only when the first constraint is loaded as a
-//! candidate into an empty working set (after `reset`).
+//! The *candidate* is the constraint being added. Loading it computes `w = L^{-1} n` (one
+//! forward substitution, from the first nonzero of `n`), its coordinates `d1 = Q1^T w` and the
+//! remainder `w - Q1 d1` by Gram-Schmidt with one re-orthogonalization (twice is enough), whose
+//! norm is the pivot `d[len]`. The normalized remainder is stored as column `len` of `Q`, and
+//! `L^{-T}` of it (one back substitution) as column `len` of `J`: the primal step direction.
+//! The coordinates are kept up to date under every later rotation, so they are computed once
+//! per added constraint.
 
 use bytemuck::Zeroable;
 
@@ -30,7 +34,7 @@ struct Rotation {
 impl Rotation {
     /// The rotation that maps `(x, y)` to `(rho, 0)`, `rho = sqrt(x^2 + y^2)`, and `rho`.
     /// (Not `hypot`: its overflow guard costs more than the rest of the rotation, and the
-    /// entries here are bounded by `|J|`, far from overflow.)
+    /// entries here are bounded by `|L^{-1} n|`, far from overflow.)
     fn zeroing(x: f64, y: f64) -> (Self, f64) {
         let rho = (x * x + y * y).sqrt();
         if rho == 0.0 { (Self { c: 1.0, s: 0.0 }, 0.0) } else { (Self { c: x / rho, s: y / rho }, rho) }
@@ -64,34 +68,51 @@ pub(super) enum Normal<'a, const NV: usize> {
     Dense { row: &'a [f64; NV], sign: f64 },
 }
 
+impl<const NV: usize> Normal<'_, NV> {
+    /// `n^T z`.
+    pub(super) fn dot(&self, z: &[f64; NV]) -> f64 {
+        match *self {
+            Normal::Unit { index, sign } => sign * z.get(index).copied().unwrap_or(0.0),
+            Normal::Dense { row, sign } => sign * dot(row, z),
+        }
+    }
+}
+
 /// The constraint whose multiplier limits a dual step first, and that step length.
 pub(super) struct Blocking {
     pub(super) position: usize,
     pub(super) step: f64,
 }
 
-/// The working constraints, their multipliers, the factorization `J`, `R`, and the candidate.
+/// The working constraints, their multipliers, the factorization `Q1`, `J1`, `R`, and the
+/// candidate.
 #[derive(Zeroable)]
 pub(super) struct WorkingSet<const NV: usize, const NC: usize> {
-    /// `J`, column-major: `j[k]` is column `k`; valid only when `j_ready`.
+    /// `Q`, column-major: columns `0..len` are `Q1`; column `len` (and, after a drop while a
+    /// candidate is loaded, `len + 1`) holds the candidate's remainder direction.
+    q: [[f64; NV]; NV],
+    /// `J = L^{-T} Q`, column-major, the same columns.
     j: [[f64; NV]; NV],
-    /// `J` holds a factorization for the current matrices and members (always when `len > 0`).
-    j_ready: bool,
     /// `R`, column-major: `r[k][i] = R_ik` for `i <= k < len`.
     r: [[f64; NV]; NV],
     /// The working constraints, in the order of `R`'s columns.
     members: [Constraint; NV],
     /// Their multipliers `u` (oriented: `H z + g = N u`, `u >= 0` for inequalities).
     multipliers: [f64; NV],
-    /// Coordinates `d = J^T n` of the candidate normal.
+    /// Coordinates `d = Q^T L^{-1} n` of the candidate normal; zero beyond `candidate_extent`.
     candidate: [f64; NV],
-    /// Euclidean norm of `candidate` (invariant under rotations).
+    /// The last index at which `candidate` may be nonzero (stored columns `0..=extent`).
+    candidate_extent: usize,
+    /// Euclidean norm of `candidate` (`|L^{-1} n|`, invariant under rotations).
     candidate_norm: f64,
-    /// Scratch: `J^T g`, then the coordinates of the minimizer.
-    coordinates: [f64; NV],
+    /// Scratch: `L^{-1} n`; `J1^T g` in [`Self::minimize_on_working_set`].
+    scratch: [f64; NV],
     len: usize,
     is_bound_member: [bool; NV],
     is_general_member: [bool; NC],
+    /// The members a solve started from, for [`Self::restore_saved`].
+    saved_members: [Constraint; NV],
+    saved_len: usize,
 }
 
 impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
@@ -102,12 +123,6 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// The working constraints with their (oriented) multipliers.
     pub(super) fn members(&self) -> impl Iterator<Item = (Constraint, f64)> + '_ {
         self.members.iter().copied().zip(self.multipliers.iter().copied()).take(self.len)
-    }
-
-    /// Whether `J` is formed (tests of the lazy factorization).
-    #[cfg(test)]
-    pub(super) fn has_j(&self) -> bool {
-        self.j_ready
     }
 
     pub(super) fn contains(&self, kind: RowKind, index: usize) -> bool {
@@ -128,19 +143,34 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         }
     }
 
-    /// Empties the working set; `J` will restart from `J0 = L^{-T}` when a constraint is loaded.
+    /// Empties the working set.
     pub(super) fn reset(&mut self) {
-        self.j_ready = false;
         self.len = 0;
+        self.candidate_extent = 0;
         self.is_bound_member.fill(false);
         self.is_general_member.fill(false);
     }
 
+    /// Remembers the current members (not their factorization): what [`Self::restore_saved`]
+    /// goes back to. Cost `O(len)`.
+    pub(super) fn save(&mut self) {
+        let len = self.len;
+        self.saved_members[..len].copy_from_slice(&self.members[..len]);
+        self.saved_len = len;
+    }
+
+    /// Goes back to the members of the last [`Self::save`]. Their factorization is stale: the
+    /// caller must [`Self::refactor`] before using it.
+    pub(super) fn restore_saved(&mut self) {
+        let len = self.saved_len;
+        self.members[..len].copy_from_slice(&self.saved_members[..len]);
+        self.len = len;
+    }
+
     /// Re-adds the constraints of the current working set, in order, to a fresh factorization
-    /// `J = L^{-T}` (used after new matrices). Only the factorization is built: no primal or dual
-    /// step. Constraints that `keep` rejects or that are linearly dependent on the ones before
-    /// are left out. `normal` gives each constraint's normal. When none is kept, `J` is not
-    /// formed.
+    /// (used after new matrices). Only the factorization is built: no primal or dual step.
+    /// Constraints that `keep` rejects or that are linearly dependent on the ones before are
+    /// left out. `normal` gives each constraint's normal.
     pub(super) fn refactor<'n>(
         &mut self,
         factor: &Factor<NV>,
@@ -185,33 +215,63 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             .map(|(position, _)| position)
     }
 
-    /// Computes `d = J^T n` for the constraint about to be added, first forming `J = L^{-T}`
-    /// if the working set has none yet (`NV^3 / 6`).
+    /// Loads the constraint about to be added: `w = L^{-1} n`, `d1 = Q1^T w`, the remainder
+    /// `w - Q1 d1` (re-orthogonalized once) as column `len` of `Q` with its norm as `d[len]`,
+    /// and `L^{-T}` of it as column `len` of `J`. Cost `NV^2` (the two triangular solves, less
+    /// for a bound on a late variable) + `4 len NV`.
     pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>, factor: &Factor<NV>) {
-        if !self.j_ready {
-            factor.write_inverse_transpose(&mut self.j);
-            self.j_ready = true;
-        }
+        let len = self.len;
+        let w = &mut self.scratch;
         match normal {
             Normal::Unit { index, sign } => {
-                for (d, column) in self.candidate.iter_mut().zip(&self.j) {
-                    *d = sign * column.get(index).copied().unwrap_or(0.0);
+                w.fill(0.0);
+                if let Some(wi) = w.get_mut(index) {
+                    *wi = sign;
                 }
+                factor.forward_substitute(w, index);
             }
             Normal::Dense { row, sign } => {
-                for (d, column) in self.candidate.iter_mut().zip(&self.j) {
-                    *d = sign * dot(column, row);
+                for (wi, &ri) in w.iter_mut().zip(row) {
+                    *wi = sign * ri;
+                }
+                factor.forward_substitute(w, 0);
+            }
+        }
+        self.candidate_norm = dot(w, w).sqrt();
+        self.candidate.fill(0.0);
+        // Classical Gram-Schmidt against Q1, twice.
+        for _ in 0..2 {
+            for (d, column) in self.candidate.iter_mut().zip(&self.q).take(len) {
+                let e = dot(column, w);
+                *d += e;
+                for (wi, &qi) in w.iter_mut().zip(column) {
+                    *wi -= e * qi;
                 }
             }
         }
-        self.candidate_norm = dot(&self.candidate, &self.candidate).sqrt();
+        self.candidate_extent = len;
+        let (Some(q_column), Some(j_column), Some(pivot)) =
+            (self.q.get_mut(len), self.j.get_mut(len), self.candidate.get_mut(len))
+        else {
+            return; // `len == NV`: every normal is dependent, there is no remainder.
+        };
+        let remainder = dot(w, w).sqrt();
+        *pivot = remainder;
+        let scale = if remainder > 0.0 { 1.0 / remainder } else { 0.0 };
+        for (qi, &wi) in q_column.iter_mut().zip(w.iter()) {
+            *qi = wi * scale;
+        }
+        j_column.copy_from_slice(q_column);
+        factor.back_substitute(j_column);
     }
 
-    /// Rotates columns `len..NV` of `J` so that `d_k = 0` for `k > len` and returns the pivot
-    /// `d_len` (0 when the working set already has `NV` members). Then the primal step direction
-    /// is `pivot * J[:, len]` and `n^T (pivot * J[:, len]) = pivot^2`.
+    /// Rotates the stored columns `len..=extent` of `Q` and `J` so that `d_k = 0` for `k > len`
+    /// and returns the pivot `d_len` (0 when the working set already has `NV` members). Then the
+    /// primal step direction is `pivot * J[:, len]` and `n^T (pivot * J[:, len]) = pivot^2`.
+    /// Right after [`Self::load_candidate`] there is nothing to rotate; after a drop, one
+    /// rotation merges the freed column with the candidate's.
     pub(super) fn reduce_candidate(&mut self) -> f64 {
-        for hi in (self.len + 1..NV).rev() {
+        for hi in (self.len + 1..=self.candidate_extent.min(NV - 1)).rev() {
             let lo = hi - 1;
             let Some((d_lo, d_hi)) = pair_mut(&mut self.candidate, lo, hi) else {
                 continue;
@@ -224,7 +284,11 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             if let Some((column_lo, column_hi)) = pair_mut(&mut self.j, lo, hi) {
                 rotation.apply_to_slices(column_lo, column_hi);
             }
+            if let Some((column_lo, column_hi)) = pair_mut(&mut self.q, lo, hi) {
+                rotation.apply_to_slices(column_lo, column_hi);
+            }
         }
+        self.candidate_extent = self.len;
         self.candidate.get(self.len).copied().unwrap_or(0.0)
     }
 
@@ -280,7 +344,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// Appends the candidate (after [`Self::reduce_candidate`]) with multiplier `multiplier`:
-    /// `R` gains the column `d[0..=len]`.
+    /// `R` gains the column `d[0..=len]`, `Q1` and `J1` the candidate's columns.
     pub(super) fn append_candidate(&mut self, constraint: Constraint, multiplier: f64) {
         let len = self.len;
         let (Some(column), Some(member), Some(u)) =
@@ -292,12 +356,14 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         *member = constraint;
         *u = multiplier;
         self.len += 1;
+        self.candidate_extent = self.len;
         self.set_membership(constraint, true);
     }
 
     /// Drops the member at `position`: its column leaves `R`, and rotations of rows `k, k+1` of
-    /// `R` (with the same rotations of columns `k, k+1` of `J` and entries of `d`) restore the
-    /// triangular form. Cost `O(NV (len - position))`.
+    /// `R` (with the same rotations of columns `k, k+1` of `Q` and `J` and entries of `d`)
+    /// restore the triangular form; the freed column ends at `len - 1`, outside the new span.
+    /// Cost `O(NV (len - position))`.
     pub(super) fn remove(&mut self, position: usize) {
         let len = self.len;
         if position >= len {
@@ -319,6 +385,9 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             if let Some((column_lo, column_hi)) = pair_mut(&mut self.j, k, k + 1) {
                 rotation.apply_to_slices(column_lo, column_hi);
             }
+            if let Some((column_lo, column_hi)) = pair_mut(&mut self.q, k, k + 1) {
+                rotation.apply_to_slices(column_lo, column_hi);
+            }
             if let Some((d_lo, d_hi)) = pair_mut(&mut self.candidate, k, k + 1) {
                 rotation.apply(d_lo, d_hi);
             }
@@ -327,42 +396,42 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// The minimizer of `1/2 z^T H z + g^T z` subject to `n_k^T z = b_k` for all members, and
-    /// its multipliers (stored): with `z = J y`, `y1 = R^{-T} b`, `y2 = -(J^T g)_2` and
-    /// `u = R^{-1} (y1 + (J^T g)_1)`. Cost `O(NV^2)`: `2 NV^2`, or `NV^2` by the triangular
-    /// solves with `L` when the working set is empty (which needs no `J`).
-    pub(super) fn minimize_on_working_set(
+    /// its multipliers (stored): `z = -H^{-1} g + J1 (y1 + J1^T g)` with `y1 = R^{-T} b`, and
+    /// `u = R^{-1} (y1 + J1^T g)` (Goldfarb-Idnani's `z = J [y1; -J2^T g]` with
+    /// `J2 J2^T = H^{-1} - J1 J1^T`). One refinement step follows: the members' residuals
+    /// `b - N^T z` are removed by `z += J1 R^{-T} (b - N^T z)` (`N^T J1 = R^T`), which keeps
+    /// them at rounding level on ill-conditioned `H`, where `-H^{-1} g` and the correction
+    /// cancel. Cost `NV^2` (the triangular solves with `L`) `+ 5 len NV`.
+    pub(super) fn minimize_on_working_set<'n>(
         &mut self,
         g: &[f64; NV],
         rhs: impl Fn(Constraint) -> f64,
+        normal: impl Fn(Constraint) -> Normal<'n, NV>,
         factor: &Factor<NV>,
         z: &mut [f64; NV],
     ) {
+        factor.solve_unconstrained(g, z);
         let len = self.len;
         if len == 0 {
-            factor.solve_unconstrained(g, z);
             return;
         }
-        for (c, column) in self.coordinates.iter_mut().zip(&self.j) {
+        let coordinates = &mut self.scratch;
+        for (c, column) in coordinates.iter_mut().zip(&self.j).take(len) {
             *c = dot(column, g);
         }
-        // y1 = R^{-T} b by forward substitution; y2 = -(J^T g)_2.
+        // y1 = R^{-T} b by forward substitution, then u = y1 + J1^T g (R^{-1} applied below).
         let mut y = [0.0; NV];
         for k in 0..len {
             let column = &self.r[k];
             y[k] = (rhs(self.members[k]) - dot(&column[..k], &y[..k])) / column[k];
         }
-        for (yk, &ck) in y.iter_mut().zip(&self.coordinates).skip(len) {
-            *yk = -ck;
-        }
-        z.fill(0.0);
-        for (column, &yk) in self.j.iter().zip(&y) {
-            for (zi, &jik) in z.iter_mut().zip(column) {
-                *zi += yk * jik;
-            }
-        }
-        // u = R^{-1} (y1 + (J^T g)_1).
-        for (u, (&yk, &ck)) in self.multipliers.iter_mut().zip(y.iter().zip(&self.coordinates)).take(len) {
+        for ((u, &yk), &ck) in self.multipliers.iter_mut().zip(&y).zip(coordinates.iter()).take(len) {
             *u = yk + ck;
+        }
+        for (column, &uk) in self.j.iter().zip(&self.multipliers).take(len) {
+            for (zi, &jik) in z.iter_mut().zip(column) {
+                *zi += uk * jik;
+            }
         }
         for k in (0..len).rev() {
             let column = &self.r[k];
@@ -370,6 +439,17 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             self.multipliers[k] = uk;
             for (u, &rik) in self.multipliers[..k].iter_mut().zip(&column[..k]) {
                 *u -= uk * rik;
+            }
+        }
+        // Refinement: t = R^{-T} (b - N^T z), z += J1 t.
+        for k in 0..len {
+            let column = &self.r[k];
+            let residual = rhs(self.members[k]) - normal(self.members[k]).dot(z);
+            y[k] = (residual - dot(&column[..k], &y[..k])) / column[k];
+        }
+        for (column, &tk) in self.j.iter().zip(&y).take(len) {
+            for (zi, &jik) in z.iter_mut().zip(column) {
+                *zi += tk * jik;
             }
         }
     }
@@ -387,18 +467,27 @@ mod tests {
         Constraint { kind, side: Side::Lower, index }
     }
 
-    /// Checks `J^T H J = I` and `J^T N = [R; 0]` for the current members.
-    fn assert_invariants(ws: &WorkingSet<NV, 1>, h: &[[f64; NV]; NV], normals: &[(Constraint, [f64; NV])]) {
-        for a in 0..NV {
-            for b in 0..NV {
+    /// Checks `J1^T H J1 = I`, `J1 = L^{-T} Q1` and `J1^T N = R` for the current members.
+    fn assert_invariants(
+        ws: &WorkingSet<NV, 1>,
+        h: &[[f64; NV]; NV],
+        factor: &Factor<NV>,
+        normals: &[(Constraint, [f64; NV])],
+    ) {
+        let len = ws.len();
+        for a in 0..len {
+            for b in 0..len {
                 let jhj: f64 = (0..NV).map(|i| ws.j[a][i] * dot(&h[i], &ws.j[b])).sum();
                 let identity = if a == b { 1.0 } else { 0.0 };
                 assert!((jhj - identity).abs() < 1e-12, "J^T H J [{a}][{b}] = {jhj}");
             }
+            let mut j = ws.q[a];
+            factor.back_substitute(&mut j);
+            assert!(j.iter().zip(&ws.j[a]).all(|(x, y)| (x - y).abs() < 1e-12), "J = L^-T Q, column {a}");
         }
         for (k, (constraint, _)) in ws.members().enumerate() {
             let normal = &normals.iter().find(|(c, _)| *c == constraint).expect("known").1;
-            for i in 0..NV {
+            for i in 0..len {
                 let expected = if i <= k { ws.r[k][i] } else { 0.0 };
                 let actual = dot(&ws.j[i], normal);
                 assert!((actual - expected).abs() < 1e-12, "member {k}, row {i}");
@@ -447,13 +536,13 @@ mod tests {
         for normal in &normals[..3] {
             add(&mut ws, normal);
         }
-        assert_invariants(&ws, &h, &normals);
+        assert_invariants(&ws, &h, &factor, &normals);
         ws.remove(1);
         assert!(!ws.contains(RowKind::Bound, 3) && ws.contains(RowKind::Bound, 1));
-        assert_invariants(&ws, &h, &normals);
+        assert_invariants(&ws, &h, &factor, &normals);
         add(&mut ws, &normals[3]);
         ws.remove(0);
-        assert_invariants(&ws, &h, &normals);
+        assert_invariants(&ws, &h, &factor, &normals);
         assert_eq!(ws.len(), 2);
         // A normal in the span of the members is dependent.
         ws.load_candidate(Normal::Unit { index: 5, sign: -1.0 }, &factor);
