@@ -87,13 +87,23 @@ pub struct Horizon {
     pub rk4_substeps: usize,
 }
 
-/// Diagonal weights of the OCP (Q, R on `u - u_hover`, P).
+/// Diagonal weights of the OCP (Q, R on `u - u_hover`, P) and the penalty of the soft state
+/// bounds.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Weights {
     pub state: [f64; NX],
     pub input: [f64; NU],
     pub terminal: [f64; NX],
+    /// Exact L1 penalty on the violation `s` of a state bound, in cost per unit of that state
+    /// (1/rad for a tilt bound): the OCP cost gains `slack_l1 s + slack_l2 s^2` per bound and
+    /// stage. Large enough, the bounds hold exactly whenever they can. Required when a state
+    /// bound is finite.
+    #[serde(default)]
+    pub slack_l1: Option<f64>,
+    /// Quadratic penalty on the same violation (cost per unit of the state squared), > 0.
+    #[serde(default)]
+    pub slack_l2: Option<f64>,
 }
 
 /// Default bounds; their values can change at run time, their structure (which state bounds are
@@ -245,6 +255,11 @@ impl Model {
         self.vehicle.drag_coefficient * self.vehicle.frontal_area
     }
 
+    /// `[slack_l1, slack_l2]` of the soft state bounds (zeros when the model has none).
+    pub fn slack_weights(&self) -> [f64; 2] {
+        [self.weights.slack_l1.unwrap_or(0.0), self.weights.slack_l2.unwrap_or(0.0)]
+    }
+
     /// Indices of the states with at least one finite bound: each becomes a QP row per stage.
     pub fn bounded_states(&self) -> Vec<usize> {
         (0..NX).filter(|&i| self.bounds.state_lower[i].is_finite() || self.bounds.state_upper[i].is_finite()).collect()
@@ -295,6 +310,16 @@ impl Model {
                     fmt_f64(v),
                     "must be > 0 (R must be positive definite)",
                 ));
+            }
+        }
+        for (name, value) in [("weights.slack_l1", self.weights.slack_l1), ("weights.slack_l2", self.weights.slack_l2)]
+        {
+            match value {
+                Some(v) => positive(name, v)?,
+                None if !self.bounded_states().is_empty() => {
+                    return Err(err(name, "(missing)".into(), "required when a state bound is finite (soft bounds)"));
+                }
+                None => {}
             }
         }
         let [tlo, thi] = self.bounds.thrust_over_weight;
@@ -476,6 +501,25 @@ mod tests {
         assert!(e.to_string().contains("lower bound > upper bound"));
         let e = parse_edit("-0.6, -0.6, -inf]", "0.7, -0.6, -inf]").unwrap_err();
         assert_eq!((e.field.as_str(), e.value.as_str()), ("bounds.state_lower[6]", "0.7"));
+    }
+
+    #[test]
+    fn slack_weights_are_checked_and_required_with_state_bounds() {
+        let m = Model::parse(&default_text(), Path::new("models/s500.toml")).unwrap();
+        assert!(m.slack_weights().iter().all(|&w| w > 0.0));
+        let e = parse_edit("slack_l1 = ", "slack_l1 = -").unwrap_err();
+        assert_eq!(e.field, "weights.slack_l1", "{e}");
+        let line = default_text().lines().find(|l| l.starts_with("slack_l2")).unwrap().to_string();
+        let e = parse_edit(&line, "").unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("weights.slack_l2", "(missing)"), "{e}");
+        // Without state bounds the slack weights may be left out.
+        let unbounded = default_text()
+            .replace(&line, "")
+            .replace("-0.6, -0.6, -inf]", "-inf, -inf, -inf]")
+            .replace("0.6, 0.6, inf]", "inf, inf, inf]");
+        let m = Model::parse(&unbounded, Path::new("models/unbounded.toml")).unwrap();
+        assert!(m.bounded_states().is_empty());
+        assert_eq!(m.slack_weights()[1], 0.0);
     }
 
     #[test]

@@ -140,6 +140,7 @@ fn constants(
     let q = f64_array(&model.weights.state);
     let r = f64_array(&model.weights.input);
     let p = f64_array(&model.weights.terminal);
+    let [slack_l1, slack_l2] = model.slack_weights().map(f64_literal);
     let mass = f64_literal(model.mpc_mass());
     let cda = f64_literal(model.drag_area());
     let rho = f64_literal(model.environment.air_density);
@@ -190,6 +191,9 @@ fn constants(
         pub const R_DIAG: [f64; NU] = #r;
         /// Diagonal of P (terminal weight).
         pub const P_DIAG: [f64; NX] = #p;
+        /// Penalty `SLACK_L1 s + SLACK_L2 s^2` of a state bound violated by `s` (0 without bounds).
+        pub const SLACK_L1: f64 = #slack_l1;
+        pub const SLACK_L2: f64 = #slack_l2;
         /// Physical parameters of the model file (MPC mass = drone + boom + sensor).
         pub const DEFAULT_PARAMS: crate::Params = crate::Params { mass: #mass, drag_area: #cda, air_density: #rho };
         /// Default thrust bounds as multiples of `m g`.

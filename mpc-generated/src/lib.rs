@@ -46,12 +46,15 @@ pub mod generated {
     include!(concat!(env!("OUT_DIR"), "/solver_generated.rs"));
 }
 
+mod condense;
+mod elastic;
 pub mod flops;
 pub mod qp;
 mod solver;
 
+pub use condense::qp_index;
 pub use generated::{N, NB, NC, NU, NV, NX};
-pub use solver::{Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport, qp_index};
+pub use solver::{Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport};
 
 /// Physical parameters that can change at run time without regenerating.
 #[derive(Debug, Clone, Copy, PartialEq)]

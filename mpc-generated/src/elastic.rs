@@ -1,0 +1,118 @@
+//! The elastic QP: the condensed QP with its state rows softened, solved when the hard one is
+//! infeasible (SNOPT's "elastic mode"), so that a step exists from any state.
+//!
+//! Each state row `lc_j <= c_j du <= uc_j` gets a slack `s_j >= 0`, shared by its two sides
+//! (only one can be violated), and the objective gains `rho s_j + sigma/2 s_j^2`:
+//!
+//! ```text
+//! min  1/2 du' H du + g' du + sum_j (rho s_j + sigma/2 s_j^2)
+//! s.t. lb <= du <= ub,   s >= 0,   c_j du + s_j >= lc_j,   c_j du - s_j <= uc_j
+//! ```
+//!
+//! The QP objective is half the OCP cost (`1/2 du' H du` carries the OCP's `|dx|_Q^2`), so
+//! `rho = SLACK_L1 / 2` and `sigma = SLACK_L2` give the model file's `slack_l1 s + slack_l2 s^2`
+//! in OCP cost units. The L1 term is an exact penalty: whenever the hard QP is feasible and its
+//! state-row multipliers (in OCP cost per unit of the state, i.e. twice the QP's) stay below
+//! `SLACK_L1`, the elastic QP has the same solution with `s = 0`. The solver therefore runs the
+//! hard QP first (its solution is exact and cheaper) and this one only when the hard QP is
+//! infeasible, where it finds the input sequence that violates the tilt bounds least, in that
+//! weighted sense, and recovers.
+//!
+//! Variables are ordered slacks first, `(s, du)`, so the Cholesky factor of the objective is
+//! `blockdiag(sqrt(sigma) I, L)` with `L` the condensed Hessian's factor from the Riccati
+//! recursion (no factorization here), and rows `j` (lower sides) and `NC + j` (upper sides).
+//! Sizes: `NC + NV` variables, `2 NC` rows; the matrices are assembled per solve (`NV^2` and
+//! `2 NC NV` copies), the constant slack parts written once.
+
+use crate::generated::{SLACK_L1, SLACK_L2};
+use crate::qp::{DenseQp, QpOutcome};
+use crate::{NC, NV};
+
+/// Variables of the elastic QP: the slacks, then the condensed QP's.
+pub(crate) const NVE: usize = NC + NV;
+/// Rows of the elastic QP: the lower and the upper sides of the state rows.
+pub(crate) const NCE: usize = 2 * NC;
+
+/// The elastic QP and its data, allocated once.
+#[derive(bytemuck::Zeroable)]
+pub(crate) struct ElasticQp {
+    qp: DenseQp<NVE, NCE>,
+    l: [[f64; NVE]; NVE],
+    c: [[f64; NVE]; NCE],
+    g: [f64; NVE],
+    lb: [f64; NVE],
+    ub: [f64; NVE],
+    lc: [f64; NCE],
+    uc: [f64; NCE],
+}
+
+/// The hard condensed QP, as the solver holds it.
+pub(crate) struct HardQp<'a> {
+    pub l: &'a [[f64; NV]; NV],
+    pub c: &'a [[f64; NV]; NC],
+    pub g: &'a [f64; NV],
+    pub lb: &'a [f64; NV],
+    pub ub: &'a [f64; NV],
+    pub lc: &'a [f64; NC],
+    pub uc: &'a [f64; NC],
+}
+
+impl ElasticQp {
+    /// On the heap, with the constant parts written.
+    pub(crate) fn new_boxed() -> Box<ElasticQp> {
+        let mut e: Box<ElasticQp> = bytemuck::zeroed_box();
+        let root = SLACK_L2.sqrt();
+        for j in 0..NC {
+            e.l[j][j] = root;
+            e.c[j][j] = 1.0;
+            e.c[NC + j][j] = -1.0;
+            e.g[j] = 0.5 * SLACK_L1;
+            e.lb[j] = 0.0;
+            e.ub[j] = f64::INFINITY;
+            e.uc[j] = f64::INFINITY;
+            e.lc[NC + j] = f64::NEG_INFINITY;
+        }
+        e
+    }
+
+    /// Solves the elastic version of `hard` with at most `max_iter` working-set changes.
+    /// The working set is warm-started from the previous elastic solve.
+    pub(crate) fn solve(&mut self, hard: &HardQp<'_>, max_iter: usize) -> QpOutcome {
+        for (row, hard_row) in self.l[NC..].iter_mut().zip(hard.l) {
+            row[NC..].copy_from_slice(hard_row);
+        }
+        for (j, hard_row) in hard.c.iter().enumerate() {
+            self.c[j][NC..].copy_from_slice(hard_row);
+            self.c[NC + j][NC..].copy_from_slice(hard_row);
+        }
+        self.g[NC..].copy_from_slice(hard.g);
+        self.lb[NC..].copy_from_slice(hard.lb);
+        self.ub[NC..].copy_from_slice(hard.ub);
+        self.lc[..NC].copy_from_slice(hard.lc);
+        self.uc[NC..].copy_from_slice(hard.uc);
+        if let Err(status) = self.qp.set_cholesky(&self.l, &self.c) {
+            return QpOutcome { status, iterations: 0, active_constraints: self.qp.active_constraints() };
+        }
+        self.qp.solve(&self.g, &self.lb, &self.ub, &self.lc, &self.uc, max_iter)
+    }
+
+    /// The input steps `du` of the last solve (QP order).
+    pub(crate) fn du(&self) -> &[f64] {
+        &self.qp.solution()[NC..]
+    }
+
+    /// The largest slack of the last solve: how far a state bound is relaxed (units of the
+    /// state).
+    pub(crate) fn max_slack(&self) -> f64 {
+        self.qp.solution()[..NC].iter().fold(0.0, |m: f64, &s| m.max(s))
+    }
+
+    /// Undoes the last solve's working-set changes (see [`DenseQp::restore_working_set`]).
+    pub(crate) fn restore_working_set(&mut self) {
+        self.qp.restore_working_set();
+    }
+
+    pub(crate) fn cold_start(&mut self) {
+        self.qp.cold_start();
+    }
+}
