@@ -1,6 +1,7 @@
 //! The control step allocates nothing: 1,000 RTI steps of the nominal closed loop under a
-//! counting global allocator.
-use mpc_generated::generated::{TS, dynamics};
+//! counting global allocator, with constraints entering and leaving the working set, and (when
+//! the model bounds the tilt) a kick to a tilt beyond the bound, so the elastic QP runs too.
+use mpc_generated::generated::{BOUNDED_STATES, TS, dynamics};
 use mpc_generated::{N, NX, Params, Solver};
 use windmpc_suite::CountingAllocator;
 
@@ -15,7 +16,8 @@ fn thousand_rti_steps_allocate_nothing() {
     let mut x = [0.0; NX];
     x[0] = 1.5; // start off the reference so bounds become active now and then
     let mut wind = [0.0; N + 1];
-    let mut usable = 0;
+    let (mut usable, mut added, mut dropped, mut elastic) = (0, 0, 0, 0);
+    let mut members = 0;
     let before = ALLOC.allocations();
     for k in 0..1000 {
         let t = k as f64 * TS;
@@ -23,11 +25,23 @@ fn thousand_rti_steps_allocate_nothing() {
             let tj = t + j as f64 * TS;
             *w = 8.0 + 3.0 * (1.3 * tj).sin();
         }
+        if k == 500 {
+            x[6] = 0.8; // a gust rolls the vehicle beyond the tilt bound
+        }
         let report = solver.rti_step(&x, &wind, &xref);
         usable += usize::from(report.status.is_usable());
+        let now = solver.active_constraints();
+        added += usize::from(now > members);
+        dropped += usize::from(now < members);
+        elastic += usize::from(report.bound_slack > 0.0);
+        members = now;
         x = dynamics(&x, &solver.u0(), wind[0], &params);
     }
     let allocations = ALLOC.allocations() - before;
     assert_eq!(allocations, 0, "the step path allocated {allocations} times in 1000 steps");
     assert_eq!(usable, 1000, "every step should be usable in this loop");
+    assert!(added > 0 && dropped > 0, "the working set must grow and shrink ({added} / {dropped} steps)");
+    if BOUNDED_STATES.contains(&6) {
+        assert!(elastic > 0, "the tilt kick must need the elastic QP");
+    }
 }

@@ -353,18 +353,22 @@ impl Solver {
 
     /// RTI preparation: shift the previous iterate by one interval, linearize along it with the
     /// new wind preview, condense `H` and `C` and factor `H`. Needs no state estimate. Before the
-    /// first step (no iterate yet) the guess is `xref` held over the horizon. On `Err` the
-    /// iterate is as before the call (unless the linearization left the finite numbers:
-    /// `NonFiniteInput`, and the solver starts cold).
+    /// first step (no iterate yet, the guess is built from the first state) it only records the
+    /// preview and the reference, and the first `feedback` prepares, so that `prepare` +
+    /// `feedback` is `rti_step` from the first step on. On `Err` the iterate is as before the
+    /// call (unless the linearization left the finite numbers: `NonFiniteInput`, and the solver
+    /// starts cold).
     pub fn prepare(&mut self, wind: &[f64; N + 1], xref: &[f64; NX]) -> Result<(), Status> {
         if !all_finite(wind) || !all_finite(xref) {
             return Err(Status::NonFiniteInput);
         }
-        let before = self.ws.iterate;
         if !self.ws.iterate.initialized {
-            self.initialize(xref);
+            self.ws.wind = *wind;
+            self.ws.xref = *xref;
+            self.ws.prepared = false;
+            return Ok(());
         }
-        self.prepare_from(before, wind, xref)
+        self.prepare_from(self.ws.iterate, wind, xref)
     }
 
     /// [`Solver::prepare`] after its checks; `before` is the iterate a failure goes back to.
@@ -404,15 +408,19 @@ impl Solver {
 
     /// RTI feedback: with the new state estimate `x0`, condense the vectors, solve the QP (the
     /// elastic one if the hard one is infeasible) and take the full step. Needs a `prepare`
-    /// since the last feedback (it runs one with the last preview otherwise). A failed feedback
+    /// since the last feedback (it runs one with the last preview otherwise, and on the first
+    /// step). A failed feedback
     /// leaves the iterate and the working sets as they were before the last prepare.
     pub fn feedback(&mut self, x0: &[f64; NX]) -> StepReport {
         if !all_finite(x0) {
             return StepReport::failed(Status::NonFiniteInput);
         }
         if !self.ws.prepared {
-            let (wind, xref) = (self.ws.wind, self.ws.xref);
-            if let Err(status) = self.prepare_from(self.ws.iterate, &wind, &xref) {
+            let (wind, xref, before) = (self.ws.wind, self.ws.xref, self.ws.iterate);
+            if !self.ws.iterate.initialized {
+                self.initialize(x0);
+            }
+            if let Err(status) = self.prepare_from(before, &wind, &xref) {
                 return StepReport::failed(status);
             }
         }
@@ -640,6 +648,37 @@ mod tests {
             }
         }
         assert!(worst < 1e-10 * scale, "max |L L' - H| = {worst:e} (max |H| = {scale:e})");
+    }
+
+    /// The L1 weight of the model file is large enough: where the hard QP is feasible with
+    /// active tilt rows, the elastic QP has the same solution with zero slack.
+    #[test]
+    fn elastic_qp_equals_the_hard_qp_where_that_is_feasible() {
+        let Some(_) = BOUNDED_STATES.iter().position(|&s| s == 6) else { return };
+        let mut solver = Solver::default();
+        let x0 = [0.0, 0.0, 0.0, -3.0, 3.0, 1.0, 0.55, 0.55, -0.4];
+        let wind = [2.0; N + 1];
+        let mut tested = 0;
+        for _ in 0..5 {
+            let report = solver.rti_step(&x0, &wind, &[0.0; NX]);
+            assert_eq!((report.status, report.bound_slack), (Status::Converged, 0.0), "{report:?}");
+            let active_rows = solver.qp.general_multipliers().iter().filter(|m| **m != 0.0).count();
+            let hard_du = *solver.qp.solution();
+            let ws = &*solver.ws;
+            let hard = HardQp { l: &ws.l, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
+            let mut elastic = ElasticQp::new_boxed();
+            let outcome = elastic.solve(&hard, 1000);
+            assert_eq!(outcome.status, QpStatus::Optimal);
+            let difference = hard_du.iter().zip(elastic.du()).fold(0.0, |m: f64, (a, b)| m.max((a - b).abs()));
+            assert!(difference < 1e-9, "|du_elastic - du_hard| = {difference:e}");
+            assert!(elastic.max_slack() < 1e-12, "slack {}", elastic.max_slack());
+            // The exact-penalty condition itself: every state-row multiplier (QP scale) below
+            // rho = SLACK_L1 / 2.
+            let largest = solver.qp.general_multipliers().iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+            assert!(largest < 0.5 * SLACK_L1, "largest multiplier {largest} vs rho {}", 0.5 * SLACK_L1);
+            tested += usize::from(active_rows > 0);
+        }
+        assert!(tested > 0, "some step must have active tilt rows");
     }
 
     #[test]
