@@ -1,51 +1,179 @@
-//! The control loop around the generated solver: one RTI step per control period, and the
-//! fallback when a step fails.
+//! The control loop around the generated solver: one RTI step per control period, whole
+//! ([`Controller::step`]) or split along its phases ([`Controller::feedback`] right after a new
+//! state estimate, [`Controller::prepare`] after the command is sent), the run-time setters,
+//! and the fallback when a step fails ([`fallback`]).
 //!
-//! A failed step (infeasible QP, non-finite input) never reaches the vehicle as garbage: the
-//! controller resets the solver (the next step starts cold) and commands hover thrust with zero
-//! body rates for that period, and counts the failure.
-use mpc_generated::{N, NU, NX, Params, Solver, StepReport};
+//! A failed step (a non-finite state or preview, a QP iteration cap) never reaches the vehicle
+//! as garbage: the controller flies the last good solution shifted to the current time for at
+//! most `max_fallback_steps` steps, then sets [`ControlOutput::hand_over`]: the autopilot must
+//! take over (its position hold), and `u` is hover thrust with zero body rates as a last
+//! resort. The solver is left as it was before the failed call, so the next good step
+//! warm-starts from the last good iterate; the first good step clears the fallback.
+//!
+//! The sequence for the flight loop, each period:
+//!
+//! ```text
+//! new state x  -> feedback(&x) -> send out.u -> prepare(&wind) (the next period's preview)
+//! ```
+//!
+//! `step(&x, &wind)` is `prepare(&wind)` then `feedback(&x)`, with the same result.
+pub mod fallback;
+
+#[cfg(test)]
+mod tests;
+
+use fallback::{DEFAULT_MAX_FALLBACK_STEPS, Fallback, FallbackPlan};
+use mpc_generated::{Bounds, N, NU, NX, Params, Solver, Status, StepReport};
 
 /// What one control step commands and how it got there.
 #[derive(Debug, Clone, Copy)]
 pub struct ControlOutput {
     /// `[T (N), wx, wy, wz (rad/s)]`.
     pub u: [f64; NU],
+    /// The solver's report of this step.
     pub report: StepReport,
-    /// The solver failed and `u` is the hover fallback.
+    /// The solver failed: `u` is the previous solution shifted to now (or, with `hand_over`,
+    /// hover).
     pub fallback: bool,
+    /// The MPC has no usable command (more than `max_fallback_steps` failures in a row, or a
+    /// failure before any success): the autopilot must take over. `u` is hover thrust with zero
+    /// body rates.
+    pub hand_over: bool,
+    /// Failed steps in a row, this one included (0 on a good step).
+    pub consecutive_failures: usize,
 }
 
-/// The MPC controller: the generated solver, the reference and failure bookkeeping.
+/// The MPC controller: the generated solver, the reference and the fallback plan.
 pub struct Controller {
     solver: Solver,
     xref: [f64; NX],
+    fallback: FallbackPlan,
     failures: usize,
 }
 
 impl Controller {
+    /// A controller for `params` (the model file's bounds for that mass) tracking `xref`, with
+    /// [`DEFAULT_MAX_FALLBACK_STEPS`].
     pub fn new(params: Params, xref: [f64; NX]) -> Controller {
-        Controller { solver: Solver::new(params), xref, failures: 0 }
+        Controller {
+            solver: Solver::new(params),
+            xref,
+            fallback: FallbackPlan::new(DEFAULT_MAX_FALLBACK_STEPS),
+            failures: 0,
+        }
+    }
+
+    /// How many failed steps in a row fly the shifted previous solution before `hand_over`
+    /// (at most `N - 1`, the plan's length; 0 hands over at the first failure).
+    pub fn set_max_fallback_steps(&mut self, steps: usize) {
+        self.fallback.set_max_steps(steps);
+    }
+
+    pub fn max_fallback_steps(&self) -> usize {
+        self.fallback.max_steps()
     }
 
     pub fn solver(&self) -> &Solver {
         &self.solver
     }
 
-    /// Steps that fell back to hover so far.
+    /// The solver, for what the setters below do not cover.
+    pub fn solver_mut(&mut self) -> &mut Solver {
+        &mut self.solver
+    }
+
+    pub fn reference(&self) -> &[f64; NX] {
+        &self.xref
+    }
+
+    /// Changes the reference the next steps track (the warm start is kept).
+    pub fn set_reference(&mut self, xref: [f64; NX]) {
+        self.xref = xref;
+    }
+
+    /// Changes the physical parameters (e.g. the MPC mass for another boom) and scales the
+    /// thrust bounds with the new weight (their ratio to `m g` is kept; rate bounds unchanged).
+    /// `Err` (nothing changed) for invalid parameters.
+    pub fn set_params(&mut self, params: Params) -> Result<(), Status> {
+        let ratio = params.mass / self.solver.params().mass;
+        let mut bounds = *self.solver.bounds();
+        bounds.u_lower[0] *= ratio;
+        bounds.u_upper[0] *= ratio;
+        self.solver.set_params(params)?;
+        self.solver.set_bounds(bounds)
+    }
+
+    /// Changes the bounds from the next step on. `Err(NonFiniteInput)` for a NaN,
+    /// `Err(InvalidBounds)` for a lower side above its upper side; nothing changed.
+    pub fn set_bounds(&mut self, bounds: Bounds) -> Result<(), Status> {
+        self.solver.set_bounds(bounds)
+    }
+
+    /// Symmetric body-rate limits `|w_i| <= max[i]` (rad/s) from the next step on.
+    /// `Err(InvalidBounds)` for a negative limit, `Err(NonFiniteInput)` for a NaN.
+    pub fn set_body_rate_limits(&mut self, max: [f64; 3]) -> Result<(), Status> {
+        let mut bounds = *self.solver.bounds();
+        for (i, &m) in max.iter().enumerate() {
+            bounds.u_lower[i + 1] = -m;
+            bounds.u_upper[i + 1] = m;
+        }
+        self.solver.set_bounds(bounds)
+    }
+
+    /// Failed steps so far (fallback or hand-over).
     pub fn failures(&self) -> usize {
         self.failures
     }
 
-    /// One control period: RTI step from state `x` with the wind preview `wind` (N+1 values;
-    /// zeros for the wind-unaware controller).
+    /// One control period: the RTI step from state `x` with the wind preview `wind` (N+1
+    /// values; zeros for the wind-unaware controller).
     pub fn step(&mut self, x: &[f64; NX], wind: &[f64; N + 1]) -> ControlOutput {
         let report = self.solver.rti_step(x, wind, &self.xref);
+        self.output(report)
+    }
+
+    /// The feedback phase, right after a new state estimate: uses the preparation of the last
+    /// [`Controller::prepare`] (or prepares with the last good preview if there was none).
+    pub fn feedback(&mut self, x: &[f64; NX]) -> ControlOutput {
+        let report = self.solver.feedback(x);
+        self.output(report)
+    }
+
+    /// The preparation phase for the next period, after the command is sent: `wind` is the
+    /// preview for the next state's time. On `Err` (a non-finite preview) nothing changes and
+    /// the next feedback prepares with the last good preview.
+    pub fn prepare(&mut self, wind: &[f64; N + 1]) -> Result<(), Status> {
+        self.solver.prepare(wind, &self.xref)
+    }
+
+    /// Forgets the trajectory and the fallback plan: the next step starts cold.
+    pub fn reset(&mut self) {
+        self.solver.reset();
+        self.fallback.clear();
+    }
+
+    fn output(&mut self, report: StepReport) -> ControlOutput {
         if report.status.is_usable() {
-            return ControlOutput { u: self.solver.u0(), report, fallback: false };
+            self.fallback.succeeded(self.solver.inputs());
+            return ControlOutput {
+                u: self.solver.u0(),
+                report,
+                fallback: false,
+                hand_over: false,
+                consecutive_failures: 0,
+            };
         }
         self.failures += 1;
-        self.solver.reset();
-        ControlOutput { u: self.solver.params().u_hover(), report, fallback: true }
+        let (u, hand_over) = match self.fallback.failed() {
+            Fallback::Shifted(u) => (u, false),
+            Fallback::HandOver => (self.solver.params().u_hover(), true),
+        };
+        ControlOutput {
+            u,
+            report,
+            fallback: true,
+            hand_over,
+            consecutive_failures: self.fallback.consecutive_failures(),
+        }
     }
 }
