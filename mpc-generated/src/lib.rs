@@ -1,8 +1,17 @@
 //! mpc-generated: the SQP-RTI solver generated from the model file.
 //!
 //! `build.rs` runs `mpc-codegen` on `WINDMPC_MODEL` (default `models/s500.toml`); the generated
-//! file ([`generated`]) holds the sizes, weights, the RK4 step `F` and its Jacobians; this crate's
-//! hand-written [`Solver`] runs Gauss-Newton SQP on it with a dense condensed QP ([`qp`]).
+//! file ([`generated`]) holds the sizes, weights, the RK4 step `F` and its Jacobians. The rest is
+//! hand-written over those compile-time sizes:
+//!
+//! - [`Solver`] (`solver.rs`): the API, the workspace, Gauss-Newton SQP and its real-time
+//!   iteration split into `prepare` and `feedback`, statuses, rollback of failed calls;
+//! - `condense.rs`: the linearized problem condensed into a dense QP in the inputs, and the
+//!   step expanded back;
+//! - [`qp`]: the dense dual active-set QP (Goldfarb-Idnani, warm-started);
+//! - `elastic.rs`: the same QP with softened state rows, for the steps where the hard one is
+//!   infeasible;
+//! - [`flops`]: the operation count of one step.
 //!
 //! # The optimal control problem
 //!
@@ -11,10 +20,15 @@
 //!
 //! ```text
 //! min  sum_{j=0}^{N-1} |x_j - x_ref|_Q^2 + |u_j - u_hover|_R^2  +  |x_N - x_ref|_P^2
+//!        + sum_{j=1}^{N} sum_b  SLACK_L1 s_jb + SLACK_L2 s_jb^2
 //! s.t. x_0 = x0,   x_{j+1} = F(x_j, u_j, w_j)            (RK4 of the paper's eqs. 1-3)
-//!      u_lo <= u_j <= u_hi                     j = 0..N-1
-//!      x_lo[s] <= x_j[s] <= x_hi[s]            j = 1..N, s in BOUNDED_STATES
+//!      u_lo <= u_j <= u_hi                     j = 0..N-1            (hard)
+//!      x_lo[b] - s_jb <= x_j[b] <= x_hi[b] + s_jb,  s_jb >= 0,  j = 1..N, b in BOUNDED_STATES
 //! ```
+//!
+//! The state bounds are soft with an exact L1 penalty (`slack_l1`, `slack_l2` of the model
+//! file): the problem is feasible from any state, and the bounds hold exactly whenever they
+//! can (the L1 weight exceeds their multipliers).
 //!
 //! # One SQP iteration (multiple shooting, Gauss-Newton)
 //!
@@ -35,6 +49,11 @@
 //! gradient and the bounds depend on `x0` (the *feedback* phase: one forward sweep for the
 //! free response, one backward sweep for `g`, then the QP solve), so the latency from a new
 //! state estimate to `u0` is the feedback phase alone.
+//!
+//! The feedback solves this QP with the state rows hard. When it is infeasible (e.g. a tilt
+//! beyond the bound that the rate bounds cannot bring back within one interval), it solves the
+//! elastic QP instead, with a slack per state row (`elastic.rs`); both give the same step
+//! whenever the hard QP is feasible, and the hard one is cheaper.
 
 #[allow(
     clippy::all,
