@@ -22,7 +22,9 @@
 //! `blockdiag(sqrt(sigma) I, L)` with `L` the condensed Hessian's factor from the Riccati
 //! recursion (no factorization here), and rows `j` (lower sides) and `NC + j` (upper sides).
 //! Sizes: `NC + NV` variables, `2 NC` rows; the matrices are assembled per solve (`NV^2` and
-//! `2 NC NV` copies), the constant slack parts written once.
+//! `2 NC NV` copies), the constant slack parts written once. A cold solve starts with every
+//! slack fixed at zero (the bounds `s_j >= 0` seeded into its working set), which is the hard
+//! problem; the dual iteration then releases the slacks whose rows cannot hold.
 
 use crate::generated::{SLACK_L1, SLACK_L2};
 use crate::qp::{DenseQp, QpOutcome};
@@ -93,6 +95,9 @@ impl ElasticQp {
         if let Err(status) = self.qp.set_cholesky(&self.l, &self.c) {
             return QpOutcome { status, iterations: 0, active_constraints: self.qp.active_constraints() };
         }
+        // Cold: start from every slack at zero (the hard problem), instead of letting the dual
+        // iteration add the `NC` bounds `s_j >= 0` one violated row at a time.
+        self.qp.seed_lower_bounds(0..NC);
         self.qp.solve(&self.g, &self.lb, &self.ub, &self.lc, &self.uc, max_iter)
     }
 

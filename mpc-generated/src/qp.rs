@@ -340,6 +340,20 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         self.refactor_pending = true;
     }
 
+    /// A warm start for an empty working set: the lower bounds `lb_i <= z_i`, `i` in `indices`,
+    /// become its members, factorized at the next solve (like members after new matrices; a
+    /// member whose bound is then absent leaves, and step 3 of "Warm start" drops those with a
+    /// multiplier of the wrong sign). Does nothing when the working set is not empty.
+    pub fn seed_lower_bounds(&mut self, indices: std::ops::Range<usize>) {
+        if self.working_set.len() > 0 {
+            return;
+        }
+        let end = indices.end.min(NV);
+        let members = (indices.start..end).map(|index| Constraint { kind: RowKind::Bound, side: Side::Lower, index });
+        self.working_set.seed(members);
+        self.refactor_pending = true;
+    }
+
     /// Constraints in the working set.
     pub fn active_constraints(&self) -> usize {
         self.working_set.len()
@@ -697,6 +711,24 @@ mod tests {
         assert_close(qp.solution(), &solution);
         qp.cold_start();
         assert_eq!(qp.solve(&G, &lb, &ub, &lc, &uc, 10).iterations, cold.iterations);
+    }
+
+    #[test]
+    fn seeded_lower_bounds_give_the_cold_solution() {
+        // Both lower bounds violated by the unconstrained minimizer (1, 1); one of them only
+        // matters once the general row pushes z down: seeding both is a warm start, not a
+        // constraint (the wrong-sign member is dropped).
+        let c = [[1.0, 1.0]];
+        let (lb, ub, lc, uc) = ([1.5, 0.2], [INF, INF], [-INF], [1.8]);
+        let mut cold = solver(&c);
+        let reference = cold.solve(&G, &lb, &ub, &lc, &uc, 10);
+        let mut seeded = solver(&c);
+        seeded.seed_lower_bounds(0..2);
+        let outcome = seeded.solve(&G, &lb, &ub, &lc, &uc, 10);
+        assert_eq!((outcome.status, reference.status), (QpStatus::Optimal, QpStatus::Optimal));
+        assert_close(seeded.solution(), cold.solution());
+        assert_close(seeded.solution(), &[1.5, 0.3]);
+        assert!(outcome.iterations <= reference.iterations);
     }
 
     #[test]

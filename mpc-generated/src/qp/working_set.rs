@@ -151,6 +151,16 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         self.is_general_member.fill(false);
     }
 
+    /// Replaces the members by `constraints` (at most `NV`), without factorizing them: the
+    /// caller must [`Self::refactor`] before using them.
+    pub(super) fn seed(&mut self, constraints: impl Iterator<Item = Constraint>) {
+        self.reset();
+        for (member, constraint) in self.members.iter_mut().zip(constraints) {
+            *member = constraint;
+            self.len += 1;
+        }
+    }
+
     /// Remembers the current members (not their factorization): what [`Self::restore_saved`]
     /// goes back to. Cost `O(len)`.
     pub(super) fn save(&mut self) {
