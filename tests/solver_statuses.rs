@@ -6,8 +6,8 @@
 //!   returns its status and leaves the solver as it was: a twin that never saw the failures
 //!   stays bit-identical;
 //! - `prepare` + `feedback` is `rti_step`;
-//! - along both benchmark loops the hard input bounds hold exactly and the soft state bounds
-//!   whenever the hard QP was feasible.
+//! - along both benchmark loops, and from 6 m off the reference, the hard input bounds hold
+//!   exactly and the soft state bounds whenever the hard QP was feasible.
 use mpc_generated::generated::{BOUNDED_STATES, GRAVITY, RK4_SUBSTEPS, TS};
 use mpc_generated::{N, NB, NU, NX, Params, Solver, Status, StepReport};
 use windmpc::reference::{PhysicalParams, rk4_step};
@@ -29,6 +29,13 @@ fn bench_loops() -> [(&'static str, [f64; NX], f64); 2] {
     let mut behind = [0.0; NX];
     behind[0] = -2.0;
     [("acados-comparable", [0.0; NX], 4.0), ("constrained", behind, 10.0)]
+}
+
+/// 6 m behind the reference (downwind).
+fn far_behind() -> [f64; NX] {
+    let mut x = [0.0; NX];
+    x[0] = -6.0;
+    x
 }
 
 /// The bound of the roll angle, if the model bounds it: (index into `BOUNDED_STATES`).
@@ -92,7 +99,8 @@ fn assert_same_state(failed: &Solver, twin: &Solver, what: &str) {
 
 /// Runs `steps` steps from `x0` with two solvers; before each step, `failing` is tried on the
 /// first, which must return the expected status and leave it as the twin is. Returns how often
-/// the QP iteration cap of 1 failed, and how often it did so with a non-empty working set.
+/// the QP iteration cap of 1 failed on a loop step, and how often on a probe far from a warm,
+/// non-empty working set.
 fn lockstep(x0: [f64; NX], mean_wind: f64, steps: usize) -> (usize, usize) {
     let params = Params::default();
     let wind = gusts_around(mean_wind);
@@ -119,12 +127,26 @@ fn lockstep(x0: [f64; NX], mean_wind: f64, steps: usize) -> (usize, usize) {
 
         failing.set_max_qp_iterations(1);
         let members_before = twin.active_constraints();
+        if members_before > 0 {
+            // A state far from the warm solution needs many working-set changes.
+            let mut far = x;
+            far[0] += 8.0;
+            far[PHI] += 0.4;
+            let report = failing.rti_step(&far, &w, &xref);
+            if report.status == Status::QpMaxIterations {
+                assert_same_state(&failing, &twin, "QP iteration cap, warm working set");
+                capped_with_members += 1;
+            } else {
+                assert!(report.status.is_usable(), "{report:?}");
+                failing.reset();
+                twin.reset();
+            }
+        }
         let mut report = failing.rti_step(&x, &w, &xref);
         failing.set_max_qp_iterations(200);
         if report.status == Status::QpMaxIterations {
             assert_same_state(&failing, &twin, "QP iteration cap");
             capped += 1;
-            capped_with_members += usize::from(members_before > 0);
             // The split RTI, with a NaN state in between.
             failing.prepare(&w, &xref).expect("finite preview");
             assert_eq!(failing.feedback(&nan_x).status, Status::NonFiniteInput);
@@ -140,14 +162,16 @@ fn lockstep(x0: [f64; NX], mean_wind: f64, steps: usize) -> (usize, usize) {
 
 #[test]
 fn failing_calls_return_their_status_and_leave_the_solver_unchanged() {
-    let mut behind = [0.0; NX];
-    behind[0] = -2.0;
-    let (capped, with_members) = lockstep(behind, 10.0, 40);
+    // Far behind the reference in strong wind: rate and thrust bounds are active for a while,
+    // so warm working sets are not empty (on any model).
+    let (capped, with_members) = lockstep(far_behind(), 10.0, 40);
     // From a tilt beyond the bound: the elastic QP's working set must be restored too.
     let mut tilted = [0.0; NX];
     tilted[PHI] = 0.8;
     let (capped_tilted, _) = lockstep(tilted, 4.0, 20);
-    eprintln!("QP iteration cap hit {capped} times ({with_members} with a warm working set), {capped_tilted} tilted");
+    eprintln!(
+        "QP iteration cap of 1: {capped} loop steps and {with_members} far-off probes from a warm working set failed, {capped_tilted} tilted"
+    );
     assert!(capped >= 1 && with_members >= 1, "the cap must bite with a non-empty working set");
     assert!(capped_tilted >= 1);
 }
@@ -195,9 +219,10 @@ fn check_bounds(solver: &Solver, report: &StepReport, what: &str) -> bool {
 }
 
 #[test]
-fn bounds_hold_along_both_bench_loops() {
+fn bounds_hold_along_the_bench_loops_and_far_off_the_reference() {
     let params = Params::default();
-    for (name, x0, mean) in bench_loops() {
+    let far = ("far behind", far_behind(), 10.0);
+    for (name, x0, mean) in bench_loops().into_iter().chain([far]) {
         let wind = gusts_around(mean);
         let mut solver = Solver::new(params);
         let mut x = x0;
@@ -212,8 +237,8 @@ fn bounds_hold_along_both_bench_loops() {
             x = rk4_step(&x, &solver.u0(), wind(k as f64 * TS), &plant(&params), GRAVITY, TS, RK4_SUBSTEPS);
         }
         eprintln!("{name}: {constrained_steps} steps with active constraints, {state_bound_steps} at a state bound");
-        if name == "constrained" {
-            assert!(constrained_steps > 0, "the constrained loop must activate bounds");
+        if name == "far behind" {
+            assert!(constrained_steps > 0, "6 m off the reference must activate bounds");
         }
     }
 }

@@ -428,7 +428,8 @@ impl Solver {
         self.ws.prepared = false;
         if report.status.is_usable() {
             self.ws.iterate.shift_pending = true;
-        } else if report.status != Status::NonFiniteInput {
+        } else if self.ws.iterate.initialized {
+            // (Not after a step that overflowed: that one reset the solver.)
             self.rollback();
         }
         report
