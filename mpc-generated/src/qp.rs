@@ -23,7 +23,8 @@
 //! to the working set `W` (as equalities) with multipliers `u >= 0` on `W`: dual feasible, primal
 //! infeasible until the end. From `W = {}`, `z = -H^{-1} g`, each iteration takes the most
 //! violated row (rows scaled to unit norm so that violations compare) and moves along the primal
-//! direction `J2 J2^T n` (which keeps `W` satisfied) and the dual direction `(-r, 1)`:
+//! direction `J2 J2^T n = H^{-1} n - J1 J1^T n` (which keeps `W` satisfied) and the dual
+//! direction `(-r, 1)`:
 //!
 //! - full step: the row becomes active and joins `W`;
 //! - partial step: a member's multiplier reaches zero first; it leaves `W`, and the same row is
@@ -63,6 +64,10 @@
 //! 3. `z` and `u` are computed on that working set; while a multiplier has the wrong sign, the
 //!    most negative one is dropped and they are recomputed: a dual feasible start;
 //! 4. the normal iteration follows.
+//!
+//! [`DenseQp::seed_lower_bounds`] gives an empty working set a guess of members (treated as in
+//! step 2), and [`DenseQp::restore_working_set`] undoes a solve whose result the caller
+//! discards (the members go back to those it started from, re-factored at the next solve).
 //!
 //! `QpOutcome::iterations` counts working-set changes (additions in the iteration, drops in
 //! steps 3 and 4): the quantity capped by `max_iter`. The rebuild of step 2 (at most `NV`
