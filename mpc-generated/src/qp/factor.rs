@@ -55,7 +55,7 @@ impl<const NV: usize> Factor<NV> {
             *zi = -gi;
         }
         self.forward_substitute(z, 0);
-        self.back_substitute(z);
+        self.back_substitute(z, NV);
     }
 
     /// `x <- L^{-1} x` for an `x` that is zero before index `first`. Column-oriented (row `k`
@@ -72,10 +72,12 @@ impl<const NV: usize> Factor<NV> {
         }
     }
 
-    /// `x <- L^{-T} x`, back substitution with the rows of `U = L^T`. Cost `NV^2 / 2`.
-    pub(super) fn back_substitute(&self, x: &mut [f64; NV]) {
-        for (i, row) in self.u.iter().enumerate().rev() {
-            x[i] = (x[i] - dot(&row[i + 1..], &x[i + 1..])) / row[i];
+    /// `x <- L^{-T} x` for an `x` that is zero from index `end` on (so is the result: `L^{-T}`
+    /// is upper triangular), back substitution with the rows of `U = L^T`. Cost `end^2 / 2`.
+    pub(super) fn back_substitute(&self, x: &mut [f64; NV], end: usize) {
+        let end = end.min(NV);
+        for (i, row) in self.u.iter().enumerate().take(end).rev() {
+            x[i] = (x[i] - dot(&row[i + 1..end], &x[i + 1..end])) / row[i];
         }
     }
 }
@@ -230,10 +232,21 @@ mod tests {
             b[first..].iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
             let mut x = b;
             factor.forward_substitute(&mut x, first);
-            factor.back_substitute(&mut x);
+            factor.back_substitute(&mut x, NV);
             for i in 0..NV {
                 assert!((dot(&h[i], &x) - b[i]).abs() < 1e-10, "H H^-1 b [{i}], first {first}");
             }
+            // A vector that ends early: the short back substitution is the full one (to
+            // rounding: the dot products group their terms differently).
+            let end = NV - first;
+            let mut short = [0.0; NV];
+            short[..end].iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
+            let mut full = short;
+            factor.back_substitute(&mut short, end);
+            factor.back_substitute(&mut full, NV);
+            let difference = short.iter().zip(&full).fold(0.0, |m: f64, (a, b)| m.max((a - b).abs()));
+            assert!(difference < 1e-13, "back substitution ending at {end}: {difference:e}");
+            assert!(short[end..].iter().all(|v| *v == 0.0));
             let mut z = [0.0; NV];
             factor.solve_unconstrained(&b, &mut z);
             for i in 0..NV {

@@ -16,7 +16,8 @@
 //! norm is the pivot `d[len]`. The normalized remainder is stored as column `len` of `Q`, and
 //! `L^{-T}` of it (one back substitution) as column `len` of `J`: the primal step direction.
 //! The coordinates are kept up to date under every later rotation, so they are computed once
-//! per added constraint.
+//! per added constraint. The projections and the back substitution run over the nonzero range
+//! of the vectors, so a bound whose `L^{-1} e_i` is short costs what its nonzeros cost.
 
 use bytemuck::Zeroable;
 
@@ -51,6 +52,13 @@ impl Rotation {
             self.apply(x, y);
         }
     }
+}
+
+/// The index range outside which `x` is zero (empty when `x` is).
+fn support(x: &[f64]) -> std::ops::Range<usize> {
+    let start = x.iter().position(|v| *v != 0.0).unwrap_or(x.len());
+    let end = x.iter().rposition(|v| *v != 0.0).map_or(start, |i| i + 1);
+    start..end
 }
 
 /// Mutable access to two distinct entries `lo < hi` of a slice.
@@ -249,13 +257,19 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         }
         self.candidate_norm = dot(w, w).sqrt();
         self.candidate.fill(0.0);
-        // Classical Gram-Schmidt against Q1, twice.
+        // Classical Gram-Schmidt against Q1, twice. The products run over the nonzero range of
+        // `w` only: a bound whose `L^{-1} e_i` is short (a late variable, or a block of `L` that
+        // is diagonal, like the elastic QP's slacks) costs what its nonzeros cost.
         for _ in 0..2 {
+            let mut range = support(w);
             for (d, column) in self.candidate.iter_mut().zip(&self.q).take(len) {
-                let e = dot(column, w);
-                *d += e;
-                for (wi, &qi) in w.iter_mut().zip(column) {
-                    *wi -= e * qi;
+                let e = dot(&column[range.clone()], &w[range.clone()]);
+                if e != 0.0 {
+                    *d += e;
+                    for (wi, &qi) in w.iter_mut().zip(column) {
+                        *wi -= e * qi;
+                    }
+                    range = support(w);
                 }
             }
         }
@@ -272,7 +286,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             *qi = wi * scale;
         }
         j_column.copy_from_slice(q_column);
-        factor.back_substitute(j_column);
+        factor.back_substitute(j_column, support(q_column).end);
     }
 
     /// Rotates the stored columns `len..=extent` of `Q` and `J` so that `d_k = 0` for `k > len`
@@ -492,7 +506,7 @@ mod tests {
                 assert!((jhj - identity).abs() < 1e-12, "J^T H J [{a}][{b}] = {jhj}");
             }
             let mut j = ws.q[a];
-            factor.back_substitute(&mut j);
+            factor.back_substitute(&mut j, NV);
             assert!(j.iter().zip(&ws.j[a]).all(|(x, y)| (x - y).abs() < 1e-12), "J = L^-T Q, column {a}");
         }
         for (k, (constraint, _)) in ws.members().enumerate() {
