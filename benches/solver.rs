@@ -13,7 +13,7 @@ use windmpc::sim::nominal::gusts_around;
 /// The OCP of loop `sc` for the model the solver was built from.
 fn spec(sc: &Scenario) -> OcpSpec {
     let path = mpc_generated::generated::MODEL_PATH;
-    let model = windmpc_model::Model::load(&path).expect("the model the solver was built from loads");
+    let model = windmpc_model::Model::load(path).expect("the model the solver was built from loads");
     sc.spec(&OcpSpec::from_model(&model))
 }
 
