@@ -184,16 +184,106 @@ impl Pitot {
     }
 }
 
-/// Simulator-only data.
+/// Simulator-only data: the plant, its PX4-like inner loops and its sensors (run time only).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Simulator {
     /// kg m^2, diagonal inertia of the drone without boom.
     pub inertia_drone: [f64; 3],
-    /// m.
+    /// m, centre to motor.
     pub arm_length: f64,
-    /// s.
+    /// s, first-order motor thrust lag.
     pub motor_time_constant: f64,
+    /// N, one motor's thrust at full command (thrust is linear in the command, PX4's
+    /// `THR_MDL_FAC = 0`).
+    pub motor_thrust_max: f64,
+    /// m, yaw reaction torque per newton of motor thrust.
+    pub motor_torque_coefficient: f64,
+    /// m, propeller radius (rotor downwash at the probe).
+    pub rotor_radius: f64,
+    /// Whether the boom's shift of the centre of mass is balanced by a counterweight.
+    pub boom_counterweighted: bool,
+    /// Hz, rigid-body integration rate.
+    pub physics_rate: f64,
+    /// s, from an MPC command to the rate controller.
+    pub command_latency: f64,
+    /// Pa rms, pressure noise at the probe.
+    pub pitot_noise_pa: f64,
+    /// m, decay length of the rotor downwash at the probe beyond the rotor disks.
+    pub downwash_decay_length: f64,
+    pub rate_control: RateControl,
+    pub position_control: PositionControl,
+    pub estimate_indoor: EstimateNoise,
+    pub estimate_outdoor: EstimateNoise,
+}
+
+/// PX4's body-rate PID (mc_rate_control) and the quad-X mixer.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RateControl {
+    /// Hz.
+    pub loop_rate: f64,
+    /// Per axis (roll, pitch, yaw), normalized torque per rad/s.
+    pub p: [f64; 3],
+    pub i: [f64; 3],
+    pub d: [f64; 3],
+    pub integrator_limit: [f64; 3],
+    /// Hz, low-pass on the measured rate derivative of the D term.
+    pub d_cutoff: f64,
+    /// Motor command per unit roll or pitch torque command.
+    pub mixer_roll_pitch: f64,
+    /// Motor command per unit yaw torque command.
+    pub mixer_yaw: f64,
+}
+
+/// PX4's position mode: position P, velocity PID, attitude P (the `px4` baseline).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PositionControl {
+    /// Hz.
+    pub loop_rate: f64,
+    /// 1/s, (x, y, z).
+    pub position_p: [f64; 3],
+    pub velocity_p: [f64; 3],
+    pub velocity_i: [f64; 3],
+    pub velocity_d: [f64; 3],
+    /// Hz.
+    pub velocity_d_cutoff: f64,
+    /// m/s: horizontal, up, down.
+    pub velocity_max: [f64; 3],
+    pub tilt_max_deg: f64,
+    /// Normalized collective thrust floor.
+    pub thrust_min: f64,
+    /// 1/s, roll, pitch, yaw.
+    pub attitude_p: [f64; 3],
+    /// deg/s.
+    pub rate_max_deg: [f64; 3],
+}
+
+/// The state estimate's errors (motion capture indoors, GPS outdoors).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimateNoise {
+    /// m rms, white.
+    pub position_noise: f64,
+    /// m rms of a first-order Gauss-Markov position error.
+    pub position_drift: f64,
+    /// s, its correlation time.
+    pub drift_time: f64,
+    /// m/s rms.
+    pub velocity_noise: f64,
+    /// rad rms.
+    pub attitude_noise: f64,
+    /// s.
+    pub latency: f64,
+}
+
+/// Named overrides of the `[pitot]` table (`[pitot_profiles.NAME]`), e.g. the paper's indoor `T_MA`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PitotProfile {
+    /// s, replaces `pitot.moving_average_window`.
+    pub moving_average_window: Option<f64>,
 }
 
 /// A validated model file.
@@ -207,6 +297,9 @@ pub struct Model {
     pub weights: Weights,
     pub bounds: Bounds,
     pub pitot: Pitot,
+    /// Named pipeline profiles (`[pitot_profiles.indoor]`), applied with [`Model::pitot_profile`].
+    #[serde(default)]
+    pub pitot_profiles: std::collections::BTreeMap<String, PitotProfile>,
     pub simulator: Simulator,
 }
 
@@ -238,6 +331,21 @@ impl Model {
     /// The MPC mass: drone + boom + sensor (kg).
     pub fn mpc_mass(&self) -> f64 {
         self.vehicle.mass + self.boom_mass()
+    }
+
+    /// The `[pitot]` table with the named profile's overrides (`None`: the table as written).
+    pub fn pitot_profile(&self, name: Option<&str>) -> Result<Pitot, FieldIssue> {
+        let Some(name) = name else { return Ok(self.pitot.clone()) };
+        let Some(profile) = self.pitot_profiles.get(name) else {
+            let known: Vec<&str> = self.pitot_profiles.keys().map(String::as_str).collect();
+            return Err(err("pitot_profiles", name.to_string(), &format!("no such profile (known: {known:?})")));
+        };
+        let mut pitot = self.pitot.clone();
+        if let Some(w) = profile.moving_average_window {
+            pitot.moving_average_window = w;
+        }
+        pitot.check().map_err(|i| FieldIssue { field: format!("pitot_profiles.{name}.{}", i.field), ..i })?;
+        Ok(pitot)
     }
 
     /// Cd * A (m^2).
@@ -331,8 +439,66 @@ impl Model {
         for (i, &v) in s.inertia_drone.iter().enumerate() {
             positive(&format!("simulator.inertia_drone[{i}]"), v)?;
         }
-        positive("simulator.arm_length", s.arm_length)?;
-        positive("simulator.motor_time_constant", s.motor_time_constant)?;
+        for (name, v) in [
+            ("arm_length", s.arm_length),
+            ("motor_time_constant", s.motor_time_constant),
+            ("motor_thrust_max", s.motor_thrust_max),
+            ("rotor_radius", s.rotor_radius),
+            ("physics_rate", s.physics_rate),
+            ("downwash_decay_length", s.downwash_decay_length),
+            ("rate_control.loop_rate", s.rate_control.loop_rate),
+            ("rate_control.d_cutoff", s.rate_control.d_cutoff),
+            ("rate_control.mixer_roll_pitch", s.rate_control.mixer_roll_pitch),
+            ("rate_control.mixer_yaw", s.rate_control.mixer_yaw),
+            ("position_control.loop_rate", s.position_control.loop_rate),
+            ("position_control.velocity_d_cutoff", s.position_control.velocity_d_cutoff),
+            ("position_control.tilt_max_deg", s.position_control.tilt_max_deg),
+            ("estimate_indoor.drift_time", s.estimate_indoor.drift_time),
+            ("estimate_outdoor.drift_time", s.estimate_outdoor.drift_time),
+        ] {
+            positive(&format!("simulator.{name}"), v)?;
+        }
+        for (name, v) in [
+            ("motor_torque_coefficient", s.motor_torque_coefficient),
+            ("command_latency", s.command_latency),
+            ("pitot_noise_pa", s.pitot_noise_pa),
+            ("position_control.thrust_min", s.position_control.thrust_min),
+        ] {
+            non_negative(&format!("simulator.{name}"), v)?;
+        }
+        let rc = &s.rate_control;
+        let pc = &s.position_control;
+        for (name, values) in [
+            ("rate_control.p", rc.p),
+            ("rate_control.i", rc.i),
+            ("rate_control.d", rc.d),
+            ("rate_control.integrator_limit", rc.integrator_limit),
+            ("position_control.position_p", pc.position_p),
+            ("position_control.velocity_p", pc.velocity_p),
+            ("position_control.velocity_i", pc.velocity_i),
+            ("position_control.velocity_d", pc.velocity_d),
+            ("position_control.velocity_max", pc.velocity_max),
+            ("position_control.attitude_p", pc.attitude_p),
+            ("position_control.rate_max_deg", pc.rate_max_deg),
+        ] {
+            for (i, &v) in values.iter().enumerate() {
+                non_negative(&format!("simulator.{name}[{i}]"), v)?;
+            }
+        }
+        for (table, e) in [("estimate_indoor", &s.estimate_indoor), ("estimate_outdoor", &s.estimate_outdoor)] {
+            for (name, v) in [
+                ("position_noise", e.position_noise),
+                ("position_drift", e.position_drift),
+                ("velocity_noise", e.velocity_noise),
+                ("attitude_noise", e.attitude_noise),
+                ("latency", e.latency),
+            ] {
+                non_negative(&format!("simulator.{table}.{name}"), v)?;
+            }
+        }
+        for name in self.pitot_profiles.keys() {
+            self.pitot_profile(Some(name))?;
+        }
         Ok(())
     }
 }
@@ -485,6 +651,27 @@ mod tests {
         assert!(e.value.contains("thirty"), "{e}");
         let e = parse_edit("mass = 2.06", "mas = 2.06").unwrap_err();
         assert!(e.to_string().contains("mas"), "{e}");
+    }
+
+    #[test]
+    fn indoor_profile_overrides_the_moving_average_only() {
+        let m = Model::parse(&default_text(), Path::new("models/s500.toml")).unwrap();
+        let indoor = m.pitot_profile(Some("indoor")).unwrap();
+        assert_eq!(indoor.moving_average_window, 0.1);
+        assert_eq!(Pitot { moving_average_window: m.pitot.moving_average_window, ..indoor }, m.pitot);
+        assert_eq!(m.pitot_profile(None).unwrap(), m.pitot);
+        let e = m.pitot_profile(Some("attic")).unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("pitot_profiles", "attic"));
+        let e = parse_edit("moving_average_window = 0.1 ", "moving_average_window = -0.1 ").unwrap_err();
+        assert_eq!(e.field, "pitot_profiles.indoor.moving_average_window", "{e}");
+    }
+
+    #[test]
+    fn simulator_fields_are_checked_by_name() {
+        let e = parse_edit("motor_thrust_max = 9.0", "motor_thrust_max = 0.0").unwrap_err();
+        assert_eq!(e.field, "simulator.motor_thrust_max");
+        let e = parse_edit("latency = 0.1 ", "latency = -0.1 ").unwrap_err();
+        assert_eq!(e.field, "simulator.estimate_outdoor.latency", "{e}");
     }
 
     #[test]

@@ -17,7 +17,8 @@ struct Cli {
 enum Command {
     /// One OCP solve from a JSON case (x0, wind, optional xref and mode); JSON result on stdout.
     Solve(cli::solve::SolveArgs),
-    /// Run one of the paper's experiments in simulation (hover: wind-aware vs wind-unaware MPC).
+    /// Run one of the paper's experiments in simulation (see `windmpc sim --help`).
+    #[cfg(feature = "simulator")]
     Sim(cli::sim::SimArgs),
     /// Benchmark the generated solver against the generic reference, side by side.
     Bench(cli::bench::BenchArgs),
@@ -29,6 +30,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Solve(a) => cli::solve::run(a),
+        #[cfg(feature = "simulator")]
         Command::Sim(a) => cli::sim::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Pitot(a) => cli::pitot::run(a),

@@ -55,10 +55,17 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         generated_only: args.generated_only,
         ..BenchConfig::default()
     };
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let report = bench::run(&spec, &config, |stage| bar.set_message(stage.to_string()));
-    bar.finish_and_clear();
+    #[cfg(feature = "simulator")]
+    let report = {
+        let bar = indicatif::ProgressBar::new_spinner();
+        bar.enable_steady_tick(std::time::Duration::from_millis(200));
+        let report = bench::run(&spec, &config, |stage| bar.set_message(stage.to_string()));
+        bar.finish_and_clear();
+        report
+    };
+    // The lean onboard build links no progress bar: the stages go to stderr.
+    #[cfg(not(feature = "simulator"))]
+    let report = bench::run(&spec, &config, |stage| eprintln!("{stage}"));
 
     println!("per control step, us (generated: {} timed runs after a warm-up; generic: one run)", config.repetitions);
     println!(

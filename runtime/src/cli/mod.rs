@@ -1,5 +1,6 @@
 //! The subcommands of `windmpc`: argument types and what each command prints or writes.
 pub mod bench;
 pub mod pitot;
+#[cfg(feature = "simulator")]
 pub mod sim;
 pub mod solve;

@@ -32,6 +32,11 @@ impl Controller {
         &self.solver
     }
 
+    /// The solver, for its run-time setters (`set_params`, `set_bounds`).
+    pub fn solver_mut(&mut self) -> &mut Solver {
+        &mut self.solver
+    }
+
     /// Steps that fell back to hover so far.
     pub fn failures(&self) -> usize {
         self.failures

@@ -1,22 +1,33 @@
-//! A model of the boom-mounted DLVR pitot, for tests and the simulator: the true along-boom wind
-//! and the vehicle's attitude and motion in, the sensor's I2C frame bytes out.
+//! A model of the boom-mounted DLVR pitot, for tests and the simulator: the air's velocity
+//! relative to the probe tip and the boom's orientation in, the sensor's I2C frame bytes out.
+//!
+//! It shares no angle or Cp code with the pipeline it tests, so a wrong convention in either
+//! cannot cancel out: its own rotation from Euler angles, its own flow angle from the 3-D
+//! relative velocity, its own `Cp` table ([`TRUE_CP_DEG`], [`TRUE_CP`]), not the model file's
+//! calibration table that the pipeline inverts. Only the DLVR transfer function (counts,
+//! range) is shared, because the frame format is what the two must agree on.
 //!
 //! What it models:
-//! - the relative airspeed at the tip: the wind plus the tip's own velocity along the boom axis;
-//! - the probe's angle fall-off: `dp = 1/2 rho Cp(alpha) v^2` (sign kept), with the model
-//!   file's `Cp` table as the true probe inside its range and, beyond the last tabulated angle,
-//!   a linear fall-off to zero at 90 deg (the pipeline refuses those angles; the sensor still
-//!   reads something);
+//! - the relative flow at the tip: `a` = air velocity minus tip velocity (NED), in body axes
+//!   `a_b = R^T a`; the probe reads the flow coming at it along `-x_b`;
+//! - the flow angle `alpha = atan2(|(a_b,y, a_b,z)|, -a_b,x)` in `[0, pi]` and the dynamic
+//!   pressure `dp = 1/2 rho Cp(alpha) |a|^2`, with `Cp` from the true probe's table (flow from
+//!   behind, `alpha > 90 deg`, reads minus the mirrored value);
 //! - vibration noise: additive Gaussian pressure noise of `noise_pa` rms (the caller supplies a
-//!   standard normal draw, so any random generator or a fixed sequence can drive it; see
-//!   [`standard_normal`]);
+//!   standard normal draw, see [`standard_normal`]);
 //! - a constant pressure offset (zero by default) and the DLVR's quantization to 14-bit counts
 //!   (0.38 Pa per count on the L10D), saturating at the count range like the real part.
 
-use super::airspeed::{Attitude, Motion, boom_wind_angle, tip_velocity_along_boom};
-use super::cp::CpTable;
+use super::airspeed::{Attitude, Motion};
 use super::dlvr::{Dlvr, DlvrStatus};
 use windmpc_model::Model;
+
+/// Angles (deg) of the true probe's pressure coefficient: the paper's Fig. 2 read off at its
+/// sweep angles (flat within the +-20 deg acceptance cone, falling beyond), extended to 90 deg
+/// by an assumed fall-off to zero (no measurement beyond 40 deg is published).
+pub const TRUE_CP_DEG: [f64; 12] = [0.0, 10.0, 20.0, 25.0, 30.0, 35.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0];
+/// The true probe's `Cp` at [`TRUE_CP_DEG`].
+pub const TRUE_CP: [f64; 12] = [1.0, 1.0, 0.98, 0.93, 0.85, 0.75, 0.62, 0.42, 0.25, 0.12, 0.04, 0.0];
 
 /// See the module doc.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,29 +35,24 @@ pub struct DlvrSensorModel {
     pub dlvr: Dlvr,
     /// kg/m^3.
     pub air_density: f64,
-    /// The true probe's `Cp(alpha)` inside the table's range.
-    pub cp: CpTable,
     /// Pa rms of the vibration noise.
     pub noise_pa: f64,
     /// Pa, constant zero error.
     pub offset_pa: f64,
     /// degC, reported in the frame's temperature bytes.
     pub temperature_c: f64,
-    /// m, body FRD position of the probe.
+    /// m, body FRD position of the probe (for [`DlvrSensorModel::frame_for_wind`]).
     pub tip_position_body: [f64; 3],
-    /// rad, heading the wind comes from (`None`: aligned with the vehicle's heading).
+    /// rad, heading the wind comes from (`None`: the vehicle's heading).
     pub wind_from_heading: Option<f64>,
 }
 
 impl DlvrSensorModel {
-    /// The model file's sensor (range, Cp table, boom, air density) with `noise_pa` rms noise.
+    /// The model file's sensor range, boom and air density with `noise_pa` rms noise.
     pub fn from_model(model: &Model, noise_pa: f64) -> DlvrSensorModel {
-        let p = &model.pitot;
         DlvrSensorModel {
-            dlvr: Dlvr::new(p.full_scale),
+            dlvr: Dlvr::new(model.pitot.full_scale),
             air_density: model.environment.air_density,
-            cp: CpTable::new(&p.cp_alpha_deg, &p.cp_value)
-                .unwrap_or_else(|_| CpTable::new(&[0.0, 90.0], &[1.0, 1.0]).expect("constant table is valid")),
             noise_pa,
             offset_pa: 0.0,
             temperature_c: 20.0,
@@ -55,28 +61,20 @@ impl DlvrSensorModel {
         }
     }
 
-    /// The true `Cp` at `alpha` (rad, any sign): the table inside, a linear fall-off to zero at
-    /// 90 deg beyond it, and for flow from behind (`|alpha| > 90 deg`) minus the mirrored value.
+    /// The true `Cp` at the flow angle `alpha` (rad, any sign): the table, linear in degrees;
+    /// beyond 90 deg (flow from behind) minus the mirrored value.
     pub fn true_cp(&self, alpha: f64) -> f64 {
-        let a = alpha.abs();
-        if a > std::f64::consts::FRAC_PI_2 {
-            return -self.true_cp(std::f64::consts::PI - a.min(std::f64::consts::PI));
+        let a = alpha.abs().to_degrees().min(180.0);
+        if a > 90.0 {
+            return -self.true_cp((180.0 - a).to_radians());
         }
-        if let Some(c) = self.cp.cp(a) {
-            return c;
-        }
-        let a_max = self.cp.max_alpha();
-        if a < a_max {
-            // Below the table's first angle: use its first value.
-            return self.cp.cp(self.cp.min_alpha()).unwrap_or(1.0);
-        }
-        let c_max = self.cp.cp(a_max).unwrap_or(1.0);
-        let frac = ((std::f64::consts::FRAC_PI_2 - a) / (std::f64::consts::FRAC_PI_2 - a_max)).clamp(0.0, 1.0);
-        c_max * frac
+        let k = TRUE_CP_DEG.iter().rposition(|&d| d <= a).unwrap_or(0).min(TRUE_CP_DEG.len() - 2);
+        let f = (a - TRUE_CP_DEG[k]) / (TRUE_CP_DEG[k + 1] - TRUE_CP_DEG[k]);
+        TRUE_CP[k] + f * (TRUE_CP[k + 1] - TRUE_CP[k])
     }
 
     /// The differential pressure (Pa, before quantization) for a relative `airspeed` along the
-    /// probe (m/s, positive into the probe) at angle `alpha`, with noise `normal * noise_pa`.
+    /// probe (m/s, positive into the probe) at flow angle `alpha`, with noise `normal * noise_pa`.
     pub fn dp(&self, airspeed: f64, alpha: f64, normal: f64) -> f64 {
         0.5 * self.air_density * self.true_cp(alpha) * airspeed * airspeed.abs()
             + self.offset_pa
@@ -85,15 +83,44 @@ impl DlvrSensorModel {
 
     /// The frame for a relative airspeed and angle (see [`DlvrSensorModel::dp`]).
     pub fn frame(&self, airspeed: f64, alpha: f64, normal: f64) -> [u8; 4] {
-        let count = self.dlvr.pa_to_count(self.dp(airspeed, alpha, normal));
-        self.dlvr.encode(DlvrStatus::Ok, count, self.temperature_c)
+        self.encode(self.dp(airspeed, alpha, normal))
     }
 
-    /// The frame for the true along-boom wind `wind` (m/s, positive coming from ahead of the
-    /// boom) seen from a vehicle with this attitude and motion.
+    /// The flow angle (rad, `[0, pi]`) and speed (m/s) of the air relative to the probe,
+    /// `relative_air_ned` (air velocity minus tip velocity, NED), for a boom along body x of
+    /// the rotation `body_to_ned`.
+    pub fn flow_angle(relative_air_ned: [f64; 3], body_to_ned: &[[f64; 3]; 3]) -> (f64, f64) {
+        let r = body_to_ned;
+        let a = relative_air_ned;
+        // Body components: a_b = R^T a.
+        let ab: [f64; 3] = std::array::from_fn(|j| r[0][j] * a[0] + r[1][j] * a[1] + r[2][j] * a[2]);
+        let into_probe = -ab[0];
+        let cross = (ab[1] * ab[1] + ab[2] * ab[2]).sqrt();
+        (cross.atan2(into_probe), (ab[0] * ab[0] + cross * cross).sqrt())
+    }
+
+    /// The frame for the air moving at `relative_air_ned` relative to the tip (see
+    /// [`DlvrSensorModel::flow_angle`]).
+    pub fn frame_for_flow(&self, relative_air_ned: [f64; 3], body_to_ned: &[[f64; 3]; 3], normal: f64) -> [u8; 4] {
+        let (alpha, speed) = Self::flow_angle(relative_air_ned, body_to_ned);
+        let dp = 0.5 * self.air_density * self.true_cp(alpha) * speed * speed + self.offset_pa + self.noise_pa * normal;
+        self.encode(dp)
+    }
+
+    /// The frame for a horizontal wind of `wind` m/s (positive: blowing from
+    /// `wind_from_heading`, by default from ahead of the vehicle) seen from a vehicle with this
+    /// attitude and motion: the tip's velocity (translation plus rotation about the centre)
+    /// enters the relative flow.
     pub fn frame_for_wind(&self, wind: f64, attitude: &Attitude, motion: &Motion, normal: f64) -> [u8; 4] {
-        let airspeed = wind + tip_velocity_along_boom(attitude, motion, self.tip_position_body);
-        self.frame(airspeed, boom_wind_angle(attitude, self.wind_from_heading), normal)
+        let r = rotation_zyx(attitude.phi, attitude.theta, attitude.psi);
+        let from = self.wind_from_heading.unwrap_or(attitude.psi);
+        let air = [-wind * from.cos(), -wind * from.sin(), 0.0];
+        let w = motion.body_rates;
+        let p = self.tip_position_body;
+        let wxp = [w[1] * p[2] - w[2] * p[1], w[2] * p[0] - w[0] * p[2], w[0] * p[1] - w[1] * p[0]];
+        let tip: [f64; 3] =
+            std::array::from_fn(|i| motion.velocity_ned[i] + r[i][0] * wxp[0] + r[i][1] * wxp[1] + r[i][2] * wxp[2]);
+        self.frame_for_flow([air[0] - tip[0], air[1] - tip[1], air[2] - tip[2]], &r, normal)
     }
 
     /// The same frame with status "stale" (what a too-early read returns).
@@ -105,6 +132,25 @@ impl DlvrSensorModel {
     pub fn fault(frame: [u8; 4]) -> [u8; 4] {
         [frame[0] | 0xC0, frame[1], frame[2], frame[3]]
     }
+
+    fn encode(&self, dp: f64) -> [u8; 4] {
+        self.dlvr.encode(DlvrStatus::Ok, self.dlvr.pa_to_count(dp), self.temperature_c)
+    }
+}
+
+/// Body-to-NED rotation of ZYX Euler angles, `Rz(psi) Ry(theta) Rx(phi)` (the sensor model's
+/// own, written out from the three elementary rotations).
+pub fn rotation_zyx(phi: f64, theta: f64, psi: f64) -> [[f64; 3]; 3] {
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = psi.sin_cos();
+    let rz = [[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]];
+    let ry = [[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]];
+    let rx = [[1.0, 0.0, 0.0], [0.0, cf, -sf], [0.0, sf, cf]];
+    let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| -> [[f64; 3]; 3] {
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+    };
+    mul(mul(rz, ry), rx)
 }
 
 /// A standard normal draw from two independent uniforms in (0, 1] and [0, 1) (Box-Muller).
@@ -138,13 +184,31 @@ mod tests {
         let s = DlvrSensorModel::from_model(&model(), 0.0);
         assert_eq!(s.true_cp(0.0), 1.0);
         assert!((s.true_cp(30f64.to_radians()) - 0.85).abs() < 1e-12);
-        assert!((s.true_cp(65f64.to_radians()) - 0.31).abs() < 1e-12);
+        assert!((s.true_cp(-45f64.to_radians()) - 0.52).abs() < 1e-12);
         assert_eq!(s.true_cp(std::f64::consts::FRAC_PI_2), 0.0);
         assert_eq!(s.true_cp(std::f64::consts::PI), -1.0);
         // A 4 m/s wind at 30 deg reads 4 sqrt(0.85).
         let dp = s.dp(4.0, 30f64.to_radians(), 0.0);
         assert!((airspeed_from_dp(dp, s.air_density) - 4.0 * 0.85f64.sqrt()).abs() < 1e-12);
         assert!(s.dp(-4.0, 0.0, 0.0) < 0.0);
+    }
+
+    #[test]
+    fn flow_angle_from_the_geometry() {
+        // Nose-up by 0.3 rad in a horizontal headwind: the flow meets the boom at 0.3 rad.
+        let r = rotation_zyx(0.0, 0.3, 0.0);
+        let (a, v) = DlvrSensorModel::flow_angle([-4.0, 0.0, 0.0], &r);
+        assert!((a - 0.3).abs() < 1e-12 && (v - 4.0).abs() < 1e-12);
+        // Roll does not move the boom axis; a crosswind does.
+        let (a, _) = DlvrSensorModel::flow_angle([-4.0, 4.0, 0.0], &rotation_zyx(0.5, 0.0, 0.0));
+        assert!((a - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        // Flow from behind.
+        let (a, _) = DlvrSensorModel::flow_angle([4.0, 0.0, 0.0], &rotation_zyx(0.0, 0.0, 0.0));
+        assert!((a - std::f64::consts::PI).abs() < 1e-12);
+        // Heading 90 deg: the boom points east; a wind from the east is a headwind.
+        let (a, _) =
+            DlvrSensorModel::flow_angle([0.0, -3.0, 0.0], &rotation_zyx(0.0, 0.0, std::f64::consts::FRAC_PI_2));
+        assert!(a.abs() < 1e-12);
     }
 
     #[test]
