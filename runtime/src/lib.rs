@@ -5,12 +5,17 @@
 //! - [`mod@reference`]: the generic, runtime-sized reference SQP (nalgebra + clarabel, no
 //!   generated code) that tests and benchmarks hold the generated solver against;
 //! - [`control`]: the loop around the generated solver;
-//! - [`sim`]: the simulated plant and wind fields;
+//! - [`sim`]: the simulated plant, PX4-like inner loops, sensors and wind fields (all but the
+//!   nominal loop and the wind-field trait behind the `simulator` feature);
+//! - [`experiments`]: the paper's scenarios on the simulator, their statistics, plots and
+//!   reports (feature `simulator`);
 //! - [`bench`]: the generated solver against the generic reference, side by side;
 //! - [`cli`]: the subcommands of `windmpc`.
 pub mod bench;
 pub mod cli;
 pub mod control;
+#[cfg(feature = "simulator")]
+pub mod experiments;
 pub mod reference;
 pub mod sim;
 pub mod wind;

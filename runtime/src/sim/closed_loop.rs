@@ -93,18 +93,22 @@ impl std::str::FromStr for ControllerKind {
     }
 }
 
-/// Indoor (motion capture, the indoor pipeline profile) or outdoor (GPS-like estimate, the
-/// model file's pipeline as written).
+/// Where the run is flown: which state estimate and which pipeline profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Site {
+    /// The paper's simulation study (Gazebo + PX4 SITL): a clean, motion-capture-like
+    /// estimate and the model file's pipeline as written (`T_MA` = 60 s).
+    Simulation,
+    /// The indoor fan experiments: motion capture, the `indoor` pipeline profile (`T_MA` = 0.1 s).
     Indoor,
+    /// The outdoor flight: a GPS-like estimate, the pipeline as written.
     Outdoor,
 }
 
 impl Site {
     pub fn estimate_noise(self, model: &Model) -> EstimateNoise {
         match self {
-            Site::Indoor => model.simulator.estimate_indoor.clone(),
+            Site::Simulation | Site::Indoor => model.simulator.estimate_indoor.clone(),
             Site::Outdoor => model.simulator.estimate_outdoor.clone(),
         }
     }
@@ -113,7 +117,7 @@ impl Site {
     pub fn pitot_profile(self) -> Option<&'static str> {
         match self {
             Site::Indoor => Some("indoor"),
-            Site::Outdoor => None,
+            Site::Simulation | Site::Outdoor => None,
         }
     }
 }
