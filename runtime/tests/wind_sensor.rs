@@ -7,6 +7,10 @@
 //! intensity 15 %, integral time scale 1 s), sampled exactly at the sensor rate. The attitude
 //! tilts the boom by up to about 26 deg (inside the Cp fall-off), with one 0.3 s excursion to
 //! 45 deg (outside the table: those samples are unusable and skipped).
+//!
+//! The sensor model shares no angle or Cp code with the pipeline (its own rotation, its own
+//! 3-D flow angle, its own Cp table), so the tilt tests below hold the two conventions against
+//! each other: a wrong sign or unit in either shows as a wrong corrected airspeed.
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -29,8 +33,12 @@ struct Result {
     samples: usize,
 }
 
+fn model() -> Model {
+    Model::load(windmpc::sim::vehicle::built_model_path()).unwrap()
+}
+
 fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
-    let model = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/s500.toml")).unwrap();
+    let model = model();
     let cfg = PipelineConfig::from_model(&model);
     let mut p = Pipeline::new(cfg).unwrap();
     let sensor = DlvrSensorModel::from_model(&model, noise_pa);
@@ -103,4 +111,42 @@ fn wind_filtered_estimate_rmse_against_the_true_wind() {
         }
     }
     assert!(rmse4 < 1.0, "RMSE at 4 m/s = {rmse4}");
+}
+
+/// The corrected, unfiltered airspeed the pipeline computes for a noiseless frame.
+fn corrected(p: &mut Pipeline, t: f64, sensor: &DlvrSensorModel, wind: f64, att: Attitude) -> f64 {
+    p.set_attitude(att);
+    p.push_frame(t, &sensor.frame_for_wind(wind, &att, &Motion::default(), 0.0)).unwrap().v_raw
+}
+
+#[test]
+fn a_tilted_boom_reads_the_true_wind_after_the_cp_correction() {
+    let model = model();
+    let sensor = DlvrSensorModel::from_model(&model, 0.0);
+    let mut p = Pipeline::new(PipelineConfig::from_model(&model)).unwrap();
+    let u = 6.0;
+    let mut t = 0.0;
+    for deg in [-38.0, -30.0, -20.0, -10.0, 0.0, 10.0, 22.0, 30.0, 38.0] {
+        for phi in [0.0, 0.3] {
+            t += 0.01;
+            let v = corrected(&mut p, t, &sensor, u, Attitude { phi, theta: f64::to_radians(deg), psi: 0.4 });
+            // Quantization: half a count (0.19 Pa) of 22 Pa, over the Cp fall-off: < 1.5 %.
+            assert!((v - u).abs() < 0.015 * u, "theta {deg} deg, phi {phi}: {v} m/s for {u} m/s");
+        }
+    }
+}
+
+#[test]
+fn the_sensor_does_not_follow_the_pipelines_table() {
+    let model = model();
+    let sensor = DlvrSensorModel::from_model(&model, 0.0);
+    let mut cfg = PipelineConfig::from_model(&model);
+    // A pipeline calibrated as if the probe had no fall-off reads low at 30 deg, by sqrt(Cp).
+    cfg.pitot.cp_value = vec![1.0; cfg.pitot.cp_value.len()];
+    let mut p = Pipeline::new(cfg).unwrap();
+    let u = 6.0;
+    let v = corrected(&mut p, 0.01, &sensor, u, Attitude { phi: 0.0, theta: f64::to_radians(30.0), psi: 0.0 });
+    let expected = u * windmpc::wind::sensor_model::TRUE_CP[4].sqrt();
+    assert!((v - expected).abs() < 0.015 * u, "{v} vs {expected}");
+    assert!(v < 0.95 * u);
 }
