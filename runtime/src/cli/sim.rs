@@ -1,8 +1,8 @@
 //! `windmpc sim SCENARIO`: the paper's experiments on the simulator (see `--help`).
-use crate::experiments::fields::{CoherenceChoice, Fan};
 use crate::experiments::{self, Common};
 use crate::sim::closed_loop::ControllerKind;
 use crate::sim::vehicle::built_model_path;
+use crate::sim::wind_field::{Coherence, FanSetting};
 use std::path::PathBuf;
 
 /// The experiments (paper Section V).
@@ -70,8 +70,8 @@ pub struct SimArgs {
     /// Longitudinal coherence of the IEC field, comma-separated: taylor (frozen), simley-pao
     /// (the default), kristensen [default: sweep taylor,simley-pao; others simley-pao].
     #[arg(long, value_delimiter = ',')]
-    pub coherence: Option<Vec<CoherenceChoice>>,
-    /// Fan settings for gust and booms, comma-separated [default: high,low].
+    pub coherence: Option<Vec<Coherence>>,
+    /// FanSetting settings for gust and booms, comma-separated [default: high,low].
     #[arg(long, value_delimiter = ',')]
     pub fan: Option<Vec<FanArg>>,
     /// Leave the boom's centre-of-mass shift unbalanced (default: counterweighted, as the paper's simulation).
@@ -92,19 +92,12 @@ pub enum FanArg {
     High,
 }
 
-impl From<FanArg> for Fan {
-    fn from(f: FanArg) -> Fan {
+impl From<FanArg> for FanSetting {
+    fn from(f: FanArg) -> FanSetting {
         match f {
-            FanArg::Low => Fan::Low,
-            FanArg::High => Fan::High,
+            FanArg::Low => FanSetting::Low,
+            FanArg::High => FanSetting::High,
         }
-    }
-}
-
-impl std::str::FromStr for CoherenceChoice {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        CoherenceChoice::parse(s)
     }
 }
 
@@ -142,8 +135,10 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
     let winds = list("winds", &args.winds)?;
     let booms = list("booms", &args.booms)?;
     let rate_limits = list("rate-limits", &args.rate_limits)?;
-    let fans: Vec<Fan> =
-        args.fan.as_ref().map_or_else(|| vec![Fan::High, Fan::Low], |v| v.iter().map(|&f| f.into()).collect());
+    let fans: Vec<FanSetting> = args
+        .fan
+        .as_ref()
+        .map_or_else(|| vec![FanSetting::High, FanSetting::Low], |v| v.iter().map(|&f| f.into()).collect());
     let table = match args.scenario {
         Scenario::Hover => experiments::hover::run(&common)?,
         Scenario::Gust => experiments::gust::run(&common, &fans)?,

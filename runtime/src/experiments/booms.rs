@@ -2,12 +2,13 @@
 //! both fan settings, 10 runs each, the `aware` controller unless `--controllers` says more;
 //! the same fan realizations for every boom (common random numbers).
 use super::Common;
-use super::fields::Fan;
+use super::fields::fan_name;
 use super::gust::{BEFORE_ONSET, fan_runs};
 use super::output::{ensure_dir, write_report, write_summary};
 use super::plot::{Line, Panel, draw};
 use super::stats::{fmt_m, pool};
 use crate::sim::closed_loop::ControllerKind;
+use crate::sim::wind_field::FanSetting;
 use serde_json::json;
 
 /// Paper Table II: boom (m), mean RMSE (sd) at 2 m/s, at 4 m/s.
@@ -18,7 +19,7 @@ pub const PAPER_TABLE2: [(f64, (f64, f64), (f64, f64)); 4] = [
     (1.25, (0.0552, 0.006), (0.0538, 0.009)),
 ];
 
-pub fn run(common: &Common, fans: &[Fan], booms: Option<Vec<f64>>) -> anyhow::Result<String> {
+pub fn run(common: &Common, fans: &[FanSetting], booms: Option<Vec<f64>>) -> anyhow::Result<String> {
     let runs = common.runs_or(10);
     let duration = common.duration_or(12.0);
     let controllers = common.controllers_or(&[ControllerKind::Aware]);
@@ -35,8 +36,8 @@ pub fn run(common: &Common, fans: &[Fan], booms: Option<Vec<f64>>) -> anyhow::Re
         let mut panel = Panel {
             title: format!(
                 "x RMSE against boom length, fan {} (~{} m/s), mean and sd over runs",
-                fan.name(),
-                fan.speed()
+                fan_name(fan),
+                fan.nominal_speed()
             ),
             x_label: "boom length [m]".into(),
             y_label: "x RMSE [m]".into(),
@@ -49,11 +50,11 @@ pub fn run(common: &Common, fans: &[Fan], booms: Option<Vec<f64>>) -> anyhow::Re
                 let paper = PAPER_TABLE2
                     .iter()
                     .find(|r| (r.0 - s.boom).abs() < 1e-9)
-                    .map(|r| if fan == Fan::Low { r.1 } else { r.2 });
+                    .map(|r| if fan == FanSetting::Low { r.1 } else { r.2 });
                 table += &format!(
                     "{:<11} {:>5} {:>6.2} {:>9} {:>8} {:>16} {:>5}\n",
                     c.name(),
-                    fan.name(),
+                    fan_name(fan),
                     s.boom,
                     fmt_m(st.rmse_x),
                     fmt_m(st.rmse_x_sd),
@@ -67,8 +68,8 @@ pub fn run(common: &Common, fans: &[Fan], booms: Option<Vec<f64>>) -> anyhow::Re
                 let mut cell = serde_json::to_value(&st)?;
                 if let Some(o) = cell.as_object_mut() {
                     o.insert("controller".into(), json!(c.name()));
-                    o.insert("wind".into(), json!(fan.speed()));
-                    o.insert("fan".into(), json!(fan.name()));
+                    o.insert("wind".into(), json!(fan.nominal_speed()));
+                    o.insert("fan".into(), json!(fan_name(fan)));
                     o.insert("boom".into(), json!(s.boom));
                     o.insert("paper_rmse_x".into(), json!(paper.map(|p| p.0)));
                 }
@@ -78,7 +79,7 @@ pub fn run(common: &Common, fans: &[Fan], booms: Option<Vec<f64>>) -> anyhow::Re
         }
         panel.lines.push(Line {
             label: "paper (aware, hardware)".into(),
-            points: PAPER_TABLE2.iter().map(|r| (r.0, if fan == Fan::Low { r.1.0 } else { r.2.0 })).collect(),
+            points: PAPER_TABLE2.iter().map(|r| (r.0, if fan == FanSetting::Low { r.1.0 } else { r.2.0 })).collect(),
             ..Line::default()
         });
         panels.push(panel);
@@ -88,7 +89,7 @@ pub fn run(common: &Common, fans: &[Fan], booms: Option<Vec<f64>>) -> anyhow::Re
         "scenario": "booms",
         "inputs": {
             "model": common.model_path.display().to_string(), "runs": runs, "seed": common.seed,
-            "window_s": duration, "booms_m": booms, "fans": fans.iter().map(|f| f.name()).collect::<Vec<_>>(),
+            "window_s": duration, "booms_m": booms, "fans": fans.iter().map(|&f| fan_name(f)).collect::<Vec<_>>(),
             "com_shift": common.com_shift, "site": "indoor (motion capture, pitot profile `indoor`)",
             "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
         },

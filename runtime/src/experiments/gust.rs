@@ -2,12 +2,13 @@
 //! 1 m boom, motion-capture estimate, the indoor pipeline profile (`T_MA` = 0.1 s), 10 runs per
 //! fan setting aligned on the gust's onset at the vehicle; mean x error with a one-sigma band
 //! and the RMSE per controller over the window `[onset - 2 s, onset + duration - 2 s]`.
-use super::fields::{Fan, FieldSpec};
+use super::fields::{FieldSpec, fan_name};
 use super::output::{ensure_dir, file_key, write_columns, write_report, write_summary, write_trace};
 use super::plot::{Line, Panel, draw};
 use super::stats::{Stats, fmt_m, pool};
 use super::{Common, Job, build_fields, run_jobs};
 use crate::sim::closed_loop::{ControllerKind, RunConfig, RunResult, Site};
+use crate::sim::wind_field::FanSetting;
 use mpc_generated::generated::TS;
 use serde_json::json;
 
@@ -18,8 +19,8 @@ pub const PAPER_FIG8: [(ControllerKind, f64); 3] =
     [(ControllerKind::Px4, 0.144), (ControllerKind::Unaware, 0.120), (ControllerKind::Aware, 0.048)];
 
 /// Every run of one (fan, boom, controller) setting, with the onsets of its fields.
-pub struct FanSetting {
-    pub fan: Fan,
+pub struct FanCell {
+    pub fan: FanSetting,
     pub boom: f64,
     pub controller: ControllerKind,
     pub runs: Vec<RunResult>,
@@ -30,17 +31,21 @@ pub struct FanSetting {
 /// Runs fans x booms x controllers x runs on shared fan realizations (one per fan and run).
 pub fn fan_runs(
     common: &Common,
-    fans: &[Fan],
+    fans: &[FanSetting],
     booms: &[f64],
     controllers: &[ControllerKind],
     runs: usize,
     duration: f64,
     what: &str,
-) -> anyhow::Result<Vec<FanSetting>> {
+) -> anyhow::Result<Vec<FanCell>> {
     let mut specs = Vec::new();
     for &fan in fans {
         for r in 0..runs {
-            specs.push(FieldSpec::Fan { fan, seed: common.run_seed(r), duration: 8.0 + duration + BEFORE_ONSET });
+            specs.push(FieldSpec::FanSetting {
+                fan,
+                seed: common.run_seed(r),
+                duration: 8.0 + duration + BEFORE_ONSET,
+            });
         }
     }
     let fields = build_fields(common, &specs)?;
@@ -66,14 +71,14 @@ pub fn fan_runs(
     for (i, (fan, boom, controller)) in keys.into_iter().enumerate() {
         let chunk = &results[i * runs..(i + 1) * runs];
         let onsets = jobs[i * runs..(i + 1) * runs].iter().map(|j| fields[j.field].onset.unwrap_or(3.0)).collect();
-        out.push(FanSetting { fan, boom, controller, runs: chunk.to_vec(), onsets });
+        out.push(FanCell { fan, boom, controller, runs: chunk.to_vec(), onsets });
     }
     Ok(out)
 }
 
 /// The runs' x error and probe headwind on a common grid relative to onset: `(t_rel, mean, sd)`
 /// per column (runs that were lost are left out).
-pub fn aligned(setting: &FanSetting, duration: f64) -> (Vec<f64>, [Vec<f64>; 2], [Vec<f64>; 2]) {
+pub fn aligned(setting: &FanCell, duration: f64) -> (Vec<f64>, [Vec<f64>; 2], [Vec<f64>; 2]) {
     let n = (duration / TS).round() as usize;
     let grid: Vec<f64> = (0..=n).map(|i| -BEFORE_ONSET + i as f64 * TS).collect();
     let mut cols: [Vec<Vec<f64>>; 2] = [Vec::new(), Vec::new()];
@@ -124,7 +129,7 @@ fn interp(
     f(a) + s * (f(b) - f(a))
 }
 
-pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
+pub fn run(common: &Common, fans: &[FanSetting]) -> anyhow::Result<String> {
     let runs = common.runs_or(10);
     let duration = common.duration_or(12.0);
     let controllers = common.controllers_or(&ControllerKind::ALL);
@@ -135,9 +140,9 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
     let mut by_fan = serde_json::Map::new();
     let mut table = String::new();
     let mut first: Option<serde_json::Map<String, serde_json::Value>> = None;
-    let mut per_fan_stats: Vec<(Fan, Vec<(ControllerKind, Stats)>)> = Vec::new();
+    let mut per_fan_stats: Vec<(FanSetting, Vec<(ControllerKind, Stats)>)> = Vec::new();
     for &fan in fans {
-        let mine: Vec<&FanSetting> = settings.iter().filter(|s| s.fan == fan).collect();
+        let mine: Vec<&FanCell> = settings.iter().filter(|s| s.fan == fan).collect();
         let stats: Vec<(ControllerKind, Stats)> = mine.iter().map(|s| (s.controller, pool(&s.runs))).collect();
         let mut obj = serde_json::Map::new();
         for (c, s) in &stats {
@@ -146,11 +151,11 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
         if first.is_none() {
             first = Some(obj.clone());
         }
-        by_fan.insert(fan.name().into(), serde_json::Value::Object(obj));
+        by_fan.insert(fan_name(fan).into(), serde_json::Value::Object(obj));
         table += &format!(
             "gust, fan {} (~{} m/s), 1 m boom, {runs} runs aligned on onset, window {:.0} s\n{:<11} {:>9} {:>9} {:>9} {:>5} {:>5}\n",
-            fan.name(),
-            fan.speed(),
+            fan_name(fan),
+            fan.nominal_speed(),
             duration,
             "controller",
             "rmse_x m",
@@ -162,7 +167,7 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
         for (c, s) in &stats {
             let paper = PAPER_FIG8
                 .iter()
-                .find(|(k, _)| *k == *c && fan == Fan::High)
+                .find(|(k, _)| *k == *c && fan == FanSetting::High)
                 .map_or("-".into(), |(_, v)| format!("{v:.3}"));
             table += &format!(
                 "{:<11} {:>9} {:>9} {:>9} {:>5} {:>5}\n",
@@ -178,7 +183,7 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
         let mut header = vec!["t_rel".to_string()];
         let mut cols = Vec::new();
         let mut panel = Panel {
-            title: format!("mean x error, one sigma band, fan {} (aligned on onset)", fan.name()),
+            title: format!("mean x error, one sigma band, fan {} (aligned on onset)", fan_name(fan)),
             x_label: "t - onset [s]".into(),
             y_label: "x error [m]".into(),
             lines: Vec::new(),
@@ -216,14 +221,14 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
             }
             for (r, run) in s.runs.iter().enumerate() {
                 write_trace(
-                    &traces.join(format!("gust_{}_{}_run{r}.csv", fan.name(), file_key(s.controller.name()))),
+                    &traces.join(format!("gust_{}_{}_run{r}.csv", fan_name(fan), file_key(s.controller.name()))),
                     run,
                 )?;
             }
         }
         let header_refs: Vec<&str> = header.iter().map(String::as_str).collect();
-        write_columns(&common.out.join(format!("gust_{}_mean.csv", fan.name())), &header_refs, &cols)?;
-        draw(&common.out.join(format!("gust_{}.png", fan.name())), &[panel, wind])?;
+        write_columns(&common.out.join(format!("gust_{}_mean.csv", fan_name(fan))), &header_refs, &cols)?;
+        draw(&common.out.join(format!("gust_{}.png", fan_name(fan))), &[panel, wind])?;
         per_fan_stats.push((fan, stats));
     }
     let summary = json!({
@@ -231,7 +236,7 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
         "inputs": {
             "model": common.model_path.display().to_string(), "runs": runs, "seed": common.seed,
             "window_s": duration, "window_start_before_onset_s": BEFORE_ONSET, "boom_m": 1.0,
-            "fans": fans.iter().map(|f| f.name()).collect::<Vec<_>>(), "com_shift": common.com_shift,
+            "fans": fans.iter().map(|&f| fan_name(f)).collect::<Vec<_>>(), "com_shift": common.com_shift,
             "site": "indoor (motion capture, pitot profile `indoor`: T_MA = 0.1 s)",
             "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
         },
@@ -243,7 +248,7 @@ pub fn run(common: &Common, fans: &[Fan]) -> anyhow::Result<String> {
     Ok(table)
 }
 
-fn report(table: &str, per_fan: &[(Fan, Vec<(ControllerKind, Stats)>)], runs: usize, duration: f64) -> String {
+fn report(table: &str, per_fan: &[(FanSetting, Vec<(ControllerKind, Stats)>)], runs: usize, duration: f64) -> String {
     let mut s = format!("# gust\n\n```\n{table}```\n\n");
     s += &format!(
         "How measured: {runs} runs per fan setting, each its own fan realization (opening time, plateau speed, jet axis, \
@@ -252,7 +257,7 @@ fn report(table: &str, per_fan: &[(Fan, Vec<(ControllerKind, Stats)>)], runs: us
          in parentheses). `summary.json`'s `controllers` is the first fan listed (high by default), `fans` holds both.\n\n"
     );
     s += "| controller | paper RMSE (Fig. 8, ~4 m/s) | ours (high) |\n| --- | --- | --- |\n";
-    if let Some((_, stats)) = per_fan.iter().find(|(f, _)| *f == Fan::High) {
+    if let Some((_, stats)) = per_fan.iter().find(|(f, _)| *f == FanSetting::High) {
         for (c, v) in PAPER_FIG8 {
             let ours = stats.iter().find(|(k, _)| *k == c).and_then(|(_, s)| s.rmse_x);
             s += &format!("| {} | {v:.3} m | {} |\n", c.name(), fmt_m(ours));

@@ -1,11 +1,12 @@
 //! `hover`: 60 s hover in IEC class A turbulence at 4 m/s mean, 1 m boom, every controller on the
 //! same realizations (the README's main job).
-use super::fields::{CoherenceChoice, FieldSpec};
+use super::fields::FieldSpec;
 use super::output::{ensure_dir, file_key, write_report, write_summary, write_trace};
 use super::plot::{Line, Panel, draw};
 use super::stats::{Stats, fmt_m, pool};
 use super::{Common, Job, build_fields, run_jobs};
 use crate::sim::closed_loop::{ControllerKind, RunConfig, RunResult, Site};
+use crate::sim::wind_field::Coherence;
 use serde_json::json;
 
 pub const MEAN_WIND: f64 = 4.0;
@@ -16,7 +17,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     let runs = common.runs_or(2);
     let duration = common.duration_or(60.0);
     let controllers = common.controllers_or(&ControllerKind::ALL);
-    let coherence = common.coherence_or(&[CoherenceChoice::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
     let settle = 5.0;
     let specs: Vec<FieldSpec> = (0..runs)
         .map(|r| FieldSpec::Iec {
@@ -131,13 +132,7 @@ fn plot(common: &Common, first_run: &[RunResult]) -> anyhow::Result<()> {
     draw(&common.out.join("hover.png"), &[err, wind])
 }
 
-fn report(
-    per: &[(ControllerKind, Stats)],
-    table: &str,
-    runs: usize,
-    duration: f64,
-    coherence: CoherenceChoice,
-) -> String {
+fn report(per: &[(ControllerKind, Stats)], table: &str, runs: usize, duration: f64, coherence: Coherence) -> String {
     let get = |k: ControllerKind| per.iter().find(|(c, _)| *c == k).and_then(|(_, s)| s.rmse_x);
     let red = |a: Option<f64>, b: Option<f64>| match (a, b) {
         (Some(a), Some(b)) if b > 0.0 => format!("{:.0} %", 100.0 * (1.0 - a / b)),

@@ -50,7 +50,7 @@ pub struct Common {
     /// `None`: the scenario's default set.
     pub controllers: Option<Vec<ControllerKind>>,
     /// IEC field coherence models (`None`: the scenario's default).
-    pub coherence: Option<Vec<fields::CoherenceChoice>>,
+    pub coherence: Option<Vec<crate::sim::wind_field::Coherence>>,
     /// Whether the boom's centre-of-mass shift is left unbalanced.
     pub com_shift: bool,
     /// Hide the progress bar.
@@ -66,7 +66,10 @@ impl Common {
         self.duration.unwrap_or(default)
     }
 
-    pub fn coherence_or(&self, default: &[fields::CoherenceChoice]) -> Vec<fields::CoherenceChoice> {
+    pub fn coherence_or(
+        &self,
+        default: &[crate::sim::wind_field::Coherence],
+    ) -> Vec<crate::sim::wind_field::Coherence> {
         self.coherence.clone().unwrap_or_else(|| default.to_vec())
     }
 

@@ -2,12 +2,12 @@
 //! pitch rate bound tightened (30-180 deg/s) x booms, the `aware` controller; the PX4 rate loop
 //! and the plant are unchanged, only the MPC is told it may not turn faster.
 use super::Common;
-use super::fields::CoherenceChoice;
 use super::output::{ensure_dir, write_report, write_summary};
 use super::plot::{Line, Panel, draw};
 use super::stats::fmt_m;
 use super::sweep::{Cell, grid};
 use crate::sim::closed_loop::ControllerKind;
+use crate::sim::wind_field::Coherence;
 use serde_json::json;
 
 pub const WIND: f64 = 4.0;
@@ -16,7 +16,7 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
     let runs = common.runs_or(3);
     let duration = common.duration_or(70.0);
     let controllers = common.controllers_or(&[ControllerKind::Aware]);
-    let coherence = common.coherence_or(&[CoherenceChoice::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
     let booms = booms.unwrap_or_else(|| (0..=8).map(|i| i as f64 * 0.25).collect());
     let limits = limits.unwrap_or_else(|| vec![30.0, 60.0, 90.0, 120.0, 180.0]);
     let lim: Vec<Option<f64>> = limits.iter().map(|&l| Some(l)).collect();
