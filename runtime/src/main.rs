@@ -17,7 +17,7 @@ struct Cli {
 enum Command {
     /// One OCP solve from a JSON case (x0, wind, optional xref and mode); JSON result on stdout.
     Solve(cli::solve::SolveArgs),
-    /// Run one of the paper's experiments in simulation (see `windmpc sim --help`).
+    /// The paper's experiments on the simulator (hover, gust, booms, sweep, rates, outdoor): tables, plots, reports.
     #[cfg(feature = "simulator")]
     Sim(cli::sim::SimArgs),
     /// Benchmark the generated solver against the generic reference, side by side.

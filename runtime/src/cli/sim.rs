@@ -71,7 +71,7 @@ pub struct SimArgs {
     /// (the default), kristensen [default: sweep taylor,simley-pao; others simley-pao].
     #[arg(long, value_delimiter = ',')]
     pub coherence: Option<Vec<Coherence>>,
-    /// FanSetting settings for gust and booms, comma-separated [default: high,low].
+    /// Fan settings for gust and booms, comma-separated [default: high,low].
     #[arg(long, value_delimiter = ',')]
     pub fan: Option<Vec<FanArg>>,
     /// Leave the boom's centre-of-mass shift unbalanced (default: counterweighted, as the paper's simulation).

@@ -11,8 +11,11 @@ use crate::sim::closed_loop::ControllerKind;
 use crate::sim::wind_field::FanSetting;
 use serde_json::json;
 
+/// A mean RMSE with its standard deviation over runs (m).
+pub type MeanSd = (f64, f64);
+
 /// Paper Table II: boom (m), mean RMSE (sd) at 2 m/s, at 4 m/s.
-pub const PAPER_TABLE2: [(f64, (f64, f64), (f64, f64)); 4] = [
+pub const PAPER_TABLE2: [(f64, MeanSd, MeanSd); 4] = [
     (0.5, (0.0593, 0.010), (0.0836, 0.009)),
     (0.75, (0.0602, 0.008), (0.0722, 0.009)),
     (1.0, (0.0569, 0.010), (0.0652, 0.017)),
@@ -98,6 +101,7 @@ pub fn run(common: &Common, fans: &[FanSetting], booms: Option<Vec<f64>>) -> any
     write_summary(&common.out, &summary)?;
     write_report(
         &common.out,
+        &common.model,
         &format!(
             "# booms\n\n```\n{table}```\n\nHow measured: as `gust` (each run its own fan realization, the same for every \
              boom), the x RMSE per run over the window, mean and sd over {runs} runs. The paper's column is its Table II \

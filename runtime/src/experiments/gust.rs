@@ -244,7 +244,7 @@ pub fn run(common: &Common, fans: &[FanSetting]) -> anyhow::Result<String> {
         "fans": by_fan,
     });
     write_summary(&common.out, &summary)?;
-    write_report(&common.out, &report(&table, &per_fan_stats, runs, duration))?;
+    write_report(&common.out, &common.model, &report(&table, &per_fan_stats, runs, duration))?;
     Ok(table)
 }
 
@@ -263,9 +263,38 @@ fn report(table: &str, per_fan: &[(FanSetting, Vec<(ControllerKind, Stats)>)], r
             s += &format!("| {} | {v:.3} m | {} |\n", c.name(), fmt_m(ours));
         }
     }
-    s += "\nWhere ours differ from the paper, the reasons we can name from the physics are in the top-level report \
-          section of `windmpc sim gust`'s README entry; the main ones: our fan gust is a modelled ramp (rise time, jet \
-          profile and spread are assumptions of `FanGustConfig`), the plant has no unmodelled aerodynamics beyond eq. (2) \
-          drag (no blade flapping, no rotor inflow change with wind), and the state estimate is near perfect.\n";
+    let ours = |c: ControllerKind| {
+        per_fan
+            .iter()
+            .find(|(f, _)| *f == FanSetting::High)
+            .and_then(|(_, st)| st.iter().find(|(k, _)| *k == c))
+            .and_then(|(_, s)| s.rmse_x)
+    };
+    let force = 0.5 * 1.225 * 0.05 * 16.0;
+    if let (Some(px4), Some(aware)) = (ours(ControllerKind::Px4), ours(ControllerKind::Aware)) {
+        s += &format!(
+            "\n## Where ours differ, and why\n\n\
+             - Every error is smaller than on the hardware: px4 by {:.1}x, aware by {:.1}x. The plant's only aerodynamic \
+             force is eq. (2), the MPC's own drag model: {force:.2} N at 4 m/s for Cd A = 0.05 m^2, a 1.4 deg lean. A real \
+             quadrotor in a 4 m/s stream also feels rotor drag (blade flapping and induced drag, proportional to the \
+             airspeed), which on a 10-inch S500 is of the same order as eq. (2)'s force or larger, and a fan jet that is \
+             unsteady near the fan; neither is in our plant. The displacements of px4 and unaware scale with that \
+             force, so a total force {:.1}x eq. (2)'s would bring them to the paper's; we did not add one to match.\n\
+             - The aware MPC gains far more here than on hardware: with the plant equal to its model, its preview \
+             feeds forward the exact force (only the sensor, the filters and the timing are imperfect). On hardware \
+             the unmodelled force above is a residual that no preview removes and the MPC (no integral action) does \
+             not reject, which is where the paper's 0.048 m comes from, we believe.\n\
+             - The preview buys little time at 1 m and 4 m/s: the EMA's group delay (0.19 s at 100 Hz) eats most of \
+             the 0.25 s (see the assumptions); the gain of aware over unaware is mostly that it knows the wind's \
+             magnitude at all (compare `hold`, which knows only the wind now at the vehicle). `aware+comp` takes \
+             the EMA delay and the boom's motion out of the preview.\n\
+             - The unaware MPC has no integral action and the fan keeps blowing after the front (the modelled gust is \
+             a step): it settles at an offset from the hover point instead of returning, where the paper's Fig. 8 \
+             shows it return.\n",
+            0.144 / px4,
+            0.048 / aware,
+            0.144 / px4
+        );
+    }
     s
 }

@@ -67,7 +67,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     }
     plot(common, &results[..controllers.len()])?;
     let table = table(&per, runs, duration);
-    write_report(&common.out, &report(&per, &table, runs, duration, coherence))?;
+    write_report(&common.out, &common.model, &report(&per, &table, runs, duration, coherence))?;
     Ok(table)
 }
 

@@ -115,6 +115,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     draw(&common.out.join("outdoor.png"), &panels)?;
     write_report(
         &common.out,
+        &common.model,
         &format!(
             "# outdoor\n\n```\n{table}```\n\nHow measured: {runs} runs of {duration:.0} s, one IEC field per run shared by every \
              controller, the true position error (the estimate's own error is `rmse_x est`, what the vehicle itself sees; \

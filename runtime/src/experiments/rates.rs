@@ -73,6 +73,7 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
     write_summary(&common.out, &summary)?;
     write_report(
         &common.out,
+        &common.model,
         &format!(
             "# rates\n\n```\n{table}```\n\nHow measured: as `sweep` at {WIND} m/s, with the MPC's bounds on the roll and pitch \
              rates (`u[1]`, `u[2]`) set to the limit at run time (`Solver::set_bounds`, no rebuild); the yaw-rate bound and \

@@ -202,7 +202,9 @@ pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) ->
         "optimum": optima,
     });
     write_summary(&common.out, &summary)?;
-    write_report(&common.out, &report(&table, &optima, runs, duration))?;
+    let mut text = report(&table, &optima, runs, duration);
+    text += &losses(&common.model, &cells);
+    write_report(&common.out, &common.model, &text)?;
     Ok(table)
 }
 
@@ -240,5 +242,79 @@ fn report(table: &str, optima: &[serde_json::Value], runs: usize, duration: f64)
             .collect();
         s += &format!("| {w} m/s | {paper} | {} |\n", ours.join("; "));
     }
+    s += &how_the_optimum_moves(optima);
     s
+}
+
+/// The optimum boom of a (coherence, wind) among the controllers' rows, for `aware`.
+fn optimum_of(optima: &[serde_json::Value], coherence: &str, wind: f64) -> Option<f64> {
+    optima
+        .iter()
+        .find(|o| o["coherence"] == coherence && o["wind"].as_f64() == Some(wind) && o["controller"] == "aware")
+        .and_then(|o| o["boom"].as_f64())
+}
+
+/// Where the optimum goes from frozen turbulence to the default evolution model, and the
+/// Simley-Pao coherence that explains it (`gamma^2(f, d) = exp(-a sqrt((f d / U)^2 + (b d)^2))`,
+/// `a = 8.4 sigma_total / U + 0.05`, class A, `sigma_total = 1.37 sigma_1`), at 0.5 Hz over 1 m.
+fn how_the_optimum_moves(optima: &[serde_json::Value]) -> String {
+    let mut s = String::from(
+        "\n## How the optimum moves with the coherence model\n\n\
+         | wind | optimum, taylor | optimum, simley-pao | Simley-Pao gamma^2 at 0.5 Hz over 1 m |\n| --- | --- | --- | --- |\n",
+    );
+    let mut winds: Vec<f64> = optima.iter().filter_map(|o| o["wind"].as_f64()).collect();
+    winds.sort_by(f64::total_cmp);
+    winds.dedup();
+    let fmt = |b: Option<f64>| b.map_or("-".to_string(), |b| format!("{b:.2} m"));
+    for &u in &winds {
+        let sigma1 = 0.16 * (0.75 * u + 5.6);
+        let a = 8.4 * sigma1 * (1.0f64 + 0.64 + 0.25).sqrt() / u + 0.05;
+        let gamma2 = (-a * (0.5 * 1.0 / u)).exp();
+        s += &format!(
+            "| {u} m/s | {} | {} | {gamma2:.2} |\n",
+            fmt(optimum_of(optima, "taylor", u)),
+            fmt(optimum_of(optima, "simley-pao", u))
+        );
+    }
+    s += "\nUnder Taylor's frozen turbulence the wind at the probe arrives at the vehicle unchanged and the \
+          optimum comes only from the trade between preview time and boom inertia. Under the Simley-Pao evolution \
+          model the wind decorrelates over the boom, and most at low wind speed, where class A's turbulence \
+          intensity is highest (`a` grows with sigma/U) and the same boom spans more of an eddy's lifetime (`f d / U`): \
+          a preview of wind that does not arrive makes the MPC act on a disturbance that never comes, so the \
+          optimum moves to shorter booms, and further the lower the wind. The Simley-Pao fit comes from \
+          separations of tens of metres in large-eddy simulations of turbine-scale flow; at 0.25-2.5 m it is an \
+          extrapolation, and whether a boom helps at all depends on which model is right. The paper's optimum of \
+          1.25 m at 4 and 7 m/s (evoTurb fields) is what frozen turbulence gives here.\n";
+    s
+}
+
+/// Where runs were lost, and the inner loop's bandwidth at those booms: PX4's rate P gain is
+/// tuned for the bare vehicle, so its pitch crossover `w_c = P K_tau / I_yy` falls with the
+/// boom's inertia while the MPC still assumes the rates are tracked at once.
+pub fn losses(model: &windmpc_model::Model, cells: &[Cell]) -> String {
+    let first_lost = cells.iter().filter(|c| c.stats.lost > 0).map(|c| c.boom).fold(f64::INFINITY, f64::min);
+    let s = &model.simulator;
+    let k_tau = 4.0 * s.arm_length / 2f64.sqrt() * s.motor_thrust_max * s.rate_control.mixer_roll_pitch;
+    let iyy =
+        |l: f64| s.inertia_drone[1] + model.boom.linear_density * l.powi(3) / 3.0 + model.boom.sensor_mass * l * l;
+    let wc = |l: f64| s.rate_control.p[1] * k_tau / iyy(l);
+    let mut out = String::from("\n## Lost runs\n\n");
+    if first_lost.is_finite() {
+        out += &format!(
+            "Runs were lost from a {first_lost:.2} m boom on (the paper: beyond 2 m the drone could not stay in flight; \
+             at 10 m/s beyond 1 m). The pitch inertia there is {:.1}x the bare vehicle's, and PX4's default rate \
+             loop, tuned without boom, crosses over at about {:.0} rad/s instead of {:.0} rad/s (P K_tau / I_yy, motor \
+             lag aside). The MPC treats the rate loop as instantaneous; against the slow, lagging loop its 30 Hz \
+             commands drive a pitch oscillation that grows until the tilt bound makes the QP infeasible and the \
+             vehicle falls. The boom length where this starts depends on the assumed bare inertia and motor \
+             constants (see below): our {first_lost:.2} m against the paper's 2 m is what those assumptions decide, \
+             not a measured property of the S500.\n",
+            iyy(first_lost) / iyy(0.0),
+            wc(first_lost),
+            wc(0.0)
+        );
+    } else {
+        out += "No run was lost.\n";
+    }
+    out
 }

@@ -90,8 +90,8 @@ impl Px4PositionControl {
             let limited = [acc[0] * lim / axy, acc[1] * lim / axy];
             for i in 0..2 {
                 v_err[i] -= 2.0 / g.velocity_p[i].max(1e-9) * (acc[i] - limited[i]);
-                acc[i] = limited[i];
             }
+            acc[..2].copy_from_slice(&limited);
         }
         let th = self.hover_thrust;
         let mut collective = (acc[2] * th / self.gravity - th) / body_z[2].max(1e-3);
