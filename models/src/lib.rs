@@ -670,7 +670,7 @@ mod tests {
     fn simulator_fields_are_checked_by_name() {
         let e = parse_edit("motor_thrust_max = 9.0", "motor_thrust_max = 0.0").unwrap_err();
         assert_eq!(e.field, "simulator.motor_thrust_max");
-        let e = parse_edit("latency = 0.1 ", "latency = -0.1 ").unwrap_err();
+        let e = parse_edit("latency = 0.02 ", "latency = -0.02 ").unwrap_err();
         assert_eq!(e.field, "simulator.estimate_outdoor.latency", "{e}");
     }
 
