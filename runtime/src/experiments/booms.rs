@@ -105,7 +105,12 @@ pub fn run(common: &Common, fans: &[FanSetting], booms: Option<Vec<f64>>) -> any
         &format!(
             "# booms\n\n```\n{table}```\n\nHow measured: as `gust` (each run its own fan realization, the same for every \
              boom), the x RMSE per run over the window, mean and sd over {runs} runs. The paper's column is its Table II \
-             (hardware, 10 runs).\n"
+             (hardware, 10 runs).\n\n\
+             Where ours differ: the trend with boom length is the paper's (longer is better at the high setting, flat at \
+             the low one), the magnitudes are not: every RMSE is about ten times below the hardware's, for the reasons \
+             the `gust` report gives (the plant's only wind force is the MPC's own drag model, so the preview's \
+             feed-forward has the right size and no unmodelled residual is left; the fan jet is modelled, not measured). \
+             The paper's 1.5 m boom was not flown for safety; our rate loop holds to about 1.5 m (see `sweep`).\n"
         ),
     )?;
     Ok(table)

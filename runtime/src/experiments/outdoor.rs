@@ -58,12 +58,18 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
         (Some(a), Some(b)) if b > 0.0 => Some(100.0 * (1.0 - a / b)),
         _ => None,
     };
-    let x_gain = pct(get(ControllerKind::Aware, |s| s.rmse_x), get(ControllerKind::Px4, |s| s.rmse_x));
-    let y_gain = pct(get(ControllerKind::Aware, |s| s.rmse_y), get(ControllerKind::Px4, |s| s.rmse_y));
-    let px4_xy = match (get(ControllerKind::Px4, |s| s.rmse_x), get(ControllerKind::Px4, |s| s.rmse_y)) {
-        (Some(x), Some(y)) if y > 0.0 => Some(100.0 * (x / y - 1.0)),
-        _ => None,
-    };
+    // The paper's figures come from the flight log, i.e. the vehicle's own estimate: compare
+    // like with like, and give the true error beside it.
+    let x_gain =
+        pct(get(ControllerKind::Aware, |s| s.rmse_x_estimate), get(ControllerKind::Px4, |s| s.rmse_x_estimate));
+    let y_gain =
+        pct(get(ControllerKind::Aware, |s| s.rmse_y_estimate), get(ControllerKind::Px4, |s| s.rmse_y_estimate));
+    let x_gain_true = pct(get(ControllerKind::Aware, |s| s.rmse_x), get(ControllerKind::Px4, |s| s.rmse_x));
+    let px4_xy =
+        match (get(ControllerKind::Px4, |s| s.rmse_x_estimate), get(ControllerKind::Px4, |s| s.rmse_y_estimate)) {
+            (Some(x), Some(y)) if y > 0.0 => Some(100.0 * (x / y - 1.0)),
+            _ => None,
+        };
     let summary = json!({
         "scenario": "outdoor",
         "inputs": {
@@ -75,12 +81,14 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
         "controllers": obj,
         "x_rmse_reduction_aware_vs_px4_percent": x_gain,
         "y_rmse_reduction_aware_vs_px4_percent": y_gain,
+        "x_rmse_reduction_aware_vs_px4_true_percent": x_gain_true,
         "px4_x_over_y_rmse_excess_percent": px4_xy,
+        "figures_from": "the estimated position (as the paper's flight log); rmse_x/rmse_y are the true errors",
     });
     write_summary(&common.out, &summary)?;
     let mut table = format!(
         "outdoor: {runs} x {duration:.0} s, IEC class A at {MEAN_WIND} m/s, GPS-like estimate, 1 m boom\n{:<11} {:>9} {:>9} {:>12} {:>5} {:>5}\n",
-        "controller", "rmse_x m", "rmse_y m", "rmse_x est m", "runs", "lost"
+        "controller", "rmse_x m", "rmse_y m", "x est m", "runs", "lost"
     );
     for (c, s) in &per {
         table += &format!(
@@ -94,8 +102,12 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
         );
     }
     let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.0} %"));
-    table +=
-        &format!("aware vs px4: x RMSE {} lower, y {} lower (paper: 54 %, about the same)\n", f(x_gain), f(y_gain));
+    table += &format!(
+        "aware vs px4, on the estimate (the paper's measure): x RMSE {} lower, y {} lower (paper: 54 %, about the same); on the true position: x {} lower\n",
+        f(x_gain),
+        f(y_gain),
+        f(x_gain_true)
+    );
     let panels: Vec<Panel> = [0usize, 1]
         .iter()
         .map(|&axis| Panel {
@@ -118,11 +130,20 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
         &common.model,
         &format!(
             "# outdoor\n\n```\n{table}```\n\nHow measured: {runs} runs of {duration:.0} s, one IEC field per run shared by every \
-             controller, the true position error (the estimate's own error is `rmse_x est`, what the vehicle itself sees; \
-             the paper's numbers come from its estimate).\n\n| figure | paper (Fig. 10) | ours |\n| --- | --- | --- |\n\
-             | x RMSE reduction, aware vs px4 | 54 % | {} |\n| y RMSE reduction, aware vs px4 | about the same | {} |\n\
-             | px4: x RMSE above y RMSE | 47 % | {} |\n",
+             controller. The paper's figures are from its flight log, i.e. the estimated position; ours are on the \
+             estimate too (`x est`), with the true error beside (`rmse_x`, `rmse_y`).\n\n\
+             | figure | paper (Fig. 10) | ours |\n| --- | --- | --- |\n\
+             | x RMSE reduction, aware vs px4 | 54 % | {} (true position: {}) |\n\
+             | y RMSE reduction, aware vs px4 | about the same | {} |\n\
+             | px4: x RMSE above y RMSE | 47 % | {} |\n\n\
+             Why the true-position gain is smaller: the GPS-like estimate wanders (a Gauss-Markov error, see the \
+             assumptions) and every controller holds the estimate, not the truth, so that wander is in every true error \
+             alike and no preview removes it. Why the gain on the estimate is below the paper's: our plant's only wind \
+             force is the MPC's own drag model, so the px4 baseline is displaced less than on the real vehicle (see the \
+             `gust` report), and the lateral wind (0.8 of the longitudinal sigma, not measured by a single probe) is \
+             the same for both.\n",
             f(x_gain),
+            f(x_gain_true),
             f(y_gain),
             f(px4_xy)
         ),

@@ -21,8 +21,10 @@ pub struct Stats {
     pub std_x_sd: Option<f64>,
     /// m, mean x error (the steady offset the mean wind pushes the vehicle to).
     pub mean_x: Option<f64>,
-    /// m, per-run RMSE of the *estimated* x (what the vehicle's own estimate shows).
+    /// m, per-run RMSE of the *estimated* x and y (what the vehicle's own estimate shows,
+    /// the only error a flight log has).
     pub rmse_x_estimate: Option<f64>,
+    pub rmse_y_estimate: Option<f64>,
     /// Runs done (lost ones included).
     pub runs: usize,
     /// Runs that left the 3 m box or tilted beyond 60 deg.
@@ -57,6 +59,7 @@ pub fn pool<'a>(runs: impl IntoIterator<Item = &'a RunResult>) -> Stats {
         std_x_sd,
         mean_x: mean_sd(&col(&|r| r.mean[0])).0,
         rmse_x_estimate: mean_sd(&col(&|r| r.rmse_estimate[0])).0,
+        rmse_y_estimate: mean_sd(&col(&|r| r.rmse_estimate[1])).0,
         runs: runs.len(),
         lost: runs.len() - kept.len(),
         fallbacks: runs.iter().map(|r| r.fallbacks).sum(),
