@@ -244,11 +244,23 @@ pub fn run(common: &Common, fans: &[FanSetting]) -> anyhow::Result<String> {
         "fans": by_fan,
     });
     write_summary(&common.out, &summary)?;
-    write_report(&common.out, &common.model, &report(&table, &per_fan_stats, runs, duration))?;
+    let m = &common.model;
+    let force = 0.5 * m.environment.air_density * m.drag_area() * FanSetting::High.nominal_speed().powi(2);
+    let lean_deg = (force / (m.mpc_mass() * m.environment.gravity)).atan().to_degrees();
+    let text = report(&table, &per_fan_stats, runs, duration, (m.drag_area(), force, lean_deg));
+    write_report(&common.out, &common.model, &text)?;
     Ok(table)
 }
 
-fn report(table: &str, per_fan: &[(FanSetting, Vec<(ControllerKind, Stats)>)], runs: usize, duration: f64) -> String {
+/// `drag`: Cd A (m^2), the eq. (2) force at the high setting (N) and the lean it needs (deg).
+fn report(
+    table: &str,
+    per_fan: &[(FanSetting, Vec<(ControllerKind, Stats)>)],
+    runs: usize,
+    duration: f64,
+    drag: (f64, f64, f64),
+) -> String {
+    let (drag_area, force, lean_deg) = drag;
     let mut s = format!("# gust\n\n```\n{table}```\n\n");
     s += &format!(
         "How measured: {runs} runs per fan setting, each its own fan realization (opening time, plateau speed, jet axis, \
@@ -270,12 +282,11 @@ fn report(table: &str, per_fan: &[(FanSetting, Vec<(ControllerKind, Stats)>)], r
             .and_then(|(_, st)| st.iter().find(|(k, _)| *k == c))
             .and_then(|(_, s)| s.rmse_x)
     };
-    let force = 0.5 * 1.225 * 0.05 * 16.0;
     if let (Some(px4), Some(aware)) = (ours(ControllerKind::Px4), ours(ControllerKind::Aware)) {
         s += &format!(
             "\n## Where ours differ, and why\n\n\
              - Every error is smaller than on the hardware: px4 by {:.1}x, aware by {:.1}x. The plant's only aerodynamic \
-             force is eq. (2), the MPC's own drag model: {force:.2} N at 4 m/s for Cd A = 0.05 m^2, a 1.4 deg lean. A real \
+             force is eq. (2), the MPC's own drag model: {force:.2} N at 4 m/s for Cd A = {drag_area} m^2, a {lean_deg:.1} deg lean. A real \
              quadrotor in a 4 m/s stream also feels rotor drag (blade flapping and induced drag, proportional to the \
              airspeed), which on a 10-inch S500 is of the same order as eq. (2)'s force or larger, and a fan jet that is \
              unsteady near the fan; neither is in our plant. The displacements of px4 and unaware scale with that \
