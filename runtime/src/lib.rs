@@ -5,12 +5,14 @@
 //! - [`mod@reference`]: the generic, runtime-sized reference SQP (nalgebra + clarabel, no
 //!   generated code) that tests and benchmarks hold the generated solver against;
 //! - [`control`]: the loop around the generated solver;
+//! - [`mod@mavlink`]: the PX4 offboard link (`fly`);
 //! - [`sim`]: the simulated plant and wind fields;
 //! - [`bench`]: the generated solver against the generic reference, side by side;
 //! - [`cli`]: the subcommands of `windmpc`.
 pub mod bench;
 pub mod cli;
 pub mod control;
+pub mod mavlink;
 pub mod reference;
 pub mod sim;
 pub mod wind;

@@ -23,6 +23,8 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Replay a recorded pitot log through the wind pipeline (CSV out: t, v_raw, v_filtered, tau).
     Pitot(cli::pitot::PitotArgs),
+    /// Fly PX4 in offboard mode with the wind-preview MPC (MAVLink: body rates + thrust).
+    Fly(cli::fly::FlyArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -32,6 +34,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => cli::sim::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Pitot(a) => cli::pitot::run(a),
+        Command::Fly(a) => cli::fly::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,5 +1,6 @@
 //! The subcommands of `windmpc`: argument types and what each command prints or writes.
 pub mod bench;
+pub mod fly;
 pub mod pitot;
 pub mod sim;
 pub mod solve;

@@ -32,6 +32,11 @@ impl Controller {
         &self.solver
     }
 
+    /// Changes the reference the next steps track (the warm start is kept).
+    pub fn set_reference(&mut self, xref: [f64; NX]) {
+        self.xref = xref;
+    }
+
     /// Steps that fell back to hover so far.
     pub fn failures(&self) -> usize {
         self.failures

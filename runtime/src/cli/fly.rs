@@ -1,0 +1,224 @@
+//! `windmpc fly --connect URL [--config FILE]`: flies the wind-preview MPC on PX4 in offboard
+//! mode (see [`crate::mavlink`] for the protocol and [`crate::mavlink::config`] for the file).
+//!
+//! With no config file the defaults fly PX4 SITL: the model the solver was generated from, the
+//! pitot from `SCALED_PRESSURE.press_diff`, no arming (the vehicle must be armed and hovering;
+//! `fly` switches it to OFFBOARD), the reference is where offboard is entered. Prints one live
+//! status line (refreshed in place on a terminal, one line a second otherwise) and event lines;
+//! writes the CSV flight log.
+use crate::mavlink::config::{FlyConfig, PitotSource};
+use crate::mavlink::flight::{self, Flight, TickReport, preview_name};
+use crate::mavlink::flight_log::FlightLog;
+use crate::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
+use crate::mavlink::offboard::Event;
+use crate::mavlink::signing::SigningKey;
+use crate::wind::Pipeline;
+use anyhow::Context;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `windmpc fly`.
+#[derive(Debug, clap::Args)]
+pub struct FlyArgs {
+    /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT, serial:DEVICE:BAUD.
+    #[arg(long, default_value = "udpin:0.0.0.0:14540")]
+    pub connect: String,
+    /// TOML config file (every field optional; see the module doc of windmpc::mavlink::config).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// CSV flight log (default: windmpc-flight-<unix seconds>.csv in the current folder).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// The model file: the config's, else the one the solver was generated from (looked up in the
+/// current folder, then in the source tree it was built from). It must be that model.
+pub fn model_path(configured: Option<&Path>) -> PathBuf {
+    if let Some(p) = configured {
+        return p.to_path_buf();
+    }
+    let rel = Path::new(mpc_generated::generated::MODEL_FILE);
+    if rel.is_absolute() || rel.exists() {
+        return rel.to_path_buf();
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
+}
+
+/// Loads the model and checks it is the one the solver was generated from.
+pub fn load_model(path: &Path) -> anyhow::Result<windmpc_model::Model> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("model file {}: cannot read", path.display()))?;
+    let model = windmpc_model::Model::parse(&text, path)?;
+    anyhow::ensure!(
+        format!("{:016x}", windmpc_model::fnv1a64(&text)) == mpc_generated::generated::MODEL_HASH,
+        "model file {} is not the model the solver was generated from ({}); rebuild with WINDMPC_MODEL={}",
+        path.display(),
+        mpc_generated::generated::MODEL_FILE,
+        path.display()
+    );
+    Ok(model)
+}
+
+pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
+    let cfg = match &args.config {
+        Some(f) => FlyConfig::load(f)?,
+        None => FlyConfig::default(),
+    };
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 s, got {d}");
+    }
+    let config_name = args.config.as_deref().unwrap_or(Path::new("<defaults>"));
+    let model_file = model_path(cfg.model.as_deref());
+    let model = load_model(&model_file)?;
+    let pipeline = match cfg.telemetry.pitot {
+        PitotSource::None => None,
+        _ => Some(Pipeline::from_model(&model).with_context(|| format!("model file {}", model_file.display()))?),
+    };
+    anyhow::ensure!(
+        cfg.telemetry.pitot != PitotSource::I2c,
+        "{}: `telemetry.pitot` = \"i2c\": the I2C pitot source is not wired into fly yet; use \"scaled_pressure\"",
+        config_name.display()
+    );
+    let signing = match &cfg.signing {
+        Some(s) => Some(SigningKey::load(&s.key_file, s.link_id)?),
+        None => None,
+    };
+    let accept = match (cfg.autopilot.system_id, cfg.autopilot.component_id) {
+        (0, _) => Accept::FirstAutopilot,
+        (s, 0) => Accept::Only { system: s, component: None },
+        (s, c) => Accept::Only { system: s, component: Some(c) },
+    };
+    let log_path = args.log.clone().unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        PathBuf::from(format!("windmpc-flight-{secs}.csv"))
+    });
+    let log =
+        FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
+    let epoch = std::time::Instant::now();
+    let (inbox, handler) = flight::inbox_handler(4096);
+    let opts = LinkOptions {
+        url: args.connect.clone(),
+        own: (cfg.companion.system_id, cfg.companion.component_id),
+        accept,
+        signing: signing.clone(),
+    };
+    let link = Link::open(&opts, epoch, handler)?;
+    eprintln!(
+        "fly: {} ({}), model {}, log {}, signing {}, thrust hover {:.3} curve {:.2}, {} Hz",
+        args.connect,
+        config_name.display(),
+        model_file.display(),
+        log_path.display(),
+        if signing.is_some() { "on" } else { "off" },
+        cfg.thrust.hover_throttle,
+        cfg.thrust.curve,
+        (1.0 / mpc_generated::generated::TS).round()
+    );
+    let mut flight = Flight::new(cfg, mpc_generated::Params::default(), pipeline, Some(log));
+    let tty = std::io::stderr().is_terminal();
+    let mut next_status = 0.0;
+    flight::run(&mut flight, &link, &inbox, epoch, args.duration, |r, f, s| {
+        if let Some(e) = r.event {
+            if tty {
+                eprintln!();
+            }
+            eprintln!("fly: t={:.2} event: {}", r.t, event_text(e, r));
+        }
+        if r.t >= next_status {
+            next_status = r.t + if tty { 0.2 } else { 1.0 };
+            let line = status_line(r, f, s);
+            if tty {
+                eprint!("\r\x1b[2K{line}");
+            } else {
+                eprintln!("{line}");
+            }
+            let _ = std::io::stderr().flush();
+        }
+    });
+    if tty {
+        eprintln!();
+    }
+    let s = link.stats();
+    eprintln!("fly: done: {}", summary(&flight, &s));
+    Ok(())
+}
+
+fn event_text(e: Event, r: &TickReport) -> String {
+    match e {
+        Event::AutopilotFound => "autopilot found".into(),
+        Event::AutopilotLost => "autopilot lost (no heartbeat): setpoints stopped".into(),
+        Event::OffboardEntered => format!(
+            "offboard entered; reference NED ({:.2}, {:.2}, {:.2}) m, heading {:.3} rad",
+            r.xref[0], r.xref[1], r.xref[2], r.xref[8]
+        ),
+        Event::PilotTookOver(m) => format!("pilot took over (mode {}): setpoints stopped", m.name()),
+        Event::HandedOver(m) => {
+            format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
+        }
+        Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
+    }
+}
+
+/// The one-line live status.
+pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
+    let pos = r.state.map_or("no state".to_string(), |st| {
+        let e = [st.x[0] - r.xref[0], st.x[1] - r.xref[1], st.x[2] - r.xref[2]];
+        format!(
+            "pos ({:.2},{:.2},{:.2}) err {:.2} m age {:.0} ms",
+            st.x[0],
+            st.x[1],
+            st.x[2],
+            (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
+            (r.t - st.t) * 1e3
+        )
+    });
+    let sp = r.setpoint.map_or("-".to_string(), |sp| {
+        format!("thr {:.3} rates ({:.2},{:.2},{:.2})", sp.thrust, sp.rates[0], sp.rates[1], sp.rates[2])
+    });
+    format!(
+        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | solve {:.0} us | sent {} miss {} fb {} | drop other {} unsigned {} badsig {}",
+        r.t,
+        r.mode.map_or("-", |m| m.name()),
+        if r.armed { "armed" } else { "disarmed" },
+        r.phase.name(),
+        r.preview_w0,
+        preview_name(r.preview),
+        r.tau,
+        r.solve_us,
+        f.stats.setpoints_sent,
+        f.stats.deadline_misses,
+        f.stats.fallback_ticks,
+        s.other_system,
+        s.unsigned,
+        s.bad_signature
+    )
+}
+
+fn summary(f: &Flight, s: &LinkStats) -> String {
+    let st = &f.stats;
+    format!(
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} sent {}",
+        st.ticks,
+        st.setpoints_sent,
+        st.in_control_ticks,
+        st.solver_failures,
+        st.stale_ticks,
+        st.fallback_ticks,
+        st.handovers,
+        st.degraded_preview_ticks,
+        st.deadline_misses,
+        st.late_ticks,
+        st.rejected_acks,
+        s.frames,
+        s.accepted,
+        s.other_system,
+        s.before_autopilot,
+        s.unsigned,
+        s.bad_signature,
+        s.unparsable,
+        s.io_errors,
+        s.sent
+    )
+}

@@ -1,0 +1,251 @@
+//! The `fly` configuration file (TOML), every field optional; the defaults fly PX4 SITL.
+//!
+//! ```toml
+//! model = "models/s500.toml"      # model file (pitot, boom, air); default: the one the solver was built from
+//!
+//! [autopilot]
+//! system_id = 0                   # 0: the first autopilot heard; else only this system
+//! component_id = 0                # 0: that system's first autopilot component
+//!
+//! [companion]                     # our own ids
+//! system_id = 1
+//! component_id = 191              # MAV_COMP_ID_ONBOARD_COMPUTER
+//!
+//! [signing]                       # absent: no signing
+//! key_file = "/etc/windmpc/mavlink.key"   # 64 hex digits or 32 raw bytes
+//! link_id = 0
+//!
+//! [telemetry]
+//! state_source = "auto"           # "auto", "odometry", "local_position"
+//! state_rate_hz = 50.0            # requested with MAV_CMD_SET_MESSAGE_INTERVAL
+//! pitot = "scaled_pressure"       # "scaled_pressure" (press_diff), "i2c" (feature i2c), "none"
+//! pitot_rate_hz = 100.0
+//! i2c_bus = "/dev/i2c-1"
+//! state_timeout = 0.1             # s, an older state is stale
+//!
+//! [offboard]
+//! arm = false                     # arm after switching (default: the pilot arms)
+//! stream_before_switch = 1.5      # s
+//! retry_interval = 1.0            # s
+//! max_requests = 5
+//! heartbeat_timeout = 3.0         # s
+//! handover_mode = "hold"          # "hold", "position", "land"
+//!
+//! [thrust]                        # normalized thrust model (see setpoint.rs)
+//! hover_throttle = 0.5            # PX4 MPC_THR_HOVER
+//! curve = 0.0                     # PX4 THR_MDL_FAC
+//! min = 0.0
+//! max = 1.0
+//!
+//! [control]
+//! wind_preview = true             # false: the wind-unaware MPC (zero preview)
+//! max_fallback_steps = 10         # shifted previous solution at most this many periods
+//! deadline = 0.5                  # fraction of the period allowed from state to setpoint
+//! reference_offset = [0.0, 0.0, 0.0]  # m NED, added to the position where offboard is entered
+//! ```
+//!
+//! Unknown fields are errors; every error names the file, the field and the value.
+
+use super::estimate::StateSource;
+use super::offboard::OffboardConfig;
+use super::setpoint::ThrustModel;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlyConfig {
+    pub model: Option<PathBuf>,
+    pub autopilot: Ids,
+    pub companion: CompanionIds,
+    pub signing: Option<SigningSection>,
+    pub telemetry: Telemetry,
+    pub offboard: OffboardConfig,
+    pub thrust: ThrustModel,
+    pub control: Control,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ids {
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CompanionIds {
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+impl Default for CompanionIds {
+    fn default() -> Self {
+        CompanionIds { system_id: 1, component_id: 191 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningSection {
+    pub key_file: PathBuf,
+    #[serde(default)]
+    pub link_id: u8,
+}
+
+/// Where the pitot readings come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PitotSource {
+    /// `SCALED_PRESSURE.press_diff` from the autopilot.
+    ScaledPressure,
+    /// The DLVR on the companion's I2C bus (needs the `i2c` feature).
+    I2c,
+    /// No pitot: the wind-unaware MPC.
+    None,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Telemetry {
+    pub state_source: StateSource,
+    pub state_rate_hz: f64,
+    pub pitot: PitotSource,
+    pub pitot_rate_hz: f64,
+    pub i2c_bus: PathBuf,
+    pub state_timeout: f64,
+}
+
+impl Default for Telemetry {
+    fn default() -> Self {
+        Telemetry {
+            state_source: StateSource::Auto,
+            state_rate_hz: 50.0,
+            pitot: PitotSource::ScaledPressure,
+            pitot_rate_hz: 100.0,
+            i2c_bus: PathBuf::from("/dev/i2c-1"),
+            state_timeout: 0.1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    pub wind_preview: bool,
+    pub max_fallback_steps: u32,
+    pub deadline: f64,
+    pub reference_offset: [f64; 3],
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Control { wind_preview: true, max_fallback_steps: 10, deadline: 0.5, reference_offset: [0.0; 3] }
+    }
+}
+
+/// A configuration that was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{}: cannot read: {source}", file.display())]
+    Read { file: PathBuf, source: std::io::Error },
+    #[error("{}: {message}", file.display())]
+    Parse { file: PathBuf, message: String },
+    #[error("{}: `{field}` = {value}: {rule}", file.display())]
+    Field { file: PathBuf, field: String, value: String, rule: String },
+}
+
+impl FlyConfig {
+    /// Reads and checks a config file.
+    pub fn load(file: &Path) -> Result<FlyConfig, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read { file: file.into(), source })?;
+        FlyConfig::parse(&text, file)
+    }
+
+    /// Parses and checks config text (`file` names it in errors).
+    pub fn parse(text: &str, file: &Path) -> Result<FlyConfig, ConfigError> {
+        let cfg: FlyConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+        cfg.check(file)?;
+        Ok(cfg)
+    }
+
+    /// The range checks serde cannot express.
+    pub fn check(&self, file: &Path) -> Result<(), ConfigError> {
+        let field = |field: &str, value: f64, rule: &str| ConfigError::Field {
+            file: file.into(),
+            field: field.into(),
+            value: value.to_string(),
+            rule: rule.into(),
+        };
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(field(name, v, "must be a finite number > 0")) }
+        };
+        positive("telemetry.state_rate_hz", self.telemetry.state_rate_hz)?;
+        positive("telemetry.pitot_rate_hz", self.telemetry.pitot_rate_hz)?;
+        positive("telemetry.state_timeout", self.telemetry.state_timeout)?;
+        positive("offboard.retry_interval", self.offboard.retry_interval)?;
+        positive("offboard.heartbeat_timeout", self.offboard.heartbeat_timeout)?;
+        if !(self.offboard.stream_before_switch.is_finite() && self.offboard.stream_before_switch >= 1.0) {
+            return Err(field(
+                "offboard.stream_before_switch",
+                self.offboard.stream_before_switch,
+                "must be >= 1 s (PX4 needs setpoints for more than a second before OFFBOARD)",
+            ));
+        }
+        if self.offboard.max_requests == 0 {
+            return Err(field("offboard.max_requests", 0.0, "must be >= 1"));
+        }
+        if !(self.control.deadline.is_finite() && self.control.deadline > 0.0 && self.control.deadline <= 1.0) {
+            return Err(field(
+                "control.deadline",
+                self.control.deadline,
+                "must be in (0, 1] (a fraction of the period)",
+            ));
+        }
+        for (i, v) in self.control.reference_offset.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(field(&format!("control.reference_offset[{i}]"), *v, "must be finite"));
+            }
+        }
+        if self.control.max_fallback_steps as usize > mpc_generated::N {
+            return Err(field(
+                "control.max_fallback_steps",
+                f64::from(self.control.max_fallback_steps),
+                &format!("must be <= N = {} (the shifted solution runs out)", mpc_generated::N),
+            ));
+        }
+        self.thrust.check().map_err(|(name, v, rule)| field(&format!("thrust.{name}"), v, rule))?;
+        if self.telemetry.pitot == PitotSource::I2c && !cfg!(feature = "i2c") {
+            return Err(ConfigError::Field {
+                file: file.into(),
+                field: "telemetry.pitot".into(),
+                value: "\"i2c\"".into(),
+                rule: "this build has no I2C support (build with --features i2c)".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_defaults_and_errors_name_file_field_and_value() {
+        let f = Path::new("fly.toml");
+        assert_eq!(FlyConfig::parse("", f).unwrap(), FlyConfig::default());
+        let c =
+            FlyConfig::parse("[thrust]\nhover_throttle = 0.62\n[offboard]\nhandover_mode = \"position\"\n", f).unwrap();
+        assert_eq!(c.thrust.hover_throttle, 0.62);
+        let e = FlyConfig::parse("[thrust]\nhover_throttle = 1.5\n", f).unwrap_err().to_string();
+        assert!(e.contains("fly.toml") && e.contains("thrust.hover_throttle") && e.contains("1.5"), "{e}");
+        let e = FlyConfig::parse("[thrust]\nhover = 0.5\n", f).unwrap_err().to_string();
+        assert!(e.contains("fly.toml") && e.contains("hover"), "{e}");
+        let e = FlyConfig::parse("[telemetry]\nstate_source = \"gps\"\n", f).unwrap_err().to_string();
+        assert!(e.contains("state_source") && e.contains("gps"), "{e}");
+        let e = FlyConfig::parse("[offboard]\nstream_before_switch = 0.5\n", f).unwrap_err().to_string();
+        assert!(e.contains("offboard.stream_before_switch") && e.contains("0.5"), "{e}");
+    }
+}

@@ -1,0 +1,529 @@
+//! The control loop of `fly`: one tick per model period (`Ts`), in this order:
+//!
+//! ```text
+//! 1. lock the inbox: copy telemetry, mode and acks; state estimate (staleness check);
+//!    drain the pitot queue into the wind pipeline (attitude = the estimate's)
+//! 2. offboard state machine (heartbeat mode, acks) -> stream? in control? request?
+//! 3. feedback: MPC step with the new state and the preview (degraded -> zero preview);
+//!    solver failure or stale state -> the shifted previous solution, at most
+//!    `max_fallback_steps` periods, then hand over to PX4 (hold / position / land)
+//! 4. send SET_ATTITUDE_TARGET (rates + normalized thrust) if the machine streams
+//! 5. preparation for the next period (RTI split; see `prepare`)
+//! 6. requests (mode, arm, message intervals), 1 Hz HEARTBEAT, log row, deadline monitor
+//! ```
+//!
+//! The reference is the position (and heading) where offboard is entered, plus the configured
+//! offset; before that it follows the vehicle, so the setpoints streamed before the switch hold
+//! the current position. The deadline monitor counts ticks whose work from the state snapshot to
+//! the setpoint took more than `deadline` of the period, and ticks that started a period late
+//! (the schedule then skips ahead instead of bursting). Nothing in a tick allocates.
+
+use super::config::{FlyConfig, PitotSource};
+use super::estimate::StateEstimate;
+use super::flight_log::{FlightLog, Row};
+use super::inbox::{ACK_RING, Ack, Inbox};
+use super::link::{Link, LinkStats};
+use super::offboard::{Decision, Event, Offboard, Phase, Request};
+use super::px4::{self, Px4Mode};
+use super::setpoint::RateSetpoint;
+use crate::control::Controller;
+use crate::wind::{Attitude, Pipeline, PreviewStatus};
+use ::mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+};
+use mpc_generated::generated::TS;
+use mpc_generated::{N, NU, NX, Params};
+use std::sync::{Arc, Mutex};
+
+/// MAVLink message ids the loop asks for.
+pub const MSG_ODOMETRY: u32 = 331;
+pub const MSG_LOCAL_POSITION_NED: u32 = 32;
+pub const MSG_ATTITUDE_QUATERNION: u32 = 31;
+pub const MSG_SCALED_PRESSURE: u32 = 29;
+
+/// Counters over the flight.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FlightStats {
+    pub ticks: u64,
+    pub setpoints_sent: u64,
+    pub in_control_ticks: u64,
+    pub solver_failures: u64,
+    pub stale_ticks: u64,
+    pub fallback_ticks: u64,
+    pub degraded_preview_ticks: u64,
+    pub deadline_misses: u64,
+    pub late_ticks: u64,
+    pub handovers: u64,
+    pub rejected_acks: u64,
+}
+
+/// What one tick did (for the status line and tests).
+#[derive(Debug, Clone, Copy)]
+pub struct TickReport {
+    pub t: f64,
+    pub phase: Phase,
+    pub mode: Option<Px4Mode>,
+    pub armed: bool,
+    pub state: Option<StateEstimate>,
+    pub xref: [f64; NX],
+    pub setpoint: Option<RateSetpoint>,
+    pub u: [f64; NU],
+    pub preview: PreviewStatus,
+    pub preview_w0: f64,
+    pub tau: f64,
+    pub solve_us: f64,
+    pub event: Option<Event>,
+}
+
+/// The loop's state between ticks.
+pub struct Flight {
+    cfg: FlyConfig,
+    params: Params,
+    weight: f64,
+    controller: Controller,
+    pipeline: Option<Pipeline>,
+    offboard: Offboard,
+    xref: [f64; NX],
+    plan: [[f64; NU]; N],
+    plan_age: usize,
+    have_plan: bool,
+    fallback_run: u32,
+    preview: [f64; N + 1],
+    acks_seen: u64,
+    acks: [Ack; ACK_RING],
+    next_heartbeat: f64,
+    interval_requests: u32,
+    next_interval_request: f64,
+    log: Option<FlightLog>,
+    pub stats: FlightStats,
+}
+
+fn command(cmd: MavCmd, target: (u8, u8), p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: target.0,
+        target_component: target.1,
+        confirmation: 0,
+    })
+}
+
+/// The heading `psi` moved by whole turns to lie within pi of `reference`.
+pub fn unwrap_heading(psi: f64, reference: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    psi - tau * ((psi - reference) / tau).round()
+}
+
+impl Flight {
+    pub fn new(cfg: FlyConfig, params: Params, pipeline: Option<Pipeline>, log: Option<FlightLog>) -> Flight {
+        let offboard = Offboard::new(cfg.offboard);
+        let hover = params.u_hover();
+        Flight {
+            weight: hover[0],
+            controller: Controller::new(params, [0.0; NX]),
+            params,
+            pipeline,
+            offboard,
+            xref: [0.0; NX],
+            plan: [hover; N],
+            plan_age: 0,
+            have_plan: false,
+            fallback_run: 0,
+            preview: [0.0; N + 1],
+            acks_seen: 0,
+            acks: [Ack::default(); ACK_RING],
+            next_heartbeat: 0.0,
+            interval_requests: 0,
+            next_interval_request: 0.0,
+            log,
+            stats: FlightStats::default(),
+            cfg,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.offboard.phase()
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Sends; a send error is counted by the link and never stops the loop.
+    fn send(link: &Link, msg: &MavMessage) {
+        let _ = link.send(msg);
+    }
+
+    fn heartbeat(link: &Link) {
+        Self::send(
+            link,
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }),
+        );
+    }
+
+    fn request(&self, link: &Link, target: (u8, u8), r: Request) {
+        let msg = match r {
+            Request::SetMode(mode) => {
+                let (p1, p2, p3) = px4::set_mode_params(mode);
+                command(MavCmd::MAV_CMD_DO_SET_MODE, target, [p1, p2, p3, 0.0, 0.0, 0.0, 0.0])
+            }
+            Request::Arm => command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, target, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        };
+        Self::send(link, &msg);
+    }
+
+    /// The telemetry `fly` needs at the configured rates: every message once, then again each
+    /// `retry_interval` until it arrives (the ack of `MAV_CMD_SET_MESSAGE_INTERVAL` does not say
+    /// which message it answers), at most `max_requests` rounds.
+    fn request_intervals(&mut self, link: &Link, target: (u8, u8), inbox: &super::inbox::Arrivals, now: f64) {
+        if now < self.next_interval_request || self.interval_requests >= self.cfg.offboard.max_requests {
+            return;
+        }
+        self.next_interval_request = now + self.cfg.offboard.retry_interval;
+        self.interval_requests += 1;
+        let state_us = (1e6 / self.cfg.telemetry.state_rate_hz) as f32;
+        let pitot_us = (1e6 / self.cfg.telemetry.pitot_rate_hz) as f32;
+        use super::estimate::StateSource;
+        let src = self.cfg.telemetry.state_source;
+        // The first round sets every rate; later rounds repeat what has not arrived yet.
+        let missing = |arrived: u64| self.interval_requests == 1 || arrived == 0;
+        let mut wanted = [(0u32, 0f32, true); 4];
+        wanted[0] = (MSG_ODOMETRY, state_us, src != StateSource::LocalPosition && missing(inbox.odometry));
+        let pair = src != StateSource::Odometry;
+        wanted[1] = (MSG_LOCAL_POSITION_NED, state_us, pair && missing(inbox.local_position));
+        wanted[2] = (MSG_ATTITUDE_QUATERNION, state_us, pair && missing(inbox.attitude));
+        let pitot = self.cfg.telemetry.pitot == PitotSource::ScaledPressure;
+        wanted[3] = (MSG_SCALED_PRESSURE, pitot_us, pitot && missing(inbox.scaled_pressure));
+        for (id, interval, needed) in wanted {
+            if needed {
+                let p = [id as f32, interval, 0.0, 0.0, 0.0, 0.0, 1.0];
+                Self::send(link, &command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, target, p));
+            }
+        }
+    }
+
+    /// One control period at `now` (s since start).
+    pub fn tick(&mut self, now: f64, link: &Link, inbox: &Mutex<Inbox>, link_stats: &LinkStats) -> TickReport {
+        let _ = link_stats;
+        self.stats.ticks += 1;
+        let tick_start = std::time::Instant::now();
+        // 1. Snapshot.
+        let (estimate, autopilot, arrivals, n_acks) = {
+            let Ok(mut ib) = inbox.lock() else {
+                return self.idle_report(now);
+            };
+            let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
+            if let Some(p) = &mut self.pipeline {
+                if let Ok(s) = &est {
+                    p.set_attitude(Attitude { phi: s.x[6], theta: s.x[7], psi: s.x[8] });
+                }
+                p.drain(&mut ib.pitot, now);
+            } else {
+                while !ib.pitot.is_empty() {
+                    let _ = crate::wind::PressureSource::poll(&mut ib.pitot, now);
+                }
+            }
+            let (n, total) = ib.acks_since(self.acks_seen, &mut self.acks);
+            self.acks_seen = total;
+            (est, ib.autopilot, ib.arrivals, n)
+        };
+        let mut rejected = false;
+        for a in &self.acks[..n_acks] {
+            let ours = a.command == MavCmd::MAV_CMD_DO_SET_MODE as u32
+                || a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u32;
+            let ok =
+                a.result == MavResult::MAV_RESULT_ACCEPTED as u8 || a.result == MavResult::MAV_RESULT_IN_PROGRESS as u8;
+            if ours && !ok {
+                rejected = true;
+                self.stats.rejected_acks += 1;
+            }
+        }
+        let target = link.autopilot().unwrap_or((1, 1));
+
+        // 2.-3. Feedback (when the sequence is past waiting), then the offboard decision.
+        let phase = self.offboard.phase();
+        let passive = matches!(
+            phase,
+            Phase::WaitingForAutopilot
+                | Phase::WaitingForArm
+                | Phase::PilotTookOver { .. }
+                | Phase::HandedOver { .. }
+                | Phase::Refused { .. }
+        );
+        let active = matches!(phase, Phase::Active { .. });
+        let mut preview_status = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
+        let mut solve_us = f64::NAN;
+        let mut solver_status = "none";
+        let mut u = [f64::NAN; NU];
+        let mut have_u = false;
+        if !passive {
+            match &estimate {
+                Ok(s) => {
+                    if !active {
+                        self.set_reference(s);
+                    }
+                    let mut x = s.x;
+                    x[8] = unwrap_heading(x[8], self.xref[8]);
+                    preview_status = self.fill_preview(now);
+                    let t0 = std::time::Instant::now();
+                    let out = self.controller.step(&x, &self.preview);
+                    solve_us = t0.elapsed().as_secs_f64() * 1e6;
+                    solver_status = out.report.status.as_str();
+                    if out.fallback {
+                        self.stats.solver_failures += 1;
+                        have_u = self.shifted(&mut u);
+                    } else {
+                        u = out.u;
+                        have_u = true;
+                        self.plan = *self.controller.solver().inputs();
+                        self.plan_age = 0;
+                        self.have_plan = true;
+                        self.fallback_run = 0;
+                    }
+                }
+                Err(_) => {
+                    self.stats.stale_ticks += 1;
+                    solver_status = "stale_state";
+                    have_u = active && self.shifted(&mut u);
+                }
+            }
+        }
+        let mut d: Decision = self.offboard.update(now, autopilot, rejected, have_u);
+        let in_control_phase =
+            matches!(self.offboard.phase(), Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. });
+        if !have_u && !passive && in_control_phase {
+            let h = self.offboard.hand_over(now);
+            self.stats.handovers += 1;
+            d = Decision { event: h.event.or(d.event), request: h.request, stream: false, in_control: false };
+        }
+        if matches!(d.event, Some(Event::OffboardEntered))
+            && let Ok(s) = &estimate
+        {
+            self.set_reference(s);
+        }
+
+        // 4. Send.
+        let mut setpoint = None;
+        if d.stream && have_u {
+            let sp = RateSetpoint::from_input(&u, &self.cfg.thrust, self.weight);
+            Self::send(link, &sp.message((now * 1e3) as u32, target));
+            self.stats.setpoints_sent += 1;
+            setpoint = Some(sp);
+        }
+        if d.in_control {
+            self.stats.in_control_ticks += 1;
+        }
+        let work = tick_start.elapsed().as_secs_f64();
+        let deadline_miss = work > self.cfg.control.deadline * TS;
+        self.stats.deadline_misses += u64::from(deadline_miss);
+
+        // 5. Preparation: the generated solver's split (prepare for the next period) goes here
+        //    once the controller exposes it; today `Controller::step` does both phases in 3.
+
+        // 6. Requests, heartbeat, log.
+        if let Some(r) = d.request {
+            self.request(link, target, r);
+        }
+        if now >= self.next_heartbeat {
+            Self::heartbeat(link);
+            self.next_heartbeat = now + 1.0;
+        }
+        if link.autopilot().is_some() {
+            self.request_intervals(link, target, &arrivals, now);
+        }
+        let (tau, v_raw, v_filt) = match &self.pipeline {
+            Some(p) => {
+                let e = p.last_estimate();
+                (p.tau(), e.map_or(f64::NAN, |e| e.v_raw), e.map_or(f64::NAN, |e| e.v_filtered))
+            }
+            None => (f64::NAN, f64::NAN, f64::NAN),
+        };
+        let report = TickReport {
+            t: now,
+            phase: self.offboard.phase(),
+            mode: autopilot.map(|a| a.mode),
+            armed: autopilot.is_some_and(|a| a.armed),
+            state: estimate.ok(),
+            xref: self.xref,
+            setpoint,
+            u,
+            preview: preview_status,
+            preview_w0: self.preview[0],
+            tau,
+            solve_us,
+            event: d.event,
+        };
+        if let Some(log) = &mut self.log {
+            let x = report.state.map_or([f64::NAN; NX], |s| s.x);
+            let _ = log.write(&Row {
+                t: now,
+                phase: report.phase.name(),
+                mode: report.mode.map_or("none", Px4Mode::name),
+                armed: report.armed,
+                x,
+                state_age: report.state.map_or(f64::NAN, |s| now - s.t),
+                xref: [self.xref[0], self.xref[1], self.xref[2], self.xref[8]],
+                sent: setpoint.is_some(),
+                u,
+                thrust_norm: setpoint.map_or(f64::NAN, |s| s.thrust),
+                pitot_raw: v_raw,
+                pitot_filtered: v_filt,
+                preview_w0: self.preview[0],
+                preview_status: preview_name(preview_status),
+                tau,
+                solve_us,
+                solver_status,
+                fallback_steps: self.fallback_run,
+                deadline_miss,
+            });
+            if report.event.is_some() {
+                let _ = log.flush();
+            }
+        }
+        report
+    }
+
+    fn idle_report(&self, now: f64) -> TickReport {
+        TickReport {
+            t: now,
+            phase: self.offboard.phase(),
+            mode: None,
+            armed: false,
+            state: None,
+            xref: self.xref,
+            setpoint: None,
+            u: [f64::NAN; NU],
+            preview: PreviewStatus::Degraded(crate::wind::DegradedReason::NoData),
+            preview_w0: 0.0,
+            tau: f64::NAN,
+            solve_us: f64::NAN,
+            event: None,
+        }
+    }
+
+    fn set_reference(&mut self, s: &StateEstimate) {
+        let off = self.cfg.control.reference_offset;
+        self.xref = [s.x[0] + off[0], s.x[1] + off[1], s.x[2] + off[2], 0.0, 0.0, 0.0, 0.0, 0.0, s.x[8]];
+        self.controller.set_reference(self.xref);
+    }
+
+    fn fill_preview(&mut self, now: f64) -> PreviewStatus {
+        let status = match (&self.pipeline, self.cfg.control.wind_preview) {
+            (Some(p), true) => p.preview(now, TS, &mut self.preview),
+            _ => {
+                self.preview = [0.0; N + 1];
+                PreviewStatus::Degraded(crate::wind::DegradedReason::NoData)
+            }
+        };
+        if !status.is_good() {
+            self.stats.degraded_preview_ticks += 1;
+        }
+        status
+    }
+
+    /// The shifted previous solution for one more period, if the budget allows.
+    fn shifted(&mut self, u: &mut [f64; NU]) -> bool {
+        self.fallback_run += 1;
+        if !self.have_plan || self.fallback_run > self.cfg.control.max_fallback_steps || self.plan_age + 1 >= N {
+            return false;
+        }
+        self.plan_age += 1;
+        *u = self.plan[self.plan_age];
+        self.stats.fallback_ticks += 1;
+        true
+    }
+
+    /// Flushes the log.
+    pub fn finish(&mut self) {
+        if let Some(log) = &mut self.log {
+            let _ = log.flush();
+        }
+    }
+}
+
+/// The preview status as a log word.
+pub fn preview_name(s: PreviewStatus) -> &'static str {
+    use crate::wind::DegradedReason as D;
+    match s {
+        PreviewStatus::Good => "good",
+        PreviewStatus::Degraded(D::NoData) => "no_data",
+        PreviewStatus::Degraded(D::Warmup) => "warmup",
+        PreviewStatus::Degraded(D::Stale) => "stale",
+        PreviewStatus::Degraded(D::Rejecting(_)) => "rejecting",
+        PreviewStatus::Degraded(D::Gap) => "gap",
+        PreviewStatus::Degraded(D::Stuck) => "stuck",
+        PreviewStatus::Degraded(D::InvalidRequest) => "invalid",
+    }
+}
+
+/// The shared inbox and a handler for [`Link::open`] that fills it.
+pub fn inbox_handler(
+    pitot_capacity: usize,
+) -> (Arc<Mutex<Inbox>>, impl FnMut(::mavlink::MavHeader, MavMessage, f64) + Send + 'static) {
+    let inbox = Arc::new(Mutex::new(Inbox::new(pitot_capacity)));
+    let shared = inbox.clone();
+    let handler = move |h: ::mavlink::MavHeader, m: MavMessage, t: f64| {
+        if let Ok(mut ib) = shared.lock() {
+            ib.on_message(&h, &m, t);
+        }
+    };
+    (inbox, handler)
+}
+
+/// Runs ticks every `Ts` from `epoch` until `duration` (s) has passed (forever with `None`);
+/// `status` is called after every tick.
+pub fn run(
+    flight: &mut Flight,
+    link: &Link,
+    inbox: &Mutex<Inbox>,
+    epoch: std::time::Instant,
+    duration: Option<f64>,
+    mut status: impl FnMut(&TickReport, &Flight, &LinkStats),
+) {
+    let period = std::time::Duration::from_secs_f64(TS);
+    let mut next = std::time::Instant::now();
+    loop {
+        let now_i = std::time::Instant::now();
+        if now_i < next {
+            std::thread::sleep(next - now_i);
+        } else if now_i - next > period {
+            // A whole period late: skip ahead rather than burst.
+            flight.stats.late_ticks += 1;
+            next = now_i;
+        }
+        let now = epoch.elapsed().as_secs_f64();
+        if duration.is_some_and(|d| now >= d) {
+            break;
+        }
+        let stats = link.stats();
+        let report = flight.tick(now, link, inbox, &stats);
+        status(&report, flight, &stats);
+        next += period;
+    }
+    flight.finish();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn heading_unwraps_to_within_pi_of_the_reference() {
+        let pi = std::f64::consts::PI;
+        assert!((unwrap_heading(-pi + 0.1, pi - 0.1) - (pi + 0.1)).abs() < 1e-12);
+        assert!((unwrap_heading(0.3, 0.0) - 0.3).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,120 @@
+//! What the receive thread leaves for the control loop: the latest telemetry, the pitot queue,
+//! the autopilot's mode and arming state, and the command acknowledgements.
+//!
+//! The link's handler calls [`Inbox::on_message`] for every admitted message (already filtered
+//! to the autopilot's ids); the loop locks the inbox once per tick, copies what it needs and
+//! drains the pitot queue. Fixed-size storage only: nothing here allocates after creation.
+
+use super::estimate::Telemetry;
+use super::offboard::AutopilotView;
+use super::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
+use crate::wind::PushSource;
+use ::mavlink::MavHeader;
+use ::mavlink::dialects::common::MavMessage;
+
+/// Acknowledgements kept between two ticks (older ones are overwritten).
+pub const ACK_RING: usize = 16;
+
+/// One `COMMAND_ACK`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Ack {
+    pub command: u32,
+    /// `MAV_RESULT`.
+    pub result: u8,
+}
+
+/// Telemetry messages whose arrival the loop tracks (for the interval requests).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Arrivals {
+    pub odometry: u64,
+    pub local_position: u64,
+    pub attitude: u64,
+    pub scaled_pressure: u64,
+}
+
+/// The receive side's shared state.
+#[derive(Debug, Clone)]
+pub struct Inbox {
+    pub telemetry: Telemetry,
+    pub pitot: PushSource,
+    pub autopilot: Option<AutopilotView>,
+    pub arrivals: Arrivals,
+    acks: [Ack; ACK_RING],
+    acks_total: u64,
+}
+
+impl Inbox {
+    pub fn new(pitot_capacity: usize) -> Inbox {
+        Inbox {
+            telemetry: Telemetry::default(),
+            pitot: PushSource::with_capacity(pitot_capacity),
+            autopilot: None,
+            arrivals: Arrivals::default(),
+            acks: [Ack::default(); ACK_RING],
+            acks_total: 0,
+        }
+    }
+
+    /// Acknowledgements received after the first `seen` (at most [`ACK_RING`]), and the new total.
+    pub fn acks_since(&self, seen: u64, out: &mut [Ack; ACK_RING]) -> (usize, u64) {
+        let new = (self.acks_total - seen.min(self.acks_total)).min(ACK_RING as u64) as usize;
+        for (k, slot) in out.iter_mut().take(new).enumerate() {
+            let idx = (self.acks_total - new as u64 + k as u64) as usize % ACK_RING;
+            *slot = self.acks[idx];
+        }
+        (new, self.acks_total)
+    }
+
+    /// One admitted message received at `t_rx`.
+    pub fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, t_rx: f64) {
+        match msg {
+            MavMessage::HEARTBEAT(h) => {
+                let base = h.base_mode.bits();
+                let mode = if base & MODE_FLAG_CUSTOM_MODE_ENABLED != 0 {
+                    Px4Mode::from_custom_mode(h.custom_mode)
+                } else {
+                    Px4Mode { main: 0, sub: 0 }
+                };
+                self.autopilot =
+                    Some(AutopilotView { mode, armed: base & MODE_FLAG_SAFETY_ARMED != 0, heartbeat_t: t_rx });
+            }
+            MavMessage::COMMAND_ACK(a) => {
+                self.acks[(self.acks_total % ACK_RING as u64) as usize] =
+                    Ack { command: a.command as u32, result: a.result as u8 };
+                self.acks_total += 1;
+            }
+            MavMessage::ODOMETRY(o) => {
+                let _ = self.telemetry.on_odometry(
+                    o.time_usec,
+                    o.frame_id as u8,
+                    o.child_frame_id as u8,
+                    [o.x, o.y, o.z],
+                    o.q,
+                    [o.vx, o.vy, o.vz],
+                    [o.rollspeed, o.pitchspeed, o.yawspeed],
+                    t_rx,
+                );
+                self.arrivals.odometry += 1;
+            }
+            MavMessage::LOCAL_POSITION_NED(p) => {
+                let _ = self.telemetry.on_local_position(p.time_boot_ms, [p.x, p.y, p.z], [p.vx, p.vy, p.vz], t_rx);
+                self.arrivals.local_position += 1;
+            }
+            MavMessage::ATTITUDE_QUATERNION(a) => {
+                let _ = self.telemetry.on_attitude_quaternion(
+                    a.time_boot_ms,
+                    [a.q1, a.q2, a.q3, a.q4],
+                    [a.rollspeed, a.pitchspeed, a.yawspeed],
+                    t_rx,
+                );
+                self.arrivals.attitude += 1;
+            }
+            MavMessage::SCALED_PRESSURE(p) => {
+                let t = self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
+                self.pitot.push_press_diff_hpa(t, f64::from(p.press_diff));
+                self.arrivals.scaled_pressure += 1;
+            }
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,492 @@
+//! The MAVLink link: transports, the receive thread, the admission gate, and sending.
+//!
+//! ```text
+//! datagram / stream bytes
+//!   -> frame decoder (mavlink crate: STX, length, CRC with CRC_EXTRA; garbage is skipped)
+//!   -> Gate: signature (when signing is on: unsigned, MAVLink 1 and wrongly signed dropped)
+//!          -> decode (unknown id or bad enum: dropped) -> identity (see Accept)
+//!   -> handler(header, message, t_rx)            t_rx: our monotonic receive stamp
+//! ```
+//!
+//! Transports: `udpin:HOST:PORT` (bind, reply to the address the accepted peer last sent
+//! from), `udpout:HOST:PORT` (send to it from an ephemeral port) are this module's own UDP, so
+//! that a datagram from a stranger (another port, wrong system id, garbage) can never redirect
+//! our replies; `tcpout:`, `tcpin:` and `serial:PATH:BAUD` go through the crate's connections
+//! (one peer each). Every dropped frame is counted in [`LinkStats`]; nothing in the receive path
+//! panics on any input, and the thread lives until the [`Link`] is dropped.
+
+use ::mavlink::dialects::common::{MavAutopilot, MavMessage};
+use ::mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavConnection, MavHeader, MavlinkVersion, Message};
+use std::io;
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::signing::SigningKey;
+
+/// Which senders the gate admits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accept {
+    /// Lock onto the first autopilot whose HEARTBEAT is heard (`autopilot` field not
+    /// `MAV_AUTOPILOT_INVALID`), and admit only its system and component id.
+    FirstAutopilot,
+    /// Admit only this system id, and this component id if given (else the first component of
+    /// that system whose heartbeat is an autopilot's).
+    Only { system: u8, component: Option<u8> },
+    /// Admit every sender (the simulated vehicle's side, like PX4 itself).
+    Any,
+}
+
+/// How to open a link.
+#[derive(Debug, Clone)]
+pub struct LinkOptions {
+    pub url: String,
+    /// Our system and component id.
+    pub own: (u8, u8),
+    pub accept: Accept,
+    pub signing: Option<SigningKey>,
+}
+
+/// Counters of the receive path.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// CRC-valid frames seen.
+    pub frames: u64,
+    pub accepted: u64,
+    /// From another system or component than the autopilot's.
+    pub other_system: u64,
+    /// Before an autopilot was heard (with `FirstAutopilot`).
+    pub before_autopilot: u64,
+    /// Signing on: unsigned MAVLink 2 or MAVLink 1 frames.
+    pub unsigned: u64,
+    /// Signing on: bad signature or replayed timestamp.
+    pub bad_signature: u64,
+    /// Unknown message id or a field the dialect cannot decode.
+    pub unparsable: u64,
+    /// Datagrams or reads that failed at the socket.
+    pub io_errors: u64,
+    /// Frames sent.
+    pub sent: u64,
+}
+
+/// A link that could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("--connect `{url}`: {reason}")]
+    Url { url: String, reason: String },
+    #[error("--connect `{url}`: {source}")]
+    Io { url: String, source: io::Error },
+}
+
+/// The admission rules and their counters (no I/O: tested on bytes).
+pub struct Gate {
+    accept: Accept,
+    locked: Option<(u8, u8)>,
+    signing: Option<::mavlink::SigningData>,
+    pub stats: LinkStats,
+}
+
+impl Gate {
+    pub fn new(accept: Accept, signing: Option<&SigningKey>) -> Gate {
+        let locked = match accept {
+            Accept::Only { system, component: Some(c) } => Some((system, c)),
+            _ => None,
+        };
+        Gate { accept, locked, signing: signing.map(SigningKey::signing_data), stats: LinkStats::default() }
+    }
+
+    /// The autopilot's `(system, component)` once known.
+    pub fn autopilot(&self) -> Option<(u8, u8)> {
+        self.locked
+    }
+
+    /// Decides on one CRC-valid frame.
+    pub fn admit(&mut self, raw: &MAVLinkMessageRaw) -> Option<(MavHeader, MavMessage)> {
+        self.stats.frames += 1;
+        if let Some(signing) = &self.signing {
+            match raw {
+                MAVLinkMessageRaw::V1(_) => {
+                    self.stats.unsigned += 1;
+                    return None;
+                }
+                MAVLinkMessageRaw::V2(m) => {
+                    if m.incompatibility_flags() & ::mavlink::consts::v2::IFLAG_SIGNED == 0 {
+                        self.stats.unsigned += 1;
+                        return None;
+                    }
+                    if !signing.verify_signature(m) {
+                        self.stats.bad_signature += 1;
+                        return None;
+                    }
+                }
+            }
+        }
+        let Ok(msg) = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) else {
+            self.stats.unparsable += 1;
+            return None;
+        };
+        let Ok(sys) = u8::try_from(raw.system_id()) else {
+            self.stats.other_system += 1;
+            return None;
+        };
+        let comp = raw.component_id();
+        let header = MavHeader { system_id: u32::from(sys), component_id: comp, sequence: raw.sequence() };
+        let is_autopilot_heartbeat =
+            matches!(&msg, MavMessage::HEARTBEAT(h) if h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID);
+        match (self.accept, self.locked) {
+            (Accept::Any, _) => {}
+            (_, Some(id)) if id == (sys, comp) => {}
+            (_, Some(_)) => {
+                self.stats.other_system += 1;
+                return None;
+            }
+            (Accept::Only { system, .. }, None) if system != sys => {
+                self.stats.other_system += 1;
+                return None;
+            }
+            (_, None) if is_autopilot_heartbeat => self.locked = Some((sys, comp)),
+            (_, None) => {
+                self.stats.before_autopilot += 1;
+                return None;
+            }
+        }
+        self.stats.accepted += 1;
+        Some((header, msg))
+    }
+
+    /// Decodes every frame in `bytes` (one datagram) and admits them, in order.
+    pub fn admit_datagram(&mut self, bytes: &[u8], mut f: impl FnMut(&mut Gate, MavHeader, MavMessage)) -> usize {
+        let mut reader = ::mavlink::MavlinkReader::new(bytes);
+        let mut n = 0;
+        while let Ok(raw) = reader.read_any_raw_message::<MavMessage>() {
+            if let Some((h, m)) = self.admit(&raw) {
+                n += 1;
+                f(self, h, m);
+            }
+        }
+        n
+    }
+}
+
+enum Transport {
+    Udp { socket: UdpSocket, peer: Mutex<Option<SocketAddr>>, learn_peer: bool },
+    Crate(Box<dyn MavConnection<MavMessage> + Send + Sync>),
+}
+
+/// An open link: send from any thread; received messages go to the handler on the link's
+/// receive thread.
+pub struct Link {
+    transport: Arc<Transport>,
+    gate: Arc<Mutex<Gate>>,
+    signing: Option<Arc<::mavlink::SigningData>>,
+    own: (u8, u8),
+    sequence: AtomicU8,
+    stop: Arc<AtomicBool>,
+    sent: std::sync::atomic::AtomicU64,
+    send_errors: std::sync::atomic::AtomicU64,
+}
+
+fn resolve(url: &str, rest: &str) -> Result<SocketAddr, LinkError> {
+    rest.to_socket_addrs()
+        .map_err(|e| LinkError::Url { url: url.to_string(), reason: format!("address `{rest}`: {e}") })?
+        .next()
+        .ok_or_else(|| LinkError::Url { url: url.to_string(), reason: format!("address `{rest}` resolves to nothing") })
+}
+
+impl Link {
+    /// Opens the link and starts its receive thread; `handler` gets every admitted message with
+    /// its receive time (s since `epoch`).
+    pub fn open(
+        opts: &LinkOptions,
+        epoch: Instant,
+        mut handler: impl FnMut(MavHeader, MavMessage, f64) + Send + 'static,
+    ) -> Result<Link, LinkError> {
+        let url = opts.url.as_str();
+        let (scheme, rest) = url.split_once(':').ok_or_else(|| LinkError::Url {
+            url: url.to_string(),
+            reason: "expected SCHEME:ADDRESS (udpin:, udpout:, tcpin:, tcpout:, serial:)".into(),
+        })?;
+        let io_err = |source| LinkError::Io { url: url.to_string(), source };
+        let transport = match scheme {
+            "udpin" | "udp" => {
+                let addr = resolve(url, rest)?;
+                let socket = UdpSocket::bind(addr).map_err(io_err)?;
+                Transport::Udp { socket, peer: Mutex::new(None), learn_peer: true }
+            }
+            "udpout" => {
+                let addr = resolve(url, rest)?;
+                let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" }.parse().expect("literal");
+                let socket = UdpSocket::bind(bind).map_err(io_err)?;
+                Transport::Udp { socket, peer: Mutex::new(Some(addr)), learn_peer: false }
+            }
+            "tcpin" | "tcpout" | "serial" => {
+                let mut conn = ::mavlink::connect::<MavMessage>(url).map_err(io_err)?;
+                conn.set_protocol_version(MavlinkVersion::V2);
+                conn.set_allow_recv_any_version(true);
+                Transport::Crate(Box::new(conn))
+            }
+            other => {
+                return Err(LinkError::Url {
+                    url: url.to_string(),
+                    reason: format!("unknown scheme `{other}` (udpin, udpout, tcpin, tcpout, serial)"),
+                });
+            }
+        };
+        if let Transport::Udp { socket, .. } = &transport {
+            socket.set_read_timeout(Some(Duration::from_millis(100))).map_err(io_err)?;
+        }
+        let transport = Arc::new(transport);
+        let gate = Arc::new(Mutex::new(Gate::new(opts.accept, opts.signing.as_ref())));
+        let stop = Arc::new(AtomicBool::new(false));
+        {
+            let (transport, gate, stop) = (transport.clone(), gate.clone(), stop.clone());
+            std::thread::Builder::new()
+                .name("mavlink-rx".into())
+                .spawn(move || receive_loop(&transport, &gate, &stop, epoch, &mut handler))
+                .map_err(io_err)?;
+        }
+        Ok(Link {
+            transport,
+            gate,
+            signing: opts.signing.as_ref().map(|k| Arc::new(k.signing_data())),
+            own: opts.own,
+            sequence: AtomicU8::new(0),
+            stop,
+            sent: 0.into(),
+            send_errors: 0.into(),
+        })
+    }
+
+    /// The receive counters (and frames sent).
+    pub fn stats(&self) -> LinkStats {
+        let mut s = self.gate.lock().map(|g| g.stats).unwrap_or_default();
+        s.sent = self.sent.load(Ordering::Relaxed);
+        s.io_errors += self.send_errors.load(Ordering::Relaxed);
+        s
+    }
+
+    /// The autopilot's ids once the gate has locked onto it.
+    pub fn autopilot(&self) -> Option<(u8, u8)> {
+        self.gate.lock().ok().and_then(|g| g.autopilot())
+    }
+
+    /// Whether a UDP `udpin` link knows where to send yet (always true for other transports).
+    pub fn has_peer(&self) -> bool {
+        match &*self.transport {
+            Transport::Udp { peer, .. } => peer.lock().map(|p| p.is_some()).unwrap_or(false),
+            Transport::Crate(_) => true,
+        }
+    }
+
+    /// Sends one message as MAVLink 2 (signed when signing is on). A link with no peer yet
+    /// drops it and returns `Ok(false)`.
+    pub fn send(&self, msg: &MavMessage) -> io::Result<bool> {
+        let header = MavHeader {
+            system_id: u32::from(self.own.0),
+            component_id: self.own.1,
+            sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
+        };
+        let mut raw = MAVLinkV2MessageRaw::new();
+        match &self.signing {
+            Some(s) => {
+                raw.serialize_message_for_signing(header, msg);
+                s.sign_message(&mut raw);
+            }
+            None => raw.serialize_message(header, msg),
+        }
+        let result = match &*self.transport {
+            Transport::Udp { socket, peer, .. } => {
+                let dest = peer.lock().ok().and_then(|p| *p);
+                match dest {
+                    Some(d) => socket.send_to(raw.raw_bytes(), d).map(|_| true),
+                    None => Ok(false),
+                }
+            }
+            Transport::Crate(conn) => {
+                conn.send_raw(&MAVLinkMessageRaw::V2(raw)).map(|_| true).map_err(|e| io::Error::other(e.to_string()))
+            }
+        };
+        match &result {
+            Ok(true) => {
+                self.sent.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(false) => {}
+            Err(_) => {
+                self.send_errors.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        result
+    }
+
+    /// The local address of a UDP link (for tests and logs).
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match &*self.transport {
+            Transport::Udp { socket, .. } => socket.local_addr().ok(),
+            Transport::Crate(_) => None,
+        }
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+fn receive_loop(
+    transport: &Transport,
+    gate: &Mutex<Gate>,
+    stop: &AtomicBool,
+    epoch: Instant,
+    handler: &mut dyn FnMut(MavHeader, MavMessage, f64),
+) {
+    let mut buf = vec![0u8; 65536];
+    while !stop.load(Ordering::Relaxed) {
+        match transport {
+            Transport::Udp { socket, peer, learn_peer } => {
+                let (n, from) = match socket.recv_from(&mut buf) {
+                    Ok(r) => r,
+                    Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => continue,
+                    Err(_) => {
+                        if let Ok(mut g) = gate.lock() {
+                            g.stats.io_errors += 1;
+                        }
+                        std::thread::sleep(Duration::from_millis(10));
+                        continue;
+                    }
+                };
+                let t_rx = epoch.elapsed().as_secs_f64();
+                let Ok(mut g) = gate.lock() else { return };
+                let admitted = g.admit_datagram(&buf[..n], |_, h, m| handler(h, m, t_rx));
+                // Replies go where accepted traffic comes from, never where a stranger sent from.
+                if *learn_peer
+                    && admitted > 0
+                    && let Ok(mut p) = peer.lock()
+                {
+                    *p = Some(from);
+                }
+            }
+            Transport::Crate(conn) => match conn.recv_raw() {
+                Ok(raw) => {
+                    let t_rx = epoch.elapsed().as_secs_f64();
+                    let Ok(mut g) = gate.lock() else { return };
+                    if let Some((h, m)) = g.admit(&raw) {
+                        handler(h, m, t_rx);
+                    }
+                }
+                Err(_) => {
+                    if let Ok(mut g) = gate.lock() {
+                        g.stats.io_errors += 1;
+                    }
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ::mavlink::dialects::common::{HEARTBEAT_DATA, MavModeFlag, MavState, MavType, SCALED_PRESSURE_DATA};
+
+    fn frame(sys: u8, comp: u8, msg: &MavMessage, signer: Option<&::mavlink::SigningData>) -> Vec<u8> {
+        let header = MavHeader { system_id: u32::from(sys), component_id: comp, sequence: 0 };
+        let mut raw = MAVLinkV2MessageRaw::new();
+        match signer {
+            Some(s) => {
+                raw.serialize_message_for_signing(header, msg);
+                s.sign_message(&mut raw);
+            }
+            None => raw.serialize_message(header, msg),
+        }
+        raw.raw_bytes().to_vec()
+    }
+
+    fn heartbeat(autopilot: MavAutopilot) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn pressure() -> MavMessage {
+        MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA { time_boot_ms: 1, ..Default::default() })
+    }
+
+    fn count(g: &mut Gate, bytes: &[u8]) -> usize {
+        g.admit_datagram(bytes, |_, _, _| {})
+    }
+
+    #[test]
+    fn locks_onto_the_first_autopilot_and_ignores_other_systems() {
+        let mut g = Gate::new(Accept::FirstAutopilot, None);
+        let px4 = MavAutopilot::MAV_AUTOPILOT_PX4;
+        assert_eq!(count(&mut g, &frame(1, 1, &pressure(), None)), 0);
+        assert_eq!(g.stats.before_autopilot, 1);
+        // A GCS-like heartbeat (autopilot INVALID) does not lock.
+        assert_eq!(count(&mut g, &frame(255, 190, &heartbeat(MavAutopilot::MAV_AUTOPILOT_INVALID), None)), 0);
+        assert_eq!(count(&mut g, &frame(1, 1, &heartbeat(px4), None)), 1);
+        assert_eq!(g.autopilot(), Some((1, 1)));
+        assert_eq!(count(&mut g, &frame(1, 1, &pressure(), None)), 1);
+        assert_eq!(count(&mut g, &frame(42, 1, &heartbeat(px4), None)), 0);
+        assert_eq!(count(&mut g, &frame(1, 2, &pressure(), None)), 0);
+        assert_eq!(g.stats.other_system, 2);
+
+        let mut only = Gate::new(Accept::Only { system: 7, component: None }, None);
+        assert_eq!(count(&mut only, &frame(1, 1, &heartbeat(px4), None)), 0);
+        assert_eq!(count(&mut only, &frame(7, 1, &heartbeat(px4), None)), 1);
+        assert_eq!(only.autopilot(), Some((7, 1)));
+    }
+
+    #[test]
+    fn with_signing_unsigned_and_wrongly_signed_frames_are_dropped_and_counted() {
+        let key = SigningKey { secret: [9; 32], link_id: 0 };
+        let signer = key.signing_data();
+        let wrong = SigningKey { secret: [8; 32], link_id: 0 }.signing_data();
+        let mut g = Gate::new(Accept::FirstAutopilot, Some(&key));
+        let hb = heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4);
+        assert_eq!(count(&mut g, &frame(1, 1, &hb, None)), 0);
+        assert_eq!(count(&mut g, &frame(1, 1, &hb, Some(&wrong))), 0);
+        assert_eq!((g.stats.unsigned, g.stats.bad_signature), (1, 1));
+        assert_eq!(count(&mut g, &frame(1, 1, &hb, Some(&signer))), 1);
+        // A replay of a signed frame (same timestamp) is refused.
+        let signed = frame(1, 1, &pressure(), Some(&signer));
+        assert_eq!(count(&mut g, &signed), 1);
+        assert_eq!(count(&mut g, &signed), 0);
+        assert_eq!(g.stats.bad_signature, 2);
+    }
+
+    #[test]
+    fn garbage_truncated_and_corrupted_frames_never_reach_the_handler() {
+        let mut g = Gate::new(Accept::Any, None);
+        let good = frame(1, 1, &heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4), None);
+        assert_eq!(count(&mut g, &good[..good.len() - 3]), 0);
+        let mut bad_crc = good.clone();
+        let last = bad_crc.len() - 1;
+        bad_crc[last] ^= 0xff;
+        assert_eq!(count(&mut g, &bad_crc), 0);
+        let mut x: u64 = 0x9e3779b97f4a7c15;
+        for len in 0..2000 {
+            let bytes: Vec<u8> = (0..len % 300)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    if x.is_multiple_of(5) { 0xfd } else { x as u8 }
+                })
+                .collect();
+            count(&mut g, &bytes);
+        }
+        // Two good frames back to back in one datagram, after garbage, are both found.
+        let mut two = vec![0xfd, 0x09, 0x00];
+        two.extend_from_slice(&good);
+        two.extend_from_slice(&good);
+        assert_eq!(count(&mut g, &two), 2);
+    }
+}

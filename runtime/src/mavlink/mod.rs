@@ -1,0 +1,65 @@
+//! The PX4 offboard link: everything `windmpc fly` does on MAVLink.
+//!
+//! # What this module owns
+//!
+//! - [`link`]: transports (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`, `serial:`), the receive
+//!   thread, the admission [`link::Gate`] (autopilot identity, MAVLink 2 signing) and sending;
+//! - [`signing`]: signing key files;
+//! - [`inbox`]: what the receive thread leaves for the loop (telemetry, pitot queue, mode, acks);
+//! - [`clock`]: the autopilot-to-our-clock alignment (receive stamps, sliding minimum);
+//! - [`estimate`]: the state from `ODOMETRY` or `LOCAL_POSITION_NED` + `ATTITUDE_QUATERNION`;
+//! - [`px4`]: PX4 custom modes and the `DO_SET_MODE` parameters;
+//! - [`offboard`]: PX4's offboard sequence as a pure state machine;
+//! - [`setpoint`]: the thrust model and `SET_ATTITUDE_TARGET`;
+//! - [`flight`]: the control loop at the model's rate, fallbacks, deadline monitor;
+//! - [`flight_log`]: the CSV flight log; [`config`]: the `fly` config file.
+//!
+//! # Data flow
+//!
+//! ```text
+//! autopilot --MAVLink--> link rx thread: frame -> Gate (signature, identity) -> Inbox
+//!    HEARTBEAT -> mode, armed      COMMAND_ACK -> acks      SCALED_PRESSURE -> pitot queue
+//!    ODOMETRY | LOCAL_POSITION_NED + ATTITUDE_QUATERNION -> Telemetry (ClockMap times)
+//! control thread, every Ts: Inbox -> state estimate (stale?) -> wind pipeline -> preview
+//!    -> Offboard machine -> Controller (feedback) -> RateSetpoint -> SET_ATTITUDE_TARGET
+//!    -> requests (DO_SET_MODE, ARM, SET_MESSAGE_INTERVAL), HEARTBEAT 1 Hz, log row
+//! ```
+//!
+//! # Invariants
+//!
+//! - Only frames from the autopilot's system/component id (configured, or the first autopilot
+//!   heard) reach the inbox; with signing on, only validly signed MAVLink 2 frames. Every other
+//!   frame is dropped and counted ([`link::LinkStats`]). On `udpin`, replies go to the address
+//!   admitted traffic came from, so strangers cannot redirect our setpoints.
+//! - Setpoints flow only while the [`offboard::Offboard`] machine says so: never before the
+//!   autopilot is heard, never after the pilot leaves OFFBOARD (stopped on the first tick that
+//!   sees the heartbeat) or after a hand-over.
+//! - The thrust sent is in `[thrust.min, thrust.max]` within `[0, 1]`; rates are finite.
+//! - No tick allocates; no input on the link can make a tick panic.
+//!
+//! # Bad input, and the answer to each
+//!
+//! | input | answer |
+//! | --- | --- |
+//! | random bytes, truncated frame, wrong CRC | skipped by the frame decoder, never decoded |
+//! | unknown message id, undecodable enum | `unparsable`, dropped |
+//! | another system/component id | `other_system`, dropped |
+//! | signing on: unsigned / MAVLink 1 / bad signature / replay | `unsigned` / `bad_signature`, dropped |
+//! | telemetry with NaN, bad quaternion, unknown frame | rejected, the previous state is kept |
+//! | state older than `telemetry.state_timeout` | stale: shifted previous solution, then hand-over |
+//! | solver failure | shifted previous solution for `max_fallback_steps`, then hand-over |
+//! | degraded preview | zero preview (the wind-unaware MPC) |
+//! | no heartbeat for `heartbeat_timeout` | setpoints stop; the sequence restarts when it is back |
+//! | DO_SET_MODE / ARM rejected | retried every `retry_interval`, at most `max_requests`, then passive |
+
+pub mod clock;
+pub mod config;
+pub mod estimate;
+pub mod flight;
+pub mod flight_log;
+pub mod inbox;
+pub mod link;
+pub mod offboard;
+pub mod px4;
+pub mod setpoint;
+pub mod signing;

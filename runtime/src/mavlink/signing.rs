@@ -1,0 +1,73 @@
+//! MAVLink 2 message signing keys (<https://mavlink.io/en/guide/message_signing.html>).
+//!
+//! A key file holds the 32-byte secret either as 64 hexadecimal digits (whitespace around them
+//! is ignored) or as exactly 32 raw bytes. The signature arithmetic is the `mavlink` crate's
+//! ([`mavlink::SigningData`]): SHA-256 over key, header, payload, CRC, link id and timestamp, a
+//! per-stream timestamp that must increase (replays are rejected).
+
+use std::path::{Path, PathBuf};
+
+/// A signing secret and the link id our signatures carry.
+#[derive(Clone, PartialEq, Eq)]
+pub struct SigningKey {
+    pub secret: [u8; 32],
+    pub link_id: u8,
+}
+
+impl std::fmt::Debug for SigningKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "SigningKey {{ secret: <32 bytes>, link_id: {} }}", self.link_id)
+    }
+}
+
+/// A key file that could not be used.
+#[derive(Debug, thiserror::Error)]
+#[error("signing key file {}: {reason}", path.display())]
+pub struct KeyFileError {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+impl SigningKey {
+    /// Reads a key file (64 hex digits or 32 raw bytes).
+    pub fn load(path: &Path, link_id: u8) -> Result<SigningKey, KeyFileError> {
+        let err = |reason: String| KeyFileError { path: path.to_path_buf(), reason };
+        let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
+        SigningKey::parse(&bytes, link_id).map_err(err)
+    }
+
+    /// Parses a key file's contents.
+    pub fn parse(bytes: &[u8], link_id: u8) -> Result<SigningKey, String> {
+        let text = std::str::from_utf8(bytes).ok().map(str::trim);
+        let secret = match text {
+            Some(t) if t.len() == 64 && t.bytes().all(|b| b.is_ascii_hexdigit()) => {
+                std::array::from_fn(|i| u8::from_str_radix(&t[2 * i..2 * i + 2], 16).unwrap_or(0))
+            }
+            _ if bytes.len() == 32 => std::array::from_fn(|i| bytes[i]),
+            _ => {
+                return Err(format!("expected 64 hexadecimal digits or 32 raw bytes, found {} bytes", bytes.len()));
+            }
+        };
+        Ok(SigningKey { secret, link_id })
+    }
+
+    /// The crate's signing state: sign what we send, accept only valid signatures.
+    pub fn signing_data(&self) -> mavlink::SigningData {
+        mavlink::SigningData::from_config(mavlink::SigningConfig::new(self.secret, self.link_id, true, false))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_and_raw_key_files_parse_and_others_are_refused() {
+        let hex = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff\n";
+        let k = SigningKey::parse(hex.as_bytes(), 3).unwrap();
+        assert_eq!(k.secret[1], 0x11);
+        assert_eq!(k.secret[31], 0xff);
+        assert_eq!(SigningKey::parse(&[7u8; 32], 0).unwrap().secret, [7u8; 32]);
+        assert!(SigningKey::parse(b"short", 0).unwrap_err().contains("5 bytes"));
+    }
+}

@@ -1,0 +1,107 @@
+//! Interop: `windmpc fly` against a PX4 autopilot played by pymavlink (not our MAVLink code),
+//! over UDP loopback (`tests/interop/px4_autopilot.py`).
+//!
+//! Checked from the autopilot's side: every frame decodes with a valid CRC; fly heartbeats as an
+//! onboard controller; it asks for telemetry with SET_MESSAGE_INTERVAL; setpoints are
+//! SET_ATTITUDE_TARGET with type_mask 128 (rates + thrust), finite rates within the model's
+//! bounds, thrust in [0, 1], addressed to the autopilot; the offboard sequence is PX4's (setpoints
+//! for more than a second, then DO_SET_MODE with param1 = 1, param2 = 6; no arming by default);
+//! and a position offset makes the vehicle command the rates that push it back (north -> nose up,
+//! east -> roll left, down -> more thrust). Skipped, loudly, when python3 or pymavlink is missing
+//! outside CI; in CI (`CI` set) a missing pymavlink fails the test.
+use std::process::{Command, Stdio};
+
+fn pymavlink_available() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import pymavlink"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(std::env::var_os("CI").is_none(), "CI must have python3 with pymavlink (.ci/run installs it)");
+        eprintln!(
+            "\n!!!!! SKIPPED: python3 with pymavlink not found; `pip install pymavlink` to run the interop test !!!!!\n"
+        );
+    }
+    ok
+}
+
+fn script() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/interop/px4_autopilot.py")
+}
+
+#[test]
+fn fly_speaks_px4_offboard_to_pymavlink() {
+    if !pymavlink_available() {
+        return;
+    }
+    let port = 24541;
+    let dir = std::env::temp_dir().join(format!("windmpc-pymavlink-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("flight.csv");
+    let fly = Command::new(env!("CARGO_BIN_EXE_windmpc"))
+        .args(["fly", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", "13"])
+        .arg("--log")
+        .arg(&log)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out =
+        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "12"]).output().unwrap();
+    let fly_out = fly.wait_with_output().unwrap();
+    let fly_err = String::from_utf8_lossy(&fly_out.stderr);
+    assert!(out.status.success(), "autopilot script failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(fly_out.status.success(), "fly failed:\n{fly_err}");
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    eprintln!("report: {rep}");
+
+    assert_eq!(rep["bad_frames"], 0, "frames pymavlink could not decode (CRC)");
+    assert!(rep["fly_heartbeats"].as_u64().unwrap() >= 10, "about 1 Hz heartbeat over 12 s");
+    assert!(rep["fly_heartbeat_types"].as_array().unwrap().iter().all(|t| t == 18), "MAV_TYPE_ONBOARD_CONTROLLER");
+    let requested: Vec<u64> =
+        rep["interval_requests"].as_array().unwrap().iter().map(|r| r[0].as_f64().unwrap() as u64).collect();
+    for id in [32, 31, 29] {
+        assert!(requested.contains(&id), "SET_MESSAGE_INTERVAL for message {id}: {requested:?}");
+    }
+    assert_eq!(rep["type_masks"], serde_json::json!([128]));
+    assert_eq!(rep["targets"], serde_json::json!([[1, 1]]));
+    assert_eq!(rep["rates_finite"], true);
+    let (tmin, tmax) = (rep["thrust_min"].as_f64().unwrap(), rep["thrust_max"].as_f64().unwrap());
+    assert!((0.0..=1.0).contains(&tmin) && (0.0..=1.0).contains(&tmax), "thrust {tmin}..{tmax}");
+    assert!(rep["max_abs_rate"].as_f64().unwrap() <= 3.0 + 1e-6, "rates within the model's bounds");
+    // 30 Hz setpoints, within 15 % (the script stamps receive times; a count, not a timing claim).
+    let rate = rep["setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate - 30.0).abs() < 4.5, "setpoint rate {rate} Hz");
+
+    // PX4's order: stream, then DO_SET_MODE(1, 6); the first request came after > 1 s of setpoints.
+    let modes = rep["set_mode"].as_array().unwrap();
+    assert!(!modes.is_empty(), "no DO_SET_MODE");
+    let first = &modes[0];
+    assert_eq!((first["p1"].as_f64().unwrap() as u32) & 1, 1, "custom-mode flag in param1");
+    assert_eq!(first["p2"].as_f64().unwrap(), 6.0, "main mode number in param2, not the packed word");
+    assert_eq!(first["streamed"], true, "setpoints streamed > 1 s before the switch");
+    assert!(rep["offboard_t"].is_number(), "offboard entered");
+    assert_eq!(rep["arm_commands"], 0, "no arming unless configured");
+
+    // Offsets: 0.5 m north -> nose up (positive pitch rate), east -> roll left, down -> more thrust.
+    let w = &rep["windows"];
+    let base = &w["baseline"];
+    assert!(base["n"].as_u64().unwrap() >= 20);
+    assert!((base["thrust"].as_f64().unwrap() - 0.5).abs() < 0.02, "hover throttle at the reference: {base}");
+    assert!(base["pitch_rate"].as_f64().unwrap().abs() < 0.05 && base["roll_rate"].as_f64().unwrap().abs() < 0.05);
+    let north = w["north"]["pitch_rate"].as_f64().unwrap();
+    let east = w["east"]["roll_rate"].as_f64().unwrap();
+    let down = w["down"]["thrust"].as_f64().unwrap();
+    assert!(north > 0.1, "north offset -> pitch up to push back south, got {north} rad/s");
+    assert!(east < -0.1, "east offset -> roll left to push back west, got {east} rad/s");
+    assert!(down > base["thrust"].as_f64().unwrap() + 0.02, "down offset -> more thrust, got {down}");
+
+    // fly's own log: time first, and it reached offboard.
+    let csv = std::fs::read_to_string(&log).unwrap();
+    assert!(csv.starts_with("t,phase,"));
+    assert!(csv.lines().any(|l| l.split(',').nth(1) == Some("offboard")));
+    assert!(fly_err.contains("offboard entered"), "{fly_err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
