@@ -2,5 +2,6 @@
 pub mod bench;
 pub mod fly;
 pub mod pitot;
+#[cfg(feature = "simulator")]
 pub mod sim;
 pub mod solve;
