@@ -65,6 +65,7 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
     for id in [32, 31, 29] {
         assert!(requested.contains(&id), "SET_MESSAGE_INTERVAL for message {id}: {requested:?}");
     }
+    assert!(rep["param_requests"].as_array().unwrap().iter().any(|p| p == "MPC_THR_HOVER"), "reads the hover throttle");
     assert_eq!(rep["type_masks"], serde_json::json!([128]));
     assert_eq!(rep["targets"], serde_json::json!([[1, 1]]));
     assert_eq!(rep["rates_finite"], true);

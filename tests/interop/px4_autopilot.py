@@ -70,6 +70,7 @@ def main():
         "fly_heartbeat_types": [],
         "windows": {},
         "setpoint_times": [],
+        "param_requests": [],
     }
     # After offboard: (start, end, name, offset NED) relative to the offboard time.
     plan = [
@@ -146,6 +147,11 @@ def main():
             name, _ = offset_now()
             if name is not None:
                 samples[name].append(rates + [m.thrust])
+        elif mt == "PARAM_REQUEST_READ":
+            pid = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+            rep["param_requests"].append(pid)
+            if pid == "MPC_THR_HOVER":
+                conn.mav.param_value_send(b"MPC_THR_HOVER", 0.5, mavlink2.MAV_PARAM_TYPE_REAL32, 1, 0)
         elif mt == "COMMAND_LONG":
             result = mavlink2.MAV_RESULT_ACCEPTED
             if m.command == mavlink2.MAV_CMD_DO_SET_MODE:

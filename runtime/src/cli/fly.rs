@@ -106,13 +106,13 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
     };
     let link = Link::open(&opts, epoch, handler)?;
     eprintln!(
-        "fly: {} ({}), model {}, log {}, signing {}, thrust hover {:.3} curve {:.2}, {} Hz",
+        "fly: {} ({}), model {}, log {}, signing {}, thrust hover {} curve {:.2}, {} Hz",
         args.connect,
         config_name.display(),
         model_file.display(),
         log_path.display(),
         if signing.is_some() { "on" } else { "off" },
-        cfg.thrust.hover_throttle,
+        cfg.thrust.hover_throttle.map_or("from MPC_THR_HOVER".to_string(), |h| format!("{h:.3}")),
         cfg.thrust.curve,
         (1.0 / mpc_generated::generated::TS).round()
     );
@@ -156,6 +156,10 @@ fn event_text(e: Event, r: &TickReport) -> String {
         Event::PilotTookOver(m) => format!("pilot took over (mode {}): setpoints stopped", m.name()),
         Event::HandedOver(m) => {
             format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
+        }
+        Event::HoverThrottle(h, true) => format!("hover throttle {h:.3} (the autopilot's MPC_THR_HOVER)"),
+        Event::HoverThrottle(h, false) => {
+            format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
         }
         Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
     }

@@ -32,7 +32,7 @@
 //! handover_mode = "hold"          # "hold", "position", "land"
 //!
 //! [thrust]                        # normalized thrust model (see setpoint.rs)
-//! hover_throttle = 0.5            # PX4 MPC_THR_HOVER
+//! hover_throttle = 0.5            # absent: PX4's MPC_THR_HOVER, read from the autopilot (0.5 if it never answers)
 //! curve = 0.0                     # PX4 THR_MDL_FAC
 //! min = 0.0
 //! max = 1.0
@@ -49,6 +49,36 @@
 use super::estimate::StateSource;
 use super::offboard::OffboardConfig;
 use super::setpoint::ThrustModel;
+
+/// The `[thrust]` table: the thrust model, with the hover throttle optional.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ThrustSection {
+    /// `None`: read PX4's `MPC_THR_HOVER` from the autopilot.
+    pub hover_throttle: Option<f64>,
+    pub curve: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Default for ThrustSection {
+    fn default() -> Self {
+        let m = ThrustModel::default();
+        ThrustSection { hover_throttle: None, curve: m.curve, min: m.min, max: m.max }
+    }
+}
+
+impl ThrustSection {
+    /// The model with `hover` where the file gives no hover throttle.
+    pub fn model(&self, hover: f64) -> ThrustModel {
+        ThrustModel {
+            hover_throttle: self.hover_throttle.unwrap_or(hover),
+            curve: self.curve,
+            min: self.min,
+            max: self.max,
+        }
+    }
+}
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -61,7 +91,7 @@ pub struct FlyConfig {
     pub signing: Option<SigningSection>,
     pub telemetry: Telemetry,
     pub offboard: OffboardConfig,
-    pub thrust: ThrustModel,
+    pub thrust: ThrustSection,
     pub control: Control,
 }
 
@@ -215,7 +245,10 @@ impl FlyConfig {
                 &format!("must be <= N = {} (the shifted solution runs out)", mpc_generated::N),
             ));
         }
-        self.thrust.check().map_err(|(name, v, rule)| field(&format!("thrust.{name}"), v, rule))?;
+        self.thrust
+            .model(ThrustModel::default().hover_throttle)
+            .check()
+            .map_err(|(name, v, rule)| field(&format!("thrust.{name}"), v, rule))?;
         if self.telemetry.pitot == PitotSource::I2c && !cfg!(feature = "i2c") {
             return Err(ConfigError::Field {
                 file: file.into(),
@@ -238,7 +271,7 @@ mod tests {
         assert_eq!(FlyConfig::parse("", f).unwrap(), FlyConfig::default());
         let c =
             FlyConfig::parse("[thrust]\nhover_throttle = 0.62\n[offboard]\nhandover_mode = \"position\"\n", f).unwrap();
-        assert_eq!(c.thrust.hover_throttle, 0.62);
+        assert_eq!(c.thrust.hover_throttle, Some(0.62));
         let e = FlyConfig::parse("[thrust]\nhover_throttle = 1.5\n", f).unwrap_err().to_string();
         assert!(e.contains("fly.toml") && e.contains("thrust.hover_throttle") && e.contains("1.5"), "{e}");
         let e = FlyConfig::parse("[thrust]\nhover = 0.5\n", f).unwrap_err().to_string();

@@ -25,11 +25,12 @@ use super::inbox::{ACK_RING, Ack, Inbox};
 use super::link::{Link, LinkStats};
 use super::offboard::{Decision, Event, Offboard, Phase, Request};
 use super::px4::{self, Px4Mode};
-use super::setpoint::RateSetpoint;
+use super::setpoint::{RateSetpoint, ThrustModel};
 use crate::control::Controller;
 use crate::wind::{Attitude, Pipeline, PreviewStatus};
 use ::mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    PARAM_REQUEST_READ_DATA,
 };
 use mpc_generated::generated::TS;
 use mpc_generated::{N, NU, NX, Params};
@@ -80,6 +81,10 @@ pub struct Flight {
     cfg: FlyConfig,
     params: Params,
     weight: f64,
+    thrust: ThrustModel,
+    hover_known: bool,
+    hover_requests: u32,
+    next_hover_request: f64,
     controller: Controller,
     pipeline: Option<Pipeline>,
     offboard: Offboard,
@@ -126,6 +131,10 @@ impl Flight {
         let hover = params.u_hover();
         Flight {
             weight: hover[0],
+            thrust: cfg.thrust.model(ThrustModel::default().hover_throttle),
+            hover_known: cfg.thrust.hover_throttle.is_some(),
+            hover_requests: 0,
+            next_hover_request: 0.0,
             controller: Controller::new(params, [0.0; NX]),
             params,
             pipeline,
@@ -221,7 +230,7 @@ impl Flight {
         self.stats.ticks += 1;
         let tick_start = std::time::Instant::now();
         // 1. Snapshot.
-        let (estimate, autopilot, arrivals, n_acks) = {
+        let (estimate, autopilot, arrivals, n_acks, hover_param) = {
             let Ok(mut ib) = inbox.lock() else {
                 return self.idle_report(now);
             };
@@ -238,7 +247,7 @@ impl Flight {
             }
             let (n, total) = ib.acks_since(self.acks_seen, &mut self.acks);
             self.acks_seen = total;
-            (est, ib.autopilot, ib.arrivals, n)
+            (est, ib.autopilot, ib.arrivals, n, ib.hover_throttle)
         };
         let mut rejected = false;
         for a in &self.acks[..n_acks] {
@@ -252,6 +261,29 @@ impl Flight {
             }
         }
         let target = link.autopilot().unwrap_or((1, 1));
+        let mut hover_event = None;
+        if !self.hover_known {
+            if let Some(h) = hover_param {
+                self.thrust.hover_throttle = h;
+                self.hover_known = true;
+                hover_event = Some(Event::HoverThrottle(h, true));
+            } else if self.hover_requests >= self.cfg.offboard.max_requests && now >= self.next_hover_request {
+                self.hover_known = true;
+                hover_event = Some(Event::HoverThrottle(self.thrust.hover_throttle, false));
+            } else if autopilot.is_some() && now >= self.next_hover_request {
+                self.hover_requests += 1;
+                self.next_hover_request = now + self.cfg.offboard.retry_interval;
+                Self::send(
+                    link,
+                    &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                        param_index: -1,
+                        target_system: target.0,
+                        target_component: target.1,
+                        param_id: super::inbox::HOVER_PARAM.into(),
+                    }),
+                );
+            }
+        }
 
         // 2.-3. Feedback (when the sequence is past waiting), then the offboard decision.
         let phase = self.offboard.phase();
@@ -269,7 +301,7 @@ impl Flight {
         let mut solver_status = "none";
         let mut u = [f64::NAN; NU];
         let mut have_u = false;
-        if !passive {
+        if !passive && self.hover_known {
             match &estimate {
                 Ok(s) => {
                     if !active {
@@ -304,7 +336,7 @@ impl Flight {
         let mut d: Decision = self.offboard.update(now, autopilot, rejected, have_u);
         let in_control_phase =
             matches!(self.offboard.phase(), Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. });
-        if !have_u && !passive && in_control_phase {
+        if !have_u && !passive && in_control_phase && self.hover_known {
             let h = self.offboard.hand_over(now);
             self.stats.handovers += 1;
             d = Decision { event: h.event.or(d.event), request: h.request, stream: false, in_control: false };
@@ -318,7 +350,7 @@ impl Flight {
         // 4. Send.
         let mut setpoint = None;
         if d.stream && have_u {
-            let sp = RateSetpoint::from_input(&u, &self.cfg.thrust, self.weight);
+            let sp = RateSetpoint::from_input(&u, &self.thrust, self.weight);
             Self::send(link, &sp.message((now * 1e3) as u32, target));
             self.stats.setpoints_sent += 1;
             setpoint = Some(sp);
@@ -364,7 +396,7 @@ impl Flight {
             preview_w0: self.preview[0],
             tau,
             solve_us,
-            event: d.event,
+            event: d.event.or(hover_event),
         };
         if let Some(log) = &mut self.log {
             let x = report.state.map_or([f64::NAN; NX], |s| s.x);

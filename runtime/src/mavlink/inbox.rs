@@ -12,6 +12,9 @@ use crate::wind::PushSource;
 use ::mavlink::MavHeader;
 use ::mavlink::dialects::common::MavMessage;
 
+/// PX4's hover throttle parameter.
+pub const HOVER_PARAM: &str = "MPC_THR_HOVER";
+
 /// Acknowledgements kept between two ticks (older ones are overwritten).
 pub const ACK_RING: usize = 16;
 
@@ -39,6 +42,8 @@ pub struct Inbox {
     pub pitot: PushSource,
     pub autopilot: Option<AutopilotView>,
     pub arrivals: Arrivals,
+    /// PX4's `MPC_THR_HOVER`, once a `PARAM_VALUE` carried it.
+    pub hover_throttle: Option<f64>,
     acks: [Ack; ACK_RING],
     acks_total: u64,
 }
@@ -50,6 +55,7 @@ impl Inbox {
             pitot: PushSource::with_capacity(pitot_capacity),
             autopilot: None,
             arrivals: Arrivals::default(),
+            hover_throttle: None,
             acks: [Ack::default(); ACK_RING],
             acks_total: 0,
         }
@@ -113,6 +119,12 @@ impl Inbox {
                 let t = self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
                 self.pitot.push_press_diff_hpa(t, f64::from(p.press_diff));
                 self.arrivals.scaled_pressure += 1;
+            }
+            MavMessage::PARAM_VALUE(p) => {
+                let v = f64::from(p.param_value);
+                if p.param_id.to_str().is_ok_and(|id| id == HOVER_PARAM) && v > 0.0 && v < 1.0 {
+                    self.hover_throttle = Some(v);
+                }
             }
             _ => {}
         }

@@ -131,6 +131,8 @@ pub enum Event {
     PilotTookOver(Px4Mode),
     HandedOver(Px4Mode),
     Refused,
+    /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
+    HoverThrottle(f64, bool),
 }
 
 /// The decision of one tick.
