@@ -10,6 +10,7 @@
 //!   nominal loop and the wind-field trait behind the `simulator` feature);
 //! - [`experiments`]: the paper's scenarios on the simulator, their statistics, plots and
 //!   reports (feature `simulator`);
+//! - [`sitl`]: the simulated vehicle as a PX4-SITL-like MAVLink vehicle (feature `simulator`);
 //! - [`bench`]: the generated solver against the generic reference, side by side;
 //! - [`cli`]: the subcommands of `windmpc`.
 pub mod bench;
@@ -20,4 +21,6 @@ pub mod experiments;
 pub mod mavlink;
 pub mod reference;
 pub mod sim;
+#[cfg(feature = "simulator")]
+pub mod sitl;
 pub mod wind;

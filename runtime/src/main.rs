@@ -26,6 +26,9 @@ enum Command {
     Pitot(cli::pitot::PitotArgs),
     /// Fly PX4 in offboard mode with the wind-preview MPC (MAVLink: body rates + thrust).
     Fly(cli::fly::FlyArgs),
+    /// The simulated vehicle as a PX4-SITL-like MAVLink vehicle (flies with `windmpc fly`).
+    #[cfg(feature = "simulator")]
+    Sitl(cli::sitl::SitlArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -37,6 +40,8 @@ fn main() -> std::process::ExitCode {
         Command::Bench(a) => cli::bench::run(a),
         Command::Pitot(a) => cli::pitot::run(a),
         Command::Fly(a) => cli::fly::run(a),
+        #[cfg(feature = "simulator")]
+        Command::Sitl(a) => cli::sitl::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

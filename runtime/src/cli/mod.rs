@@ -4,4 +4,6 @@ pub mod fly;
 pub mod pitot;
 #[cfg(feature = "simulator")]
 pub mod sim;
+#[cfg(feature = "simulator")]
+pub mod sitl;
 pub mod solve;
