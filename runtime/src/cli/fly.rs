@@ -12,7 +12,7 @@ use crate::mavlink::flight_log::FlightLog;
 use crate::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
 use crate::mavlink::offboard::Event;
 use crate::mavlink::signing::SigningKey;
-use crate::wind::Pipeline;
+use crate::wind::{Pipeline, PipelineConfig};
 use anyhow::Context;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -74,7 +74,13 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
     let model = load_model(&model_file)?;
     let pipeline = match cfg.telemetry.pitot {
         PitotSource::None => None,
-        _ => Some(Pipeline::from_model(&model).with_context(|| format!("model file {}", model_file.display()))?),
+        _ => {
+            let mut pcfg = PipelineConfig::from_model(&model);
+            pcfg.pitot = model.pitot_profile(cfg.telemetry.pitot_profile.as_deref()).map_err(|i| {
+                anyhow::anyhow!("{}: `telemetry.pitot_profile` = {}: {}", config_name.display(), i.value, i.reason)
+            })?;
+            Some(Pipeline::new(pcfg).with_context(|| format!("model file {}", model_file.display()))?)
+        }
     };
     anyhow::ensure!(
         cfg.telemetry.pitot != PitotSource::I2c,
@@ -154,6 +160,9 @@ fn event_text(e: Event, r: &TickReport) -> String {
             r.xref[0], r.xref[1], r.xref[2], r.xref[8]
         ),
         Event::PilotTookOver(m) => format!("pilot took over (mode {}): setpoints stopped", m.name()),
+        Event::HandedOver(m) if r.state.is_none() && r.setpoint.is_none() && r.solve_us.is_nan() => {
+            format!("stopping: handed over to PX4 {}", m.name())
+        }
         Event::HandedOver(m) => {
             format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
         }

@@ -20,6 +20,7 @@
 //! state_rate_hz = 50.0            # requested with MAV_CMD_SET_MESSAGE_INTERVAL
 //! pitot = "scaled_pressure"       # "scaled_pressure" (press_diff), "i2c" (feature i2c), "none"
 //! pitot_rate_hz = 100.0
+//! pitot_profile = "indoor"        # a [pitot_profiles.NAME] of the model file; absent: its [pitot]
 //! i2c_bus = "/dev/i2c-1"
 //! state_timeout = 0.1             # s, an older state is stale
 //!
@@ -142,6 +143,8 @@ pub struct Telemetry {
     pub state_rate_hz: f64,
     pub pitot: PitotSource,
     pub pitot_rate_hz: f64,
+    /// A `[pitot_profiles.NAME]` table of the model file (`None`: its `[pitot]`).
+    pub pitot_profile: Option<String>,
     pub i2c_bus: PathBuf,
     pub state_timeout: f64,
 }
@@ -153,6 +156,7 @@ impl Default for Telemetry {
             state_rate_hz: 50.0,
             pitot: PitotSource::ScaledPressure,
             pitot_rate_hz: 100.0,
+            pitot_profile: None,
             i2c_bus: PathBuf::from("/dev/i2c-1"),
             state_timeout: 0.1,
         }

@@ -478,6 +478,18 @@ impl Flight {
         true
     }
 
+    /// Ends the flight deliberately: while in control (or switching), hands the vehicle to PX4
+    /// (`handover_mode`) so that it holds instead of waiting for the offboard-loss failsafe.
+    pub fn stop(&mut self, now: f64, link: &Link) -> Option<TickReport> {
+        let d = self.offboard.hand_over(now);
+        let r = d.request?;
+        self.stats.handovers += 1;
+        self.request(link, link.autopilot().unwrap_or((1, 1)), r);
+        let mut report = self.idle_report(now);
+        report.event = d.event;
+        Some(report)
+    }
+
     /// Flushes the log.
     pub fn finish(&mut self) {
         if let Some(log) = &mut self.log {
@@ -538,6 +550,9 @@ pub fn run(
         }
         let now = epoch.elapsed().as_secs_f64();
         if duration.is_some_and(|d| now >= d) {
+            if let Some(r) = flight.stop(now, link) {
+                status(&r, flight, &link.stats());
+            }
             break;
         }
         let stats = link.stats();

@@ -1,0 +1,353 @@
+//! End to end over UDP loopback: `windmpc sitl` (the simulator's vehicle as a PX4-like MAVLink
+//! vehicle) and `windmpc fly`, as two processes, in real time.
+//!
+//! - the fan-gust hover: >= 20 s in OFFBOARD, x RMSE within 25 % of the in-process closed loop
+//!   (`sim::closed_loop::run`, `aware`, the same seed and field);
+//! - offboard loss: killing `fly` makes the vehicle fail safe to hold; a new `fly` resumes;
+//! - pilot takeover: a ground station switches the vehicle to POSCTL; `fly` stops (at most the
+//!   setpoints of one period in flight reach the vehicle after the switch) and logs it;
+//! - strangers: another system id claiming POSCTL, random bytes, truncated frames and wrong CRCs
+//!   sent to `fly`'s port change nothing; with signing on, unsigned frames that claim to be the
+//!   autopilot are dropped and counted.
+//!
+//! Every test uses its own ports, so they run in parallel. Figures are counts and positions,
+//! never wall-clock timings.
+#![cfg(feature = "simulator")]
+
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag,
+    MavState, MavType,
+};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_windmpc");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("windmpc-e2e-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn sitl(port: u16, args: &[&str], report: &Path) -> Child {
+    Command::new(BIN)
+        .args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
+        .args(args)
+        .arg("--report")
+        .arg(report)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn fly(port: u16, duration: f64, log: &Path, config: Option<&Path>) -> Child {
+    let mut c = Command::new(BIN);
+    c.args(["fly", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", &duration.to_string()]);
+    c.arg("--log").arg(log);
+    if let Some(cfg) = config {
+        c.arg("--config").arg(cfg);
+    }
+    c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn finish(child: Child, what: &str) -> String {
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{what} failed:\n{text}");
+    text
+}
+
+fn report(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn frame(sys: u8, comp: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(MavHeader { system_id: u32::from(sys), component_id: comp, sequence: 0 }, msg);
+    raw.raw_bytes().to_vec()
+}
+
+fn heartbeat(custom_mode: u32) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: MavModeFlag::from_bits_truncate(1 | 128),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// Rows of fly's CSV log as (phase, sent).
+fn log_rows(log: &Path) -> Vec<(String, bool)> {
+    std::fs::read_to_string(log)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[1].to_string(), c[18] == "1")
+        })
+        .collect()
+}
+
+fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
+    r["mode_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (e["from"].as_str().unwrap().into(), e["to"].as_str().unwrap().into(), e["reason"].as_str().unwrap().into())
+        })
+        .collect()
+}
+
+#[test]
+fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
+    use windmpc::experiments::fields::{Fan, FieldSpec, build};
+    use windmpc::sim::closed_loop::{ControllerKind, RunConfig, Site, run};
+    let (port, seed) = (24610u16, 3u64);
+    let dir = tmp("fan");
+    let (rep, log, cfg) = (dir.join("sitl.json"), dir.join("fly.csv"), dir.join("fly.toml"));
+    // The in-process experiments fly the indoor pitot profile.
+    std::fs::write(&cfg, "[telemetry]\npitot_profile = \"indoor\"\n").unwrap();
+    let (from, window) = (2.0, 20.0);
+    let s = sitl(
+        port,
+        &[
+            "--wind",
+            "fan:high",
+            "--seed",
+            &seed.to_string(),
+            "--duration",
+            "27",
+            "--eval-from",
+            "2",
+            "--eval-for",
+            "20",
+        ],
+        &rep,
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let f = fly(port, 26.0, &log, Some(&cfg));
+    let fly_out = finish(f, "fly");
+    let sitl_out = finish(s, "sitl");
+    let r = report(&rep);
+    eprintln!("{sitl_out}\n{}", fly_out.lines().last().unwrap_or(""));
+
+    assert_eq!(mode_events(&r)[0], ("POSCTL".into(), "OFFBOARD".into(), "command".into()), "{sitl_out}");
+    assert_eq!(r["failsafes"], 0);
+    assert_eq!(r["lost"], false);
+    // >= 20 s of hover evaluated, one sample per control period.
+    let samples = r["eval_samples"].as_u64().unwrap();
+    assert!(samples as f64 >= 0.98 * window * 30.0, "{samples} samples");
+
+    let model_path = windmpc::sim::vehicle::built_model_path();
+    let model = windmpc_model::Model::load(&model_path).unwrap();
+    let field = build(&FieldSpec::Fan { fan: Fan::High, seed, duration: 100.0 }).unwrap();
+    let mut rc =
+        RunConfig::new(ControllerKind::Aware, windmpc::sim::BoomConfig::from_model(&model), window, seed, Site::Indoor);
+    rc.settle = from;
+    let in_process = run(&model, &*field.field, &rc).unwrap();
+    let (e2e_x, sim_x) = (r["rmse"][0].as_f64().unwrap(), in_process.rmse[0]);
+    eprintln!("x RMSE: over MAVLink {e2e_x:.4} m, in process {sim_x:.4} m (ratio {:.3})", e2e_x / sim_x);
+    assert!(in_process.lost.is_none());
+    assert!((e2e_x / sim_x - 1.0).abs() <= 0.25, "x RMSE over MAVLink {e2e_x} m vs in process {sim_x} m");
+    // Setpoints stream at the model's rate while in offboard (a count over the run).
+    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate - 30.0).abs() < 3.0, "setpoint rate {rate} Hz");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
+    let port = 24620u16;
+    let dir = tmp("loss");
+    let (rep, log1, log2) = (dir.join("sitl.json"), dir.join("fly1.csv"), dir.join("fly2.csv"));
+    let s = sitl(port, &["--duration", "19"], &rep);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut f1 = fly(port, 60.0, &log1, None);
+    std::thread::sleep(Duration::from_secs(6));
+    f1.kill().unwrap();
+    let _ = f1.wait();
+    std::thread::sleep(Duration::from_secs(3));
+    let f2 = fly(port, 8.0, &log2, None);
+    let fly2 = finish(f2, "second fly");
+    let sitl_out = finish(s, "sitl");
+    let r = report(&rep);
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "failsafe: offboard setpoints lost".into()),
+            ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()),
+            // The second fly ran out of --duration and handed over politely.
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into()),
+        ],
+        "{sitl_out}"
+    );
+    assert_eq!(r["failsafes"], 1);
+    assert_eq!(r["offboard_entries"], 2);
+    assert!(fly2.contains("offboard entered"), "{fly2}");
+    assert!(fly2.contains("stopping: handed over to PX4 AUTO.LOITER"), "{fly2}");
+    // The second fly held the vehicle in offboard until it stopped.
+    let rows = log_rows(&log2);
+    assert!(rows.iter().filter(|(p, sent)| p == "offboard" && *sent).count() > 100);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn pilot_takeover_stops_the_setpoints_within_one_period() {
+    let (port, gcs) = (24630u16, 24631u16);
+    let dir = tmp("takeover");
+    let (rep, log) = (dir.join("sitl.json"), dir.join("fly.csv"));
+    let s = sitl(port, &["--duration", "10", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &rep);
+    std::thread::sleep(Duration::from_millis(300));
+    let f = fly(port, 9.0, &log, None);
+    std::thread::sleep(Duration::from_secs(6));
+    // The pilot's ground station: DO_SET_MODE POSCTL (param1 custom flag, param2 main mode 3).
+    let pilot = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: 1.0,
+        param2: 3.0,
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    pilot.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
+    let fly_out = finish(f, "fly");
+    let sitl_out = finish(s, "sitl");
+    let r = report(&rep);
+    let events = r["mode_events"].as_array().unwrap();
+    assert_eq!(events.len(), 2, "{sitl_out}");
+    assert_eq!((events[1]["from"].as_str(), events[1]["to"].as_str()), (Some("OFFBOARD"), Some("POSCTL")));
+    // After the heartbeat that announced POSCTL, at most what one period had in flight arrives.
+    let after = events[1]["setpoints_after"].as_u64().unwrap();
+    assert!(after <= 2, "{after} setpoints after the takeover");
+    assert!(fly_out.contains("pilot took over (mode POSCTL)"), "{fly_out}");
+    let rows = log_rows(&log);
+    let first = rows.iter().position(|(p, _)| p == "pilot_took_over").expect("takeover logged");
+    assert!(rows[first..].iter().all(|(_, sent)| !sent), "no setpoint after the takeover was seen");
+    assert!(rows[..first].iter().any(|(p, sent)| p == "offboard" && *sent));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Sends, until `stop`, to fly's port: another system claiming POSCTL and an absurd position,
+/// unsigned frames from the autopilot's own ids (when `spoof_autopilot`), random bytes,
+/// truncated frames and frames with a wrong CRC.
+fn stranger(port: u16, seconds: f64, spoof_autopilot: bool) -> std::thread::JoinHandle<u64> {
+    std::thread::spawn(move || {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let posctl = heartbeat(3 << 16);
+        let far =
+            MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA { time_boot_ms: 1, x: 50.0, ..Default::default() });
+        let start = Instant::now();
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut sent = 0u64;
+        while start.elapsed().as_secs_f64() < seconds {
+            let mut datagrams = vec![frame(42, 1, &posctl), frame(42, 1, &far)];
+            if spoof_autopilot {
+                datagrams.push(frame(1, 1, &posctl));
+                datagrams.push(frame(1, 1, &far));
+            }
+            let good = frame(1, 1, &posctl);
+            datagrams.push(good[..good.len() / 2].to_vec());
+            let mut bad = good.clone();
+            let n = bad.len();
+            bad[n - 2] ^= 0x5a;
+            datagrams.push(bad);
+            let random: Vec<u8> = (0..(x % 280) as usize)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    if x.is_multiple_of(7) { 0xfd } else { x as u8 }
+                })
+                .collect();
+            datagrams.push(random);
+            for d in &datagrams {
+                let _ = sock.send_to(d, ("127.0.0.1", port));
+                sent += 1;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        sent
+    })
+}
+
+fn drops(fly_out: &str, key: &str) -> u64 {
+    let line = fly_out.lines().find(|l| l.starts_with("fly: done")).expect("summary line");
+    let tail = &line[line.find(&format!(" {key} ")).expect(key) + key.len() + 2..];
+    tail.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn strangers_and_garbage_change_nothing() {
+    let port = 24640u16;
+    let dir = tmp("strangers");
+    let (rep, log) = (dir.join("sitl.json"), dir.join("fly.csv"));
+    let s = sitl(port, &["--duration", "12"], &rep);
+    std::thread::sleep(Duration::from_millis(300));
+    let f = fly(port, 11.0, &log, None);
+    std::thread::sleep(Duration::from_secs(4));
+    let noise = stranger(port, 5.0, false);
+    let fly_out = finish(f, "fly");
+    let sent = noise.join().unwrap();
+    let sitl_out = finish(s, "sitl");
+    let r = report(&rep);
+    assert!(sent > 1000);
+    // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
+        ],
+        "{sitl_out}"
+    );
+    assert_eq!(r["failsafes"], 0);
+    assert!(drops(&fly_out, "other_system") > 200, "{fly_out}");
+    assert!(!fly_out.contains("pilot took over"), "{fly_out}");
+    assert_eq!(log_rows(&log).last().unwrap().0, "offboard");
+    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate - 30.0).abs() < 3.0, "setpoints kept flowing to the vehicle: {rate} Hz");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
+    let port = 24650u16;
+    let dir = tmp("signing");
+    let (rep, log, key, cfg) = (dir.join("sitl.json"), dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
+    std::fs::write(&key, "8f2b9c6d0e1a4b3c5d7e9f0a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e\n").unwrap();
+    std::fs::write(&cfg, format!("[signing]\nkey_file = \"{}\"\n", key.display())).unwrap();
+    let s = sitl(port, &["--duration", "12", "--signing-key", key.to_str().unwrap()], &rep);
+    std::thread::sleep(Duration::from_millis(300));
+    let f = fly(port, 11.0, &log, Some(&cfg));
+    std::thread::sleep(Duration::from_secs(4));
+    let noise = stranger(port, 5.0, true);
+    let fly_out = finish(f, "fly");
+    noise.join().unwrap();
+    let sitl_out = finish(s, "sitl");
+    let r = report(&rep);
+    // Signed traffic flew the vehicle; the spoofed unsigned POSCTL heartbeats did nothing.
+    assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
+    // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
+        ],
+        "{sitl_out}"
+    );
+    assert!(drops(&fly_out, "unsigned") > 200, "{fly_out}");
+    assert!(!fly_out.contains("pilot took over"), "{fly_out}");
+    assert_eq!(log_rows(&log).last().unwrap().0, "offboard");
+    let _ = std::fs::remove_dir_all(&dir);
+}
