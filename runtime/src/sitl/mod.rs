@@ -221,16 +221,14 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
                     ib.setpoints += 1;
                     ib.setpoint_stamps += 1;
                 }
-                MavMessage::COMMAND_LONG(c) if ours(c.target_system, c.target_component) => {
-                    if ib.commands.len() < 256 {
-                        ib.commands.push((i, from, c));
-                    }
+                MavMessage::COMMAND_LONG(c) if ours(c.target_system, c.target_component) && ib.commands.len() < 256 => {
+                    ib.commands.push((i, from, c));
                 }
-                MavMessage::PARAM_REQUEST_READ(p) if ours(p.target_system, p.target_component) => {
+                MavMessage::PARAM_REQUEST_READ(p)
+                    if ours(p.target_system, p.target_component) && ib.param_requests.len() < 256 =>
+                {
                     let id = p.param_id.to_str().unwrap_or("").to_string();
-                    if ib.param_requests.len() < 256 {
-                        ib.param_requests.push((i, from, id));
-                    }
+                    ib.param_requests.push((i, from, id));
                 }
                 _ => {}
             }
@@ -355,7 +353,7 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
             let t = k as f64 * dt;
             let t_field = scenario_start.map_or(0.0, |s| (t - s).max(0.0));
             let shifted = Shifted { inner: &*field, t_offset: t - t_field };
-            if k % pitot_every == 0 {
+            if k.is_multiple_of(pitot_every) {
                 let s = pitot.sample(t, vehicle.state(), &shifted);
                 if let Ok(r) = dlvr.decode(&s.frame) {
                     latest_pitot = Some((t, r.dp_pa));
@@ -374,8 +372,10 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
                         vehicle.set_rate_setpoint(RateSetpoint { body_rates: r, thrust });
                     }
                 }
-            } else if k % position_every == 0 {
-                if let Some(e) = estimator.estimate() {
+            } else if k.is_multiple_of(position_every)
+                && let Some(e) = estimator.estimate()
+            {
+                {
                     if mode == Px4Mode::LAND {
                         hold_point[2] = (hold_point[2] + LAND_SPEED * dt * position_every as f64).min(ground_z + 0.5);
                     }
@@ -400,7 +400,7 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
                 let tf = t - start;
                 if tf >= opts.eval.0
                     && tf < opts.eval.0 + opts.eval.1
-                    && k % every(1.0 / mpc_generated::generated::TS) == 0
+                    && k.is_multiple_of(every(1.0 / mpc_generated::generated::TS))
                 {
                     for i in 0..3 {
                         let e = s.position[i] - entry_point[i];

@@ -44,11 +44,14 @@ impl Streams {
         let Some(s) = self.streams.iter_mut().find(|s| s.id as f32 == id) else {
             return CommandResult::Unsupported;
         };
-        s.interval = match interval_us {
-            v if v == -1.0 => None,
-            v if v == 0.0 => s.default,
-            v if v.is_finite() && v > 0.0 => Some((f64::from(v) * 1e-6).max(1e-3)),
-            _ => return CommandResult::Denied,
+        s.interval = if interval_us == -1.0 {
+            None
+        } else if interval_us == 0.0 {
+            s.default
+        } else if interval_us.is_finite() && interval_us > 0.0 {
+            Some((f64::from(interval_us) * 1e-6).max(1e-3))
+        } else {
+            return CommandResult::Denied;
         };
         CommandResult::Accepted
     }
