@@ -191,7 +191,7 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
         format!("thr {:.3} rates ({:.2},{:.2},{:.2})", sp.thrust, sp.rates[0], sp.rates[1], sp.rates[2])
     });
     format!(
-        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | solve {:.0} us | sent {} miss {} fb {} | drop other {} unsigned {} badsig {}",
+        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} fb {} | drop other {} unsigned {} badsig {}",
         r.t,
         r.mode.map_or("-", |m| m.name()),
         if r.armed { "armed" } else { "disarmed" },
@@ -200,6 +200,7 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
         preview_name(r.preview),
         r.tau,
         r.solve_us,
+        r.prepare_us,
         f.stats.setpoints_sent,
         f.stats.deadline_misses,
         f.stats.fallback_ticks,

@@ -72,7 +72,10 @@ pub struct TickReport {
     pub preview: PreviewStatus,
     pub preview_w0: f64,
     pub tau: f64,
+    /// us, the feedback phase (state to command).
     pub solve_us: f64,
+    /// us, the preparation phase (after the send).
+    pub prepare_us: f64,
     pub event: Option<Event>,
 }
 
@@ -89,10 +92,6 @@ pub struct Flight {
     pipeline: Option<Pipeline>,
     offboard: Offboard,
     xref: [f64; NX],
-    plan: [[f64; NU]; N],
-    plan_age: usize,
-    have_plan: bool,
-    fallback_run: u32,
     preview: [f64; N + 1],
     acks_seen: u64,
     acks: [Ack; ACK_RING],
@@ -135,15 +134,15 @@ impl Flight {
             hover_known: cfg.thrust.hover_throttle.is_some(),
             hover_requests: 0,
             next_hover_request: 0.0,
-            controller: Controller::new(params, [0.0; NX]),
+            controller: {
+                let mut c = Controller::new(params, [0.0; NX]);
+                c.set_max_fallback_steps(cfg.control.max_fallback_steps as usize);
+                c
+            },
             params,
             pipeline,
             offboard,
             xref: [0.0; NX],
-            plan: [hover; N],
-            plan_age: 0,
-            have_plan: false,
-            fallback_run: 0,
             preview: [0.0; N + 1],
             acks_seen: 0,
             acks: [Ack::default(); ACK_RING],
@@ -298,38 +297,42 @@ impl Flight {
         let active = matches!(phase, Phase::Active { .. });
         let mut preview_status = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
         let mut solve_us = f64::NAN;
+        let mut prepare_us = f64::NAN;
         let mut solver_status = "none";
         let mut u = [f64::NAN; NU];
         let mut have_u = false;
+        let mut fallback_steps = 0;
         if !passive && self.hover_known {
-            match &estimate {
+            // Feedback on the preparation made after the last send. Without a fresh state the
+            // step fails as a non-finite state does, so the controller's fallback (the shifted
+            // previous solution, then hand-over) covers a stale estimate too.
+            let x = match &estimate {
                 Ok(s) => {
                     if !active {
                         self.set_reference(s);
                     }
                     let mut x = s.x;
                     x[8] = unwrap_heading(x[8], self.xref[8]);
-                    preview_status = self.fill_preview(now);
-                    let t0 = std::time::Instant::now();
-                    let out = self.controller.step(&x, &self.preview);
-                    solve_us = t0.elapsed().as_secs_f64() * 1e6;
-                    solver_status = out.report.status.as_str();
-                    if out.fallback {
-                        self.stats.solver_failures += 1;
-                        have_u = self.shifted(&mut u);
-                    } else {
-                        u = out.u;
-                        have_u = true;
-                        self.plan = *self.controller.solver().inputs();
-                        self.plan_age = 0;
-                        self.have_plan = true;
-                        self.fallback_run = 0;
-                    }
+                    Some(x)
                 }
                 Err(_) => {
                     self.stats.stale_ticks += 1;
-                    solver_status = "stale_state";
-                    have_u = active && self.shifted(&mut u);
+                    active.then_some([f64::NAN; NX])
+                }
+            };
+            if let Some(x) = x {
+                let t0 = std::time::Instant::now();
+                let out = self.controller.feedback(&x);
+                solve_us = t0.elapsed().as_secs_f64() * 1e6;
+                solver_status = if estimate.is_ok() { out.report.status.as_str() } else { "stale_state" };
+                fallback_steps = out.consecutive_failures;
+                if out.fallback {
+                    self.stats.solver_failures += u64::from(estimate.is_ok());
+                    self.stats.fallback_ticks += u64::from(!out.hand_over);
+                }
+                if !out.hand_over {
+                    u = out.u;
+                    have_u = true;
                 }
             }
         }
@@ -362,8 +365,14 @@ impl Flight {
         let deadline_miss = work > self.cfg.control.deadline * TS;
         self.stats.deadline_misses += u64::from(deadline_miss);
 
-        // 5. Preparation: the generated solver's split (prepare for the next period) goes here
-        //    once the controller exposes it; today `Controller::step` does both phases in 3.
+        // 5. Preparation for the next period, off the latency path: the preview at the next
+        //    tick's time (its samples are the ones in B now; eq. 9 holds the newest beyond).
+        if !passive && self.hover_known {
+            let t0 = std::time::Instant::now();
+            preview_status = self.fill_preview(now + TS);
+            let _ = self.controller.prepare(&self.preview);
+            prepare_us = t0.elapsed().as_secs_f64() * 1e6;
+        }
 
         // 6. Requests, heartbeat, log.
         if let Some(r) = d.request {
@@ -396,6 +405,7 @@ impl Flight {
             preview_w0: self.preview[0],
             tau,
             solve_us,
+            prepare_us,
             event: d.event.or(hover_event),
         };
         if let Some(log) = &mut self.log {
@@ -417,8 +427,9 @@ impl Flight {
                 preview_status: preview_name(preview_status),
                 tau,
                 solve_us,
+                prepare_us,
                 solver_status,
-                fallback_steps: self.fallback_run,
+                fallback_steps: fallback_steps as u32,
                 deadline_miss,
             });
             if report.event.is_some() {
@@ -442,6 +453,7 @@ impl Flight {
             preview_w0: 0.0,
             tau: f64::NAN,
             solve_us: f64::NAN,
+            prepare_us: f64::NAN,
             event: None,
         }
     }
@@ -464,18 +476,6 @@ impl Flight {
             self.stats.degraded_preview_ticks += 1;
         }
         status
-    }
-
-    /// The shifted previous solution for one more period, if the budget allows.
-    fn shifted(&mut self, u: &mut [f64; NU]) -> bool {
-        self.fallback_run += 1;
-        if !self.have_plan || self.fallback_run > self.cfg.control.max_fallback_steps || self.plan_age + 1 >= N {
-            return false;
-        }
-        self.plan_age += 1;
-        *u = self.plan[self.plan_age];
-        self.stats.fallback_ticks += 1;
-        true
     }
 
     /// Ends the flight deliberately: while in control (or switching), hands the vehicle to PX4

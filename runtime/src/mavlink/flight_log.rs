@@ -3,7 +3,7 @@
 //! Columns ([`HEADER`]): `t` (s since start), the offboard phase and PX4 mode, the state
 //! estimate and its age, the reference, what was sent (`sent` = 1 when a setpoint went out:
 //! thrust in N, body rates, normalized thrust), the pitot (raw and filtered along-boom wind), the
-//! first preview value, its status and `tau`, the solve time, the solver status, the fallback
+//! first preview value, its status and `tau`, the feedback and preparation times, the solver status, the fallback
 //! counter and the deadline flag. Rows are written after the setpoint is sent, into a 64 KiB
 //! buffer (formatting writes straight into it: no allocation per row).
 
@@ -12,7 +12,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 pub const HEADER: &str = "t,phase,mode,armed,px,py,pz,vx,vy,vz,phi,theta,psi,state_age,ref_px,ref_py,ref_pz,ref_psi,\
-sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,solver_status,\
+sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,solver_status,\
 fallback_steps,deadline_miss";
 
 /// One row.
@@ -34,6 +34,7 @@ pub struct Row<'a> {
     pub preview_status: &'a str,
     pub tau: f64,
     pub solve_us: f64,
+    pub prepare_us: f64,
     pub solver_status: &'a str,
     pub fallback_steps: u32,
     pub deadline_miss: bool,
@@ -67,7 +68,7 @@ impl FlightLog {
         }
         writeln!(
             o,
-            ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{},{},{}",
+            ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{:.1},{},{},{}",
             r.thrust_norm,
             r.pitot_raw,
             r.pitot_filtered,
@@ -75,6 +76,7 @@ impl FlightLog {
             r.preview_status,
             r.tau,
             r.solve_us,
+            r.prepare_us,
             r.solver_status,
             r.fallback_steps,
             u8::from(r.deadline_miss)

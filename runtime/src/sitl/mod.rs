@@ -375,13 +375,11 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
             } else if k.is_multiple_of(position_every)
                 && let Some(e) = estimator.estimate()
             {
-                {
-                    if mode == Px4Mode::LAND {
-                        hold_point[2] = (hold_point[2] + LAND_SPEED * dt * position_every as f64).min(ground_z + 0.5);
-                    }
-                    let pose = PoseEstimate { position: e.position, velocity: e.velocity, attitude: e.attitude };
-                    vehicle.set_rate_setpoint(position.update(&pose, &hold_point, dt * position_every as f64));
+                if mode == Px4Mode::LAND {
+                    hold_point[2] = (hold_point[2] + LAND_SPEED * dt * position_every as f64).min(ground_z + 0.5);
                 }
+                let pose = PoseEstimate { position: e.position, velocity: e.velocity, attitude: e.attitude };
+                vehicle.set_rate_setpoint(position.update(&pose, &hold_point, dt * position_every as f64));
             }
             vehicle.step(&shifted);
             // The ground.
