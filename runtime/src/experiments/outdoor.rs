@@ -1,12 +1,13 @@
 //! `outdoor`: the outdoor flight (paper Fig. 10): IEC class A turbulence at a mean 4 m/s (its
 //! gusts reach about 7.5 m/s, the paper's), a GPS-like state estimate, the pipeline as written
 //! (`T_MA` = 60 s), 1 m boom aligned with the mean wind: x and y RMSE per controller.
-use super::fields::{CoherenceChoice, FieldSpec};
+use super::fields::FieldSpec;
 use super::output::{ensure_dir, file_key, write_report, write_summary, write_trace};
 use super::plot::{Line, Panel, draw};
 use super::stats::{Stats, fmt_m, pool};
 use super::{Common, Job, build_fields, run_jobs};
 use crate::sim::closed_loop::{ControllerKind, RunConfig, Site};
+use crate::sim::wind_field::Coherence;
 use serde_json::json;
 
 pub const MEAN_WIND: f64 = 4.0;
@@ -15,7 +16,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     let runs = common.runs_or(5);
     let duration = common.duration_or(60.0);
     let controllers = common.controllers_or(&ControllerKind::ALL);
-    let coherence = common.coherence_or(&[CoherenceChoice::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
     let settle = 5.0;
     let specs: Vec<FieldSpec> = (0..runs)
         .map(|r| FieldSpec::Iec {

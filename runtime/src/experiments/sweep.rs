@@ -2,19 +2,20 @@
 //! turbulence, hovering as the paper's simulation (Fig. 6): the mean over seeds of the standard
 //! deviation of the x error per cell, lost runs counted, the optimum boom per wind, under each
 //! coherence model asked for (`taylor` and the default `simley-pao` unless `--coherence` says).
-use super::fields::{CoherenceChoice, FieldSpec};
+use super::fields::FieldSpec;
 use super::output::{ensure_dir, write_columns, write_report, write_summary};
 use super::plot::{Line, Panel, draw};
 use super::stats::{Stats, fmt_m, pool};
 use super::{Common, Job, build_fields, run_jobs};
 use crate::sim::closed_loop::{ControllerKind, RunConfig, Site};
+use crate::sim::wind_field::Coherence;
 use serde_json::json;
 
 /// One cell of a grid.
 #[derive(Debug, Clone)]
 pub struct Cell {
     pub controller: ControllerKind,
-    pub coherence: CoherenceChoice,
+    pub coherence: Coherence,
     pub wind: f64,
     pub boom: f64,
     /// deg/s, the MPC's roll/pitch rate bound (`None`: the model file's).
@@ -43,7 +44,7 @@ impl Cell {
 #[allow(clippy::too_many_arguments)]
 pub fn grid(
     common: &Common,
-    coherences: &[CoherenceChoice],
+    coherences: &[Coherence],
     winds: &[f64],
     rate_limits: &[Option<f64>],
     booms: &[f64],
@@ -114,7 +115,7 @@ pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) ->
     let runs = common.runs_or(10);
     let duration = common.duration_or(70.0);
     let controllers = common.controllers_or(&[ControllerKind::Aware]);
-    let coherences = common.coherence_or(&[CoherenceChoice::Taylor, CoherenceChoice::SimleyPao]);
+    let coherences = common.coherence_or(&[Coherence::Taylor, Coherence::SimleyPao]);
     let winds = winds.unwrap_or_else(|| vec![2.0, 4.0, 7.0, 10.0]);
     let booms = booms.unwrap_or_else(|| (0..=10).map(|i| i as f64 * 0.25).collect());
     let cells = grid(common, &coherences, &winds, &[None], &booms, &controllers, runs, duration, "sweep")?;
@@ -172,7 +173,7 @@ pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) ->
     let mut cols: Vec<Vec<f64>> = vec![Vec::new(); 6];
     for c in &cells {
         let v = [
-            CoherenceChoice::ALL.iter().position(|k| *k == c.coherence).unwrap_or(0) as f64,
+            Coherence::ALL.iter().position(|k| *k == c.coherence).unwrap_or(0) as f64,
             c.wind,
             c.boom,
             c.stats.std_x.unwrap_or(f64::NAN),
