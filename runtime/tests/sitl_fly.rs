@@ -108,8 +108,9 @@ fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
 
 #[test]
 fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
-    use windmpc::experiments::fields::{Fan, FieldSpec, build};
+    use windmpc::experiments::fields::{FieldSpec, build};
     use windmpc::sim::closed_loop::{ControllerKind, RunConfig, Site, run};
+    use windmpc::sim::wind_field::FanSetting;
     let (port, seed) = (24610u16, 3u64);
     let dir = tmp("fan");
     let (rep, log, cfg) = (dir.join("sitl.json"), dir.join("fly.csv"), dir.join("fly.toml"));
@@ -148,7 +149,7 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
 
     let model_path = windmpc::sim::vehicle::built_model_path();
     let model = windmpc_model::Model::load(&model_path).unwrap();
-    let field = build(&FieldSpec::Fan { fan: Fan::High, seed, duration: 100.0 }).unwrap();
+    let field = build(&FieldSpec::FanSetting { fan: FanSetting::High, seed, duration: 100.0 }).unwrap();
     let mut rc =
         RunConfig::new(ControllerKind::Aware, windmpc::sim::BoomConfig::from_model(&model), window, seed, Site::Indoor);
     rc.settle = from;

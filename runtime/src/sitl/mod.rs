@@ -36,7 +36,7 @@
 pub mod commander;
 pub mod streams;
 
-use crate::experiments::fields::{Fan, FieldSpec, build};
+use crate::experiments::fields::{FieldSpec, build};
 use crate::mavlink::estimate::quaternion_zyx;
 use crate::mavlink::link::{Accept, Link, LinkOptions};
 use crate::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
@@ -49,6 +49,7 @@ use crate::sim::plant::RigidBodyState;
 use crate::sim::position_control::{PoseEstimate, Px4PositionControl};
 use crate::sim::rate_control::RateSetpoint;
 use crate::sim::vehicle::BoomConfig;
+use crate::sim::wind_field::FanSetting;
 use crate::sim::wind_field::{Steady, WindField};
 use crate::wind::dlvr::Dlvr;
 use ::mavlink::dialects::common::{
@@ -75,7 +76,7 @@ pub enum WindChoice {
     /// A steady headwind (m/s, toward -x).
     Steady(f64),
     /// The indoor fan gust (the `gust` experiment's field for this seed).
-    Fan(Fan),
+    Fan(FanSetting),
 }
 
 impl std::str::FromStr for WindChoice {
@@ -83,8 +84,8 @@ impl std::str::FromStr for WindChoice {
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "calm" => Ok(WindChoice::Calm),
-            "fan" | "fan:high" => Ok(WindChoice::Fan(Fan::High)),
-            "fan:low" => Ok(WindChoice::Fan(Fan::Low)),
+            "fan" | "fan:high" => Ok(WindChoice::Fan(FanSetting::High)),
+            "fan:low" => Ok(WindChoice::Fan(FanSetting::Low)),
             _ => match s.strip_prefix("steady:").map(str::parse::<f64>) {
                 Some(Ok(v)) if v.is_finite() => Ok(WindChoice::Steady(v)),
                 _ => Err(format!("`{s}`: expected calm, steady:SPEED, fan, fan:high or fan:low")),
@@ -158,7 +159,7 @@ pub fn wind_field(choice: WindChoice, seed: u64, duration: f64) -> anyhow::Resul
     Ok(match choice {
         WindChoice::Calm => Box::new(Steady { velocity: [0.0; 3] }),
         WindChoice::Steady(v) => Box::new(Steady::headwind(v)),
-        WindChoice::Fan(fan) => build(&FieldSpec::Fan { fan, seed, duration })?.field,
+        WindChoice::Fan(fan) => build(&FieldSpec::FanSetting { fan, seed, duration })?.field,
     })
 }
 
