@@ -352,3 +352,52 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     assert_eq!(log_rows(&log).last().unwrap().0, "offboard");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
+    let (port, gcs) = (24660u16, 24661u16);
+    let dir = tmp("stale");
+    let (rep, log) = (dir.join("sitl.json"), dir.join("fly.csv"));
+    let s = sitl(port, &["--duration", "11", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &rep);
+    std::thread::sleep(Duration::from_millis(300));
+    let f = fly(port, 10.0, &log, None);
+    std::thread::sleep(Duration::from_secs(7));
+    // A ground station switches the state streams off: fly's estimate goes stale.
+    let gs = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for id in [32.0, 31.0, 331.0] {
+        let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: id,
+            param2: -1.0,
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        gs.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
+    }
+    let fly_out = finish(f, "fly");
+    let sitl_out = finish(s, "sitl");
+    let r = report(&rep);
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
+        ],
+        "{sitl_out}"
+    );
+    assert_eq!(r["failsafes"], 0, "fly handed over before PX4's offboard-loss timeout");
+    assert!(fly_out.contains("handed over to PX4 AUTO.LOITER"), "{fly_out}");
+    assert!(!fly_out.contains("stopping: handed over"), "{fly_out}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    fn status<'a>(r: &[&'a str]) -> &'a str {
+        r[r.len() - 3]
+    }
+    // Stale ticks flew the shifted solution (sent, fallback counter rising) before the hand-over.
+    let stale_sent = rows.iter().filter(|r| status(r) == "stale_state" && r[18] == "1").count();
+    assert!((5..=10).contains(&stale_sent), "{stale_sent} shifted setpoints sent on a stale state");
+    let first = rows.iter().position(|r| r[1] == "handed_over").expect("hand-over logged");
+    assert!(rows[first..].iter().all(|r| r[18] == "0"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
