@@ -100,8 +100,6 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
         let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
         PathBuf::from(format!("windmpc-flight-{secs}.csv"))
     });
-    let log =
-        FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
     let epoch = std::time::Instant::now();
     let (inbox, handler) = flight::inbox_handler(4096);
     let opts = LinkOptions {
@@ -111,6 +109,8 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
         signing: signing.clone(),
     };
     let link = Link::open(&opts, epoch, handler)?;
+    let log =
+        FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
     eprintln!(
         "fly: {} ({}), model {}, log {}, signing {}, thrust hover {} curve {:.2}, {} Hz",
         args.connect,
