@@ -224,8 +224,7 @@ impl Flight {
     }
 
     /// One control period at `now` (s since start).
-    pub fn tick(&mut self, now: f64, link: &Link, inbox: &Mutex<Inbox>, link_stats: &LinkStats) -> TickReport {
-        let _ = link_stats;
+    pub fn tick(&mut self, now: f64, link: &Link, inbox: &Mutex<Inbox>) -> TickReport {
         self.stats.ticks += 1;
         let tick_start = std::time::Instant::now();
         // 1. Snapshot.
@@ -555,9 +554,8 @@ pub fn run(
             }
             break;
         }
-        let stats = link.stats();
-        let report = flight.tick(now, link, inbox, &stats);
-        status(&report, flight, &stats);
+        let report = flight.tick(now, link, inbox);
+        status(&report, flight, &link.stats());
         next += period;
     }
     flight.finish();
