@@ -82,11 +82,6 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
             Some(Pipeline::new(pcfg).with_context(|| format!("model file {}", model_file.display()))?)
         }
     };
-    anyhow::ensure!(
-        cfg.telemetry.pitot != PitotSource::I2c,
-        "{}: `telemetry.pitot` = \"i2c\": the I2C pitot source is not wired into fly yet; use \"scaled_pressure\"",
-        config_name.display()
-    );
     let signing = match &cfg.signing {
         Some(s) => Some(SigningKey::load(&s.key_file, s.link_id)?),
         None => None,
@@ -109,6 +104,9 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
         signing: signing.clone(),
     };
     let link = Link::open(&opts, epoch, handler)?;
+    if cfg.telemetry.pitot == PitotSource::I2c {
+        start_i2c_pitot(&cfg, &model, &inbox, epoch)?;
+    }
     let log =
         FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
     eprintln!(
@@ -235,4 +233,43 @@ fn summary(f: &Flight, s: &LinkStats) -> String {
         s.io_errors,
         s.sent
     )
+}
+
+/// Reads the DLVR on the companion's I2C bus on its own thread at `telemetry.pitot_rate_hz`
+/// and queues the readings where SCALED_PRESSURE would go (stamped with our clock at the read).
+#[cfg(feature = "i2c")]
+fn start_i2c_pitot(
+    cfg: &FlyConfig,
+    model: &windmpc_model::Model,
+    inbox: &std::sync::Arc<std::sync::Mutex<crate::mavlink::inbox::Inbox>>,
+    epoch: std::time::Instant,
+) -> anyhow::Result<()> {
+    use crate::wind::PressureSource;
+    let dlvr = crate::wind::dlvr::Dlvr::new(model.pitot.full_scale);
+    let rate = cfg.telemetry.pitot_rate_hz;
+    let mut source = crate::wind::source::open_linux_i2c(&cfg.telemetry.i2c_bus, dlvr, rate)
+        .with_context(|| format!("I2C pitot on {}", cfg.telemetry.i2c_bus.display()))?;
+    let inbox = inbox.clone();
+    std::thread::Builder::new().name("pitot-i2c".into()).spawn(move || {
+        let period = std::time::Duration::from_secs_f64(1.0 / rate);
+        loop {
+            if let Some(Ok(r)) = source.poll(epoch.elapsed().as_secs_f64())
+                && let Ok(mut ib) = inbox.lock()
+            {
+                ib.pitot.push_pa(r.t, r.dp_pa);
+            }
+            std::thread::sleep(period);
+        }
+    })?;
+    Ok(())
+}
+
+#[cfg(not(feature = "i2c"))]
+fn start_i2c_pitot(
+    _cfg: &FlyConfig,
+    _model: &windmpc_model::Model,
+    _inbox: &std::sync::Arc<std::sync::Mutex<crate::mavlink::inbox::Inbox>>,
+    _epoch: std::time::Instant,
+) -> anyhow::Result<()> {
+    anyhow::bail!("`telemetry.pitot` = \"i2c\": this build has no I2C support (build with --features i2c)")
 }
