@@ -89,6 +89,27 @@ fn table(per: &[(ControllerKind, Stats)], runs: usize, duration: f64) -> String 
             s.lost
         );
     }
+    // How much the wind preview helps: `aware` against each baseline that ran.
+    let rmse = |k: ControllerKind| per.iter().find(|(c, _)| *c == k).and_then(|(_, s)| s.rmse_x);
+    if let Some(aware) = rmse(ControllerKind::Aware) {
+        let parts: Vec<String> = [
+            (ControllerKind::Unaware, "unaware"),
+            (ControllerKind::Px4, "px4"),
+            (ControllerKind::Hold, "hold (the value of the preview itself)"),
+        ]
+        .iter()
+        .filter_map(|&(k, label)| {
+            rmse(k).filter(|&b| b > 0.0).map(|b| {
+                let change = 100.0 * (aware / b - 1.0);
+                let way = if change <= 0.0 { "lower" } else { "higher" };
+                format!("{:.0} % {way} than {label}", change.abs())
+            })
+        })
+        .collect();
+        if !parts.is_empty() {
+            t += &format!("with the wind preview (aware) the x RMSE is {}\n", parts.join(", "));
+        }
+    }
     t
 }
 
