@@ -37,17 +37,17 @@
 //!
 //! Factorization: `H = L L^T` once per matrices (`set_matrices`, or given by `set_cholesky`),
 //! and for the working set the thin factorization `L^{-1} N = Q1 R` of its normals `N` (`Q1`
-//! orthonormal columns, `R` upper triangular) with `J1 = L^{-T} Q1` (the first `|W|` columns of
-//! Goldfarb and Idnani's `J = L^{-T} Q`; the rest is never formed, see the `working_set`
+//! orthonormal columns, `R` upper triangular); Goldfarb and Idnani's `J = L^{-T} Q` enters only
+//! through products with `L^{-1}` and `L^{-T}` and is never formed (see the `working_set`
 //! module). Adding a row computes `w = L^{-1} n` and `d = Q1^T w` (the coordinates), the
 //! remainder `w - Q1 d` (Gram-Schmidt, re-orthogonalized once), whose norm is the pivot and
 //! whose `L^{-T}` image is the primal direction; `R` gains the column `[d; pivot]`. Dropping a
 //! member removes its column of `R`; Givens rotations of adjacent rows restore the triangle,
-//! applied to the same columns of `Q1` and `J1`. The coordinates are carried through every
-//! rotation, so they are computed once per added row. Each solve pass ends by recomputing `z`
-//! and `u` directly from the factorization (`z = -H^{-1} g + J1 (R^{-T} b + J1^T g)`, with one
-//! refinement of the members' residuals), which removes the drift of the incremental updates;
-//! should the exact point violate a row, the iteration continues.
+//! applied to the same columns of `Q1`. The coordinates are carried through every rotation,
+//! so they are computed once per added row. Each solve pass ends by recomputing `z` and `u`
+//! directly from the factorization (`z = L^{-T} (Q1 (R^{-T} b + Q1^T L^{-1} g) - L^{-1} g)`,
+//! with one refinement of the members' residuals), which removes the drift of the incremental
+//! updates; should the exact point violate a row, the iteration continues.
 //!
 //! No step is cubic: with an empty working set the iterate is `-H^{-1} g`, two triangular
 //! solves with `L` (`NV^2`), and the first constraint costs two more.
@@ -58,7 +58,8 @@
 //!
 //! 1. members whose active side now has an infinite bound leave it;
 //! 2. after `set_matrices`, the factorization is rebuilt: the members are added again in their
-//!    order, factorization only (no primal or dual step), skipping any that is now linearly
+//!    order, factorization only (a forward substitution and a projection each, no primal or
+//!    dual step), skipping any that is now linearly
 //!    dependent on those before, so nothing of the old matrices survives. With unchanged
 //!    matrices the factorization is kept as it is;
 //! 3. `z` and `u` are computed on that working set; while a multiplier has the wrong sign, the
@@ -79,10 +80,12 @@
 //!   (copy) + `NC NV`.
 //! - `solve`, per addition with `q` members: `NV^2` for the two triangular solves (less for a
 //!   bound on a late variable), `O(q NV)` for the projections, `O(NC NV)` for the violation
-//!   scan, `O(q^2)` for the dual step; per drop at position `k`: `O(NV (q - k) + q^2)`; per
-//!   pass `NV^2 + O(q NV)` for the exact recomputation. A solve with `m` changes costs
-//!   `O(m NV^2)`; one that ends with an empty working set `O(NV^2 + NC NV)`.
-//! - Memory: `4 NV^2 + NC NV + O(NV + NC)` doubles inline (520 kB at NV = 120, NC = 60),
+//!   scan, `O(q^2)` for the dual step; per drop at position `k`: `O(NV (q - k) + q^2)`, and
+//!   `NV^2 / 2` when the addition continues (the step direction); per pass
+//!   `3 NV^2 / 2 + O(q NV)` for the exact recomputation; per member re-factored after new
+//!   matrices `NV^2 / 2 + O(q NV)`. A solve with `m` changes costs `O(m NV^2)`; one that ends
+//!   with an empty working set `O(NV^2 + NC NV)`.
+//! - Memory: `3 NV^2 + NC NV + O(NV + NC)` doubles inline (405 kB at NV = 120, NC = 60),
 //!   allocated once by [`DenseQp::new_boxed`].
 //!
 //! # Tolerances
@@ -574,9 +577,9 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         }
     }
 
-    /// `z <- z + scale * J[:, len]`.
+    /// `z <- z + scale * L^{-T} Q[:, len]`.
     fn move_primal(&mut self, scale: f64) {
-        if let Some(direction) = self.working_set.step_direction() {
+        if let Some(direction) = self.working_set.step_direction(&self.factor) {
             for (zi, &di) in self.z.iter_mut().zip(direction) {
                 *zi += scale * di;
             }

@@ -3,21 +3,23 @@
 //!
 //! `N` holds the unit normals of the `len` working constraints (oriented, `n^T z >= b`), in
 //! order. With `H = L L^T`, the factorization is the thin `Q1 R` of `L^{-1} N`: `Q1`
-//! (`NV x len`, orthonormal columns) and `R` (`len x len`, upper triangular), together with
-//! `J1 = L^{-T} Q1`, whose columns span `H^{-1} N` and satisfy `J1^T H J1 = I`, `J1^T N = R`.
-//! This is Goldfarb and Idnani's `J = L^{-T} Q` with only its first `len` columns kept: the
-//! complement `J2` is never formed, because every product with it reduces to `L` and `J1`
-//! (`J2 J2^T = H^{-1} - J1 J1^T`). So nothing cubic is ever computed: the first constraint
-//! after new matrices costs two triangular solves with `L`, not the `NV^3 / 6` of `L^{-T}`.
+//! (`NV x len`, orthonormal columns) and `R` (`len x len`, upper triangular). Goldfarb and
+//! Idnani's `J = L^{-T} Q` is never stored: its first `len` columns `J1 = L^{-T} Q1` enter
+//! only through products (`J1^T g = Q1^T L^{-1} g`, `J1 w = L^{-T} (Q1 w)`), each one
+//! triangular solve with `L`, and the complement `J2` reduces to `L` and `J1`
+//! (`J2 J2^T = H^{-1} - J1 J1^T`). So nothing cubic is ever computed, and re-factoring the
+//! working set after new matrices costs one forward substitution and a Gram-Schmidt
+//! projection per member, with no back substitution.
 //!
 //! The *candidate* is the constraint being added. Loading it computes `w = L^{-1} n` (one
 //! forward substitution, from the first nonzero of `n`), its coordinates `d1 = Q1^T w` and the
 //! remainder `w - Q1 d1` by Gram-Schmidt with one re-orthogonalization (twice is enough), whose
-//! norm is the pivot `d[len]`. The normalized remainder is stored as column `len` of `Q`, and
-//! `L^{-T}` of it (one back substitution) as column `len` of `J`: the primal step direction.
-//! The coordinates are kept up to date under every later rotation, so they are computed once
-//! per added constraint. The projections and the back substitution run over the nonzero range
-//! of the vectors, so a bound whose `L^{-1} e_i` is short costs what its nonzeros cost.
+//! norm is the pivot `d[len]`. The normalized remainder is stored as column `len` of `Q`; its
+//! `L^{-T}` image (one back substitution, [`WorkingSet::step_direction`]) is the primal step
+//! direction. The coordinates are kept up to date under every later rotation, so they are
+//! computed once per added constraint. The projections and the back substitution run over the
+//! nonzero range of the vectors, so a bound whose `L^{-1} e_i` is short costs what its nonzeros
+//! cost.
 
 use bytemuck::Zeroable;
 
@@ -99,8 +101,9 @@ pub(super) struct WorkingSet<const NV: usize, const NC: usize> {
     /// `Q`, column-major: columns `0..len` are `Q1`; column `len` (and, after a drop while a
     /// candidate is loaded, `len + 1`) holds the candidate's remainder direction.
     q: [[f64; NV]; NV],
-    /// `J = L^{-T} Q`, column-major, the same columns.
-    j: [[f64; NV]; NV],
+    /// The candidate's primal step direction `L^{-T} Q[:, len]`, computed by
+    /// [`Self::step_direction`].
+    direction: [f64; NV],
     /// `R`, column-major: `r[k][i] = R_ik` for `i <= k < len`.
     r: [[f64; NV]; NV],
     /// The working constraints, in the order of `R`'s columns.
@@ -234,9 +237,9 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// Loads the constraint about to be added: `w = L^{-1} n`, `d1 = Q1^T w`, the remainder
-    /// `w - Q1 d1` (re-orthogonalized once) as column `len` of `Q` with its norm as `d[len]`,
-    /// and `L^{-T}` of it as column `len` of `J`. Cost `NV^2` (the two triangular solves, less
-    /// for a bound on a late variable) + `4 len NV`.
+    /// `w - Q1 d1` (re-orthogonalized once) as column `len` of `Q` with its norm as `d[len]`.
+    /// Cost `NV^2 / 2` (the forward substitution, less for a bound on a late variable) +
+    /// `4 len NV`.
     pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>, factor: &Factor<NV>) {
         let len = self.len;
         let w = &mut self.scratch;
@@ -274,9 +277,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             }
         }
         self.candidate_extent = len;
-        let (Some(q_column), Some(j_column), Some(pivot)) =
-            (self.q.get_mut(len), self.j.get_mut(len), self.candidate.get_mut(len))
-        else {
+        let (Some(q_column), Some(pivot)) = (self.q.get_mut(len), self.candidate.get_mut(len)) else {
             return; // `len == NV`: every normal is dependent, there is no remainder.
         };
         let remainder = dot(w, w).sqrt();
@@ -285,13 +286,12 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         for (qi, &wi) in q_column.iter_mut().zip(w.iter()) {
             *qi = wi * scale;
         }
-        j_column.copy_from_slice(q_column);
-        factor.back_substitute(j_column, support(q_column).end);
     }
 
-    /// Rotates the stored columns `len..=extent` of `Q` and `J` so that `d_k = 0` for `k > len`
-    /// and returns the pivot `d_len` (0 when the working set already has `NV` members). Then the
-    /// primal step direction is `pivot * J[:, len]` and `n^T (pivot * J[:, len]) = pivot^2`.
+    /// Rotates the stored columns `len..=extent` of `Q` so that `d_k = 0` for `k > len` and
+    /// returns the pivot `d_len` (0 when the working set already has `NV` members). Then the
+    /// primal step direction is `pivot * p` with `p = L^{-T} Q[:, len]`
+    /// ([`Self::step_direction`]), and `n^T (pivot * p) = pivot^2`.
     /// Right after [`Self::load_candidate`] there is nothing to rotate; after a drop, one
     /// rotation merges the freed column with the candidate's.
     pub(super) fn reduce_candidate(&mut self) -> f64 {
@@ -305,9 +305,6 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
             }
             let (rotation, rho) = Rotation::zeroing(*d_lo, *d_hi);
             (*d_lo, *d_hi) = (rho, 0.0);
-            if let Some((column_lo, column_hi)) = pair_mut(&mut self.j, lo, hi) {
-                rotation.apply_to_slices(column_lo, column_hi);
-            }
             if let Some((column_lo, column_hi)) = pair_mut(&mut self.q, lo, hi) {
                 rotation.apply_to_slices(column_lo, column_hi);
             }
@@ -322,9 +319,14 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         self.len < NV && pivot.abs() > DEPENDENCE_TOL * self.candidate_norm
     }
 
-    /// Column `len` of `J`: the primal step direction, up to the factor `pivot`.
-    pub(super) fn step_direction(&self) -> Option<&[f64; NV]> {
-        self.j.get(self.len)
+    /// `L^{-T} Q[:, len]`: the primal step direction, up to the factor `pivot` (after
+    /// [`Self::reduce_candidate`]). One back substitution over the nonzero range of the column,
+    /// cost at most `NV^2 / 2`; `None` when the working set has `NV` members.
+    pub(super) fn step_direction(&mut self, factor: &Factor<NV>) -> Option<&[f64; NV]> {
+        let column = self.q.get(self.len)?;
+        self.direction.copy_from_slice(column);
+        factor.back_substitute(&mut self.direction, support(column).end);
+        Some(&self.direction)
     }
 
     /// Solves `R r = d[0..len]` into `dual_step`: the candidate normal's projection onto the
@@ -368,7 +370,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// Appends the candidate (after [`Self::reduce_candidate`]) with multiplier `multiplier`:
-    /// `R` gains the column `d[0..=len]`, `Q1` and `J1` the candidate's columns.
+    /// `R` gains the column `d[0..=len]`, `Q1` the candidate's column.
     pub(super) fn append_candidate(&mut self, constraint: Constraint, multiplier: f64) {
         let len = self.len;
         let (Some(column), Some(member), Some(u)) =
@@ -385,7 +387,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// Drops the member at `position`: its column leaves `R`, and rotations of rows `k, k+1` of
-    /// `R` (with the same rotations of columns `k, k+1` of `Q` and `J` and entries of `d`)
+    /// `R` (with the same rotations of columns `k, k+1` of `Q` and entries of `d`)
     /// restore the triangular form; the freed column ends at `len - 1`, outside the new span.
     /// Cost `O(NV (len - position))`.
     pub(super) fn remove(&mut self, position: usize) {
@@ -406,9 +408,6 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
                     rotation.apply(x, y);
                 }
             }
-            if let Some((column_lo, column_hi)) = pair_mut(&mut self.j, k, k + 1) {
-                rotation.apply_to_slices(column_lo, column_hi);
-            }
             if let Some((column_lo, column_hi)) = pair_mut(&mut self.q, k, k + 1) {
                 rotation.apply_to_slices(column_lo, column_hi);
             }
@@ -420,12 +419,13 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// The minimizer of `1/2 z^T H z + g^T z` subject to `n_k^T z = b_k` for all members, and
-    /// its multipliers (stored): `z = -H^{-1} g + J1 (y1 + J1^T g)` with `y1 = R^{-T} b`, and
-    /// `u = R^{-1} (y1 + J1^T g)` (Goldfarb-Idnani's `z = J [y1; -J2^T g]` with
-    /// `J2 J2^T = H^{-1} - J1 J1^T`). One refinement step follows: the members' residuals
-    /// `b - N^T z` are removed by `z += J1 R^{-T} (b - N^T z)` (`N^T J1 = R^T`), which keeps
-    /// them at rounding level on ill-conditioned `H`, where `-H^{-1} g` and the correction
-    /// cancel. Cost `NV^2` (the triangular solves with `L`) `+ 5 len NV`.
+    /// its multipliers (stored): with `v = L^{-1} g`, `y1 = R^{-T} b` and `w = y1 + Q1^T v`,
+    /// `z = L^{-T} (Q1 w - v)` and `u = R^{-1} w` (Goldfarb-Idnani's `z = J [y1; -J2^T g]`
+    /// with `J1 = L^{-T} Q1`, `J2 J2^T = H^{-1} - J1 J1^T`). One refinement step follows: the
+    /// members' residuals `b - N^T z` are removed by `z += L^{-T} Q1 R^{-T} (b - N^T z)`
+    /// (`N^T L^{-T} Q1 = R^T`), which keeps them at rounding level on ill-conditioned `H`,
+    /// where `-H^{-1} g` and the correction cancel. Cost `NV^2` (the triangular solves with
+    /// `L`) `+ 3 len NV`, and `NV^2 / 2` more for the refinement.
     pub(super) fn minimize_on_working_set<'n>(
         &mut self,
         g: &[f64; NV],
@@ -434,29 +434,31 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         factor: &Factor<NV>,
         z: &mut [f64; NV],
     ) {
-        factor.solve_unconstrained(g, z);
         let len = self.len;
         if len == 0 {
+            factor.solve_unconstrained(g, z);
             return;
         }
-        let coordinates = &mut self.scratch;
-        for (c, column) in coordinates.iter_mut().zip(&self.j).take(len) {
-            *c = dot(column, g);
+        // z <- -v = -L^{-1} g.
+        for (zi, &gi) in z.iter_mut().zip(g) {
+            *zi = -gi;
         }
-        // y1 = R^{-T} b by forward substitution, then u = y1 + J1^T g (R^{-1} applied below).
+        factor.forward_substitute(z, 0);
+        // y1 = R^{-T} b by forward substitution, then w = y1 + Q1^T v (R^{-1} applied below).
         let mut y = [0.0; NV];
         for k in 0..len {
             let column = &self.r[k];
             y[k] = (rhs(self.members[k]) - dot(&column[..k], &y[..k])) / column[k];
         }
-        for ((u, &yk), &ck) in self.multipliers.iter_mut().zip(&y).zip(coordinates.iter()).take(len) {
-            *u = yk + ck;
+        for ((u, &yk), column) in self.multipliers.iter_mut().zip(&y).zip(&self.q).take(len) {
+            *u = yk - dot(column, z);
         }
-        for (column, &uk) in self.j.iter().zip(&self.multipliers).take(len) {
-            for (zi, &jik) in z.iter_mut().zip(column) {
-                *zi += uk * jik;
+        for (column, &uk) in self.q.iter().zip(&self.multipliers).take(len) {
+            for (zi, &qik) in z.iter_mut().zip(column) {
+                *zi += uk * qik;
             }
         }
+        factor.back_substitute(z, NV);
         for k in (0..len).rev() {
             let column = &self.r[k];
             let uk = self.multipliers[k] / column[k];
@@ -465,16 +467,22 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
                 *u -= uk * rik;
             }
         }
-        // Refinement: t = R^{-T} (b - N^T z), z += J1 t.
+        // Refinement: t = R^{-T} (b - N^T z), z += L^{-T} Q1 t.
         for k in 0..len {
             let column = &self.r[k];
             let residual = rhs(self.members[k]) - normal(self.members[k]).dot(z);
             y[k] = (residual - dot(&column[..k], &y[..k])) / column[k];
         }
-        for (column, &tk) in self.j.iter().zip(&y).take(len) {
-            for (zi, &jik) in z.iter_mut().zip(column) {
-                *zi += tk * jik;
+        let correction = &mut self.scratch;
+        correction.fill(0.0);
+        for (column, &tk) in self.q.iter().zip(&y).take(len) {
+            for (ci, &qik) in correction.iter_mut().zip(column) {
+                *ci += tk * qik;
             }
+        }
+        factor.back_substitute(correction, NV);
+        for (zi, &ci) in z.iter_mut().zip(correction.iter()) {
+            *zi += ci;
         }
     }
 }
@@ -491,7 +499,7 @@ mod tests {
         Constraint { kind, side: Side::Lower, index }
     }
 
-    /// Checks `J1^T H J1 = I`, `J1 = L^{-T} Q1` and `J1^T N = R` for the current members.
+    /// Checks `J1^T H J1 = I` and `J1^T N = R` for `J1 = L^{-T} Q1` and the current members.
     fn assert_invariants(
         ws: &WorkingSet<NV, 1>,
         h: &[[f64; NV]; NV],
@@ -499,21 +507,22 @@ mod tests {
         normals: &[(Constraint, [f64; NV])],
     ) {
         let len = ws.len();
+        let mut j = ws.q;
+        for column in &mut j {
+            factor.back_substitute(column, NV);
+        }
         for a in 0..len {
             for b in 0..len {
-                let jhj: f64 = (0..NV).map(|i| ws.j[a][i] * dot(&h[i], &ws.j[b])).sum();
+                let jhj: f64 = (0..NV).map(|i| j[a][i] * dot(&h[i], &j[b])).sum();
                 let identity = if a == b { 1.0 } else { 0.0 };
                 assert!((jhj - identity).abs() < 1e-12, "J^T H J [{a}][{b}] = {jhj}");
             }
-            let mut j = ws.q[a];
-            factor.back_substitute(&mut j, NV);
-            assert!(j.iter().zip(&ws.j[a]).all(|(x, y)| (x - y).abs() < 1e-12), "J = L^-T Q, column {a}");
         }
         for (k, (constraint, _)) in ws.members().enumerate() {
             let normal = &normals.iter().find(|(c, _)| *c == constraint).expect("known").1;
             for i in 0..len {
                 let expected = if i <= k { ws.r[k][i] } else { 0.0 };
-                let actual = dot(&ws.j[i], normal);
+                let actual = dot(&j[i], normal);
                 assert!((actual - expected).abs() < 1e-12, "member {k}, row {i}");
             }
         }
