@@ -427,10 +427,30 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         QpOutcome { status, iterations: budget.used, active_constraints: self.working_set.len() }
     }
 
+    /// [`Self::run_portable`], compiled for AVX2 when the processor has it (detected at run
+    /// time): the same operations in the same order (no fused multiply-add), so the same
+    /// result to the bit, on vectors twice as wide as the SSE2 baseline's.
+    fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked just above).
+            return unsafe { self.run_avx2(g, bounds, budget) };
+        }
+        self.run_portable(g, bounds, budget)
+    }
+
+    /// [`Self::run_portable`] with AVX2 enabled (its kernels are inlined into it).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_avx2(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+        self.run_portable(g, bounds, budget)
+    }
+
     /// Passes of "exact start, then iterate": each pass recomputes the iterate from the
     /// factorization (removing the drift of the incremental updates) and ends when that exact
     /// iterate violates nothing.
-    fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+    #[inline(always)]
+    fn run_portable(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
         self.warm_working_set(bounds);
         loop {
             if let Err(status) = self.start_dual_feasible(g, bounds, budget) {
@@ -453,6 +473,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// Keeps the previous working set where it still makes sense: a constraint whose bound is
     /// now absent leaves it; after new matrices, the rest is re-factored from scratch,
     /// in order, leaving out constraints that became linearly dependent.
+    #[inline(always)]
     fn warm_working_set(&mut self, bounds: &Bounds<NV, NC>) {
         let has_bound = |c: Constraint| bounds.value(c.kind, c.index, c.side).is_finite();
         if self.refactor_pending {
@@ -466,6 +487,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// Sets `z` to the minimizer on the working set and drops the constraint with the most
     /// negative multiplier until all are of the right sign: a dual feasible start.
+    #[inline(always)]
     fn start_dual_feasible(
         &mut self,
         g: &[f64; NV],
@@ -493,6 +515,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// The dual active-set iteration: adds `first`, then the most violated constraint, until
     /// none is left.
+    #[inline(always)]
     fn iterate(&mut self, first: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let mut next = Some(first);
         while let Some(violation) = next {
@@ -506,6 +529,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// The most violated side of a row outside the working set, in unit-normal scaling.
+    #[inline(always)]
     fn most_violated(&self, bounds: &Bounds<NV, NC>) -> Option<Violation> {
         let mut worst: Option<Violation> = None;
         let mut consider = |kind: RowKind, index: usize, value: f64| {
@@ -530,6 +554,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// The violated side of the row, if any, whose unit-normal product with `z` is `value`.
+    #[inline(always)]
     fn violation(bounds: &Bounds<NV, NC>, kind: RowKind, index: usize, value: f64) -> Option<Violation> {
         let lower = bounds.value(kind, index, Side::Lower);
         let upper = bounds.value(kind, index, Side::Upper);
@@ -543,6 +568,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// One Goldfarb-Idnani iteration: moves along the primal-dual direction of the violated
     /// constraint, dropping blocking members, until it is active and joins the working set.
+    #[inline(always)]
     fn add(&mut self, violation: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
         self.working_set.load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
@@ -578,6 +604,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// `z <- z + scale * L^{-T} Q[:, len]`.
+    #[inline(always)]
     fn move_primal(&mut self, scale: f64) {
         if let Some(direction) = self.working_set.step_direction(&self.factor) {
             for (zi, &di) in self.z.iter_mut().zip(direction) {

@@ -3,7 +3,8 @@
 //!
 //! The cubic kernel ([`cholesky`]) is contiguous vector updates without long dependency chains,
 //! which LLVM vectorizes at the target's baseline (SSE2 on x86-64, NEON on aarch64); no target
-//! features are assumed. The Riccati recursion of the solver hands the QP its factor directly
+//! features are assumed. The triangular solves and [`dot`] are `inline(always)`, so that
+//! `DenseQp::solve` compiles them into its AVX2 variant too (chosen at run time, see `qp.rs`). The Riccati recursion of the solver hands the QP its factor directly
 //! ([`Factor::set_cholesky`]), so the RTI step runs only the quadratic solves.
 
 use bytemuck::Zeroable;
@@ -50,6 +51,7 @@ impl<const NV: usize> Factor<NV> {
     }
 
     /// `z = -H^{-1} g`, the unconstrained minimizer: `L w = g`, then `L^T z = -w`. Cost `NV^2`.
+    #[inline(always)]
     pub(super) fn solve_unconstrained(&self, g: &[f64; NV], z: &mut [f64; NV]) {
         for (zi, &gi) in z.iter_mut().zip(g) {
             *zi = -gi;
@@ -60,6 +62,7 @@ impl<const NV: usize> Factor<NV> {
 
     /// `x <- L^{-1} x` for an `x` that is zero before index `first`. Column-oriented (row `k`
     /// of `U` is column `k` of `L`): contiguous updates. Cost `(NV - first)^2 / 2`.
+    #[inline(always)]
     pub(super) fn forward_substitute(&self, x: &mut [f64; NV], first: usize) {
         for (k, row) in self.u.iter().enumerate().skip(first) {
             let xk = x[k] / row[k];
@@ -74,6 +77,7 @@ impl<const NV: usize> Factor<NV> {
 
     /// `x <- L^{-T} x` for an `x` that is zero from index `end` on (so is the result: `L^{-T}`
     /// is upper triangular), back substitution with the rows of `U = L^T`. Cost `end^2 / 2`.
+    #[inline(always)]
     pub(super) fn back_substitute(&self, x: &mut [f64; NV], end: usize) {
         let end = end.min(NV);
         for (i, row) in self.u.iter().enumerate().take(end).rev() {
@@ -176,6 +180,7 @@ pub(super) fn normalize_rows<const NV: usize, const NC: usize>(
 const DOT_LANES: usize = 8;
 
 /// `a^T b` over the common length.
+#[inline(always)]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let (a_chunks, b_chunks) = (a.chunks_exact(DOT_LANES), b.chunks_exact(DOT_LANES));
     let tail: f64 = (a_chunks.remainder().iter().zip(b_chunks.remainder())).map(|(x, y)| x * y).sum();

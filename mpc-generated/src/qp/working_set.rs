@@ -38,17 +38,20 @@ impl Rotation {
     /// The rotation that maps `(x, y)` to `(rho, 0)`, `rho = sqrt(x^2 + y^2)`, and `rho`.
     /// (Not `hypot`: its overflow guard costs more than the rest of the rotation, and the
     /// entries here are bounded by `|L^{-1} n|`, far from overflow.)
+    #[inline(always)]
     fn zeroing(x: f64, y: f64) -> (Self, f64) {
         let rho = (x * x + y * y).sqrt();
         if rho == 0.0 { (Self { c: 1.0, s: 0.0 }, 0.0) } else { (Self { c: x / rho, s: y / rho }, rho) }
     }
 
+    #[inline(always)]
     fn apply(self, x: &mut f64, y: &mut f64) {
         let rotated_x = self.c * *x + self.s * *y;
         *y = self.c * *y - self.s * *x;
         *x = rotated_x;
     }
 
+    #[inline(always)]
     fn apply_to_slices(self, xs: &mut [f64], ys: &mut [f64]) {
         for (x, y) in xs.iter_mut().zip(ys.iter_mut()) {
             self.apply(x, y);
@@ -57,6 +60,7 @@ impl Rotation {
 }
 
 /// The index range outside which `x` is zero (empty when `x` is).
+#[inline(always)]
 fn support(x: &[f64]) -> std::ops::Range<usize> {
     let start = x.iter().position(|v| *v != 0.0).unwrap_or(x.len());
     let end = x.iter().rposition(|v| *v != 0.0).map_or(start, |i| i + 1);
@@ -192,6 +196,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// (used after new matrices). Only the factorization is built: no primal or dual step.
     /// Constraints that `keep` rejects or that are linearly dependent on the ones before are
     /// left out. `normal` gives each constraint's normal.
+    #[inline(always)]
     pub(super) fn refactor<'n>(
         &mut self,
         factor: &Factor<NV>,
@@ -217,6 +222,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// Drops the members that `keep` rejects (factorization kept up to date).
+    #[inline(always)]
     pub(super) fn retain(&mut self, keep: impl Fn(Constraint) -> bool) {
         for position in (0..self.len).rev() {
             if !keep(self.members[position]) {
@@ -227,6 +233,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// The inequality member with the most negative multiplier below
     /// `-MULTIPLIER_TOL * max(1, |u|_inf)`, if any: the one to drop to regain dual feasibility.
+    #[inline(always)]
     pub(super) fn most_negative_multiplier(&self, is_equality: impl Fn(Constraint) -> bool) -> Option<usize> {
         let scale = self.members().fold(1.0, |m: f64, (_, u)| m.max(u.abs()));
         self.members()
@@ -240,6 +247,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// `w - Q1 d1` (re-orthogonalized once) as column `len` of `Q` with its norm as `d[len]`.
     /// Cost `NV^2 / 2` (the forward substitution, less for a bound on a late variable) +
     /// `4 len NV`.
+    #[inline(always)]
     pub(super) fn load_candidate(&mut self, normal: Normal<'_, NV>, factor: &Factor<NV>) {
         let len = self.len;
         let w = &mut self.scratch;
@@ -294,6 +302,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// ([`Self::step_direction`]), and `n^T (pivot * p) = pivot^2`.
     /// Right after [`Self::load_candidate`] there is nothing to rotate; after a drop, one
     /// rotation merges the freed column with the candidate's.
+    #[inline(always)]
     pub(super) fn reduce_candidate(&mut self) -> f64 {
         for hi in (self.len + 1..=self.candidate_extent.min(NV - 1)).rev() {
             let lo = hi - 1;
@@ -322,6 +331,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// `L^{-T} Q[:, len]`: the primal step direction, up to the factor `pivot` (after
     /// [`Self::reduce_candidate`]). One back substitution over the nonzero range of the column,
     /// cost at most `NV^2 / 2`; `None` when the working set has `NV` members.
+    #[inline(always)]
     pub(super) fn step_direction(&mut self, factor: &Factor<NV>) -> Option<&[f64; NV]> {
         let column = self.q.get(self.len)?;
         self.direction.copy_from_slice(column);
@@ -331,6 +341,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// Solves `R r = d[0..len]` into `dual_step`: the candidate normal's projection onto the
     /// working normals, `n ~ N r`. Adding `t` to the candidate multiplier changes `u` by `-t r`.
+    #[inline(always)]
     pub(super) fn dual_step(&self, dual_step: &mut [f64; NV]) {
         let len = self.len;
         dual_step.copy_from_slice(&self.candidate);
@@ -347,6 +358,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// The inequality member whose multiplier reaches zero first along `u - t r`, if any
     /// (`is_equality` members are never dropped and not tested).
+    #[inline(always)]
     pub(super) fn blocking(&self, dual_step: &[f64; NV], is_equality: impl Fn(Constraint) -> bool) -> Option<Blocking> {
         let scale = dual_step.iter().fold(1.0, |m: f64, r| m.max(r.abs()));
         let mut blocking: Option<Blocking> = None;
@@ -371,6 +383,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
 
     /// Appends the candidate (after [`Self::reduce_candidate`]) with multiplier `multiplier`:
     /// `R` gains the column `d[0..=len]`, `Q1` the candidate's column.
+    #[inline(always)]
     pub(super) fn append_candidate(&mut self, constraint: Constraint, multiplier: f64) {
         let len = self.len;
         let (Some(column), Some(member), Some(u)) =
@@ -390,6 +403,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// `R` (with the same rotations of columns `k, k+1` of `Q` and entries of `d`)
     /// restore the triangular form; the freed column ends at `len - 1`, outside the new span.
     /// Cost `O(NV (len - position))`.
+    #[inline(always)]
     pub(super) fn remove(&mut self, position: usize) {
         let len = self.len;
         if position >= len {
@@ -426,6 +440,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// (`N^T L^{-T} Q1 = R^T`), which keeps them at rounding level on ill-conditioned `H`,
     /// where `-H^{-1} g` and the correction cancel. Cost `NV^2` (the triangular solves with
     /// `L`) `+ 3 len NV`, and `NV^2 / 2` more for the refinement.
+    #[inline(always)]
     pub(super) fn minimize_on_working_set<'n>(
         &mut self,
         g: &[f64; NV],
