@@ -37,17 +37,17 @@
 //!
 //! Factorization: `H = L L^T` once per matrices (`set_matrices`, or given by `set_cholesky`),
 //! and for the working set the thin factorization `L^{-1} N = Q1 R` of its normals `N` (`Q1`
-//! orthonormal columns, `R` upper triangular) with `J1 = L^{-T} Q1` (the first `|W|` columns of
-//! Goldfarb and Idnani's `J = L^{-T} Q`; the rest is never formed, see the `working_set`
+//! orthonormal columns, `R` upper triangular); Goldfarb and Idnani's `J = L^{-T} Q` enters only
+//! through products with `L^{-1}` and `L^{-T}` and is never formed (see the `working_set`
 //! module). Adding a row computes `w = L^{-1} n` and `d = Q1^T w` (the coordinates), the
 //! remainder `w - Q1 d` (Gram-Schmidt, re-orthogonalized once), whose norm is the pivot and
 //! whose `L^{-T}` image is the primal direction; `R` gains the column `[d; pivot]`. Dropping a
 //! member removes its column of `R`; Givens rotations of adjacent rows restore the triangle,
-//! applied to the same columns of `Q1` and `J1`. The coordinates are carried through every
-//! rotation, so they are computed once per added row. Each solve pass ends by recomputing `z`
-//! and `u` directly from the factorization (`z = -H^{-1} g + J1 (R^{-T} b + J1^T g)`, with one
-//! refinement of the members' residuals), which removes the drift of the incremental updates;
-//! should the exact point violate a row, the iteration continues.
+//! applied to the same columns of `Q1`. The coordinates are carried through every rotation,
+//! so they are computed once per added row. Each solve pass ends by recomputing `z` and `u`
+//! directly from the factorization (`z = L^{-T} (Q1 (R^{-T} b + Q1^T L^{-1} g) - L^{-1} g)`,
+//! with one refinement of the members' residuals), which removes the drift of the incremental
+//! updates; should the exact point violate a row, the iteration continues.
 //!
 //! No step is cubic: with an empty working set the iterate is `-H^{-1} g`, two triangular
 //! solves with `L` (`NV^2`), and the first constraint costs two more.
@@ -58,7 +58,8 @@
 //!
 //! 1. members whose active side now has an infinite bound leave it;
 //! 2. after `set_matrices`, the factorization is rebuilt: the members are added again in their
-//!    order, factorization only (no primal or dual step), skipping any that is now linearly
+//!    order, factorization only (a forward substitution and a projection each, no primal or
+//!    dual step), skipping any that is now linearly
 //!    dependent on those before, so nothing of the old matrices survives. With unchanged
 //!    matrices the factorization is kept as it is;
 //! 3. `z` and `u` are computed on that working set; while a multiplier has the wrong sign, the
@@ -79,10 +80,12 @@
 //!   (copy) + `NC NV`.
 //! - `solve`, per addition with `q` members: `NV^2` for the two triangular solves (less for a
 //!   bound on a late variable), `O(q NV)` for the projections, `O(NC NV)` for the violation
-//!   scan, `O(q^2)` for the dual step; per drop at position `k`: `O(NV (q - k) + q^2)`; per
-//!   pass `NV^2 + O(q NV)` for the exact recomputation. A solve with `m` changes costs
-//!   `O(m NV^2)`; one that ends with an empty working set `O(NV^2 + NC NV)`.
-//! - Memory: `4 NV^2 + NC NV + O(NV + NC)` doubles inline (520 kB at NV = 120, NC = 60),
+//!   scan, `O(q^2)` for the dual step; per drop at position `k`: `O(NV (q - k) + q^2)`, and
+//!   `NV^2 / 2` when the addition continues (the step direction); per pass
+//!   `3 NV^2 / 2 + O(q NV)` for the exact recomputation; per member re-factored after new
+//!   matrices `NV^2 / 2 + O(q NV)`. A solve with `m` changes costs `O(m NV^2)`; one that ends
+//!   with an empty working set `O(NV^2 + NC NV)`.
+//! - Memory: `3 NV^2 + NC NV + O(NV + NC)` doubles inline (405 kB at NV = 120, NC = 60),
 //!   allocated once by [`DenseQp::new_boxed`].
 //!
 //! # Tolerances
@@ -424,10 +427,30 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         QpOutcome { status, iterations: budget.used, active_constraints: self.working_set.len() }
     }
 
+    /// [`Self::run_portable`], compiled for AVX2 when the processor has it (detected at run
+    /// time): the same operations in the same order (no fused multiply-add), so the same
+    /// result to the bit, on vectors twice as wide as the SSE2 baseline's.
+    fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked just above).
+            return unsafe { self.run_avx2(g, bounds, budget) };
+        }
+        self.run_portable(g, bounds, budget)
+    }
+
+    /// [`Self::run_portable`] with AVX2 enabled (its kernels are inlined into it).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_avx2(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+        self.run_portable(g, bounds, budget)
+    }
+
     /// Passes of "exact start, then iterate": each pass recomputes the iterate from the
     /// factorization (removing the drift of the incremental updates) and ends when that exact
     /// iterate violates nothing.
-    fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+    #[inline(always)]
+    fn run_portable(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
         self.warm_working_set(bounds);
         loop {
             if let Err(status) = self.start_dual_feasible(g, bounds, budget) {
@@ -450,6 +473,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// Keeps the previous working set where it still makes sense: a constraint whose bound is
     /// now absent leaves it; after new matrices, the rest is re-factored from scratch,
     /// in order, leaving out constraints that became linearly dependent.
+    #[inline(always)]
     fn warm_working_set(&mut self, bounds: &Bounds<NV, NC>) {
         let has_bound = |c: Constraint| bounds.value(c.kind, c.index, c.side).is_finite();
         if self.refactor_pending {
@@ -463,6 +487,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// Sets `z` to the minimizer on the working set and drops the constraint with the most
     /// negative multiplier until all are of the right sign: a dual feasible start.
+    #[inline(always)]
     fn start_dual_feasible(
         &mut self,
         g: &[f64; NV],
@@ -490,6 +515,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// The dual active-set iteration: adds `first`, then the most violated constraint, until
     /// none is left.
+    #[inline(always)]
     fn iterate(&mut self, first: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let mut next = Some(first);
         while let Some(violation) = next {
@@ -503,6 +529,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// The most violated side of a row outside the working set, in unit-normal scaling.
+    #[inline(always)]
     fn most_violated(&self, bounds: &Bounds<NV, NC>) -> Option<Violation> {
         let mut worst: Option<Violation> = None;
         let mut consider = |kind: RowKind, index: usize, value: f64| {
@@ -527,6 +554,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// The violated side of the row, if any, whose unit-normal product with `z` is `value`.
+    #[inline(always)]
     fn violation(bounds: &Bounds<NV, NC>, kind: RowKind, index: usize, value: f64) -> Option<Violation> {
         let lower = bounds.value(kind, index, Side::Lower);
         let upper = bounds.value(kind, index, Side::Upper);
@@ -540,6 +568,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// One Goldfarb-Idnani iteration: moves along the primal-dual direction of the violated
     /// constraint, dropping blocking members, until it is active and joins the working set.
+    #[inline(always)]
     fn add(&mut self, violation: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
         self.working_set.load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
@@ -574,9 +603,10 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         }
     }
 
-    /// `z <- z + scale * J[:, len]`.
+    /// `z <- z + scale * L^{-T} Q[:, len]`.
+    #[inline(always)]
     fn move_primal(&mut self, scale: f64) {
-        if let Some(direction) = self.working_set.step_direction() {
+        if let Some(direction) = self.working_set.step_direction(&self.factor) {
             for (zi, &di) in self.z.iter_mut().zip(direction) {
                 *zi += scale * di;
             }
