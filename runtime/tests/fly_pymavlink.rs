@@ -71,10 +71,13 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
     assert_eq!(rep["rates_finite"], true);
     let (tmin, tmax) = (rep["thrust_min"].as_f64().unwrap(), rep["thrust_max"].as_f64().unwrap());
     assert!((0.0..=1.0).contains(&tmin) && (0.0..=1.0).contains(&tmax), "thrust {tmin}..{tmax}");
-    assert!(rep["max_abs_rate"].as_f64().unwrap() <= 3.0 + 1e-6, "rates within the model's bounds");
-    // 30 Hz setpoints, within 15 % (the script stamps receive times; a count, not a timing claim).
+    let rate_max = mpc_generated::generated::BODY_RATE_MAX.iter().copied().fold(0.0, f64::max);
+    assert!(rep["max_abs_rate"].as_f64().unwrap() <= rate_max + 1e-6, "rates within the model's bounds");
+    // Setpoints at the model's control rate (30 Hz on s500), within 15 % (the script stamps
+    // receive times; a count, not a timing claim).
     let rate = rep["setpoint_rate_hz"].as_f64().unwrap();
-    assert!((rate - 30.0).abs() < 4.5, "setpoint rate {rate} Hz");
+    let control_rate = 1.0 / mpc_generated::generated::TS;
+    assert!((rate - control_rate).abs() < 0.15 * control_rate, "setpoint rate {rate} Hz, model {control_rate} Hz");
 
     // PX4's order: stream, then DO_SET_MODE(1, 6); the first request came after > 1 s of setpoints.
     let modes = rep["set_mode"].as_array().unwrap();

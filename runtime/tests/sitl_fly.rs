@@ -19,6 +19,7 @@ use mavlink::dialects::common::{
     MavState, MavType,
 };
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
+use mpc_generated::generated::TS;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -145,7 +146,7 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
     assert_eq!(r["lost"], false);
     // >= 20 s of hover evaluated, one sample per control period.
     let samples = r["eval_samples"].as_u64().unwrap();
-    assert!(samples as f64 >= 0.98 * window * 30.0, "{samples} samples");
+    assert!(samples as f64 >= 0.98 * window / TS, "{samples} samples");
 
     let model = windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
     let field = build(&FieldSpec::FanSetting { fan: FanSetting::High, seed, duration: 100.0 }).unwrap();
@@ -159,7 +160,7 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
     assert!((e2e_x / sim_x - 1.0).abs() <= 0.25, "x RMSE over MAVLink {e2e_x} m vs in process {sim_x} m");
     // Setpoints stream at the model's rate while in offboard (a count over the run).
     let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
-    assert!((rate - 30.0).abs() < 3.0, "setpoint rate {rate} Hz");
+    assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz, model {} Hz", 1.0 / TS);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -315,7 +316,7 @@ fn strangers_and_garbage_change_nothing() {
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     assert_eq!(log_rows(&log).last().unwrap().0, "offboard");
     let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
-    assert!((rate - 30.0).abs() < 3.0, "setpoints kept flowing to the vehicle: {rate} Hz");
+    assert!((rate * TS - 1.0).abs() < 0.1, "setpoints kept flowing to the vehicle: {rate} Hz");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
