@@ -1,11 +1,10 @@
 //! `hover`: 60 s hover in IEC class A turbulence at 4 m/s mean, 1 m boom, every controller on the
 //! same realizations (the README's main job).
-use super::fields::FieldSpec;
 use super::output::{ensure_dir, file_key, write_report, write_summary, write_trace};
 use super::plot::{Line, Panel, draw};
 use super::stats::{Stats, fmt_m, pool};
-use super::{Common, Job, build_fields, run_jobs};
-use crate::sim::closed_loop::{ControllerKind, RunConfig, RunResult, Site};
+use super::{Common, IecHover, run_iec_hover};
+use crate::sim::closed_loop::{ControllerKind, RunResult, Site};
 use crate::sim::wind_field::Coherence;
 use serde_json::json;
 
@@ -19,25 +18,8 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     let controllers = common.controllers_or(&ControllerKind::ALL);
     let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
     let settle = 5.0;
-    let specs: Vec<FieldSpec> = (0..runs)
-        .map(|r| FieldSpec::Iec {
-            mean: MEAN_WIND,
-            coherence,
-            seed: common.run_seed(r),
-            duration: settle + duration + 2.0,
-        })
-        .collect();
-    let fields = build_fields(common, &specs)?;
-    let mut jobs = Vec::new();
-    for r in 0..runs {
-        for &c in &controllers {
-            let mut cfg = RunConfig::new(c, common.boom(BOOM), duration, common.run_seed(r), Site::Simulation);
-            cfg.settle = settle;
-            cfg.trace = true;
-            jobs.push(Job { field: r, cfg });
-        }
-    }
-    let results = run_jobs(common, &fields, &jobs, "hover")?;
+    let setup = IecHover { mean: MEAN_WIND, coherence, boom: BOOM, runs, duration, settle, site: Site::Simulation };
+    let results = run_iec_hover(common, &setup, &controllers, "hover")?;
     let per: Vec<(ControllerKind, Stats)> =
         controllers.iter().map(|&c| (c, pool(results.iter().filter(|r| r.controller == c)))).collect();
 

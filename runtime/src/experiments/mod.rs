@@ -111,6 +111,47 @@ pub struct Job {
     pub cfg: RunConfig,
 }
 
+/// The hover scenarios (`hover`, `outdoor`): every controller of `controllers` on each of `runs`
+/// IEC class A fields at `mean` m/s (one realization per run, shared by every controller), after
+/// `settle` s, with traces. Results in run-major, controller-minor order.
+pub struct IecHover {
+    pub mean: f64,
+    pub coherence: crate::sim::wind_field::Coherence,
+    pub boom: f64,
+    pub runs: usize,
+    pub duration: f64,
+    pub settle: f64,
+    pub site: closed_loop::Site,
+}
+
+/// Builds the fields of an [`IecHover`] and flies every controller on them.
+pub fn run_iec_hover(
+    common: &Common,
+    h: &IecHover,
+    controllers: &[ControllerKind],
+    what: &str,
+) -> anyhow::Result<Vec<RunResult>> {
+    let specs: Vec<fields::FieldSpec> = (0..h.runs)
+        .map(|r| fields::FieldSpec::Iec {
+            mean: h.mean,
+            coherence: h.coherence,
+            seed: common.run_seed(r),
+            duration: h.settle + h.duration + 2.0,
+        })
+        .collect();
+    let built = build_fields(common, &specs)?;
+    let mut jobs = Vec::new();
+    for r in 0..h.runs {
+        for &c in controllers {
+            let mut cfg = RunConfig::new(c, common.boom(h.boom), h.duration, common.run_seed(r), h.site);
+            cfg.settle = h.settle;
+            cfg.trace = true;
+            jobs.push(Job { field: r, cfg });
+        }
+    }
+    run_jobs(common, &built, &jobs, what)
+}
+
 /// Runs every job in parallel (rayon) with a progress bar; results in job order.
 pub fn run_jobs(
     common: &Common,

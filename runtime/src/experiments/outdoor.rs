@@ -1,12 +1,11 @@
 //! `outdoor`: the outdoor flight (paper Fig. 10): IEC class A turbulence at a mean 4 m/s (its
 //! gusts reach about 7.5 m/s, the paper's), a GPS-like state estimate, the pipeline as written
 //! (`T_MA` = 60 s), 1 m boom aligned with the mean wind: x and y RMSE per controller.
-use super::fields::FieldSpec;
 use super::output::{ensure_dir, file_key, write_report, write_summary, write_trace};
 use super::plot::{Line, Panel, draw};
 use super::stats::{Stats, fmt_m, pool};
-use super::{Common, Job, build_fields, run_jobs};
-use crate::sim::closed_loop::{ControllerKind, RunConfig, Site};
+use super::{Common, IecHover, run_iec_hover};
+use crate::sim::closed_loop::{ControllerKind, Site};
 use crate::sim::wind_field::Coherence;
 use serde_json::json;
 
@@ -18,25 +17,8 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     let controllers = common.controllers_or(&ControllerKind::ALL);
     let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
     let settle = 5.0;
-    let specs: Vec<FieldSpec> = (0..runs)
-        .map(|r| FieldSpec::Iec {
-            mean: MEAN_WIND,
-            coherence,
-            seed: common.run_seed(r),
-            duration: settle + duration + 2.0,
-        })
-        .collect();
-    let fields = build_fields(common, &specs)?;
-    let mut jobs = Vec::new();
-    for r in 0..runs {
-        for &c in &controllers {
-            let mut cfg = RunConfig::new(c, common.boom(1.0), duration, common.run_seed(r), Site::Outdoor);
-            cfg.settle = settle;
-            cfg.trace = true;
-            jobs.push(Job { field: r, cfg });
-        }
-    }
-    let results = run_jobs(common, &fields, &jobs, "outdoor")?;
+    let setup = IecHover { mean: MEAN_WIND, coherence, boom: 1.0, runs, duration, settle, site: Site::Outdoor };
+    let results = run_iec_hover(common, &setup, &controllers, "outdoor")?;
     let per: Vec<(ControllerKind, Stats)> =
         controllers.iter().map(|&c| (c, pool(results.iter().filter(|r| r.controller == c)))).collect();
     ensure_dir(&common.out)?;
