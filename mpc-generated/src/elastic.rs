@@ -64,7 +64,9 @@ impl ElasticQp {
     pub(crate) fn new_boxed() -> Box<ElasticQp> {
         let mut e: Box<ElasticQp> = bytemuck::zeroed_box();
         let root = SLACK_L2.sqrt();
-        for j in 0..NC {
+        // (An iterator rather than a `for` over `0..NC`: a model without state bounds has
+        // NC = 0, and the elastic QP is then never built.)
+        (0..NC).for_each(|j| {
             e.l[j][j] = root;
             e.c[j][j] = 1.0;
             e.c[NC + j][j] = -1.0;
@@ -73,7 +75,7 @@ impl ElasticQp {
             e.ub[j] = f64::INFINITY;
             e.uc[j] = f64::INFINITY;
             e.lc[NC + j] = f64::NEG_INFINITY;
-        }
+        });
         e
     }
 

@@ -16,6 +16,10 @@ use crate::generated::{
 use crate::qp::{DenseQp, QpStatus};
 use crate::{N, NB, NC, NU, NV, NX, Params};
 
+/// Whether the model has state bounds (QP rows): only then can the hard QP be infeasible and
+/// the elastic QP is needed. `!=` rather than `>`, which reads as always false when NC = 0.
+const HAS_STATE_BOUNDS: bool = NC != 0;
+
 /// Outcome of a solver call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
@@ -230,7 +234,7 @@ impl Solver {
         Solver {
             ws: bytemuck::zeroed_box(),
             qp: DenseQp::new_boxed(),
-            elastic: (NC > 0).then(ElasticQp::new_boxed),
+            elastic: HAS_STATE_BOUNDS.then(ElasticQp::new_boxed),
             params,
             bounds: Bounds::from_model(&params),
             max_qp_iterations: SqpOptions::default().max_qp_iterations,
@@ -239,7 +243,7 @@ impl Solver {
 
     /// Bytes the solver holds (workspace and QPs), all allocated by [`Solver::new`].
     pub const fn memory_bytes() -> usize {
-        let elastic = if NC > 0 { std::mem::size_of::<ElasticQp>() } else { 0 };
+        let elastic = if HAS_STATE_BOUNDS { std::mem::size_of::<ElasticQp>() } else { 0 };
         std::mem::size_of::<Workspace>()
             + std::mem::size_of::<DenseQp<NV, NC>>()
             + elastic
