@@ -100,8 +100,10 @@ fn phases(c: &mut Criterion) {
     let hessian = qp.hessian();
     let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();
     c.bench_function("qp/set_matrices", |b| b.iter(|| std::hint::black_box(dense.set_matrices(&hessian, qp.c))));
-    c.bench_function("qp/set_cholesky", |b| b.iter(|| std::hint::black_box(dense.set_cholesky(qp.l, qp.c))));
-    let _ = dense.set_cholesky(qp.l, qp.c);
+    c.bench_function("qp/set_cholesky_transposed", |b| {
+        b.iter(|| std::hint::black_box(dense.set_cholesky_transposed(qp.lt, qp.c)))
+    });
+    let _ = dense.set_cholesky_transposed(qp.lt, qp.c);
     c.bench_function("qp/solve_warm", |b| {
         b.iter(|| std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200)))
     });

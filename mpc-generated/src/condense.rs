@@ -6,8 +6,9 @@
 //! and `dx_{j+1} = A_j dx_j + B_j du_j + d_j`:
 //!
 //! - matrices (prepare phase, no state needed): the sensitivities `G_si = d x_s / d u_i`, the
-//!   rows `C` of the bounded states, and the lower Cholesky factor `L` of the condensed Hessian
-//!   by a backward Riccati recursion ([`riccati_factor`]), without forming the Hessian;
+//!   rows `C` of the bounded states, and the Cholesky factor `L` of the condensed Hessian,
+//!   stored transposed (`L^T`, the layout the QP keeps it in), by a backward Riccati recursion
+//!   ([`riccati_factor`]), without forming the Hessian;
 //! - vectors (feedback phase, from `x0`): the free response (`du = 0`), the gradient by one
 //!   backward sweep, and the bounds of the QP;
 //! - [`expand`]: the full step along the linearized dynamics.
@@ -82,8 +83,11 @@ pub(crate) fn state_rows(sens: &Sensitivities, c: &mut [[f64; NV]; NC]) {
     }
 }
 
-/// The lower Cholesky factor `L` of the condensed Hessian in QP order, without forming the
-/// Hessian: eliminating `du_{N-1}` first is one step of the backward Riccati recursion. With
+/// The lower Cholesky factor `L` of the condensed Hessian in QP order, written transposed into
+/// `lt` (`lt[j][i] = L_ij`: upper triangular, row `j` of `lt` is column `j` of `L`, the layout
+/// of [`crate::qp::DenseQp::set_cholesky_transposed`]; entries below the diagonal are not
+/// written), without forming the Hessian: eliminating `du_{N-1}` first is one step of the
+/// backward Riccati recursion. With
 /// `P_N = P` and, for `k = N-1 .. 0`,
 ///
 /// ```text
@@ -99,7 +103,7 @@ pub(crate) fn riccati_factor(
     a: &StateJacobians,
     b: &InputJacobians,
     sens: &Sensitivities,
-    l: &mut [[f64; NV]; NV],
+    lt: &mut [[f64; NV]; NV],
 ) -> bool {
     let mut p = [[0.0; NX]; NX];
     for i in 0..NX {
@@ -119,7 +123,7 @@ pub(crate) fn riccati_factor(
         let Some(d) = cholesky_small(&m) else { return false };
         for r in 0..NU {
             for c in 0..=r {
-                l[qp_index(k, r)][qp_index(k, c)] = d[r][c];
+                lt[qp_index(k, c)][qp_index(k, r)] = d[r][c];
             }
         }
         if k == 0 {
@@ -136,14 +140,20 @@ pub(crate) fn riccati_factor(
                 kt[r][j] = (st[j][r] - partial) / d[r][r];
             }
         }
-        // Off-diagonal blocks: L[du_i rows][du_k columns] = (K_k G_ki)'.
+        // Off-diagonal blocks: L[du_i rows][du_k columns] = (K_k G_ki)', i.e. row `du_k[r]` of
+        // `L^T` holds `(K_k G_ki)[r][..]` at the columns of `du_i`, contiguous.
         for i in 0..k {
             let g = &sens[k - 1][i];
-            for r in 0..NU {
-                for c in 0..NU {
-                    let e: f64 = (0..NX).map(|j| kt[r][j] * g[j][c]).sum();
-                    l[qp_index(i, c)][qp_index(k, r)] = e;
+            let mut e = [[0.0; NU]; NU];
+            for (j, g_row) in g.iter().enumerate() {
+                for (e_row, kt_row) in e.iter_mut().zip(&kt) {
+                    for (e_rc, &g_jc) in e_row.iter_mut().zip(g_row) {
+                        *e_rc += kt_row[j] * g_jc;
+                    }
                 }
+            }
+            for (r, e_row) in e.iter().enumerate() {
+                lt[qp_index(k, r)][qp_index(i, 0)..qp_index(i, 0) + NU].copy_from_slice(e_row);
             }
         }
         // P_k = Q + A' P A - K' K.

@@ -20,7 +20,7 @@
 //!
 //! Variables are ordered slacks first, `(s, du)`, so the Cholesky factor of the objective is
 //! `blockdiag(sqrt(sigma) I, L)` with `L` the condensed Hessian's factor from the Riccati
-//! recursion (no factorization here), and rows `j` (lower sides) and `NC + j` (upper sides).
+//! recursion (no factorization here; held transposed, as the solver holds `L`), and rows `j` (lower sides) and `NC + j` (upper sides).
 //! Sizes: `NC + NV` variables, `2 NC` rows; the matrices are assembled per solve (`NV^2` and
 //! `2 NC NV` copies), the constant slack parts written once. A cold solve starts with every
 //! slack fixed at zero (the bounds `s_j >= 0` seeded into its working set), which is the hard
@@ -39,7 +39,8 @@ pub(crate) const NCE: usize = 2 * NC;
 #[derive(bytemuck::Zeroable)]
 pub(crate) struct ElasticQp {
     qp: DenseQp<NVE, NCE>,
-    l: [[f64; NVE]; NVE],
+    /// `blockdiag(sqrt(sigma) I, L)^T`.
+    lt: [[f64; NVE]; NVE],
     c: [[f64; NVE]; NCE],
     g: [f64; NVE],
     lb: [f64; NVE],
@@ -50,7 +51,8 @@ pub(crate) struct ElasticQp {
 
 /// The hard condensed QP, as the solver holds it.
 pub(crate) struct HardQp<'a> {
-    pub l: &'a [[f64; NV]; NV],
+    /// `L^T` (see `CondensedQp::lt`).
+    pub lt: &'a [[f64; NV]; NV],
     pub c: &'a [[f64; NV]; NC],
     pub g: &'a [f64; NV],
     pub lb: &'a [f64; NV],
@@ -67,7 +69,7 @@ impl ElasticQp {
         // (An iterator rather than a `for` over `0..NC`: a model without state bounds has
         // NC = 0, and the elastic QP is then never built.)
         (0..NC).for_each(|j| {
-            e.l[j][j] = root;
+            e.lt[j][j] = root;
             e.c[j][j] = 1.0;
             e.c[NC + j][j] = -1.0;
             e.g[j] = 0.5 * SLACK_L1;
@@ -82,7 +84,7 @@ impl ElasticQp {
     /// Solves the elastic version of `hard` with at most `max_iter` working-set changes.
     /// The working set is warm-started from the previous elastic solve.
     pub(crate) fn solve(&mut self, hard: &HardQp<'_>, max_iter: usize) -> QpOutcome {
-        for (row, hard_row) in self.l[NC..].iter_mut().zip(hard.l) {
+        for (row, hard_row) in self.lt[NC..].iter_mut().zip(hard.lt) {
             row[NC..].copy_from_slice(hard_row);
         }
         for (j, hard_row) in hard.c.iter().enumerate() {
@@ -94,7 +96,7 @@ impl ElasticQp {
         self.ub[NC..].copy_from_slice(hard.ub);
         self.lc[..NC].copy_from_slice(hard.lc);
         self.uc[NC..].copy_from_slice(hard.uc);
-        if let Err(status) = self.qp.set_cholesky(&self.l, &self.c) {
+        if let Err(status) = self.qp.set_cholesky_transposed(&self.lt, &self.c) {
             return QpOutcome { status, iterations: 0, active_constraints: self.qp.active_constraints() };
         }
         // Cold: start from every slack at zero (the hard problem), instead of letting the dual

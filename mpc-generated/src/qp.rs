@@ -297,7 +297,16 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// positive definite); `Err(NonFinite)` for a non-finite entry of `c`. Errors and the working
     /// set behave as in `set_matrices`.
     pub fn set_cholesky(&mut self, l: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
-        let result = self.take_cholesky(l, c);
+        let result = self.take_factor(c, |factor| factor.set_cholesky(l));
+        self.record_matrices(result)
+    }
+
+    /// [`Self::set_cholesky`] with `U = L^T` given instead of `L`, in the layout the solver
+    /// stores its factor in (row `k` of `U` is column `k` of `L`): the copy is one contiguous
+    /// slice per row instead of a transposition. `lt` is upper triangular (entries below the
+    /// diagonal are ignored); the checks and errors are those of `set_cholesky`, on `L^T`.
+    pub fn set_cholesky_transposed(&mut self, lt: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
+        let result = self.take_factor(c, |factor| factor.set_cholesky_transposed(lt));
         self.record_matrices(result)
     }
 
@@ -324,12 +333,17 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         Ok(())
     }
 
-    /// Checks `c`, takes `l` (see [`Self::set_cholesky`]), scales the rows of `C`.
-    fn take_cholesky(&mut self, l: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
+    /// Checks `c`, takes the factor by `set_factor` (see [`Self::set_cholesky`]), scales the
+    /// rows of `C`.
+    fn take_factor(
+        &mut self,
+        c: &[[f64; NV]; NC],
+        set_factor: impl FnOnce(&mut Factor<NV>) -> Result<(), QpStatus>,
+    ) -> Result<(), QpStatus> {
         if !c.iter().flatten().all(|v| v.is_finite()) {
             return Err(QpStatus::NonFinite);
         }
-        self.factor.set_cholesky(l)?;
+        set_factor(&mut self.factor)?;
         factor::normalize_rows(c, &mut self.c_unit, &mut self.c_norm);
         Ok(())
     }

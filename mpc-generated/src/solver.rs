@@ -149,8 +149,9 @@ impl Default for SqpOptions {
 /// order (`z` holds `du` with the stages reversed, see [`crate::qp_index`]), with `H = L L'`.
 #[derive(Debug, Clone, Copy)]
 pub struct CondensedQp<'a> {
-    /// Lower Cholesky factor of `H` (zero above the diagonal).
-    pub l: &'a [[f64; NV]; NV],
+    /// `L^T`, the Cholesky factor of `H = L L'` transposed (upper triangular: `lt[j][i] =
+    /// L_ij`; zero below the diagonal), the layout of `DenseQp::set_cholesky_transposed`.
+    pub lt: &'a [[f64; NV]; NV],
     pub c: &'a [[f64; NV]; NC],
     pub g: &'a [f64; NV],
     pub lb: &'a [f64; NV],
@@ -165,7 +166,7 @@ impl CondensedQp<'_> {
         let mut h: Box<[[f64; NV]; NV]> = bytemuck::zeroed_box();
         for i in 0..NV {
             for j in 0..=i {
-                let v: f64 = (0..=j).map(|k| self.l[i][k] * self.l[j][k]).sum();
+                let v: f64 = (0..=j).map(|k| self.lt[k][i] * self.lt[k][j]).sum();
                 h[i][j] = v;
                 h[j][i] = v;
             }
@@ -200,8 +201,9 @@ struct Workspace {
     sens: Sensitivities,
     /// State deviation with `du = 0` (free response).
     dx: [[f64; NX]; N + 1],
-    /// Lower Cholesky factor of the condensed Hessian, QP order (zero above the diagonal).
-    l: [[f64; NV]; NV],
+    /// `L^T`: the Cholesky factor of the condensed Hessian, QP order, transposed (see
+    /// `condense::riccati_factor`; zero below the diagonal).
+    lt: [[f64; NV]; NV],
     c: [[f64; NV]; NC],
     grad: [f64; NV],
     lb: [f64; NV],
@@ -321,7 +323,7 @@ impl Solver {
     /// tests that hold the dense QP solver against others.
     pub fn condensed_qp(&self) -> CondensedQp<'_> {
         let ws = &*self.ws;
-        CondensedQp { l: &ws.l, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
+        CondensedQp { lt: &ws.lt, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
     }
 
     /// Cold start around `x0`.
@@ -391,10 +393,10 @@ impl Solver {
         let ws = &mut *self.ws;
         condense::sensitivities(&ws.a, &ws.b, &mut ws.sens);
         condense::state_rows(&ws.sens, &mut ws.c);
-        let result = if !condense::riccati_factor(&ws.a, &ws.b, &ws.sens, &mut ws.l) {
+        let result = if !condense::riccati_factor(&ws.a, &ws.b, &ws.sens, &mut ws.lt) {
             Err(Status::NotConvex)
         } else {
-            self.qp.set_cholesky(&ws.l, &ws.c).map_err(qp_status)
+            self.qp.set_cholesky_transposed(&ws.lt, &ws.c).map_err(qp_status)
         };
         if let Err(status) = result {
             self.rollback();
@@ -524,7 +526,7 @@ impl Solver {
         if outcome.status == QpStatus::Infeasible
             && let Some(elastic) = &mut self.elastic
         {
-            let hard = HardQp { l: &ws.l, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
+            let hard = HardQp { lt: &ws.lt, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
             outcome = elastic.solve(&hard, max_qp_iterations.saturating_add(NC));
             iterations += outcome.iterations;
             if outcome.status != QpStatus::Optimal {
@@ -670,7 +672,7 @@ mod tests {
             let active_rows = solver.qp.general_multipliers().iter().filter(|m| **m != 0.0).count();
             let hard_du = *solver.qp.solution();
             let ws = &*solver.ws;
-            let hard = HardQp { l: &ws.l, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
+            let hard = HardQp { lt: &ws.lt, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
             let mut elastic = ElasticQp::new_boxed();
             let outcome = elastic.solve(&hard, 1000);
             assert_eq!(outcome.status, QpStatus::Optimal);

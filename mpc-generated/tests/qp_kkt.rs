@@ -892,6 +892,47 @@ fn given_cholesky_factor_solves_like_set_matrices() {
     assert!(worst < 1e-10, "worst difference {worst:e}");
 }
 
+/// `set_cholesky_transposed(L^T)` is `set_cholesky(L)`: the same solution and multipliers to
+/// the bit, cold and warm; entries below the diagonal of `L^T` are ignored; the same checks.
+#[test]
+fn transposed_cholesky_factor_is_the_factor() {
+    let mut rng = StdRng::seed_from_u64(22);
+    let (mut lower, mut transposed) = (DenseQp::<120, 60>::new_boxed(), DenseQp::<120, 60>::new_boxed());
+    let shape =
+        Shape { hessian: Hessian::Random, rows: Rows::Dense, box_active: 0.2, general_active: 0.2, weakly_active: 0.0 };
+    for _ in 0..3 {
+        let instance = random_instance::<120, 60>(&mut rng, shape);
+        let l = cholesky(&instance.h);
+        let mut lt = [[0.0; 120]; 120];
+        for (i, row) in l.iter().enumerate() {
+            for (j, &value) in row.iter().enumerate().take(i + 1) {
+                lt[j][i] = value;
+            }
+        }
+        lt[1][0] = f64::NAN;
+        lt[100][3] = 1e300;
+        lower.set_cholesky(&l, &instance.c).expect("valid factor");
+        transposed.set_cholesky_transposed(&lt, &instance.c).expect("valid factor");
+        for _ in 0..2 {
+            let (a, b) = (solve(&mut lower, &instance), solve(&mut transposed, &instance));
+            assert_eq!((a.status, a.active_constraints), (b.status, b.active_constraints));
+            assert!(a.active_constraints > 0);
+            assert_eq!(lower.solution(), transposed.solution());
+            assert_eq!(lower.bound_multipliers(), transposed.bound_multipliers());
+            assert_eq!(lower.general_multipliers(), transposed.general_multipliers());
+        }
+    }
+    let mut lt = [[0.0; 120]; 120];
+    (0..120).for_each(|i| lt[i][i] = 1.0);
+    let c = [[0.0; 120]; 60];
+    assert!(transposed.set_cholesky_transposed(&lt, &c).is_ok());
+    lt[4][90] = f64::INFINITY;
+    assert_eq!(transposed.set_cholesky_transposed(&lt, &c), Err(QpStatus::NotConvex));
+    lt[4][90] = 0.0;
+    lt[7][7] = 1e-9;
+    assert_eq!(transposed.set_cholesky_transposed(&lt, &c), Err(QpStatus::NotConvex));
+}
+
 #[test]
 fn invalid_cholesky_factors_are_rejected() {
     let problem = Small::new();

@@ -26,7 +26,8 @@ impl<const NV: usize> Factor<NV> {
         cholesky(h, &mut self.u)
     }
 
-    /// Takes `L` from the caller: its lower triangle (entries above the diagonal are ignored).
+    /// Takes `L` from the caller: its lower triangle (entries above the diagonal are ignored),
+    /// transposed into `U`.
     ///
     /// `Err(NotConvex)` when an entry of the lower triangle is not finite, or a diagonal entry
     /// is not above `sqrt(NV eps) * max_k L_kk` (the pivot test of [`cholesky`], in `L`'s
@@ -36,16 +37,28 @@ impl<const NV: usize> Factor<NV> {
         if !lower().all(|v| v.is_finite()) {
             return Err(QpStatus::NotConvex);
         }
-        let max_diagonal = (0..NV).map(|i| l[i][i]).fold(0.0, f64::max);
-        let min_diagonal = (NV as f64 * f64::EPSILON).sqrt() * max_diagonal;
-        if (0..NV).any(|i| l[i][i] <= min_diagonal) {
-            return Err(QpStatus::NotConvex);
-        }
+        check_diagonal::<NV>(|i| l[i][i])?;
         for (k, row) in self.u.iter_mut().enumerate() {
             row[..k].fill(0.0);
             for (i, value) in row.iter_mut().enumerate().skip(k) {
                 *value = l[i][k];
             }
+        }
+        Ok(())
+    }
+
+    /// Takes `U = L^T` from the caller, in the layout it is stored in: the upper triangle of
+    /// each row is copied as it is (entries below the diagonal are ignored; those of `U` stay
+    /// zero: they are written only as zeros, by [`cholesky`] and [`Self::set_cholesky`], and
+    /// read by nothing). The same checks as [`Self::set_cholesky`], on `U`'s upper triangle.
+    pub(super) fn set_cholesky_transposed(&mut self, lt: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
+        let upper = || lt.iter().enumerate().flat_map(|(k, row)| &row[k..]);
+        if !upper().all(|v| v.is_finite()) {
+            return Err(QpStatus::NotConvex);
+        }
+        check_diagonal::<NV>(|i| lt[i][i])?;
+        for (k, (row, given)) in self.u.iter_mut().zip(lt).enumerate() {
+            row[k..].copy_from_slice(&given[k..]);
         }
         Ok(())
     }
@@ -61,10 +74,32 @@ impl<const NV: usize> Factor<NV> {
     }
 
     /// `x <- L^{-1} x` for an `x` that is zero before index `first`. Column-oriented (row `k`
-    /// of `U` is column `k` of `L`): contiguous updates. Cost `(NV - first)^2 / 2`.
+    /// of `U` is column `k` of `L`): contiguous updates, [`BLOCK`] columns at a time (the
+    /// small triangle of the block first, then one pass of `BLOCK` updates over the rest), so
+    /// that the chain of dependent divisions and updates is `NV / BLOCK` long instead of `NV`.
+    /// A block whose entries are all zero updates nothing. Cost `(NV - first)^2 / 2`.
     #[inline(always)]
     pub(super) fn forward_substitute(&self, x: &mut [f64; NV], first: usize) {
-        for (k, row) in self.u.iter().enumerate().skip(first) {
+        let mut k = first;
+        while let (Some(rows), Some((head, rest))) =
+            (self.u.get(k..k + BLOCK), x.get_mut(k..).and_then(|t| t.split_at_mut_checked(BLOCK)))
+        {
+            let mut xb = [0.0; BLOCK];
+            for j in 0..BLOCK {
+                let partial: f64 = (0..j).map(|p| rows[p][k + j] * xb[p]).sum();
+                xb[j] = (head[j] - partial) / rows[j][k + j];
+            }
+            head.copy_from_slice(&xb);
+            if xb != [0.0; BLOCK] {
+                let tail = k + BLOCK;
+                let (r0, r1, r2, r3) = (&rows[0][tail..], &rows[1][tail..], &rows[2][tail..], &rows[3][tail..]);
+                for ((((xi, &a), &b), &c), &d) in rest.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+                    *xi -= (a * xb[0] + b * xb[1]) + (c * xb[2] + d * xb[3]);
+                }
+            }
+            k += BLOCK;
+        }
+        for (k, row) in self.u.iter().enumerate().skip(k) {
             let xk = x[k] / row[k];
             x[k] = xk;
             if xk != 0.0 {
@@ -76,14 +111,72 @@ impl<const NV: usize> Factor<NV> {
     }
 
     /// `x <- L^{-T} x` for an `x` that is zero from index `end` on (so is the result: `L^{-T}`
-    /// is upper triangular), back substitution with the rows of `U = L^T`. Cost `end^2 / 2`.
+    /// is upper triangular), back substitution with the rows of `U = L^T`, [`BLOCK`] rows at a
+    /// time from the bottom: their products with the part already solved are formed together
+    /// ([`dot_block`]), then the small triangle of the block is solved. Cost `end^2 / 2`.
     #[inline(always)]
     pub(super) fn back_substitute(&self, x: &mut [f64; NV], end: usize) {
         let end = end.min(NV);
-        for (i, row) in self.u.iter().enumerate().take(end).rev() {
+        let mut solved = end;
+        while let Some(i0) = solved.checked_sub(BLOCK) {
+            let rows = &self.u[i0..solved];
+            let products = dot_block([&rows[0], &rows[1], &rows[2], &rows[3]], solved..end, x);
+            for j in (0..BLOCK).rev() {
+                let i = i0 + j;
+                let partial: f64 = (j + 1..BLOCK).map(|p| rows[j][i0 + p] * x[i0 + p]).sum();
+                x[i] = (x[i] - products[j] - partial) / rows[j][i];
+            }
+            solved = i0;
+        }
+        for (i, row) in self.u.iter().enumerate().take(solved).rev() {
             x[i] = (x[i] - dot(&row[i + 1..end], &x[i + 1..end])) / row[i];
         }
     }
+}
+
+/// `Err(NotConvex)` when a diagonal entry of the factor is not above `sqrt(NV eps)` times the
+/// largest: the pivot test of [`cholesky`] in the factor's scale.
+fn check_diagonal<const NV: usize>(diagonal: impl Fn(usize) -> f64) -> Result<(), QpStatus> {
+    let max_diagonal = (0..NV).map(&diagonal).fold(0.0, f64::max);
+    let min_diagonal = (NV as f64 * f64::EPSILON).sqrt() * max_diagonal;
+    if (0..NV).any(|i| diagonal(i) <= min_diagonal) { Err(QpStatus::NotConvex) } else { Ok(()) }
+}
+
+/// Columns (rows of `U`) per block of the triangular solves.
+const BLOCK: usize = 4;
+
+/// `rows[j][range]^T x[range]` for the four rows at once: four independent sums, each over
+/// four lanes, in one pass over `x`.
+#[inline(always)]
+fn dot_block<const NV: usize>(rows: [&[f64; NV]; BLOCK], range: std::ops::Range<usize>, x: &[f64; NV]) -> [f64; BLOCK] {
+    let (Some(x), Some(r0), Some(r1), Some(r2), Some(r3)) = (
+        x.get(range.clone()),
+        rows[0].get(range.clone()),
+        rows[1].get(range.clone()),
+        rows[2].get(range.clone()),
+        rows[3].get(range),
+    ) else {
+        return [0.0; BLOCK];
+    };
+    const LANES: usize = 4;
+    let mut lanes = [[0.0; LANES]; BLOCK];
+    let chunks = x.chunks_exact(LANES).zip(r0.chunks_exact(LANES)).zip(r1.chunks_exact(LANES));
+    let chunks = chunks.zip(r2.chunks_exact(LANES)).zip(r3.chunks_exact(LANES));
+    for ((((xc, a), b), c), d) in chunks {
+        for l in 0..LANES {
+            lanes[0][l] += a[l] * xc[l];
+            lanes[1][l] += b[l] * xc[l];
+            lanes[2][l] += c[l] * xc[l];
+            lanes[3][l] += d[l] * xc[l];
+        }
+    }
+    let tail = x.len() - x.len() % LANES;
+    let mut sums = [0.0; BLOCK];
+    for (j, (row, sum)) in [r0, r1, r2, r3].iter().zip(sums.iter_mut()).enumerate() {
+        let rest: f64 = row[tail..].iter().zip(&x[tail..]).map(|(a, b)| a * b).sum();
+        *sum = (lanes[j][0] + lanes[j][1]) + (lanes[j][2] + lanes[j][3]) + rest;
+    }
+    sums
 }
 
 /// Overwrites `u` with `U = L^T`, `L` the lower Cholesky factor of `sym(H) = (H + H^T) / 2`,

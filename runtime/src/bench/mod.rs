@@ -149,7 +149,7 @@ pub struct LoopBench {
 pub struct QpBench {
     /// Linearization: N calls of the generated `dynamics_jac` (us).
     pub linearize_us: f64,
-    /// The dense QP's matrix phase with the Riccati factor given (`set_cholesky`, us).
+    /// The dense QP's matrix phase with the Riccati factor given (`set_cholesky_transposed`, us).
     pub factorize_us: f64,
     /// The dense QP's own factorization of the same Hessian (`set_matrices`, us).
     pub dense_cholesky_us: f64,

@@ -50,12 +50,12 @@ pub(super) fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> 
     });
     let mut dense: Box<DenseQp<NV, NC>> = DenseQp::new_boxed();
     let factorize = time_median(reps, || {
-        let _ = dense.set_cholesky(qp.l, qp.c);
+        let _ = dense.set_cholesky_transposed(qp.lt, qp.c);
     });
     let dense_cholesky = time_median(reps, || {
         let _ = dense.set_matrices(&hessian, qp.c);
     });
-    let _ = dense.set_cholesky(qp.l, qp.c);
+    let _ = dense.set_cholesky_transposed(qp.lt, qp.c);
     let cold = time_median(reps, || {
         dense.cold_start();
         std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));

@@ -84,9 +84,9 @@ pub struct InterpretedRti {
     scratch_m: Vec<f64>,
     scratch_d: Vec<f64>,
     scratch_l: Vec<f64>,
-    /// The QP's factor and rows, in the compiled QP's storage (read as flat runtime-sized
-    /// matrices here).
-    l: Box<[[f64; NV]; NV]>,
+    /// The QP's factor (`L^T`, as the generated solver holds it) and rows, in the compiled QP's
+    /// storage (read as flat runtime-sized matrices here).
+    lt: Box<[[f64; NV]; NV]>,
     c: Box<[[f64; NV]; NC]>,
     qp: Box<DenseQp<NV, NC>>,
     initialized: bool,
@@ -112,7 +112,7 @@ impl InterpretedRti {
             });
         }
         let square = |k: usize| vec![0.0; k * k];
-        let l: Box<[[f64; NV]]> = vec![[0.0; NV]; NV].into_boxed_slice();
+        let lt: Box<[[f64; NV]]> = vec![[0.0; NV]; NV].into_boxed_slice();
         let c: Box<[[f64; NV]]> = vec![[0.0; NV]; NC].into_boxed_slice();
         let too_short = |input| ReferenceError::WrongLength { input, expected: NV, got: 0 };
         Ok(InterpretedRti {
@@ -158,7 +158,7 @@ impl InterpretedRti {
             scratch_m: square(NU),
             scratch_d: square(NU),
             scratch_l: vec![0.0; NX],
-            l: l.try_into().map_err(|_| too_short("l"))?,
+            lt: lt.try_into().map_err(|_| too_short("lt"))?,
             c: c.try_into().map_err(|_| too_short("c"))?,
             qp: DenseQp::new_boxed(),
             initialized: false,
@@ -309,8 +309,8 @@ impl InterpretedRti {
     }
 
     /// The lower Cholesky factor of the condensed Hessian by the backward Riccati recursion (the
-    /// generated solver's `factor_hessian`, with dense runtime-sized products), handed to the
-    /// QP. `false` when a pivot is not positive definite or the QP refuses the factor.
+    /// generated solver's `riccati_factor`, with dense runtime-sized products), written
+    /// transposed as it does and handed to the QP. `false` when a pivot is not positive definite or the QP refuses the factor.
     fn factor_hessian(&mut self) -> bool {
         let n = self.n;
         let blk = NX * NU;
@@ -319,7 +319,7 @@ impl InterpretedRti {
         for i in 0..NX {
             p[i * NX + i] = self.p_terminal[i];
         }
-        let l = self.l.as_flattened_mut();
+        let lt = self.lt.as_flattened_mut();
         for k in (0..n).rev() {
             let (a, b) = (k * NX * NX, k * blk);
             // B' P (nu x nx), then M = B' P B + R.
@@ -349,7 +349,7 @@ impl InterpretedRti {
             let base = (n - 1 - k) * NU;
             for r in 0..NU {
                 for c in 0..=r {
-                    l[(base + r) * NV + base + c] = d[r * NU + c];
+                    lt[(base + c) * NV + base + r] = d[r * NU + c];
                 }
             }
             if k == 0 {
@@ -380,7 +380,7 @@ impl InterpretedRti {
                     kt[r * NX + j] = (self.scratch_st[j * NU + r] - partial) / d[r * NU + r];
                 }
             }
-            // L[du_i rows][du_k columns] = (K_k G_ki)'.
+            // L[du_i rows][du_k columns] = (K_k G_ki)', stored transposed.
             for i in 0..k {
                 let g = ((k - 1) * n + i) * blk;
                 let row_base = (n - 1 - i) * NU;
@@ -390,7 +390,7 @@ impl InterpretedRti {
                         for j in 0..NX {
                             e += kt[r * NX + j] * self.sens[at(g, NU, j, c)];
                         }
-                        l[(row_base + c) * NV + base + r] = e;
+                        lt[(base + r) * NV + row_base + c] = e;
                     }
                 }
             }
@@ -430,7 +430,7 @@ impl InterpretedRti {
                 }
             }
         }
-        self.qp.set_cholesky(&self.l, &self.c).is_ok()
+        self.qp.set_cholesky_transposed(&self.lt, &self.c).is_ok()
     }
 
     /// Free response, gradient, bounds, the QP and the full step. Returns (hit the cap,
