@@ -120,6 +120,7 @@ mod working_set;
 use bytemuck::Zeroable;
 
 use factor::Factor;
+pub(crate) use factor::all_finite;
 use rows::{Bounds, Constraint, RowKind, Side, violation_tolerance};
 use working_set::{Blocking, Normal, WorkingSet};
 
@@ -324,8 +325,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// Checks the matrices, factors `H`, scales the rows of `C`.
     fn factor(&mut self, h: &[[f64; NV]; NV], c: &[[f64; NV]; NC]) -> Result<(), QpStatus> {
-        let finite = |m: &[[f64; NV]]| m.iter().flatten().all(|v| v.is_finite());
-        if !finite(h) || !finite(c) {
+        if !all_finite(h.as_flattened()) || !all_finite(c.as_flattened()) {
             return Err(QpStatus::NonFinite);
         }
         self.factor.factor(h)?;
@@ -340,7 +340,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         c: &[[f64; NV]; NC],
         set_factor: impl FnOnce(&mut Factor<NV>) -> Result<(), QpStatus>,
     ) -> Result<(), QpStatus> {
-        if !c.iter().flatten().all(|v| v.is_finite()) {
+        if !all_finite(c.as_flattened()) {
             return Err(QpStatus::NonFinite);
         }
         set_factor(&mut self.factor)?;
@@ -423,11 +423,27 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         uc: &[f64; NC],
         max_iter: usize,
     ) -> QpOutcome {
+        self.solve_by(Self::run, g, lb, ub, lc, uc, max_iter)
+    }
+
+    /// [`Self::solve`] with the iteration `run` ([`Self::run`], or in the tests
+    /// [`Self::run_portable`] to hold the AVX2 variant against it).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_by(
+        &mut self,
+        run: fn(&mut Self, &[f64; NV], &Bounds<NV, NC>, &mut Budget) -> QpStatus,
+        g: &[f64; NV],
+        lb: &[f64; NV],
+        ub: &[f64; NV],
+        lc: &[f64; NC],
+        uc: &[f64; NC],
+        max_iter: usize,
+    ) -> QpOutcome {
         let rejected = |status| QpOutcome { status, iterations: 0, active_constraints: self.working_set.len() };
         if let Err(status) = self.matrices.check() {
             return rejected(status);
         }
-        if !g.iter().all(|v| v.is_finite()) {
+        if !all_finite(g) {
             return rejected(QpStatus::NonFinite);
         }
         let bounds = match Bounds::checked(lb, ub, lc, uc, &self.c_norm) {
@@ -436,7 +452,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         };
         let mut budget = Budget { used: 0, max: max_iter };
         self.working_set.save();
-        let status = self.run(g, &bounds, &mut budget);
+        let status = run(self, g, &bounds, &mut budget);
         self.publish(&bounds);
         QpOutcome { status, iterations: budget.used, active_constraints: self.working_set.len() }
     }
@@ -778,6 +794,71 @@ mod tests {
         assert_close(seeded.solution(), cold.solution());
         assert_close(seeded.solution(), &[1.5, 0.3]);
         assert!(outcome.iterations <= reference.iterations);
+    }
+
+    /// The AVX2 variant of the iteration (taken at run time where the processor has it) gives
+    /// the portable variant's result to the bit: cold, warm, and warm after new matrices (the
+    /// re-factored working set). Skipped on a processor without AVX2, where `solve` is the
+    /// portable variant.
+    #[test]
+    fn avx2_and_portable_iterations_agree_to_the_bit() {
+        use rand::{RngExt, SeedableRng, rngs::StdRng};
+        #[cfg(target_arch = "x86_64")]
+        let has_avx2 = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let has_avx2 = false;
+        if !has_avx2 {
+            return;
+        }
+        const NV: usize = 36;
+        const NC: usize = 18;
+        let mut rng = StdRng::seed_from_u64(31);
+        let mut random = |scale: f64| rng.random_range(-scale..scale);
+        let mut m = [[0.0; NV]; NV];
+        m.iter_mut().flatten().for_each(|v| *v = random(1.0));
+        let mut c = [[0.0; NV]; NC];
+        c.iter_mut().flatten().for_each(|v| *v = random(1.0));
+        let hessian = |m: &[[f64; NV]; NV]| {
+            let mut h = [[0.0; NV]; NV];
+            for i in 0..NV {
+                for j in 0..NV {
+                    h[i][j] = factor::dot(&m[i], &m[j]) + if i == j { 1.0 } else { 0.0 };
+                }
+            }
+            h
+        };
+        let g: [f64; NV] = std::array::from_fn(|_| random(20.0));
+        let (lb, ub) = ([-1.0; NV], [1.0; NV]);
+        let (lc, uc) = ([-2.0; NC], [2.0; NC]);
+        let (mut avx2, mut portable) = (DenseQp::<NV, NC>::new_boxed(), DenseQp::<NV, NC>::new_boxed());
+        let mut compared = 0;
+        for round in 0..3 {
+            if round > 0 {
+                m.iter_mut().flatten().for_each(|v| *v += random(0.1));
+            }
+            let h = hessian(&m);
+            avx2.set_matrices(&h, &c).expect("PD");
+            portable.set_matrices(&h, &c).expect("PD");
+            for _ in 0..2 {
+                let a = avx2.solve_by(DenseQp::run, &g, &lb, &ub, &lc, &uc, 100);
+                let p = portable.solve_by(DenseQp::run_portable, &g, &lb, &ub, &lc, &uc, 100);
+                assert_eq!(
+                    (a.status, a.iterations, a.active_constraints),
+                    (p.status, p.iterations, p.active_constraints)
+                );
+                assert_eq!(a.status, QpStatus::Optimal);
+                assert!(
+                    a.active_constraints >= 4,
+                    "{} active: too few to exercise the working set",
+                    a.active_constraints
+                );
+                assert_eq!(avx2.solution(), portable.solution());
+                assert_eq!(avx2.bound_multipliers(), portable.bound_multipliers());
+                assert_eq!(avx2.general_multipliers(), portable.general_multipliers());
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 6);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use crate::generated::{
     BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, SLACK_L1, SLACK_L2, STATE_LOWER, STATE_UPPER,
     THRUST_OVER_WEIGHT, dynamics, dynamics_jac,
 };
-use crate::qp::{DenseQp, QpStatus};
+use crate::qp::{DenseQp, QpStatus, all_finite};
 use crate::{N, NB, NC, NU, NV, NX, Params};
 
 /// Whether the model has state bounds (QP rows): only then can the hard QP be infeasible and
@@ -500,9 +500,9 @@ impl Solver {
 
     fn linearization_is_finite(&self) -> bool {
         let ws = &*self.ws;
-        ws.defect.iter().all(|d| all_finite(d))
-            && ws.a.iter().all(|a| a.iter().all(|r| all_finite(r)))
-            && ws.b.iter().all(|b| b.iter().all(|r| all_finite(r)))
+        all_finite(ws.defect.as_flattened())
+            & all_finite(ws.a.as_flattened().as_flattened())
+            & all_finite(ws.b.as_flattened().as_flattened())
     }
 
     /// Vector condensing, QP (hard, then elastic if the hard one is infeasible), full step. On
@@ -611,10 +611,6 @@ fn qp_status(s: QpStatus) -> Status {
         QpStatus::NotConvex => Status::NotConvex,
         QpStatus::NonFinite => Status::NonFiniteInput,
     }
-}
-
-fn all_finite(v: &[f64]) -> bool {
-    v.iter().all(|x| x.is_finite())
 }
 
 #[cfg(test)]

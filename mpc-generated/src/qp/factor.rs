@@ -33,8 +33,7 @@ impl<const NV: usize> Factor<NV> {
     /// is not above `sqrt(NV eps) * max_k L_kk` (the pivot test of [`cholesky`], in `L`'s
     /// scale): `L L^T` would not be numerically positive definite.
     pub(super) fn set_cholesky(&mut self, l: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
-        let lower = || l.iter().enumerate().flat_map(|(i, row)| &row[..=i]);
-        if !lower().all(|v| v.is_finite()) {
+        if !l.iter().enumerate().fold(true, |ok, (i, row)| ok & all_finite(&row[..=i])) {
             return Err(QpStatus::NotConvex);
         }
         check_diagonal::<NV>(|i| l[i][i])?;
@@ -52,8 +51,7 @@ impl<const NV: usize> Factor<NV> {
     /// zero: they are written only as zeros, by [`cholesky`] and [`Self::set_cholesky`], and
     /// read by nothing). The same checks as [`Self::set_cholesky`], on `U`'s upper triangle.
     pub(super) fn set_cholesky_transposed(&mut self, lt: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
-        let upper = || lt.iter().enumerate().flat_map(|(k, row)| &row[k..]);
-        if !upper().all(|v| v.is_finite()) {
+        if !lt.iter().enumerate().fold(true, |ok, (k, row)| ok & all_finite(&row[k..])) {
             return Err(QpStatus::NotConvex);
         }
         check_diagonal::<NV>(|i| lt[i][i])?;
@@ -77,20 +75,36 @@ impl<const NV: usize> Factor<NV> {
     /// of `U` is column `k` of `L`): contiguous updates, [`BLOCK`] columns at a time (the
     /// small triangle of the block first, then one pass of `BLOCK` updates over the rest), so
     /// that the chain of dependent divisions and updates is `NV / BLOCK` long instead of `NV`.
-    /// A block whose entries are all zero updates nothing. Cost `(NV - first)^2 / 2`.
+    /// A block whose entries are all zero is skipped (it stays zero and updates nothing), so a
+    /// vector costs what its nonzero range costs. Cost at most `(NV - first)^2 / 2`.
     #[inline(always)]
     pub(super) fn forward_substitute(&self, x: &mut [f64; NV], first: usize) {
-        let mut k = first;
-        while let (Some(rows), Some((head, rest))) =
-            (self.u.get(k..k + BLOCK), x.get_mut(k..).and_then(|t| t.split_at_mut_checked(BLOCK)))
-        {
-            let mut xb = [0.0; BLOCK];
-            for j in 0..BLOCK {
-                let partial: f64 = (0..j).map(|p| rows[p][k + j] * xb[p]).sum();
-                xb[j] = (head[j] - partial) / rows[j][k + j];
-            }
-            head.copy_from_slice(&xb);
-            if xb != [0.0; BLOCK] {
+        self.forward_substitute_columns(std::slice::from_mut(x), first);
+    }
+
+    /// [`Self::forward_substitute`] of several vectors at once, each zero before `first`: every
+    /// block of `U`'s rows is applied to all of them before the next, so that it is read once
+    /// and the vectors' independent chains overlap. Each vector's result is the one of
+    /// `forward_substitute` with its own `first`, to the bit.
+    #[inline(always)]
+    pub(super) fn forward_substitute_columns(&self, xs: &mut [[f64; NV]], first: usize) {
+        // Blocks on a fixed grid (multiples of `BLOCK`), whatever `first`: the rounding of a
+        // vector's result does not depend on the others' `first`.
+        let mut k = first - first % BLOCK;
+        while let Some(rows) = self.u.get(k..k + BLOCK) {
+            for x in xs.iter_mut() {
+                let Some((head, rest)) = x.get_mut(k..).and_then(|t| t.split_at_mut_checked(BLOCK)) else {
+                    continue;
+                };
+                if head.iter().all(|v| *v == 0.0) {
+                    continue; // A zero block stays zero and updates nothing.
+                }
+                let mut xb = [0.0; BLOCK];
+                for j in 0..BLOCK {
+                    let partial: f64 = (0..j).map(|p| rows[p][k + j] * xb[p]).sum();
+                    xb[j] = (head[j] - partial) / rows[j][k + j];
+                }
+                head.copy_from_slice(&xb);
                 let tail = k + BLOCK;
                 let (r0, r1, r2, r3) = (&rows[0][tail..], &rows[1][tail..], &rows[2][tail..], &rows[3][tail..]);
                 for ((((xi, &a), &b), &c), &d) in rest.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
@@ -100,11 +114,13 @@ impl<const NV: usize> Factor<NV> {
             k += BLOCK;
         }
         for (k, row) in self.u.iter().enumerate().skip(k) {
-            let xk = x[k] / row[k];
-            x[k] = xk;
-            if xk != 0.0 {
-                for (xi, &lik) in x[k + 1..].iter_mut().zip(&row[k + 1..]) {
-                    *xi -= xk * lik;
+            for x in xs.iter_mut() {
+                let xk = x[k] / row[k];
+                x[k] = xk;
+                if xk != 0.0 {
+                    for (xi, &lik) in x[k + 1..].iter_mut().zip(&row[k + 1..]) {
+                        *xi -= xk * lik;
+                    }
                 }
             }
         }
@@ -266,6 +282,13 @@ pub(super) fn normalize_rows<const NV: usize, const NC: usize>(
             *u = v * scale;
         }
     }
+}
+
+/// Whether every entry is finite: one pass without early exit, which the compiler vectorizes
+/// (`iter().all(..)` stops at the first failure and runs one entry at a time).
+#[inline]
+pub(crate) fn all_finite(v: &[f64]) -> bool {
+    v.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
 /// Independent partial sums in [`dot`]: a sequential sum waits for each addition's latency;

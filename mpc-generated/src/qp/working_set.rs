@@ -67,6 +67,44 @@ fn support(x: &[f64]) -> std::ops::Range<usize> {
     start..end
 }
 
+/// Classical Gram-Schmidt of `w` against the orthonormal columns `q1`, twice (twice is
+/// enough): each pass forms all the coordinates `e = Q1^T w` against the same `w`, adds them
+/// to `d`, and subtracts `Q1 e`, four columns at a time; `w` is left as the remainder.
+/// The products run over the nonzero range of `w` only, and a column whose coordinate is zero
+/// is not subtracted: a bound whose `L^{-1} e_i` is short (a late variable, or a block of `L`
+/// that is diagonal, like the elastic QP's slacks) costs what its nonzeros cost.
+#[inline(always)]
+fn orthogonalize<const NV: usize>(q1: &[[f64; NV]], w: &mut [f64; NV], d: &mut [f64; NV]) {
+    for _ in 0..2 {
+        let range = support(w);
+        let mut e = [0.0; NV];
+        for (ek, column) in e.iter_mut().zip(q1) {
+            *ek = dot(&column[range.clone()], &w[range.clone()]);
+        }
+        let (blocks, rest) = q1.as_chunks::<4>();
+        let (e_blocks, e_rest) = e[..q1.len()].as_chunks::<4>();
+        for (columns, e4) in blocks.iter().zip(e_blocks) {
+            if *e4 == [0.0; 4] {
+                continue;
+            }
+            let [c0, c1, c2, c3] = columns;
+            for ((((wi, &a), &b), &c), &f) in w.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+                *wi -= (e4[0] * a + e4[1] * b) + (e4[2] * c + e4[3] * f);
+            }
+        }
+        for (column, &ek) in rest.iter().zip(e_rest) {
+            if ek != 0.0 {
+                for (wi, &qi) in w.iter_mut().zip(column) {
+                    *wi -= ek * qi;
+                }
+            }
+        }
+        for (dk, ek) in d.iter_mut().zip(&e[..q1.len()]) {
+            *dk += ek;
+        }
+    }
+}
+
 /// Mutable access to two distinct entries `lo < hi` of a slice.
 fn pair_mut<T>(items: &mut [T], lo: usize, hi: usize) -> Option<(&mut T, &mut T)> {
     let (head, tail) = items.split_at_mut_checked(hi)?;
@@ -196,6 +234,11 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// (used after new matrices). Only the factorization is built: no primal or dual step.
     /// Constraints that `keep` rejects or that are linearly dependent on the ones before are
     /// left out. `normal` gives each constraint's normal.
+    ///
+    /// Blocked: the kept normals are written into the columns of `Q` and all forward-substituted
+    /// at once ([`Factor::forward_substitute_columns`]); then each is orthogonalized against the
+    /// ones accepted before it, as [`Self::load_candidate`] does. The result is the one of
+    /// loading and appending them one by one.
     #[inline(always)]
     pub(super) fn refactor<'n>(
         &mut self,
@@ -205,17 +248,58 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     ) {
         let previous_len = self.len;
         self.reset();
-        // Position `len <= i`: appending never overwrites a constraint still to be read.
+        // Kept members in order at the front (position `kept <= i`), their normals as columns.
+        let (mut kept, mut first) = (0, NV);
         for i in 0..previous_len {
-            let Some(&constraint) = self.members.get(i) else {
+            let (Some(&constraint), true) = (self.members.get(i), kept < NV) else {
                 break;
             };
             if !keep(constraint) {
                 continue;
             }
-            self.load_candidate(normal(constraint), factor);
-            let pivot = self.reduce_candidate();
-            if self.is_independent(pivot) {
+            let (Some(member), Some(column)) = (self.members.get_mut(kept), self.q.get_mut(kept)) else {
+                break;
+            };
+            *member = constraint;
+            match normal(constraint) {
+                Normal::Unit { index, sign } => {
+                    column.fill(0.0);
+                    if let Some(entry) = column.get_mut(index) {
+                        *entry = sign;
+                    }
+                    first = first.min(index);
+                }
+                Normal::Dense { row, sign } => {
+                    for (entry, &value) in column.iter_mut().zip(row) {
+                        *entry = sign * value;
+                    }
+                    first = 0;
+                }
+            }
+            kept += 1;
+        }
+        factor.forward_substitute_columns(&mut self.q[..kept], first);
+        // Column `j` moves to position `len <= j` and is accepted there if independent; the
+        // append writes `members[len]`, which was read already.
+        for j in 0..kept {
+            let len = self.len;
+            let constraint = self.members[j];
+            if j != len {
+                self.q.copy_within(j..j + 1, len);
+            }
+            let (q1, rest) = self.q.split_at_mut(len);
+            let Some(w) = rest.first_mut() else {
+                break;
+            };
+            self.candidate_norm = dot(w, w).sqrt();
+            self.candidate.fill(0.0);
+            orthogonalize(q1, w, &mut self.candidate);
+            let remainder = dot(w, w).sqrt();
+            if Self::independent(len, remainder, self.candidate_norm) {
+                let scale = 1.0 / remainder;
+                w.iter_mut().for_each(|v| *v *= scale);
+                self.candidate[len] = remainder;
+                self.candidate_extent = len;
                 self.append_candidate(constraint, 0.0);
             }
         }
@@ -244,7 +328,8 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     }
 
     /// Loads the constraint about to be added: `w = L^{-1} n`, `d1 = Q1^T w`, the remainder
-    /// `w - Q1 d1` (re-orthogonalized once) as column `len` of `Q` with its norm as `d[len]`.
+    /// `w - Q1 d1` (re-orthogonalized once, [`orthogonalize`]) as column `len` of `Q` with its
+    /// norm as `d[len]`.
     /// Cost `NV^2 / 2` (the forward substitution, less for a bound on a late variable) +
     /// `4 len NV`.
     #[inline(always)]
@@ -268,22 +353,7 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
         }
         self.candidate_norm = dot(w, w).sqrt();
         self.candidate.fill(0.0);
-        // Classical Gram-Schmidt against Q1, twice. The products run over the nonzero range of
-        // `w` only: a bound whose `L^{-1} e_i` is short (a late variable, or a block of `L` that
-        // is diagonal, like the elastic QP's slacks) costs what its nonzeros cost.
-        for _ in 0..2 {
-            let mut range = support(w);
-            for (d, column) in self.candidate.iter_mut().zip(&self.q).take(len) {
-                let e = dot(&column[range.clone()], &w[range.clone()]);
-                if e != 0.0 {
-                    *d += e;
-                    for (wi, &qi) in w.iter_mut().zip(column) {
-                        *wi -= e * qi;
-                    }
-                    range = support(w);
-                }
-            }
-        }
+        orthogonalize(&self.q[..len], w, &mut self.candidate);
         self.candidate_extent = len;
         let (Some(q_column), Some(pivot)) = (self.q.get_mut(len), self.candidate.get_mut(len)) else {
             return; // `len == NV`: every normal is dependent, there is no remainder.
@@ -325,7 +395,13 @@ impl<const NV: usize, const NC: usize> WorkingSet<NV, NC> {
     /// Whether the candidate is numerically independent of the working normals: its component
     /// outside their span, `|pivot|`, exceeds `DEPENDENCE_TOL * |d|` (in the `H^{-1}` metric).
     pub(super) fn is_independent(&self, pivot: f64) -> bool {
-        self.len < NV && pivot.abs() > DEPENDENCE_TOL * self.candidate_norm
+        Self::independent(self.len, pivot, self.candidate_norm)
+    }
+
+    /// [`Self::is_independent`] for a working set of `len` members and a candidate of norm
+    /// `norm`.
+    fn independent(len: usize, pivot: f64, norm: f64) -> bool {
+        len < NV && pivot.abs() > DEPENDENCE_TOL * norm
     }
 
     /// `L^{-T} Q[:, len]`: the primal step direction, up to the factor `pivot` (after
@@ -596,5 +672,63 @@ mod tests {
         ws.load_candidate(Normal::Unit { index: 5, sign: -1.0 }, &factor);
         let pivot = ws.reduce_candidate();
         assert!(!ws.is_independent(pivot));
+    }
+
+    /// The blocked re-factorization is loading and appending the members one by one, to the
+    /// bit, dependent and rejected members left out alike.
+    #[test]
+    fn blocked_refactor_is_loading_one_by_one() {
+        const NV: usize = 13;
+        let mut rng = StdRng::seed_from_u64(12);
+        let mut m = [[0.0; NV]; NV];
+        m.iter_mut().flatten().for_each(|v| *v = rng.random_range(-1.0..1.0));
+        let mut h = [[0.0; NV]; NV];
+        for i in 0..NV {
+            for j in 0..NV {
+                h[i][j] = dot(&m[i], &m[j]) + if i == j { 0.5 } else { 0.0 };
+            }
+        }
+        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
+        factor.factor(&h).expect("PD");
+        let mut rows = [[0.0; NV]; 3];
+        // Dense rows with leading zeros (the condensed state rows' shape), the third one the
+        // sum of the first two: dependent.
+        for (k, row) in rows.iter_mut().take(2).enumerate() {
+            row[3 + 4 * k..].iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
+        }
+        rows[2] = std::array::from_fn(|i| rows[0][i] + rows[1][i]);
+        let members = [
+            Constraint { kind: RowKind::Bound, side: Side::Upper, index: 9 },
+            Constraint { kind: RowKind::General, side: Side::Lower, index: 0 },
+            Constraint { kind: RowKind::Bound, side: Side::Lower, index: 2 },
+            Constraint { kind: RowKind::General, side: Side::Upper, index: 1 },
+            Constraint { kind: RowKind::General, side: Side::Lower, index: 2 },
+            Constraint { kind: RowKind::Bound, side: Side::Lower, index: 5 },
+        ];
+        let normal = |c: Constraint| match c.kind {
+            RowKind::Bound => Normal::Unit { index: c.index, sign: c.side.orientation() },
+            RowKind::General => Normal::Dense { row: &rows[c.index], sign: c.side.orientation() },
+        };
+        let keep = |c: Constraint| c.index != 5;
+        let mut blocked = bytemuck::zeroed_box::<WorkingSet<NV, 3>>();
+        blocked.seed(members.iter().copied());
+        blocked.refactor(&factor, keep, normal);
+        let mut one_by_one = bytemuck::zeroed_box::<WorkingSet<NV, 3>>();
+        one_by_one.reset();
+        for &c in members.iter().filter(|&&c| keep(c)) {
+            one_by_one.load_candidate(normal(c), &factor);
+            let pivot = one_by_one.reduce_candidate();
+            if one_by_one.is_independent(pivot) {
+                one_by_one.append_candidate(c, 0.0);
+            }
+        }
+        assert_eq!(blocked.len(), 4, "the dependent row and the rejected bound are left out");
+        assert_eq!(blocked.len(), one_by_one.len());
+        for k in 0..blocked.len() {
+            assert_eq!(blocked.members[k], one_by_one.members[k]);
+            assert_eq!(blocked.q[k], one_by_one.q[k], "column {k} of Q");
+            assert_eq!(blocked.r[k], one_by_one.r[k], "column {k} of R");
+        }
+        assert!(blocked.contains(RowKind::General, 1) && !blocked.contains(RowKind::General, 2));
     }
 }
