@@ -11,6 +11,11 @@
 //! outside CI; in CI (`CI` set) a missing pymavlink fails the test.
 use std::process::{Command, Stdio};
 
+// Each test crate uses a part of the shared harness.
+#[allow(dead_code)]
+mod support;
+use support::{Proc, fly, scratch};
+
 fn pymavlink_available() -> bool {
     let ok = Command::new("python3")
         .args(["-c", "import pymavlink"])
@@ -37,24 +42,17 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
         return;
     }
     let port = 24541;
-    let dir = std::env::temp_dir().join(format!("windmpc-pymavlink-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch("pymavlink");
     let log = dir.join("flight.csv");
-    let fly = Command::new(env!("CARGO_BIN_EXE_windmpc"))
-        .args(["fly", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", "13"])
-        .arg("--log")
-        .arg(&log)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let out =
-        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "12"]).output().unwrap();
-    let fly_out = fly.wait_with_output().unwrap();
-    let fly_err = String::from_utf8_lossy(&fly_out.stderr);
-    assert!(out.status.success(), "autopilot script failed: {}", String::from_utf8_lossy(&out.stderr));
-    assert!(fly_out.status.success(), "fly failed:\n{fly_err}");
-    let rep: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    let fly = fly(port, 13.0, &log, None);
+    let autopilot = Proc::spawn(
+        "autopilot script",
+        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "12"]),
+    );
+    let (status, out, err) = autopilot.output();
+    assert!(status.success(), "autopilot script failed: {err}");
+    let fly_err = fly.finish();
+    let rep: serde_json::Value = serde_json::from_str(&out).expect("JSON report");
     eprintln!("report: {rep}");
 
     assert_eq!(rep["bad_frames"], 0, "frames pymavlink could not decode (CRC)");

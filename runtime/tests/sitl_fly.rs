@@ -22,48 +22,35 @@ use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use mpc_generated::generated::TS;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_windmpc");
+mod support;
+use support::{BIN, Proc, fly, scratch};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("windmpc-e2e-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// `windmpc sitl` sending to fly's UDP `port`, writing its JSON report into `dir`.
+struct Sitl {
+    proc: Proc,
+    report: PathBuf,
 }
 
-fn sitl(port: u16, args: &[&str], report: &Path) -> Child {
-    Command::new(BIN)
-        .args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
-        .args(args)
-        .arg("--report")
-        .arg(report)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
-fn fly(port: u16, duration: f64, log: &Path, config: Option<&Path>) -> Child {
-    let mut c = Command::new(BIN);
-    c.args(["fly", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", &duration.to_string()]);
-    c.arg("--log").arg(log);
-    if let Some(cfg) = config {
-        c.arg("--config").arg(cfg);
+impl Sitl {
+    /// Starts it and gives it 300 ms to open its link before fly starts.
+    fn start(port: u16, args: &[&str], dir: &Path) -> Sitl {
+        let report = dir.join("sitl.json");
+        let mut c = Command::new(BIN);
+        c.args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}")]).args(args).arg("--report").arg(&report);
+        let proc = Proc::spawn("sitl", &mut c);
+        std::thread::sleep(Duration::from_millis(300));
+        Sitl { proc, report }
     }
-    c.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
-}
 
-fn finish(child: Child, what: &str) -> String {
-    let out = child.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{what} failed:\n{text}");
-    text
-}
-
-fn report(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    /// Waits for it to end (asserting success): its output and its report.
+    fn finish(self) -> (String, serde_json::Value) {
+        let out = self.proc.finish();
+        let report = serde_json::from_str(&std::fs::read_to_string(&self.report).unwrap()).unwrap();
+        (out, report)
+    }
 }
 
 fn frame(sys: u8, comp: u8, msg: &MavMessage) -> Vec<u8> {
@@ -113,12 +100,12 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
     use windmpc::sim::closed_loop::{ControllerKind, RunConfig, Site, run};
     use windmpc::sim::wind_field::FanSetting;
     let (port, seed) = (24610u16, 3u64);
-    let dir = tmp("fan");
-    let (rep, log, cfg) = (dir.join("sitl.json"), dir.join("fly.csv"), dir.join("fly.toml"));
+    let dir = scratch("fan");
+    let (log, cfg) = (dir.join("fly.csv"), dir.join("fly.toml"));
     // The in-process experiments fly the indoor pitot profile.
     std::fs::write(&cfg, "[telemetry]\npitot_profile = \"indoor\"\n").unwrap();
     let (from, window) = (2.0, 20.0);
-    let s = sitl(
+    let s = Sitl::start(
         port,
         &[
             "--wind",
@@ -132,13 +119,11 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
             "--eval-for",
             "20",
         ],
-        &rep,
+        &dir,
     );
-    std::thread::sleep(Duration::from_millis(300));
     let f = fly(port, 26.0, &log, Some(&cfg));
-    let fly_out = finish(f, "fly");
-    let sitl_out = finish(s, "sitl");
-    let r = report(&rep);
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
     eprintln!("{sitl_out}\n{}", fly_out.lines().last().unwrap_or(""));
 
     assert_eq!(mode_events(&r)[0], ("POSCTL".into(), "OFFBOARD".into(), "command".into()), "{sitl_out}");
@@ -167,19 +152,16 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
 #[test]
 fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
     let port = 24620u16;
-    let dir = tmp("loss");
-    let (rep, log1, log2) = (dir.join("sitl.json"), dir.join("fly1.csv"), dir.join("fly2.csv"));
-    let s = sitl(port, &["--duration", "19"], &rep);
-    std::thread::sleep(Duration::from_millis(300));
-    let mut f1 = fly(port, 60.0, &log1, None);
+    let dir = scratch("loss");
+    let (log1, log2) = (dir.join("fly1.csv"), dir.join("fly2.csv"));
+    let s = Sitl::start(port, &["--duration", "19"], &dir);
+    let f1 = fly(port, 60.0, &log1, None);
     std::thread::sleep(Duration::from_secs(6));
-    f1.kill().unwrap();
-    let _ = f1.wait();
+    f1.kill();
     std::thread::sleep(Duration::from_secs(3));
     let f2 = fly(port, 8.0, &log2, None);
-    let fly2 = finish(f2, "second fly");
-    let sitl_out = finish(s, "sitl");
-    let r = report(&rep);
+    let fly2 = f2.finish();
+    let (sitl_out, r) = s.finish();
     assert_eq!(
         mode_events(&r),
         vec![
@@ -204,10 +186,9 @@ fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
 #[test]
 fn pilot_takeover_stops_the_setpoints_within_one_period() {
     let (port, gcs) = (24630u16, 24631u16);
-    let dir = tmp("takeover");
-    let (rep, log) = (dir.join("sitl.json"), dir.join("fly.csv"));
-    let s = sitl(port, &["--duration", "10", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &rep);
-    std::thread::sleep(Duration::from_millis(300));
+    let dir = scratch("takeover");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "10", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
     let f = fly(port, 9.0, &log, None);
     std::thread::sleep(Duration::from_secs(6));
     // The pilot's ground station: DO_SET_MODE POSCTL (param1 custom flag, param2 main mode 3).
@@ -221,9 +202,8 @@ fn pilot_takeover_stops_the_setpoints_within_one_period() {
         ..Default::default()
     });
     pilot.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
-    let fly_out = finish(f, "fly");
-    let sitl_out = finish(s, "sitl");
-    let r = report(&rep);
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
     let events = r["mode_events"].as_array().unwrap();
     assert_eq!(events.len(), 2, "{sitl_out}");
     assert_eq!((events[1]["from"].as_str(), events[1]["to"].as_str()), (Some("OFFBOARD"), Some("POSCTL")));
@@ -290,17 +270,15 @@ fn drops(fly_out: &str, key: &str) -> u64 {
 #[test]
 fn strangers_and_garbage_change_nothing() {
     let port = 24640u16;
-    let dir = tmp("strangers");
-    let (rep, log) = (dir.join("sitl.json"), dir.join("fly.csv"));
-    let s = sitl(port, &["--duration", "12"], &rep);
-    std::thread::sleep(Duration::from_millis(300));
+    let dir = scratch("strangers");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "12"], &dir);
     let f = fly(port, 11.0, &log, None);
     std::thread::sleep(Duration::from_secs(4));
     let noise = stranger(port, 5.0, false);
-    let fly_out = finish(f, "fly");
+    let fly_out = f.finish();
     let sent = noise.join().unwrap();
-    let sitl_out = finish(s, "sitl");
-    let r = report(&rep);
+    let (sitl_out, r) = s.finish();
     assert!(sent > 1000);
     // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
     assert_eq!(
@@ -323,19 +301,17 @@ fn strangers_and_garbage_change_nothing() {
 #[test]
 fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     let port = 24650u16;
-    let dir = tmp("signing");
-    let (rep, log, key, cfg) = (dir.join("sitl.json"), dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
+    let dir = scratch("signing");
+    let (log, key, cfg) = (dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
     std::fs::write(&key, "8f2b9c6d0e1a4b3c5d7e9f0a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e\n").unwrap();
     std::fs::write(&cfg, format!("[signing]\nkey_file = \"{}\"\n", key.display())).unwrap();
-    let s = sitl(port, &["--duration", "12", "--signing-key", key.to_str().unwrap()], &rep);
-    std::thread::sleep(Duration::from_millis(300));
+    let s = Sitl::start(port, &["--duration", "12", "--signing-key", key.to_str().unwrap()], &dir);
     let f = fly(port, 11.0, &log, Some(&cfg));
     std::thread::sleep(Duration::from_secs(4));
     let noise = stranger(port, 5.0, true);
-    let fly_out = finish(f, "fly");
+    let fly_out = f.finish();
     noise.join().unwrap();
-    let sitl_out = finish(s, "sitl");
-    let r = report(&rep);
+    let (sitl_out, r) = s.finish();
     // Signed traffic flew the vehicle; the spoofed unsigned POSCTL heartbeats did nothing.
     assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
     // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
@@ -356,10 +332,9 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
 #[test]
 fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     let (port, gcs) = (24660u16, 24661u16);
-    let dir = tmp("stale");
-    let (rep, log) = (dir.join("sitl.json"), dir.join("fly.csv"));
-    let s = sitl(port, &["--duration", "11", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &rep);
-    std::thread::sleep(Duration::from_millis(300));
+    let dir = scratch("stale");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "11", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
     let f = fly(port, 10.0, &log, None);
     std::thread::sleep(Duration::from_secs(7));
     // A ground station switches the state streams off: fly's estimate goes stale.
@@ -375,9 +350,8 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
         });
         gs.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
     }
-    let fly_out = finish(f, "fly");
-    let sitl_out = finish(s, "sitl");
-    let r = report(&rep);
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
     assert_eq!(
         mode_events(&r),
         vec![

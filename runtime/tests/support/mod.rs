@@ -1,0 +1,112 @@
+//! What the tests that run `windmpc fly` as a process share: [`Proc`], a child process under a
+//! guard that kills and reaps it on every path (a failed assertion included) and collects its
+//! output; [`fly`], `windmpc fly` listening on a UDP port; [`scratch`], a folder per test.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+pub const BIN: &str = env!("CARGO_BIN_EXE_windmpc");
+
+/// A child still running this long after a wait began is killed and the test fails (a hang
+/// guard, far beyond any test's run; not a figure the tests check).
+const HANG: Duration = Duration::from_secs(120);
+
+/// A folder of its own for one test (`name`) of this test process.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("windmpc-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A running child process: stdout and stderr are read on threads of their own (a full pipe
+/// never blocks it); dropped before [`Proc::output`], it is killed and reaped.
+pub struct Proc {
+    what: String,
+    child: Option<Child>,
+    readers: Vec<JoinHandle<String>>,
+}
+
+fn reader(pipe: Option<impl Read + Send + 'static>) -> JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut bytes = Vec::new();
+        if let Some(mut p) = pipe {
+            let _ = p.read_to_end(&mut bytes);
+        }
+        String::from_utf8_lossy(&bytes).into_owned()
+    })
+}
+
+impl Proc {
+    /// Starts `cmd` (stdin closed, stdout and stderr collected); `what` names it in failures.
+    pub fn spawn(what: &str, cmd: &mut Command) -> Proc {
+        let mut child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{what}: cannot start: {e}"));
+        let readers = vec![reader(child.stdout.take()), reader(child.stderr.take())];
+        Proc { what: what.to_string(), child: Some(child), readers }
+    }
+
+    /// Kills it (SIGKILL: no chance to clean up) and reaps it.
+    pub fn kill(mut self) {
+        if let Some(mut c) = self.child.take() {
+            c.kill().unwrap();
+            let _ = c.wait();
+        }
+    }
+
+    /// Waits for it to exit: its status, stdout and stderr.
+    pub fn output(mut self) -> (ExitStatus, String, String) {
+        let mut child = self.child.take().expect("running");
+        let start = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            if start.elapsed() > HANG {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{}: still running after {} s: killed", self.what, HANG.as_secs());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let mut texts = self.readers.drain(..).map(|r| r.join().unwrap());
+        let (stdout, stderr) = (texts.next().unwrap(), texts.next().unwrap());
+        (status, stdout, stderr)
+    }
+
+    /// Waits for it to exit, asserts that it succeeded, and returns its stdout followed by its
+    /// stderr.
+    pub fn finish(self) -> String {
+        let what = self.what.clone();
+        let (status, stdout, stderr) = self.output();
+        let text = stdout + &stderr;
+        assert!(status.success(), "{what} failed ({status}):\n{text}");
+        text
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `windmpc fly` listening on UDP `port`, stopping after `duration` s, logging to `log`.
+pub fn fly(port: u16, duration: f64, log: &Path, config: Option<&Path>) -> Proc {
+    let mut c = Command::new(BIN);
+    c.args(["fly", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", &duration.to_string()]);
+    c.arg("--log").arg(log);
+    if let Some(cfg) = config {
+        c.arg("--config").arg(cfg);
+    }
+    Proc::spawn("fly", &mut c)
+}
