@@ -33,18 +33,20 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    let done = |r: anyhow::Result<()>| r.map(|()| std::process::ExitCode::SUCCESS);
     let result = match &cli.command {
-        Command::Solve(a) => cli::solve::run(a),
+        Command::Solve(a) => done(cli::solve::run(a)),
         #[cfg(feature = "simulator")]
-        Command::Sim(a) => cli::sim::run(a),
-        Command::Bench(a) => cli::bench::run(a),
-        Command::Pitot(a) => cli::pitot::run(a),
+        Command::Sim(a) => done(cli::sim::run(a)),
+        Command::Bench(a) => done(cli::bench::run(a)),
+        Command::Pitot(a) => done(cli::pitot::run(a)),
+        // 0, or 130 after SIGINT (see `windmpc fly --help`).
         Command::Fly(a) => cli::fly::run(a),
         #[cfg(feature = "simulator")]
-        Command::Sitl(a) => cli::sitl::run(a),
+        Command::Sitl(a) => done(cli::sitl::run(a)),
     };
     match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("windmpc: {e:#}");
             std::process::ExitCode::from(2)

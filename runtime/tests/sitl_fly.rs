@@ -6,6 +6,8 @@
 //! - offboard loss: killing `fly` makes the vehicle fail safe to hold; a new `fly` resumes;
 //! - pilot takeover: a ground station switches the vehicle to POSCTL; `fly` stops (at most the
 //!   setpoints of one period in flight reach the vehicle after the switch) and logs it;
+//! - Ctrl-C: SIGINT to `fly` in offboard makes it request hold (no failsafe), stream until the
+//!   vehicle shows it, close a complete log and exit 130;
 //! - strangers: another system id claiming POSCTL, random bytes, truncated frames and wrong CRCs
 //!   sent to `fly`'s port change nothing; with signing on, unsigned frames that claim to be the
 //!   autopilot are dropped and counted.
@@ -81,6 +83,17 @@ fn log_rows(log: &Path) -> Vec<(String, bool)> {
             (c[1].to_string(), c[18] == "1")
         })
         .collect()
+}
+
+/// fly's log as its phases, each run of equal phases once.
+fn phase_runs(log: &Path) -> Vec<String> {
+    let mut runs: Vec<String> = Vec::new();
+    for (phase, _) in log_rows(log) {
+        if runs.last() != Some(&phase) {
+            runs.push(phase);
+        }
+    }
+    runs
 }
 
 fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
@@ -292,7 +305,8 @@ fn strangers_and_garbage_change_nothing() {
     assert_eq!(r["failsafes"], 0);
     assert!(drops(&fly_out, "other_system") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
-    assert_eq!(log_rows(&log).last().unwrap().0, "offboard");
+    // In offboard until the end, then the deliberate stop: hold requested, then seen.
+    assert!(phase_runs(&log).ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]));
     let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
     assert!((rate * TS - 1.0).abs() < 0.1, "setpoints kept flowing to the vehicle: {rate} Hz");
     let _ = std::fs::remove_dir_all(&dir);
@@ -325,7 +339,8 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     );
     assert!(drops(&fly_out, "unsigned") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
-    assert_eq!(log_rows(&log).last().unwrap().0, "offboard");
+    // In offboard until the end, then the deliberate stop: hold requested, then seen.
+    assert!(phase_runs(&log).ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -373,5 +388,57 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     assert!((5..=10).contains(&stale_sent), "{stale_sent} shifted setpoints sent on a stale state");
     let first = rows.iter().position(|r| r[1] == "handed_over").expect("hand-over logged");
     assert!(rows[first..].iter().all(|r| r[18] == "0"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
+    let port = 24670u16;
+    let dir = scratch("sigint");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "12"], &dir);
+    // Longer than the sitl runs: only the signal ends this fly.
+    let f = fly(port, 60.0, &log, None);
+    // The log is flushed on every event, so offboard entry shows in the file.
+    let entered = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "fly did not reach offboard");
+    std::thread::sleep(Duration::from_secs(2));
+    f.interrupt();
+    let (status, _, fly_err) = f.output();
+    let (sitl_out, r) = s.finish();
+    assert_eq!(status.code(), Some(130), "fly after SIGINT:\n{fly_err}");
+    // The vehicle was asked for hold (a command, not the offboard-loss failsafe).
+    let events = mode_events(&r);
+    assert_eq!(
+        events,
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
+        ],
+        "{sitl_out}"
+    );
+    assert_eq!(r["failsafes"], 0);
+    // Setpoints stopped once the hold showed: at most what one period had in flight.
+    let after = r["mode_events"][1]["setpoints_after"].as_u64().unwrap();
+    assert!(after <= 2, "{after} setpoints after the hold");
+    assert!(fly_err.contains("stopping: handed over to PX4 AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains("fly: stopped: SIGINT; PX4 shows AUTO.LOITER"), "{fly_err}");
+    // The log is complete: every row has the header's columns, the last one included, and it
+    // ends on the hand-over after setpoints kept flowing while stopping.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let columns = windmpc::mavlink::flight_log::HEADER.split(',').count();
+    assert!(text.ends_with('\n'));
+    assert!(text.lines().all(|l| l.split(',').count() == columns));
+    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    assert!(last[0].parse::<f64>().is_ok_and(|t| t > 2.0), "{last:?}");
+    assert_eq!(last[1], "handed_over", "{last:?}");
+    assert!(matches!(last[columns - 1], "0" | "1"), "{last:?}");
+    assert!(phase_runs(&log).ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]));
+    let rows = log_rows(&log);
+    let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
+    assert_eq!(rows[last_sent].0, "stopping", "the last setpoint went out while stopping");
     let _ = std::fs::remove_dir_all(&dir);
 }

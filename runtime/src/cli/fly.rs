@@ -5,9 +5,10 @@
 //! pitot from `SCALED_PRESSURE.press_diff`, no arming (the vehicle must be armed and hovering;
 //! `fly` switches it to OFFBOARD), the reference is where offboard is entered. Prints one live
 //! status line (refreshed in place on a terminal, one line a second otherwise) and event lines;
-//! writes the CSV flight log.
+//! writes the CSV flight log. SIGINT (Ctrl-C) and SIGTERM set a flag the loop reads once per
+//! period: the flight stops as at the end of `--duration` (see `--help`).
 use crate::mavlink::config::{FlyConfig, PitotSource};
-use crate::mavlink::flight::{self, Flight, TickReport, preview_name};
+use crate::mavlink::flight::{self, Flight, StopCause, TickReport, preview_name};
 use crate::mavlink::flight_log::FlightLog;
 use crate::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
 use crate::mavlink::offboard::Event;
@@ -16,9 +17,20 @@ use crate::wind::{Pipeline, PipelineConfig};
 use anyhow::Context;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicUsize;
 
 /// Arguments of `windmpc fly`.
 #[derive(Debug, clap::Args)]
+#[command(after_help = "\
+Stopping: at the end of --duration, on SIGINT (Ctrl-C) or on SIGTERM, fly requests PX4's
+offboard.handover_mode (default hold: AUTO.LOITER) with DO_SET_MODE, keeps streaming setpoints
+until a heartbeat shows PX4 has left OFFBOARD or offboard.handover_timeout (default 2 s) passes,
+closes the flight log and prints one line saying why it stopped.
+
+Exit status: 0 (--duration reached, or SIGTERM: a requested stop, as systemd sends it),
+130 after SIGINT (the shell's convention for an interrupted command), 2 on an error.")]
 pub struct FlyArgs {
     /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT, serial:DEVICE:BAUD.
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
@@ -29,7 +41,7 @@ pub struct FlyArgs {
     /// CSV flight log (default: windmpc-flight-<unix seconds>.csv in the current folder).
     #[arg(long)]
     pub log: Option<PathBuf>,
-    /// Stop after this many seconds (default: run until killed).
+    /// Stop after this many seconds (default: run until SIGINT or SIGTERM).
     #[arg(long)]
     pub duration: Option<f64>,
 }
@@ -62,7 +74,19 @@ pub fn load_model(path: &Path) -> anyhow::Result<windmpc_model::Model> {
     Ok(model)
 }
 
-pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
+/// SIGINT and SIGTERM store their number in the returned flag (no thread, nothing else done in
+/// the handler); the control loop reads it once per period.
+fn stop_flag() -> anyhow::Result<Arc<AtomicUsize>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_usize(sig, Arc::clone(&flag), sig as usize)
+            .with_context(|| format!("cannot catch signal {sig}"))?;
+    }
+    Ok(flag)
+}
+
+pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let cfg = match &args.config {
         Some(f) => FlyConfig::load(f)?,
         None => FlyConfig::default(),
@@ -121,11 +145,17 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
         cfg.thrust.curve,
         (1.0 / mpc_generated::generated::TS).round()
     );
+    let handover_timeout = cfg.offboard.handover_timeout;
     let mut flight = Flight::new(cfg, mpc_generated::Params::default(), pipeline, Some(log));
     let tty = std::io::stderr().is_terminal();
     let mut next_status = 0.0;
-    flight::run(&mut flight, &link, &inbox, epoch, args.duration, |r, f, s| {
+    let mut ending = None;
+    let signal = stop_flag()?;
+    let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
         if let Some(e) = r.event {
+            if matches!(e, Event::Stopped(_) | Event::StopUnconfirmed(_) | Event::HandedOver(_)) {
+                ending = Some(e);
+            }
             if tty {
                 eprintln!();
             }
@@ -145,9 +175,25 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<()> {
     if tty {
         eprintln!();
     }
+    flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
     let s = link.stats();
     eprintln!("fly: done: {}", summary(&flight, &s));
-    Ok(())
+    let (why, code) = match cause {
+        StopCause::Duration => (format!("--duration {} s reached", args.duration.unwrap_or(0.0)), 0),
+        StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => ("SIGINT".to_string(), 130),
+        StopCause::Signal(n) if n == signal_hook::consts::SIGTERM as usize => ("SIGTERM".to_string(), 0),
+        StopCause::Signal(n) => (format!("signal {n}"), 0),
+    };
+    let outcome = match ending {
+        Some(Event::Stopped(m)) => format!("PX4 shows {}", m.name()),
+        Some(Event::StopUnconfirmed(m)) => {
+            format!("PX4 did not show {} within {handover_timeout} s (its offboard-loss failsafe takes over)", m.name())
+        }
+        Some(Event::HandedOver(m)) => format!("already handed over to PX4 {}", m.name()),
+        _ => format!("not in control ({})", flight.phase().name()),
+    };
+    eprintln!("fly: stopped: {why}; {outcome}; log {} closed; exit {code}", log_path.display());
+    Ok(ExitCode::from(code))
 }
 
 fn event_text(e: Event, r: &TickReport) -> String {
@@ -159,9 +205,9 @@ fn event_text(e: Event, r: &TickReport) -> String {
             r.xref[0], r.xref[1], r.xref[2], r.xref[8]
         ),
         Event::PilotTookOver(m) => format!("pilot took over (mode {}): setpoints stopped", m.name()),
-        Event::HandedOver(m) if r.state.is_none() && r.setpoint.is_none() && r.solve_us.is_nan() => {
-            format!("stopping: handed over to PX4 {}", m.name())
-        }
+        Event::StopRequested(m) => format!("stopping: requested PX4 {}; setpoints go on until it shows", m.name()),
+        Event::Stopped(m) => format!("stopping: handed over to PX4 {}", m.name()),
+        Event::StopUnconfirmed(m) => format!("stopping: PX4 did not show {}: setpoints stopped", m.name()),
         Event::HandedOver(m) => {
             format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
         }

@@ -31,6 +31,7 @@
 //! max_requests = 5
 //! heartbeat_timeout = 3.0         # s
 //! handover_mode = "hold"          # "hold", "position", "land"
+//! handover_timeout = 2.0          # s, a deliberate stop streams until PX4 shows it left OFFBOARD
 //!
 //! [thrust]                        # normalized thrust model (see setpoint.rs)
 //! hover_throttle = 0.5            # absent: PX4's MPC_THR_HOVER, read from the autopilot (0.5 if it never answers)
@@ -220,6 +221,7 @@ impl FlyConfig {
         positive("telemetry.state_timeout", self.telemetry.state_timeout)?;
         positive("offboard.retry_interval", self.offboard.retry_interval)?;
         positive("offboard.heartbeat_timeout", self.offboard.heartbeat_timeout)?;
+        positive("offboard.handover_timeout", self.offboard.handover_timeout)?;
         if !(self.offboard.stream_before_switch.is_finite() && self.offboard.stream_before_switch >= 1.0) {
             return Err(field(
                 "offboard.stream_before_switch",

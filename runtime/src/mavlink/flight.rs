@@ -17,6 +17,10 @@
 //! the current position. The deadline monitor counts ticks whose work from the state snapshot to
 //! the setpoint took more than `deadline` of the period, and ticks that started a period late
 //! (the schedule then skips ahead instead of bursting). Nothing in a tick allocates.
+//!
+//! [`run`] ends on `--duration` or on a stop signal (an atomic the caller's signal handler sets,
+//! read once per period): [`Flight::stop`] requests `handover_mode` and the ticks go on,
+//! setpoints included, until PX4 shows it has left OFFBOARD or `handover_timeout` passes.
 
 use super::config::{FlyConfig, PitotSource};
 use super::estimate::StateEstimate;
@@ -34,6 +38,7 @@ use ::mavlink::dialects::common::{
 };
 use mpc_generated::generated::TS;
 use mpc_generated::{N, NU, NX, Params};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// MAVLink message ids the loop asks for.
@@ -293,7 +298,8 @@ impl Flight {
                 | Phase::HandedOver { .. }
                 | Phase::Refused { .. }
         );
-        let active = matches!(phase, Phase::Active { .. });
+        // The reference holds from offboard entry until the flight ends.
+        let active = matches!(phase, Phase::Active { .. } | Phase::Stopping { .. });
         let mut preview_status = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
         let mut solve_us = f64::NAN;
         let mut prepare_us = f64::NAN;
@@ -336,8 +342,10 @@ impl Flight {
             }
         }
         let mut d: Decision = self.offboard.update(now, autopilot, rejected, have_u);
-        let in_control_phase =
-            matches!(self.offboard.phase(), Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. });
+        let in_control_phase = matches!(
+            self.offboard.phase(),
+            Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } | Phase::Stopping { .. }
+        );
         if !have_u && !passive && in_control_phase && self.hover_known {
             let h = self.offboard.hand_over(now);
             self.stats.handovers += 1;
@@ -477,10 +485,11 @@ impl Flight {
         status
     }
 
-    /// Ends the flight deliberately: while in control (or switching), hands the vehicle to PX4
-    /// (`handover_mode`) so that it holds instead of waiting for the offboard-loss failsafe.
+    /// Ends the flight deliberately: while in control (or switching), requests `handover_mode`
+    /// so that PX4 holds instead of waiting for the offboard-loss failsafe; the next ticks keep
+    /// streaming until PX4 shows the switch ([`Flight::stopping`]).
     pub fn stop(&mut self, now: f64, link: &Link) -> Option<TickReport> {
-        let d = self.offboard.hand_over(now);
+        let d = self.offboard.stop(now);
         let r = d.request?;
         self.stats.handovers += 1;
         self.request(link, link.autopilot().unwrap_or((1, 1)), r);
@@ -489,10 +498,16 @@ impl Flight {
         Some(report)
     }
 
-    /// Flushes the log.
-    pub fn finish(&mut self) {
-        if let Some(log) = &mut self.log {
-            let _ = log.flush();
+    /// A deliberate stop is under way (setpoints still flow until PX4 shows the switch).
+    pub fn stopping(&self) -> bool {
+        matches!(self.offboard.phase(), Phase::Stopping { .. })
+    }
+
+    /// Flushes, syncs and closes the log (nothing written is lost).
+    pub fn finish(&mut self) -> std::io::Result<()> {
+        match self.log.take() {
+            Some(log) => log.close(),
+            None => Ok(()),
         }
     }
 }
@@ -526,18 +541,31 @@ pub fn inbox_handler(
     (inbox, handler)
 }
 
-/// Runs ticks every `Ts` from `epoch` until `duration` (s) has passed (forever with `None`);
-/// `status` is called after every tick.
+/// Why [`run`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopCause {
+    /// `duration` passed.
+    Duration,
+    /// The stop flag was set to this signal number.
+    Signal(usize),
+}
+
+/// Runs ticks every `Ts` from `epoch` until `duration` (s) has passed (forever with `None`) or
+/// `signal` is non-zero (a signal handler stores the signal's number; read once per period),
+/// then stops deliberately ([`Flight::stop`]) and returns once the stop is done; `status` is
+/// called after every tick. The caller closes the log ([`Flight::finish`]).
 pub fn run(
     flight: &mut Flight,
     link: &Link,
     inbox: &Mutex<Inbox>,
     epoch: std::time::Instant,
     duration: Option<f64>,
+    signal: &AtomicUsize,
     mut status: impl FnMut(&TickReport, &Flight, &LinkStats),
-) {
+) -> StopCause {
     let period = std::time::Duration::from_secs_f64(TS);
     let mut next = std::time::Instant::now();
+    let mut cause = None;
     loop {
         let now_i = std::time::Instant::now();
         if now_i < next {
@@ -548,17 +576,27 @@ pub fn run(
             next = now_i;
         }
         let now = epoch.elapsed().as_secs_f64();
-        if duration.is_some_and(|d| now >= d) {
-            if let Some(r) = flight.stop(now, link) {
+        if cause.is_none() {
+            cause = match signal.load(Ordering::Relaxed) {
+                0 if duration.is_some_and(|d| now >= d) => Some(StopCause::Duration),
+                0 => None,
+                s => Some(StopCause::Signal(s)),
+            };
+            if cause.is_some()
+                && let Some(r) = flight.stop(now, link)
+            {
                 status(&r, flight, &link.stats());
             }
-            break;
+        }
+        if let Some(c) = cause
+            && !flight.stopping()
+        {
+            return c;
         }
         let report = flight.tick(now, link, inbox);
         status(&report, flight, &link.stats());
         next += period;
     }
-    flight.finish();
 }
 
 #[cfg(test)]

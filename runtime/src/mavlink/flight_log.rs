@@ -86,4 +86,9 @@ impl FlightLog {
     pub fn flush(&mut self) -> std::io::Result<()> {
         self.out.flush()
     }
+
+    /// Flushes the buffer, syncs the file to the disk and closes it.
+    pub fn close(self) -> std::io::Result<()> {
+        self.out.into_inner().map_err(std::io::IntoInnerError::into_error)?.sync_all()
+    }
 }

@@ -11,6 +11,11 @@
 //!            --max_requests rejected or unanswered--> Refused
 //! Active --heartbeat leaves OFFBOARD or disarms--> PilotTookOver (setpoints stop at once)
 //! Active --hand_over() (the loop gave up: solver or state lost)--> HandedOver: DO_SET_MODE hold
+//! Active, Requesting, Arming --stop() (a deliberate end: --duration, SIGINT, SIGTERM)-->
+//!   Stopping: DO_SET_MODE hold, setpoints still flow, the request repeated every retry_interval
+//! Stopping --a heartbeat after the request shows a mode other than OFFBOARD--> HandedOver
+//!          --handover_timeout without one--> HandedOver (setpoints stop; PX4's offboard-loss
+//!            failsafe takes over if the request never arrived)
 //! any --no heartbeat for heartbeat_timeout--> WaitingForAutopilot (setpoints stop)
 //! ```
 //!
@@ -39,6 +44,9 @@ pub struct OffboardConfig {
     pub heartbeat_timeout: f64,
     /// The mode requested when `fly` hands control back to PX4.
     pub handover_mode: HandoverMode,
+    /// s, a deliberate stop streams setpoints until PX4 shows it has left OFFBOARD, at most
+    /// this long.
+    pub handover_timeout: f64,
 }
 
 impl Default for OffboardConfig {
@@ -50,6 +58,7 @@ impl Default for OffboardConfig {
             max_requests: 5,
             heartbeat_timeout: 3.0,
             handover_mode: HandoverMode::Hold,
+            handover_timeout: 2.0,
         }
     }
 }
@@ -81,13 +90,38 @@ impl HandoverMode {
 pub enum Phase {
     WaitingForAutopilot,
     WaitingForArm,
-    Streaming { since: f64 },
-    Requesting { last: f64, requests: u32 },
-    Arming { last: f64, requests: u32 },
-    Active { since: f64 },
-    PilotTookOver { at: f64, mode: Px4Mode },
-    HandedOver { at: f64, last: f64, requests: u32 },
-    Refused { at: f64 },
+    Streaming {
+        since: f64,
+    },
+    Requesting {
+        last: f64,
+        requests: u32,
+    },
+    Arming {
+        last: f64,
+        requests: u32,
+    },
+    Active {
+        since: f64,
+    },
+    /// Stopping deliberately: `handover_mode` requested at `at`, setpoints still flowing.
+    Stopping {
+        at: f64,
+        last: f64,
+        requests: u32,
+    },
+    PilotTookOver {
+        at: f64,
+        mode: Px4Mode,
+    },
+    HandedOver {
+        at: f64,
+        last: f64,
+        requests: u32,
+    },
+    Refused {
+        at: f64,
+    },
 }
 
 impl Phase {
@@ -99,6 +133,7 @@ impl Phase {
             Phase::Requesting { .. } => "requesting_offboard",
             Phase::Arming { .. } => "arming",
             Phase::Active { .. } => "offboard",
+            Phase::Stopping { .. } => "stopping",
             Phase::PilotTookOver { .. } => "pilot_took_over",
             Phase::HandedOver { .. } => "handed_over",
             Phase::Refused { .. } => "refused",
@@ -130,6 +165,12 @@ pub enum Event {
     OffboardEntered,
     PilotTookOver(Px4Mode),
     HandedOver(Px4Mode),
+    /// A deliberate stop requested this mode; setpoints go on until PX4 shows it.
+    StopRequested(Px4Mode),
+    /// The stop is done: PX4 shows this mode (not OFFBOARD).
+    Stopped(Px4Mode),
+    /// PX4 did not show the requested mode within `handover_timeout`: setpoints stopped.
+    StopUnconfirmed(Px4Mode),
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
@@ -162,16 +203,35 @@ impl Offboard {
         self.phase
     }
 
-    /// Gives control back to PX4 (the loop cannot fly): from `Active`, or while streaming
-    /// before the switch. No effect in the passive phases.
+    /// Gives control back to PX4 (the loop cannot fly): from `Active` (or `Stopping`), or while
+    /// streaming before the switch. No effect in the passive phases.
     pub fn hand_over(&mut self, now: f64) -> Decision {
         let mut d = Decision { stream: false, in_control: false, request: None, event: None };
         match self.phase {
-            Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } => {
+            Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } | Phase::Stopping { .. } => {
                 let mode = self.cfg.handover_mode.px4_mode();
                 self.phase = Phase::HandedOver { at: now, last: now, requests: 1 };
                 d.request = Some(Request::SetMode(mode));
                 d.event = Some(Event::HandedOver(mode));
+            }
+            Phase::Streaming { .. } => self.phase = Phase::WaitingForArm,
+            _ => {}
+        }
+        d
+    }
+
+    /// Ends the flight deliberately (the loop can still fly): from `Active`, `Requesting` or
+    /// `Arming`, requests `handover_mode` and goes `Stopping` (setpoints keep flowing until PX4
+    /// shows the switch); before the switch, stops streaming at once (`WaitingForArm`). No
+    /// effect in the passive phases or while `Stopping`.
+    pub fn stop(&mut self, now: f64) -> Decision {
+        let mut d = Decision { stream: false, in_control: false, request: None, event: None };
+        match self.phase {
+            Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } => {
+                let mode = self.cfg.handover_mode.px4_mode();
+                self.phase = Phase::Stopping { at: now, last: now, requests: 1 };
+                d.request = Some(Request::SetMode(mode));
+                d.event = Some(Event::StopRequested(mode));
             }
             Phase::Streaming { .. } => self.phase = Phase::WaitingForArm,
             _ => {}
@@ -278,6 +338,24 @@ impl Offboard {
                         d.in_control = can_stream;
                     }
                 }
+                Phase::Stopping { at, last, requests } => {
+                    let target = cfg.handover_mode.px4_mode();
+                    if ap.heartbeat_t > at && !ap.mode.is_offboard() {
+                        // Done: PX4 flies in its own mode; nothing more to request.
+                        self.phase = Phase::HandedOver { at: now, last: now, requests: cfg.max_requests };
+                        d.event = Some(Event::Stopped(ap.mode));
+                    } else if now - at >= cfg.handover_timeout {
+                        self.phase = Phase::HandedOver { at: now, last: now, requests: cfg.max_requests };
+                        d.event = Some(Event::StopUnconfirmed(target));
+                    } else {
+                        d.stream = can_stream;
+                        d.in_control = can_stream && ap.mode.is_offboard() && ap.armed;
+                        if requests < cfg.max_requests && (due(last) || rejected) {
+                            self.phase = Phase::Stopping { at, last: now, requests: requests + 1 };
+                            d.request = Some(Request::SetMode(target));
+                        }
+                    }
+                }
                 Phase::HandedOver { at, last, requests } => {
                     let target = cfg.handover_mode.px4_mode();
                     if ap.mode.main != target.main && requests < cfg.max_requests && due(last) {
@@ -360,6 +438,43 @@ mod tests {
             Some(Request::SetMode(Px4Mode::HOLD))
         );
         assert!(o.update(3.2, ap(Px4Mode::HOLD, true, 3.2), false, true).request.is_none());
+    }
+
+    #[test]
+    fn a_stop_streams_until_px4_shows_the_handover_mode_or_the_timeout() {
+        let mut o = Offboard::new(OffboardConfig::default());
+        let off = Px4Mode::OFFBOARD;
+        o.update(0.0, ap(off, true, 0.0), false, true);
+        let d = o.stop(1.0);
+        assert_eq!(
+            (d.request, d.event),
+            (Some(Request::SetMode(Px4Mode::HOLD)), Some(Event::StopRequested(Px4Mode::HOLD)))
+        );
+        assert!(matches!(o.phase(), Phase::Stopping { .. }));
+        // A heartbeat older than the request still shows OFFBOARD: keep streaming.
+        let d = o.update(1.1, ap(off, true, 0.9), false, true);
+        assert!(d.stream && d.in_control && d.event.is_none());
+        assert!(o.stop(1.1).request.is_none(), "a second stop changes nothing");
+        // Unanswered: repeated after retry_interval.
+        assert_eq!(o.update(2.05, ap(off, true, 2.0), false, true).request, Some(Request::SetMode(Px4Mode::HOLD)));
+        let d = o.update(2.2, ap(Px4Mode::HOLD, true, 2.15), false, true);
+        assert_eq!(d.event, Some(Event::Stopped(Px4Mode::HOLD)));
+        assert!(!d.stream && matches!(o.phase(), Phase::HandedOver { .. }));
+        assert!(o.update(4.0, ap(off, true, 4.0), false, true).request.is_none(), "passive after the stop");
+
+        let mut o = Offboard::new(OffboardConfig::default());
+        o.update(0.0, ap(off, true, 0.0), false, true);
+        o.stop(1.0);
+        assert!(o.update(2.9, ap(off, true, 2.9), false, true).stream);
+        let d = o.update(3.0, ap(off, true, 3.0), false, true);
+        assert_eq!(d.event, Some(Event::StopUnconfirmed(Px4Mode::HOLD)));
+        assert!(!d.stream);
+
+        // Before the switch nothing is requested and the stream stops.
+        let mut o = Offboard::new(OffboardConfig::default());
+        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), false, true);
+        assert_eq!(o.stop(0.5), Decision { stream: false, in_control: false, request: None, event: None });
+        assert_eq!(o.phase(), Phase::WaitingForArm);
     }
 
     #[test]
