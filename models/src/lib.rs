@@ -5,6 +5,11 @@
 //! weights from it at build time; the runtime reads the same file for the physical parameters,
 //! the wind-sensing pipeline and the simulator. Every error names the file, the field and the
 //! value, so a bad edit surfaces as a one-line build error, not a backtrace.
+//!
+//! [`tape`] holds the instruction set in which the generator hands the model's equations to
+//! interpreters (the tapes of the interpreted baseline).
+
+pub mod tape;
 
 use serde::Deserialize;
 use std::fmt;
