@@ -3,19 +3,22 @@
 //! virtual machine at run time instead of running generated code: what a CasADi user without
 //! code generation gets (an SX function is a flat list of such instructions).
 //!
-//! A [`Tape`] works on one array of slots: the inputs first (`x` 9, `u` 4, `wind`, `mass`,
-//! `drag_area`, `air_density`, the graph's variable order), then the constants the tape reads,
-//! then the work slots. Each [`Instr`] reads one or two slots and writes one. Lowering keeps the
-//! graph's operations as they are, with one rewrite the emitted code makes too (`a + (-b)` is
-//! `a - b`, so a negation read only there is not computed), drops what the outputs do not need,
-//! and reuses a work slot once its value has been read for the last time (as CasADi's work
-//! vector does). The outputs are slots; an output that is a constant or an input is that slot.
+//! The instruction set is not defined here: [`Op`], [`Instr`] and the tape layout are
+//! `windmpc_model::tape`'s, shared with the runtime's machine. A [`LoweredTape`] works on one
+//! array of slots: the inputs first (`x` 9, `u` 4, `wind`, `mass`, `drag_area`, `air_density`,
+//! the graph's variable order), then the constants the tape reads, then the work slots. Lowering
+//! keeps the graph's operations as they are, with one rewrite the emitted code makes too
+//! (`a + (-b)` is `a - b`, so a negation read only there is not computed), drops what the outputs
+//! do not need, and reuses a work slot once its value has been read for the last time (as
+//! CasADi's work vector does). The outputs are slots; an output that is a constant or an input is
+//! that slot.
 //!
 //! [`emit`] writes both tapes (`DYNAMICS`: `F(x, u, w)`; `DYNAMICS_JAC`: `F`, then `A = dF/dx`
-//! row by row, then `B = dF/du` row by row) and the types they are made of as a Rust file of
-//! `static` data: `mpc-generated/build.rs` writes it to `OUT_DIR/model_tape.rs` and
-//! `mpc_generated::tape` includes it, so the runtime reads the tapes without linking the
-//! generator. [`Tape::eval`] is the reference evaluation the tests hold the data against.
+//! row by row, then `B = dF/du` row by row) and their input names as a Rust file of `static`
+//! data naming `windmpc_model::tape::{Instr, Op, Tape}`: `mpc-generated/build.rs` writes it to
+//! `OUT_DIR/model_tape.rs` and `mpc_generated::tape` includes it, so the runtime reads the tapes
+//! without linking the generator. [`LoweredTape::eval`] is the reference evaluation the tests
+//! hold the data against.
 
 use crate::diff::jacobian;
 use crate::expr::{Func, Graph, Id, Node};
@@ -23,35 +26,11 @@ use crate::model::{Model, NU, NX};
 use crate::quadrotor::DiscreteModel;
 use proc_macro2::{Literal, TokenStream};
 use quote::quote;
+use windmpc_model::tape::{Instr, Op, Tape};
 
-/// One operation of the virtual machine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Op {
-    Add,
-    Sub,
-    Mul,
-    Div,
-    Neg,
-    /// `a^n`; `n = 2, 3` are evaluated as products (as the emitted code does).
-    Powi(i32),
-    Sin,
-    Cos,
-    Tan,
-    Sqrt,
-}
-
-/// `slots[dst] = op(slots[a], slots[b])` (`b` unused by unary operations).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Instr {
-    pub op: Op,
-    pub dst: u32,
-    pub a: u32,
-    pub b: u32,
-}
-
-/// A lowered expression: instructions over one slot array.
+/// A lowered expression, owned: the data of a [`Tape`] ([`LoweredTape::tape`] is the view).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Tape {
+pub struct LoweredTape {
     /// Slots `0..inputs` hold the graph's variables, in declaration order.
     pub inputs: usize,
     /// Slots `inputs..inputs + constants.len()` hold these values.
@@ -88,9 +67,9 @@ fn lowered(g: &Graph, node: Node) -> Option<(Op, Id, Option<Id>)> {
     })
 }
 
-impl Tape {
+impl LoweredTape {
     /// Lowers the nodes `outputs` need to a tape.
-    pub fn lower(g: &Graph, outputs: &[Id]) -> Tape {
+    pub fn lower(g: &Graph, outputs: &[Id]) -> LoweredTape {
         let n = g.len();
         // Live nodes: reachable from the outputs through the lowered operands.
         let mut live = vec![false; n];
@@ -150,30 +129,34 @@ impl Tape {
                 (slots - 1) as u32
             });
             slot[i] = Some(dst);
-            code.push(Instr { op, dst, a: sa, b: sb });
+            code.push(Instr(op, dst, sa, sb));
         }
         let outputs = outputs.iter().map(|o| slot[o.0 as usize].expect("outputs are lowered")).collect();
-        Tape { inputs, constants, slots, code, outputs }
+        LoweredTape { inputs, constants, slots, code, outputs }
+    }
+
+    /// The tape as the interpreters see it.
+    pub fn tape(&self) -> Tape<'_> {
+        Tape {
+            inputs: self.inputs,
+            slots: self.slots,
+            constants: &self.constants,
+            code: &self.code,
+            outputs: &self.outputs,
+        }
     }
 
     /// Evaluates the tape for `inputs` (the reference the emitted data is checked against).
     pub fn eval(&self, inputs: &[f64]) -> Vec<f64> {
-        assert_eq!(inputs.len(), self.inputs, "one value per input");
-        let mut w = vec![0.0; self.slots];
-        w[..self.inputs].copy_from_slice(inputs);
-        w[self.inputs..self.inputs + self.constants.len()].copy_from_slice(&self.constants);
-        for ins in &self.code {
-            w[ins.dst as usize] = apply(ins.op, w[ins.a as usize], w[ins.b as usize]);
-        }
-        self.outputs.iter().map(|&o| w[o as usize]).collect()
+        self.tape().eval(inputs)
     }
 
     fn tokens(&self) -> TokenStream {
         let lit = |v: usize| Literal::usize_unsuffixed(v);
         let (inputs, slots) = (lit(self.inputs), lit(self.slots));
         let constants = self.constants.iter().map(|&c| crate::emit::f64_literal(c));
-        let code = self.code.iter().map(|ins| {
-            let op = match ins.op {
+        let code = self.code.iter().map(|&Instr(op, dst, a, b)| {
+            let op = match op {
                 Op::Add => quote!(Op::Add),
                 Op::Sub => quote!(Op::Sub),
                 Op::Mul => quote!(Op::Mul),
@@ -188,9 +171,8 @@ impl Tape {
                 Op::Tan => quote!(Op::Tan),
                 Op::Sqrt => quote!(Op::Sqrt),
             };
-            let (d, a, b) =
-                (Literal::u32_unsuffixed(ins.dst), Literal::u32_unsuffixed(ins.a), Literal::u32_unsuffixed(ins.b));
-            quote!(I(#op, #d, #a, #b))
+            let (d, a, b) = (Literal::u32_unsuffixed(dst), Literal::u32_unsuffixed(a), Literal::u32_unsuffixed(b));
+            quote!(Instr(#op, #d, #a, #b))
         });
         let outputs = self.outputs.iter().map(|&o| Literal::u32_unsuffixed(o));
         quote! {
@@ -205,31 +187,13 @@ impl Tape {
     }
 }
 
-/// The numeric meaning of an operation.
-pub fn apply(op: Op, a: f64, b: f64) -> f64 {
-    match op {
-        Op::Add => a + b,
-        Op::Sub => a - b,
-        Op::Mul => a * b,
-        Op::Div => a / b,
-        Op::Neg => -a,
-        Op::Powi(2) => a * a,
-        Op::Powi(3) => a * a * a,
-        Op::Powi(n) => a.powi(n),
-        Op::Sin => a.sin(),
-        Op::Cos => a.cos(),
-        Op::Tan => a.tan(),
-        Op::Sqrt => a.sqrt(),
-    }
-}
-
 /// The two tapes of a model: `F` alone, and `F` with its Jacobians.
 #[derive(Debug, Clone)]
 pub struct ModelTapes {
     /// Outputs: `F` (NX).
-    pub dynamics: Tape,
+    pub dynamics: LoweredTape,
     /// Outputs: `F` (NX), `A` row-major (NX x NX), `B` row-major (NX x NU).
-    pub dynamics_jac: Tape,
+    pub dynamics_jac: LoweredTape,
     /// The graph's variable names, in slot order.
     pub input_names: Vec<String>,
 }
@@ -245,52 +209,26 @@ pub fn model_tapes(model: &Model) -> ModelTapes {
     outputs.extend(jac.iter().flat_map(|row| row[NX..NX + NU].iter().copied()));
     let input_names = (0..dm.graph.var_count() as u32).map(|v| dm.graph.var_name(v).to_string()).collect();
     ModelTapes {
-        dynamics: Tape::lower(&dm.graph, &dm.next),
-        dynamics_jac: Tape::lower(&dm.graph, &outputs),
+        dynamics: LoweredTape::lower(&dm.graph, &dm.next),
+        dynamics_jac: LoweredTape::lower(&dm.graph, &outputs),
         input_names,
     }
 }
 
-/// The Rust file of `static` tape data (types included) for `mpc_generated::tape`.
+/// The Rust file of `static` tape data for `mpc_generated::tape`: the input names and both
+/// tapes, over the instruction set of `windmpc_model::tape`.
 pub fn emit(tapes: &ModelTapes, model_label: &str) -> String {
     let (dynamics, dynamics_jac) = (tapes.dynamics.tokens(), tapes.dynamics_jac.tokens());
     let names = &tapes.input_names;
     let n_inputs = Literal::usize_unsuffixed(names.len());
     let file = quote! {
-        /// One operation of the tape's virtual machine.
-        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-        pub enum Op {
-            Add,
-            Sub,
-            Mul,
-            Div,
-            Neg,
-            /// `a^n`; `n = 2, 3` are products.
-            Powi(i32),
-            Sin,
-            Cos,
-            Tan,
-            Sqrt,
-        }
-        /// `slots[.1] = .0(slots[.2], slots[.3])` (the last operand unused by unary operations).
-        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-        pub struct I(pub Op, pub u32, pub u32, pub u32);
-        /// An instruction tape: slots `0..inputs` are the inputs ([`INPUTS`]), then `constants`,
-        /// then work slots up to `slots`; `outputs` are slots.
-        #[derive(Debug, Clone, Copy)]
-        pub struct Tape {
-            pub inputs: usize,
-            pub slots: usize,
-            pub constants: &'static [f64],
-            pub code: &'static [I],
-            pub outputs: &'static [u32],
-        }
+        use windmpc_model::tape::{Instr, Op, Tape};
         /// The tapes' inputs, in slot order.
         pub const INPUTS: [&str; #n_inputs] = [#(#names),*];
         /// `F(x, u, w)`: outputs the next state (NX).
-        pub static DYNAMICS: Tape = #dynamics;
+        pub static DYNAMICS: Tape<'static> = #dynamics;
         /// `F`, then `A = dF/dx` and `B = dF/du` row-major: outputs NX + NX NX + NX NU.
-        pub static DYNAMICS_JAC: Tape = #dynamics_jac;
+        pub static DYNAMICS_JAC: Tape<'static> = #dynamics_jac;
     };
     let file: syn::File = syn::parse2(file).expect("the tape emitter emits valid Rust");
     format!(
@@ -319,7 +257,7 @@ mod tests {
         let jac = jacobian(&mut dm.graph, &dm.next, &wrt);
         let mut outputs: Vec<Id> = dm.next.to_vec();
         outputs.extend(jac.iter().flat_map(|row| row.iter().copied()));
-        let tape = Tape::lower(&dm.graph, &outputs);
+        let tape = LoweredTape::lower(&dm.graph, &outputs);
         for k in 0..20 {
             let t = k as f64 * 0.37;
             let x = std::array::from_fn(|i| (t + i as f64).sin() * 0.5);
@@ -342,8 +280,8 @@ mod tests {
         let s = g.sin(d);
         let c = g.cos(d);
         let out = g.mul(s, c);
-        let tape = Tape::lower(&g, &[out]);
-        let ops: Vec<Op> = tape.code.iter().map(|i| i.op).collect();
+        let tape = LoweredTape::lower(&g, &[out]);
+        let ops: Vec<Op> = tape.code.iter().map(|&Instr(op, ..)| op).collect();
         assert_eq!(ops, [Op::Sub, Op::Sin, Op::Cos, Op::Mul], "no Neg computed");
         // d dies at cos, sin and cos die at the product: 3 work slots at most, 2 needed.
         assert_eq!(tape.slots, 2 + 2);
@@ -360,6 +298,10 @@ mod tests {
         assert!(tapes.dynamics.code.len() < tapes.dynamics_jac.code.len());
         let text = emit(&tapes, "models/s500.toml");
         assert!(text.starts_with("// @generated by mpc-codegen "));
-        assert!(text.contains("pub static DYNAMICS: Tape") && text.contains("pub static DYNAMICS_JAC: Tape"));
+        assert!(
+            text.contains("pub static DYNAMICS: Tape<'static>")
+                && text.contains("pub static DYNAMICS_JAC: Tape<'static>")
+        );
+        assert!(!text.contains("enum Op") && !text.contains("struct"), "the emitted file holds data only");
     }
 }

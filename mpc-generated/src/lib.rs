@@ -66,8 +66,8 @@ pub mod generated {
 }
 
 /// The model's RK4 step and its Jacobians as instruction tapes (`static` data lowered by
-/// `mpc_codegen::tape` from the graphs the generated code comes from), for the interpreted
-/// baseline that evaluates them at run time.
+/// `mpc_codegen::tape` from the graphs the generated code comes from, over the instruction set
+/// of [`windmpc_model::tape`]), for the interpreted baseline that evaluates them at run time.
 pub mod tape {
     include!(concat!(env!("OUT_DIR"), "/model_tape.rs"));
 }

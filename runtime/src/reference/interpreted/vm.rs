@@ -1,19 +1,20 @@
-//! The tape's virtual machine: evaluates an [`mpc_generated::tape::Tape`] (the model's graph
-//! as data) one instruction at a time over a slot array allocated once.
+//! The tape's virtual machine: evaluates a [`Tape`] (the model's graph as data,
+//! `mpc_generated::tape`, over the instruction set of [`windmpc_model::tape`]) one instruction
+//! at a time over a slot array allocated once.
 
-use mpc_generated::tape::{I, Op, Tape};
 use mpc_generated::{NU, NX, Params};
+use windmpc_model::tape::{Instr, Tape};
 
 /// A tape with its slot array. [`Vm::new`] allocates; [`Vm::run`] does not.
 #[derive(Debug, Clone)]
 pub struct Vm {
-    tape: &'static Tape,
+    tape: &'static Tape<'static>,
     slots: Vec<f64>,
 }
 
 impl Vm {
     /// The machine for `tape`, constants loaded.
-    pub fn new(tape: &'static Tape) -> Vm {
+    pub fn new(tape: &'static Tape<'static>) -> Vm {
         let mut slots = vec![0.0; tape.slots];
         slots[tape.inputs..tape.inputs + tape.constants.len()].copy_from_slice(tape.constants);
         Vm { tape, slots }
@@ -29,22 +30,8 @@ impl Vm {
         w[NX + NU + 1] = p.mass;
         w[NX + NU + 2] = p.drag_area;
         w[NX + NU + 3] = p.air_density;
-        for &I(op, dst, a, b) in self.tape.code {
-            let (x, y) = (w[a as usize], w[b as usize]);
-            w[dst as usize] = match op {
-                Op::Add => x + y,
-                Op::Sub => x - y,
-                Op::Mul => x * y,
-                Op::Div => x / y,
-                Op::Neg => -x,
-                Op::Powi(2) => x * x,
-                Op::Powi(3) => x * x * x,
-                Op::Powi(n) => x.powi(n),
-                Op::Sin => x.sin(),
-                Op::Cos => x.cos(),
-                Op::Tan => x.tan(),
-                Op::Sqrt => x.sqrt(),
-            };
+        for &Instr(op, dst, a, b) in self.tape.code {
+            w[dst as usize] = op.apply(w[a as usize], w[b as usize]);
         }
     }
 
