@@ -221,13 +221,16 @@ pub fn emit(tapes: &ModelTapes, model_label: &str) -> String {
     let (dynamics, dynamics_jac) = (tapes.dynamics.tokens(), tapes.dynamics_jac.tokens());
     let names = &tapes.input_names;
     let n_inputs = Literal::usize_unsuffixed(names.len());
+    let doc_f = format!(" `F(x, u, w)`, the next state: {} outputs.", tapes.dynamics.outputs.len());
+    let doc_jac =
+        format!(" `F`, then `A = dF/dx` and `B = dF/du` row-major: {} outputs.", tapes.dynamics_jac.outputs.len());
     let file = quote! {
         use windmpc_model::tape::{Instr, Op, Tape};
         /// The tapes' inputs, in slot order.
         pub const INPUTS: [&str; #n_inputs] = [#(#names),*];
-        /// `F(x, u, w)`: outputs the next state (NX).
+        #[doc = #doc_f]
         pub static DYNAMICS: Tape<'static> = #dynamics;
-        /// `F`, then `A = dF/dx` and `B = dF/du` row-major: outputs NX + NX NX + NX NU.
+        #[doc = #doc_jac]
         pub static DYNAMICS_JAC: Tape<'static> = #dynamics_jac;
     };
     let file: syn::File = syn::parse2(file).expect("the tape emitter emits valid Rust");

@@ -1,5 +1,6 @@
-//! Golden file: the emitter's output for a small toy model, checked in, so that a change in
-//! emission shows up in review as a diff of `tests/golden/toy_pendulum.rs`.
+//! Golden files: the emitters' output for a small toy model, checked in, so that a change in
+//! emission shows up in review as a diff of `tests/golden/toy_pendulum.rs` (the code emitter)
+//! or `tests/golden/toy_pendulum_tape.rs` (the tape emitter, `mpc_codegen::tape::emit`).
 //!
 //! The toy is a pendulum with quadratic air drag and a torque input, one explicit Euler step,
 //! with its Jacobian by [`mpc_codegen::diff::jacobian`], plus an energy and a test output: small
@@ -7,7 +8,8 @@
 //! `c * (-x)` and `-(c * x)` absorbed, negative constants, `powi` 2, 3 and 5, division, sin, cos,
 //! tan, sqrt, a negated output, register reuse). The golden file is also compiled into this test
 //! (`include!`) and evaluated against the graph interpreter bit for bit, so it is code that runs,
-//! and `cargo clippy --all-targets` lints it.
+//! and `cargo clippy --all-targets` lints it. The golden tapes are compiled in too, as data over
+//! `windmpc_model::tape`, and evaluated against the graph interpreter bit for bit.
 //!
 //! After an intended change in emission, bless the new output and review its diff:
 //! `WINDMPC_BLESS=1 cargo test -p mpc-codegen --release --test golden`.
@@ -15,12 +17,19 @@ use mpc_codegen::diff::jacobian;
 use mpc_codegen::emit::scalar_function;
 use mpc_codegen::expr::{Graph, Id};
 use mpc_codegen::generate::format_tokens;
+use mpc_codegen::tape::{LoweredTape, ModelTapes};
 use quote::quote;
 
 const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/toy_pendulum.rs");
+const GOLDEN_TAPE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/toy_pendulum_tape.rs");
+const BLESS: &str = "WINDMPC_BLESS=1 cargo test -p mpc-codegen --release --test golden";
 
 mod golden {
     include!("golden/toy_pendulum.rs");
+}
+
+mod golden_tape {
+    include!("golden/toy_pendulum_tape.rs");
 }
 
 /// The toy model's graph: `(graph, [theta, omega, torque, h], step outputs, step-and-Jacobian
@@ -89,26 +98,52 @@ fn render() -> String {
     )
 }
 
-#[test]
-fn emitted_toy_model_matches_the_golden_file() {
-    let generated = render();
+/// The toy's tapes as `mpc-generated/build.rs` emits a model's: `DYNAMICS` the step,
+/// `DYNAMICS_JAC` the step and its Jacobian.
+fn render_tape() -> String {
+    let (g, _, step, with_jac) = toy();
+    let tapes = ModelTapes {
+        dynamics: LoweredTape::lower(&g, &step),
+        dynamics_jac: LoweredTape::lower(&g, &with_jac),
+        input_names: ["theta", "omega", "torque", "h"].map(String::from).to_vec(),
+    };
+    format!(
+        "// Golden file of mpc-codegen/tests/golden.rs: the tape emitter's output for a toy pendulum.\n\
+         // Do not edit; bless with `{BLESS}`.\n{}",
+        mpc_codegen::tape::emit(&tapes, "the toy pendulum of mpc-codegen/tests/golden.rs")
+    )
+}
+
+/// Compares `generated` with the golden file `path` (or writes it under `WINDMPC_BLESS=1`).
+fn check_golden(path: &str, generated: &str) {
     if std::env::var_os("WINDMPC_BLESS").is_some_and(|v| v == "1") {
-        std::fs::write(GOLDEN, &generated).unwrap();
-        eprintln!("blessed {GOLDEN}");
+        std::fs::write(path, generated).unwrap();
+        eprintln!("blessed {path}");
         return;
     }
-    let expected = std::fs::read_to_string(GOLDEN).unwrap_or_default();
+    let expected = std::fs::read_to_string(path).unwrap_or_default();
     if expected != generated {
-        let diff = similar::TextDiff::from_lines(&expected, &generated)
+        let name = path.rsplit("/tests/").next().unwrap_or(path);
+        let diff = similar::TextDiff::from_lines(&expected, generated)
             .unified_diff()
             .context_radius(3)
-            .header("tests/golden/toy_pendulum.rs (expected)", "emitted now")
+            .header(&format!("{name} (expected)"), "emitted now")
             .to_string();
         panic!(
             "the emitted toy model differs from the golden file:\n{diff}\nIf the change is intended, bless it and review \
-             the diff: WINDMPC_BLESS=1 cargo test -p mpc-codegen --release --test golden"
+             the diff: {BLESS}"
         );
     }
+}
+
+#[test]
+fn emitted_toy_model_matches_the_golden_file() {
+    check_golden(GOLDEN, &render());
+}
+
+#[test]
+fn emitted_toy_tapes_match_the_golden_file() {
+    check_golden(GOLDEN_TAPE, &render_tape());
 }
 
 #[test]
@@ -123,6 +158,20 @@ fn golden_code_equals_the_graph_interpreter_bit_for_bit() {
         let want = g.eval(&vars, &with_jac);
         let got = golden::toy_step_jac(theta, omega, torque, h);
         assert_eq!(got.map(f64::to_bits).to_vec(), want.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    }
+}
+
+#[test]
+fn golden_tapes_equal_the_graph_interpreter_bit_for_bit() {
+    let (g, _, step, with_jac) = toy();
+    assert_eq!(golden_tape::INPUTS, ["theta", "omega", "torque", "h"]);
+    for (theta, omega, torque, h) in [(0.3, -1.2, 0.05, 0.01), (-2.0, 4.0, -0.2, 0.05), (1e-3, 0.0, 0.0, 0.02)] {
+        let vars = [theta, omega, torque, h];
+        for (tape, outputs) in [(&golden_tape::DYNAMICS, &step), (&golden_tape::DYNAMICS_JAC, &with_jac)] {
+            let want: Vec<u64> = g.eval(&vars, outputs).iter().map(|v| v.to_bits()).collect();
+            let got: Vec<u64> = tape.eval(&vars).iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, want, "at {vars:?}");
+        }
     }
 }
 
