@@ -4,8 +4,9 @@
 //! generated solver is the gain of generation and nothing else:
 //! - the model (the RK4 step and its symbolic Jacobians, from the same expression graph the
 //!   generator emits code from) is evaluated at run time by a small virtual machine ([`Vm`])
-//!   over instruction tapes (`mpc_generated::tape`: data written by the build, one instruction
-//!   per graph operation, as a CasADi SX function is evaluated without codegen);
+//!   over instruction tapes (`mpc_generated::tape`: data written by the build over the
+//!   instruction set of `windmpc_model::tape`, one instruction per graph operation, as a CasADi
+//!   SX function is evaluated without codegen);
 //! - the SQP-RTI step ([`InterpretedRti`]) is the generated solver's: shift, linearize, the
 //!   sensitivities and state rows, the backward-Riccati Cholesky factor of the condensed
 //!   Hessian, then the same warm-started dual active-set QP. Its matrices are runtime-sized
