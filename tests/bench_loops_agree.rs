@@ -57,8 +57,8 @@ fn sparse_clarabel_baseline_agrees_on_both_loops() {
     }
 }
 
-/// The constrained-step count of `windmpc bench` reads activity off the generated iterate; the
-/// interpreted solver reports its QP's working set. They agree at every step of both 70 s loops;
+/// The constrained-step count of `windmpc bench`: the generated solver's `StepReport` and the
+/// interpreted solver's QP report a non-empty working set at the same steps of both 70 s loops;
 /// and where the model bounds the tilt, the constrained loop is constrained throughout (in each
 /// quarter of the run).
 #[test]
@@ -69,7 +69,7 @@ fn constrained_steps_are_the_steps_with_a_working_set() {
         let interpreted = loops::interpreted(params(&spec), &spec, sc, 70.0);
         assert_eq!(generated.active.len(), interpreted.active.len());
         for (step, (g, i)) in generated.active.iter().zip(&interpreted.active).enumerate() {
-            assert_eq!(g, i, "{}: step {step}: bound at the iterate {g}, QP working set non-empty {i}", sc.name);
+            assert_eq!(g, i, "{}: step {step}: generated working set non-empty {g}, interpreted {i}", sc.name);
         }
         let tilt_bounded = spec.x_upper[6].is_finite() && spec.x_upper[7].is_finite();
         if sc.tilt_bound.is_some() && tilt_bounded {

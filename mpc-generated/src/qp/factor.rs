@@ -18,12 +18,23 @@ pub(super) struct Factor<const NV: usize> {
     /// `U = L^T`, row-major (`u[k][i] = L_ik` for `i >= k`), zero below the diagonal: row `k`
     /// is column `k` of `L`, which makes the right-looking factorization contiguous.
     u: [[f64; NV]; NV],
+    /// `1 / L_kk`: the triangular solves multiply by it instead of dividing (a division's
+    /// latency is on their chain of dependent operations).
+    inverse_diagonal: [f64; NV],
 }
 
 impl<const NV: usize> Factor<NV> {
     /// Factors `sym(H)` (see [`cholesky`]).
     pub(super) fn factor(&mut self, h: &[[f64; NV]; NV]) -> Result<(), QpStatus> {
-        cholesky(h, &mut self.u)
+        cholesky(h, &mut self.u)?;
+        self.invert_diagonal();
+        Ok(())
+    }
+
+    fn invert_diagonal(&mut self) {
+        for (k, (inverse, row)) in self.inverse_diagonal.iter_mut().zip(&self.u).enumerate() {
+            *inverse = 1.0 / row[k];
+        }
     }
 
     /// Takes `L` from the caller: its lower triangle (entries above the diagonal are ignored),
@@ -43,6 +54,7 @@ impl<const NV: usize> Factor<NV> {
                 *value = l[i][k];
             }
         }
+        self.invert_diagonal();
         Ok(())
     }
 
@@ -58,6 +70,7 @@ impl<const NV: usize> Factor<NV> {
         for (k, (row, given)) in self.u.iter_mut().zip(lt).enumerate() {
             row[k..].copy_from_slice(&given[k..]);
         }
+        self.invert_diagonal();
         Ok(())
     }
 
@@ -91,7 +104,7 @@ impl<const NV: usize> Factor<NV> {
         // Blocks on a fixed grid (multiples of `BLOCK`), whatever `first`: the rounding of a
         // vector's result does not depend on the others' `first`.
         let mut k = first - first % BLOCK;
-        while let Some(rows) = self.u.get(k..k + BLOCK) {
+        while let (Some(rows), Some(inverse)) = (self.u.get(k..k + BLOCK), self.inverse_diagonal.get(k..k + BLOCK)) {
             for x in xs.iter_mut() {
                 let Some((head, rest)) = x.get_mut(k..).and_then(|t| t.split_at_mut_checked(BLOCK)) else {
                     continue;
@@ -102,7 +115,7 @@ impl<const NV: usize> Factor<NV> {
                 let mut xb = [0.0; BLOCK];
                 for j in 0..BLOCK {
                     let partial: f64 = (0..j).map(|p| rows[p][k + j] * xb[p]).sum();
-                    xb[j] = (head[j] - partial) / rows[j][k + j];
+                    xb[j] = (head[j] - partial) * inverse[j];
                 }
                 head.copy_from_slice(&xb);
                 let tail = k + BLOCK;
@@ -113,9 +126,9 @@ impl<const NV: usize> Factor<NV> {
             }
             k += BLOCK;
         }
-        for (k, row) in self.u.iter().enumerate().skip(k) {
+        for (k, (row, &inverse)) in self.u.iter().zip(&self.inverse_diagonal).enumerate().skip(k) {
             for x in xs.iter_mut() {
-                let xk = x[k] / row[k];
+                let xk = x[k] * inverse;
                 x[k] = xk;
                 if xk != 0.0 {
                     for (xi, &lik) in x[k + 1..].iter_mut().zip(&row[k + 1..]) {
@@ -135,17 +148,17 @@ impl<const NV: usize> Factor<NV> {
         let end = end.min(NV);
         let mut solved = end;
         while let Some(i0) = solved.checked_sub(BLOCK) {
-            let rows = &self.u[i0..solved];
+            let (rows, inverse) = (&self.u[i0..solved], &self.inverse_diagonal[i0..solved]);
             let products = dot_block([&rows[0], &rows[1], &rows[2], &rows[3]], solved..end, x);
             for j in (0..BLOCK).rev() {
                 let i = i0 + j;
                 let partial: f64 = (j + 1..BLOCK).map(|p| rows[j][i0 + p] * x[i0 + p]).sum();
-                x[i] = (x[i] - products[j] - partial) / rows[j][i];
+                x[i] = (x[i] - products[j] - partial) * inverse[j];
             }
             solved = i0;
         }
-        for (i, row) in self.u.iter().enumerate().take(solved).rev() {
-            x[i] = (x[i] - dot(&row[i + 1..end], &x[i + 1..end])) / row[i];
+        for (i, (row, &inverse)) in self.u.iter().zip(&self.inverse_diagonal).enumerate().take(solved).rev() {
+            x[i] = (x[i] - dot(&row[i + 1..end], &x[i + 1..end])) * inverse;
         }
     }
 }

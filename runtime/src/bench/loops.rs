@@ -1,13 +1,13 @@
 //! The benchmark's closed loops, one function per solver, each timing its steps (and the phases
-//! the solver reports) on [`run_with`]; and [`has_active_bound`], how a generated step is
-//! classified as constrained.
+//! the solver reports) on [`run_with`], and recording, where the solver reports it, whether the
+//! step's QP ended with a non-empty working set.
 use super::Scenario;
 use super::cpu_clock::thread_cpu_us;
 use crate::reference::interpreted::InterpretedRti;
 use crate::reference::{OcpSpec, PhaseTimes, ReferenceSqp, SparseClarabelRti};
 use crate::sim::nominal::{LoopResult, Preview, gusts_around, run_with};
 use mpc_generated::generated::BOUNDED_STATES;
-use mpc_generated::{Bounds, NB, NU, NX, Params, Solver};
+use mpc_generated::{Bounds, NU, NX, Params, Solver};
 use std::time::Instant;
 
 /// One run of a loop by one solver.
@@ -32,6 +32,23 @@ pub struct Repeated {
     pub step_us: Vec<f64>,
     pub cpu_us: Vec<f64>,
     pub phases: Vec<PhaseTimes>,
+}
+
+impl Repeated {
+    /// Per step, the least CPU time over the timed runs. The loop is deterministic (every run
+    /// does the same work at the same step, to the bit), so this is what the step itself costs,
+    /// without the preemption and the cache interference of other work on the machine that the
+    /// pooled times include.
+    pub fn fastest_cpu_per_step(&self) -> Vec<f64> {
+        let steps = self.last.cpu_us.len();
+        let mut fastest = vec![f64::INFINITY; steps];
+        for run in self.cpu_us.chunks_exact(steps.max(1)) {
+            for (f, &t) in fastest.iter_mut().zip(run) {
+                *f = f.min(t);
+            }
+        }
+        fastest
+    }
 }
 
 /// `run` once as warm-up, then `repetitions` timed runs pooled; with 0 repetitions, one run
@@ -60,21 +77,6 @@ pub fn generated_bounds(params: &Params, spec: &OcpSpec) -> Bounds {
     b
 }
 
-/// Whether the generated solver's current iterate has an input or a bounded state at a bound
-/// (relative tolerance 1e-9): after a feedback, whether its QP ended with a non-empty working
-/// set (an active dual active-set solution sits on its bounds to rounding; an inactive one
-/// does not touch them). `tests/bench_loops_agree.rs` checks this against the working set of
-/// the interpreted solver's QP on both loops.
-pub fn has_active_bound(solver: &Solver) -> bool {
-    let b = solver.bounds();
-    let at = |v: f64, bound: f64| bound.is_finite() && (v - bound).abs() <= 1e-9 * bound.abs().max(1.0);
-    let inputs = solver.inputs().iter().any(|u| (0..NU).any(|r| at(u[r], b.u_lower[r]) || at(u[r], b.u_upper[r])));
-    let states = solver.states()[1..].iter().any(|x| {
-        (0..NB).any(|bi| at(x[BOUNDED_STATES[bi]], b.x_lower[bi]) || at(x[BOUNDED_STATES[bi]], b.x_upper[bi]))
-    });
-    inputs || states
-}
-
 /// The generated solver, prepare and feedback timed apart (`linearize_us` holds prepare,
 /// `qp_us` feedback).
 pub fn generated(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -> SolverRun {
@@ -100,7 +102,7 @@ pub fn generated(params: Params, spec: &OcpSpec, sc: &Scenario, duration: f64) -
             qp_us: (t2 - t1).as_secs_f64() * 1e6,
         });
         if report.status.is_usable() {
-            active.push(has_active_bound(&solver));
+            active.push(report.active_constraints > 0);
             (solver.u0(), false)
         } else {
             active.push(false);

@@ -23,9 +23,9 @@
 //!   Jacobians, O(N^3) dense condensing into fresh matrices, clarabel rebuilt each step at 1e-12);
 //!   it differs from the generated solver in every inner algorithm.
 //!
-//! The baselines time their phases (linearization, condensing or QP assembly, QP). A step of the
-//! generated solver counts as constrained when its QP ends with a non-empty working set, read
-//! off the new iterate ([`loops::has_active_bound`]: an input or a bounded state at its bound).
+//! The baselines time their phases (linearization, condensing or QP assembly, QP). A step counts
+//! as constrained when its QP ends with a non-empty working set (`StepReport::active_constraints`
+//! of the generated solver, the interpreted solver's `DenseQp` working set).
 //! The generated loop is repeated after a warm-up run, every repetition's steps pooled (medians
 //! of one pooled sample, never the best of several); the interpreted loop likewise; the two
 //! clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
@@ -137,6 +137,12 @@ pub struct LoopBench {
     /// The generated solver's steps with a non-empty working set: wall-clock and CPU time.
     pub constrained_steps: ConstrainedSteps,
     pub constrained_steps_cpu: ConstrainedSteps,
+    /// Per step, the least CPU time of the generated solver over the timed repetitions
+    /// ([`loops::Repeated::fastest_cpu_per_step`]: the step's own cost, without the machine's
+    /// interference), then its distribution over the steps of one run: all steps, and those
+    /// with a non-empty working set.
+    pub generated_fastest_of_repetitions: Timing,
+    pub constrained_steps_fastest_of_repetitions: ConstrainedSteps,
     pub x_rmse_generated: f64,
     pub failures_generated: usize,
     pub interpreted: Option<BaselineBench>,
@@ -280,6 +286,7 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
         progress(&format!("{}: generated solver", sc.name));
         let generated = loops::repeated(config.repetitions, || loops::generated(params, &sc_spec, sc, config.duration));
         let (g, g_cpu) = (Timing::of(&generated.step_us), Timing::of(&generated.cpu_us));
+        let fastest = generated.fastest_cpu_per_step();
         let mut baseline = |label: &str, run: &dyn Fn() -> SolverRun, repetitions: usize| {
             if config.generated_only {
                 return None;
@@ -314,6 +321,8 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
             feedback_us: median(&generated.phases.iter().map(|p| p.qp_us).collect::<Vec<_>>()),
             constrained_steps: ConstrainedSteps::of(&generated.step_us, &generated.last.active),
             constrained_steps_cpu: ConstrainedSteps::of(&generated.cpu_us, &generated.last.active),
+            generated_fastest_of_repetitions: Timing::of(&fastest),
+            constrained_steps_fastest_of_repetitions: ConstrainedSteps::of(&fastest, &generated.last.active),
             x_rmse_generated: generated.last.result.rmse[0],
             failures_generated: generated.last.result.failures,
             interpreted,
