@@ -297,18 +297,18 @@ pub(super) fn normalize_rows<const NV: usize, const NC: usize>(
     }
 }
 
-/// Whether every entry is finite: `x - x` is 0 for a finite `x` and NaN for an infinite or NaN
+/// Whether every entry is finite: `0 x` is 0 for a finite `x` and NaN for an infinite or NaN
 /// one, summed in [`DOT_LANES`] independent lanes, one pass without early exit that the
 /// compiler vectorizes (`iter().all(..)` stops at the first failure and runs one entry at a
 /// time).
 #[inline]
 pub(crate) fn all_finite(v: &[f64]) -> bool {
     let chunks = v.chunks_exact(DOT_LANES);
-    let tail: f64 = chunks.remainder().iter().map(|x| x - x).sum();
+    let tail: f64 = chunks.remainder().iter().map(|x| x * 0.0).sum();
     let mut lanes = [0.0; DOT_LANES];
     for chunk in chunks {
         for (lane, x) in lanes.iter_mut().zip(chunk) {
-            *lane += x - x;
+            *lane += x * 0.0;
         }
     }
     lanes.iter().sum::<f64>() + tail == 0.0

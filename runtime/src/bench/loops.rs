@@ -51,20 +51,28 @@ impl Repeated {
     }
 }
 
-/// `run` once as warm-up, then `repetitions` timed runs pooled; with 0 repetitions, one run
-/// that is timed.
-pub fn repeated(repetitions: usize, run: impl Fn() -> SolverRun) -> Repeated {
-    let mut last = run();
-    let (mut step_us, mut cpu_us, mut phases) = (Vec::new(), Vec::new(), Vec::new());
+/// Each of `runs` once as warm-up, then `repetitions` rounds of timed runs, one run of each
+/// solver per round, each solver's runs pooled; with 0 repetitions, each solver's one run is
+/// the timed one. Interleaving the solvers spreads each one's runs over the whole measurement,
+/// so that a slow spell of the machine (they last seconds on a shared VM) falls on all of them
+/// alike instead of on one solver's whole sample, and each step's fastest run
+/// ([`Repeated::fastest_cpu_per_step`]) is taken from runs seconds apart.
+pub fn interleaved(repetitions: usize, runs: &[&dyn Fn() -> SolverRun]) -> Vec<Repeated> {
+    let mut pooled: Vec<Repeated> = runs
+        .iter()
+        .map(|run| Repeated { last: run(), step_us: Vec::new(), cpu_us: Vec::new(), phases: Vec::new() })
+        .collect();
     for rep in 0..repetitions.max(1) {
-        if rep > 0 || repetitions > 0 {
-            last = run();
+        for (r, run) in pooled.iter_mut().zip(runs) {
+            if rep > 0 || repetitions > 0 {
+                r.last = run();
+            }
+            r.step_us.extend_from_slice(&r.last.result.step_us);
+            r.cpu_us.extend_from_slice(&r.last.cpu_us);
+            r.phases.extend_from_slice(&r.last.phases);
         }
-        step_us.extend_from_slice(&last.result.step_us);
-        cpu_us.extend_from_slice(&last.cpu_us);
-        phases.extend_from_slice(&last.phases);
     }
-    Repeated { last, step_us, cpu_us, phases }
+    pooled
 }
 
 /// The generated solver's bounds for `spec` (the model file's, with the loop's tilt bound).

@@ -26,9 +26,9 @@
 //! The baselines time their phases (linearization, condensing or QP assembly, QP). A step counts
 //! as constrained when its QP ends with a non-empty working set (`StepReport::active_constraints`
 //! of the generated solver, the interpreted solver's `DenseQp` working set).
-//! The generated loop is repeated after a warm-up run, every repetition's steps pooled (medians
-//! of one pooled sample, never the best of several); the interpreted loop likewise; the two
-//! clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
+//! The generated and the interpreted loops are repeated after a warm-up run, interleaved (one run
+//! of each per round, [`loops::interleaved`]), every repetition's steps pooled (medians of one
+//! pooled sample, never the best of several); the two clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
 //! (`bench/qp.rs`).
 mod cpu_clock;
 pub mod loops;
@@ -283,18 +283,23 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
     let mut loops = Vec::new();
     for sc in &SCENARIOS {
         let sc_spec = sc.spec(spec);
-        progress(&format!("{}: generated solver", sc.name));
-        let generated = loops::repeated(config.repetitions, || loops::generated(params, &sc_spec, sc, config.duration));
+        let generated_run = || loops::generated(params, &sc_spec, sc, config.duration);
+        let interpreted_run = || loops::interpreted(params, &sc_spec, sc, config.duration);
+        let mut side_by_side: Vec<&dyn Fn() -> SolverRun> = vec![&generated_run];
+        if !config.generated_only {
+            side_by_side.push(&interpreted_run);
+        }
+        progress(&format!("{}: generated solver{}", sc.name, if config.generated_only { "" } else { ", interpreted" }));
+        let mut pooled = loops::interleaved(config.repetitions, &side_by_side);
+        let interpreted = if config.generated_only { None } else { pooled.pop() };
+        let Some(generated) = pooled.pop() else {
+            continue; // (One pooled result per solver: not reached.)
+        };
         let (g, g_cpu) = (Timing::of(&generated.step_us), Timing::of(&generated.cpu_us));
         let fastest = generated.fastest_cpu_per_step();
-        let mut baseline = |label: &str, run: &dyn Fn() -> SolverRun, repetitions: usize| {
-            if config.generated_only {
-                return None;
-            }
-            progress(&format!("{}: {label}", sc.name));
-            let r = loops::repeated(repetitions, run);
+        let baseline = |r: loops::Repeated| {
             let (timing, cpu) = (Timing::of(&r.step_us), Timing::of(&r.cpu_us));
-            Some(BaselineBench {
+            BaselineBench {
                 timing,
                 cpu,
                 constrained_steps_cpu: (!r.last.active.is_empty())
@@ -305,13 +310,19 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
                 max_u0_difference: loops::max_input_difference(&generated.last.result, &r.last.result),
                 ratio_to_generated: timing.median / g.median,
                 cpu_ratio_to_generated: cpu.median / g_cpu.median,
-            })
+            }
         };
-        let interpreted =
-            baseline("interpreted", &|| loops::interpreted(params, &sc_spec, sc, config.duration), config.repetitions);
+        let mut once = |label: &str, run: &dyn Fn() -> SolverRun| {
+            if config.generated_only {
+                return None;
+            }
+            progress(&format!("{}: {label}", sc.name));
+            loops::interleaved(0, &[run]).pop().map(baseline)
+        };
         let sparse_clarabel =
-            baseline("sparse clarabel", &|| loops::sparse_clarabel(params, &sc_spec, sc, config.duration), 0);
-        let generic = baseline("generic reference", &|| loops::generic(params, &sc_spec, sc, config.duration), 0);
+            once("sparse clarabel", &|| loops::sparse_clarabel(params, &sc_spec, sc, config.duration));
+        let generic = once("generic reference", &|| loops::generic(params, &sc_spec, sc, config.duration));
+        let interpreted = interpreted.map(baseline);
         loops.push(LoopBench {
             name: sc.name,
             steps: generated.last.result.step_us.len(),
