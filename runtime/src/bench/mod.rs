@@ -162,6 +162,9 @@ pub struct QpBench {
     /// Vector phase of the dense QP, cold and warm (us).
     pub solve_cold_us: f64,
     pub solve_warm_us: f64,
+    /// Vector phase, warm, after new matrices: the working set re-factored first (us; the
+    /// median of matrix phase + solve less the matrix phase's median).
+    pub solve_refactored_us: f64,
     pub active_constraints: usize,
     /// clarabel on the same condensed QP, setup + solve (us).
     pub clarabel_condensed_us: f64,

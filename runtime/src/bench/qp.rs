@@ -64,6 +64,12 @@ pub(super) fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> 
     let warm = time_median(reps, || {
         std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));
     });
+    // New matrices (the same ones, set again), then the warm solve: it re-factors the working
+    // set, as the solve of every RTI step with an active constraint does.
+    let refactored = time_median(reps, || {
+        let _ = dense.set_cholesky_transposed(qp.lt, qp.c);
+        std::hint::black_box(dense.solve(qp.g, qp.lb, qp.ub, qp.lc, qp.uc, 200));
+    }) - factorize;
     let h = DMatrix::from_fn(NV, NV, |i, j| hessian[i][j]);
     let c = DMatrix::from_fn(NC, NV, |i, j| qp.c[i][j]);
     let clarabel_reps = (reps / 10).max(3);
@@ -94,6 +100,7 @@ pub(super) fn qp_bench(spec: &OcpSpec, params: Params, config: &BenchConfig) -> 
         dense_cholesky_us: dense_cholesky,
         solve_cold_us: cold,
         solve_warm_us: warm,
+        solve_refactored_us: refactored,
         active_constraints: outcome.active_constraints,
         clarabel_condensed_us: clarabel,
         clarabel_sparse_setup_us: median(&sparse_setup),

@@ -141,8 +141,13 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             q.active_constraints
         );
         println!(
-            "  linearize (N x dynamics_jac) {:.1}, QP matrix phase with the Riccati factor {:.1} (its own Cholesky of H instead: {:.1}), dense QP cold {:.1} / warm {:.1}",
-            q.linearize_us, q.factorize_us, q.dense_cholesky_us, q.solve_cold_us, q.solve_warm_us
+            "  linearize (N x dynamics_jac) {:.1}, QP matrix phase with the Riccati factor {:.1} (its own Cholesky of H instead: {:.1}), dense QP cold {:.1} / warm {:.1} / warm after new matrices (working set re-factored) {:.1}",
+            q.linearize_us,
+            q.factorize_us,
+            q.dense_cholesky_us,
+            q.solve_cold_us,
+            q.solve_warm_us,
+            q.solve_refactored_us
         );
         println!(
             "  clarabel: condensed QP {:.1} (max |z diff| vs dense {:.1e}), sparse QP setup {:.1} + solve {:.1}",
