@@ -5,7 +5,7 @@ use super::Scenario;
 use super::cpu_clock::thread_cpu_us;
 use crate::reference::interpreted::InterpretedRti;
 use crate::reference::{OcpSpec, PhaseTimes, ReferenceSqp, SparseClarabelRti};
-use crate::sim::nominal::{LoopResult, Preview, gusts_around, run_with};
+use crate::sim::nominal::{LoopResult, Preview, gusts_around, median, run_with};
 use mpc_generated::generated::BOUNDED_STATES;
 use mpc_generated::{Bounds, NU, NX, Params, Solver};
 use std::time::Instant;
@@ -40,14 +40,20 @@ impl Repeated {
     /// without the preemption and the cache interference of other work on the machine that the
     /// pooled times include.
     pub fn fastest_cpu_per_step(&self) -> Vec<f64> {
+        self.cpu_per_step(|times| times.iter().copied().fold(f64::INFINITY, f64::min))
+    }
+
+    /// Per step, the median CPU time over the timed runs: the step's typical cost, robust to a
+    /// slow spell that hits fewer than half of the runs.
+    pub fn median_cpu_per_step(&self) -> Vec<f64> {
+        self.cpu_per_step(median)
+    }
+
+    /// `statistic` of each step's CPU times over the timed runs.
+    fn cpu_per_step(&self, statistic: impl Fn(&[f64]) -> f64) -> Vec<f64> {
         let steps = self.last.cpu_us.len();
-        let mut fastest = vec![f64::INFINITY; steps];
-        for run in self.cpu_us.chunks_exact(steps.max(1)) {
-            for (f, &t) in fastest.iter_mut().zip(run) {
-                *f = f.min(t);
-            }
-        }
-        fastest
+        let runs: Vec<&[f64]> = self.cpu_us.chunks_exact(steps.max(1)).collect();
+        (0..steps).map(|i| statistic(&runs.iter().map(|run| run[i]).collect::<Vec<_>>())).collect()
     }
 }
 

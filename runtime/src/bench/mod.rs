@@ -143,6 +143,10 @@ pub struct LoopBench {
     /// with a non-empty working set.
     pub generated_fastest_of_repetitions: Timing,
     pub constrained_steps_fastest_of_repetitions: ConstrainedSteps,
+    /// The same with each step's median CPU time over the repetitions
+    /// ([`loops::Repeated::median_cpu_per_step`]).
+    pub generated_median_of_repetitions: Timing,
+    pub constrained_steps_median_of_repetitions: ConstrainedSteps,
     pub x_rmse_generated: f64,
     pub failures_generated: usize,
     pub interpreted: Option<BaselineBench>,
@@ -299,7 +303,7 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
             continue; // (One pooled result per solver: not reached.)
         };
         let (g, g_cpu) = (Timing::of(&generated.step_us), Timing::of(&generated.cpu_us));
-        let fastest = generated.fastest_cpu_per_step();
+        let (fastest, typical) = (generated.fastest_cpu_per_step(), generated.median_cpu_per_step());
         let baseline = |r: loops::Repeated| {
             let (timing, cpu) = (Timing::of(&r.step_us), Timing::of(&r.cpu_us));
             BaselineBench {
@@ -337,6 +341,8 @@ pub fn run(spec: &OcpSpec, config: &BenchConfig, mut progress: impl FnMut(&str))
             constrained_steps_cpu: ConstrainedSteps::of(&generated.cpu_us, &generated.last.active),
             generated_fastest_of_repetitions: Timing::of(&fastest),
             constrained_steps_fastest_of_repetitions: ConstrainedSteps::of(&fastest, &generated.last.active),
+            generated_median_of_repetitions: Timing::of(&typical),
+            constrained_steps_median_of_repetitions: ConstrainedSteps::of(&typical, &generated.last.active),
             x_rmse_generated: generated.last.result.rmse[0],
             failures_generated: generated.last.result.failures,
             interpreted,

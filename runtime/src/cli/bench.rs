@@ -12,7 +12,8 @@ pub struct BenchArgs {
     /// with median, p90, p99, max on the acados-comparable loop; `speedup_vs_*`; every loop with
     /// its phases, `constrained_steps: {count, p50, p99, max}` and, per step the fastest of the
     /// repetitions, `generated_fastest_of_repetitions` and
-    /// `constrained_steps_fastest_of_repetitions`; the QP figures).
+    /// `constrained_steps_fastest_of_repetitions` (`*_median_of_repetitions`: each step's median
+    /// of the repetitions); the QP figures).
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Simulated seconds per closed loop (2100 steps at 70 s).
@@ -122,18 +123,23 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             "{:<18} generated, steps with a non-empty working set: {} of {}; wall p50 {:.1} p99 {:.1} max {:.1} | CPU p50 {:.1} p99 {:.1} max {:.1}; failures {}",
             "", c.count, l.steps, c.p50, c.p99, c.max, k.p50, k.p99, k.max, l.failures_generated
         );
-        let (f, fc) = (&l.generated_fastest_of_repetitions, &l.constrained_steps_fastest_of_repetitions);
-        println!(
-            "{:<18} generated, each step's fastest CPU time of the {} runs: median {:.1} p99 {:.1} max {:.1}; steps with a working set p50 {:.1} p99 {:.1} max {:.1}",
-            "",
-            config.repetitions.max(1),
-            f.median,
-            f.p99,
-            f.max,
-            fc.p50,
-            fc.p99,
-            fc.max
-        );
+        let per_step = [
+            ("fastest", &l.generated_fastest_of_repetitions, &l.constrained_steps_fastest_of_repetitions),
+            ("median", &l.generated_median_of_repetitions, &l.constrained_steps_median_of_repetitions),
+        ];
+        for (statistic, f, fc) in per_step {
+            println!(
+                "{:<18} generated, each step's {statistic} CPU time of the {} runs: median {:.1} p99 {:.1} max {:.1}; steps with a working set p50 {:.1} p99 {:.1} max {:.1}",
+                "",
+                config.repetitions.max(1),
+                f.median,
+                f.p99,
+                f.max,
+                fc.p50,
+                fc.p99,
+                fc.max
+            );
+        }
     }
     if let Some(q) = &report.qp {
         println!(
