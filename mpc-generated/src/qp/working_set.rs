@@ -590,6 +590,21 @@ mod tests {
         Constraint { kind, side: Side::Lower, index }
     }
 
+    /// A random positive definite `H = M M^T + I / 2` and its factor.
+    fn random_factor<const NV: usize>(rng: &mut StdRng) -> ([[f64; NV]; NV], Box<Factor<NV>>) {
+        let mut m = [[0.0; NV]; NV];
+        m.iter_mut().flatten().for_each(|v| *v = rng.random_range(-1.0..1.0));
+        let mut h = [[0.0; NV]; NV];
+        for i in 0..NV {
+            for j in 0..NV {
+                h[i][j] = dot(&m[i], &m[j]) + if i == j { 0.5 } else { 0.0 };
+            }
+        }
+        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
+        factor.factor(&h).expect("PD");
+        (h, factor)
+    }
+
     /// Checks `J1^T H J1 = I` and `J1^T N = R` for `J1 = L^{-T} Q1` and the current members.
     fn assert_invariants(
         ws: &WorkingSet<NV, 1>,
@@ -622,16 +637,7 @@ mod tests {
     #[test]
     fn adds_and_drops_keep_the_factorization_invariants() {
         let mut rng = StdRng::seed_from_u64(11);
-        let mut m = [[0.0; NV]; NV];
-        m.iter_mut().flatten().for_each(|v| *v = rng.random_range(-1.0..1.0));
-        let mut h = [[0.0; NV]; NV];
-        for i in 0..NV {
-            for j in 0..NV {
-                h[i][j] = dot(&m[i], &m[j]) + if i == j { 0.5 } else { 0.0 };
-            }
-        }
-        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
-        factor.factor(&h).expect("PD");
+        let (h, factor) = random_factor::<NV>(&mut rng);
         let mut dense = [0.0; NV];
         dense.iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
         let unit = |i: usize| {
@@ -680,16 +686,7 @@ mod tests {
     fn blocked_refactor_is_loading_one_by_one() {
         const NV: usize = 13;
         let mut rng = StdRng::seed_from_u64(12);
-        let mut m = [[0.0; NV]; NV];
-        m.iter_mut().flatten().for_each(|v| *v = rng.random_range(-1.0..1.0));
-        let mut h = [[0.0; NV]; NV];
-        for i in 0..NV {
-            for j in 0..NV {
-                h[i][j] = dot(&m[i], &m[j]) + if i == j { 0.5 } else { 0.0 };
-            }
-        }
-        let mut factor = bytemuck::zeroed_box::<Factor<NV>>();
-        factor.factor(&h).expect("PD");
+        let (_, factor) = random_factor::<NV>(&mut rng);
         let mut rows = [[0.0; NV]; 3];
         // Dense rows with leading zeros (the condensed state rows' shape), the third one the
         // sum of the first two: dependent.
