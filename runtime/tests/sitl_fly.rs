@@ -285,7 +285,9 @@ fn strangers_and_garbage_change_nothing() {
     let port = 24640u16;
     let dir = scratch("strangers");
     let log = dir.join("fly.csv");
-    let s = Sitl::start(port, &["--duration", "12"], &dir);
+    // The sitl outlives fly by 4 s: fly's start, its 11 s and the hand-over at its end must fit
+    // in it on a loaded machine.
+    let s = Sitl::start(port, &["--duration", "15"], &dir);
     let f = fly(port, 11.0, &log, None);
     std::thread::sleep(Duration::from_secs(4));
     let noise = stranger(port, 5.0, false);
@@ -306,7 +308,8 @@ fn strangers_and_garbage_change_nothing() {
     assert!(drops(&fly_out, "other_system") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
-    assert!(phase_runs(&log).ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]));
+    let runs = phase_runs(&log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
     let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
     assert!((rate * TS - 1.0).abs() < 0.1, "setpoints kept flowing to the vehicle: {rate} Hz");
     let _ = std::fs::remove_dir_all(&dir);
@@ -319,7 +322,7 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     let (log, key, cfg) = (dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
     std::fs::write(&key, "8f2b9c6d0e1a4b3c5d7e9f0a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e\n").unwrap();
     std::fs::write(&cfg, format!("[signing]\nkey_file = \"{}\"\n", key.display())).unwrap();
-    let s = Sitl::start(port, &["--duration", "12", "--signing-key", key.to_str().unwrap()], &dir);
+    let s = Sitl::start(port, &["--duration", "15", "--signing-key", key.to_str().unwrap()], &dir);
     let f = fly(port, 11.0, &log, Some(&cfg));
     std::thread::sleep(Duration::from_secs(4));
     let noise = stranger(port, 5.0, true);
@@ -340,7 +343,8 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     assert!(drops(&fly_out, "unsigned") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
-    assert!(phase_runs(&log).ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]));
+    let runs = phase_runs(&log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -436,7 +440,8 @@ fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
     assert!(last[0].parse::<f64>().is_ok_and(|t| t > 2.0), "{last:?}");
     assert_eq!(last[1], "handed_over", "{last:?}");
     assert!(matches!(last[columns - 1], "0" | "1"), "{last:?}");
-    assert!(phase_runs(&log).ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]));
+    let runs = phase_runs(&log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
     let rows = log_rows(&log);
     let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
     assert_eq!(rows[last_sent].0, "stopping", "the last setpoint went out while stopping");
