@@ -397,8 +397,18 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
 
 #[test]
 fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
-    let port = 24670u16;
-    let dir = scratch("sigint");
+    deliberate_stop(24670, libc::SIGINT, "SIGINT", 130);
+}
+
+#[test]
+fn sigterm_stops_the_same_way_and_exits_0() {
+    deliberate_stop(24680, libc::SIGTERM, "SIGTERM", 0);
+}
+
+/// Sends `signal` to a fly in offboard: it requests hold, streams setpoints until PX4 shows it,
+/// closes a complete log and exits with `code`.
+fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
+    let dir = scratch(&name.to_lowercase());
     let log = dir.join("fly.csv");
     let s = Sitl::start(port, &["--duration", "12"], &dir);
     // Longer than the sitl runs: only the signal ends this fly.
@@ -410,10 +420,10 @@ fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
     });
     assert!(entered, "fly did not reach offboard");
     std::thread::sleep(Duration::from_secs(2));
-    f.interrupt();
+    f.signal(signal);
     let (status, _, fly_err) = f.output();
     let (sitl_out, r) = s.finish();
-    assert_eq!(status.code(), Some(130), "fly after SIGINT:\n{fly_err}");
+    assert_eq!(status.code(), Some(code), "fly after {name}:\n{fly_err}");
     // The vehicle was asked for hold (a command, not the offboard-loss failsafe).
     let events = mode_events(&r);
     assert_eq!(
@@ -429,7 +439,7 @@ fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
     let after = r["mode_events"][1]["setpoints_after"].as_u64().unwrap();
     assert!(after <= 2, "{after} setpoints after the hold");
     assert!(fly_err.contains("stopping: handed over to PX4 AUTO.LOITER"), "{fly_err}");
-    assert!(fly_err.contains("fly: stopped: SIGINT; PX4 shows AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains(&format!("fly: stopped: {name}; PX4 shows AUTO.LOITER")), "{fly_err}");
     // The log is complete: every row has the header's columns, the last one included, and it
     // ends on the hand-over after setpoints kept flowing while stopping.
     let text = std::fs::read_to_string(&log).unwrap();

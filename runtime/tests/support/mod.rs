@@ -52,13 +52,14 @@ impl Proc {
         Proc { what: what.to_string(), child: Some(child), readers }
     }
 
-    /// Sends SIGINT (what Ctrl-C sends).
-    pub fn interrupt(&self) {
+    /// Sends `signal` (`libc::SIGINT` is what Ctrl-C sends, `libc::SIGTERM` what a service
+    /// manager's stop sends).
+    pub fn signal(&self, signal: i32) {
         let pid = self.child.as_ref().expect("running").id();
         let pid = i32::try_from(pid).expect("pid fits a pid_t");
         // SAFETY: kill(2) with a pid this test started and has not reaped yet.
-        let rc = unsafe { libc::kill(pid, libc::SIGINT) };
-        assert_eq!(rc, 0, "{}: SIGINT not delivered", self.what);
+        let rc = unsafe { libc::kill(pid, signal) };
+        assert_eq!(rc, 0, "{}: signal {signal} not delivered", self.what);
     }
 
     /// Kills it (SIGKILL: no chance to clean up) and reaps it.
