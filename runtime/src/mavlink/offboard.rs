@@ -13,7 +13,9 @@
 //! Active --hand_over() (the loop gave up: solver or state lost)--> HandedOver: DO_SET_MODE hold
 //! Active, Requesting, Arming --stop() (a deliberate end: --duration, SIGINT, SIGTERM)-->
 //!   Stopping: DO_SET_MODE hold, setpoints still flow, the request repeated every retry_interval
-//! Stopping --a heartbeat after the request shows a mode other than OFFBOARD--> HandedOver
+//! Stopping --from the next period on, a heartbeat after the request shows a mode other than
+//!            OFFBOARD--> HandedOver (the period that requests the hold still streams and logs
+//!            `stopping`, so the log always shows the request)
 //!          --handover_timeout without one--> HandedOver (setpoints stop; PX4's offboard-loss
 //!            failsafe takes over if the request never arrived)
 //! any --no heartbeat for heartbeat_timeout--> WaitingForAutopilot (setpoints stop)
@@ -340,8 +342,9 @@ impl Offboard {
                 }
                 Phase::Stopping { at, last, requests } => {
                     let target = cfg.handover_mode.px4_mode();
-                    if ap.heartbeat_t > at && !ap.mode.is_offboard() {
-                        // Done: PX4 flies in its own mode; nothing more to request.
+                    if now > at && ap.heartbeat_t > at && !ap.mode.is_offboard() {
+                        // Done: PX4 flies in its own mode; nothing more to request. Not in the
+                        // period of the request itself (a reply within it is read in the next).
                         self.phase = Phase::HandedOver { at: now, last: now, requests: cfg.max_requests };
                         d.event = Some(Event::Stopped(ap.mode));
                     } else if now - at >= cfg.handover_timeout {
@@ -451,6 +454,14 @@ mod tests {
             (Some(Request::SetMode(Px4Mode::HOLD)), Some(Event::StopRequested(Px4Mode::HOLD)))
         );
         assert!(matches!(o.phase(), Phase::Stopping { .. }));
+        // PX4 answered within the very period of the request: that period still streams.
+        let mut quick = o;
+        let d = quick.update(1.0, ap(Px4Mode::HOLD, true, 1.0 + 1e-4), false, true);
+        assert!(d.stream && d.event.is_none() && matches!(quick.phase(), Phase::Stopping { .. }));
+        assert_eq!(
+            quick.update(1.1, ap(Px4Mode::HOLD, true, 1.0 + 1e-4), false, true).event,
+            Some(Event::Stopped(Px4Mode::HOLD))
+        );
         // A heartbeat older than the request still shows OFFBOARD: keep streaming.
         let d = o.update(1.1, ap(off, true, 0.9), false, true);
         assert!(d.stream && d.in_control && d.event.is_none());
