@@ -28,7 +28,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{BIN, Proc, fly, scratch};
+use support::{BIN, Proc, fly, fly_on, scratch};
 
 /// `windmpc sitl` sending to fly's UDP `port`, writing its JSON report into `dir`.
 struct Sitl {
@@ -39,9 +39,14 @@ struct Sitl {
 impl Sitl {
     /// Starts it and gives it 300 ms to open its link before fly starts.
     fn start(port: u16, args: &[&str], dir: &Path) -> Sitl {
+        Sitl::start_on(&format!("udpout:127.0.0.1:{port}"), args, dir)
+    }
+
+    /// The same, on the link `url`.
+    fn start_on(url: &str, args: &[&str], dir: &Path) -> Sitl {
         let report = dir.join("sitl.json");
         let mut c = Command::new(BIN);
-        c.args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}")]).args(args).arg("--report").arg(&report);
+        c.args(["sitl", "--mavlink", url]).args(args).arg("--report").arg(&report);
         let proc = Proc::spawn("sitl", &mut c);
         std::thread::sleep(Duration::from_millis(300));
         Sitl { proc, report }
@@ -94,6 +99,20 @@ fn phase_runs(log: &Path) -> Vec<String> {
         }
     }
     runs
+}
+
+/// A ground station (system 255) sends the sitl's `--gcs` port a COMMAND_LONG for the vehicle.
+fn gcs_command(gcs: u16, command: MavCmd, param1: f32, param2: f32) {
+    let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1,
+        param2,
+        command,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let gs = UdpSocket::bind("127.0.0.1:0").unwrap();
+    gs.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
 }
 
 fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
@@ -205,16 +224,7 @@ fn pilot_takeover_stops_the_setpoints_within_one_period() {
     let f = fly(port, 9.0, &log, None);
     std::thread::sleep(Duration::from_secs(6));
     // The pilot's ground station: DO_SET_MODE POSCTL (param1 custom flag, param2 main mode 3).
-    let pilot = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: 1.0,
-        param2: 3.0,
-        command: MavCmd::MAV_CMD_DO_SET_MODE,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    });
-    pilot.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
+    gcs_command(gcs, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 3.0);
     let fly_out = f.finish();
     let (sitl_out, r) = s.finish();
     let events = r["mode_events"].as_array().unwrap();
@@ -274,7 +284,8 @@ fn stranger(port: u16, seconds: f64, spoof_autopilot: bool) -> std::thread::Join
     })
 }
 
-fn drops(fly_out: &str, key: &str) -> u64 {
+/// A counter from fly's closing line (`fly: done: ... key N ...`).
+fn summary_count(fly_out: &str, key: &str) -> u64 {
     let line = fly_out.lines().find(|l| l.starts_with("fly: done")).expect("summary line");
     let tail = &line[line.find(&format!(" {key} ")).expect(key) + key.len() + 2..];
     tail.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
@@ -305,7 +316,7 @@ fn strangers_and_garbage_change_nothing() {
         "{sitl_out}"
     );
     assert_eq!(r["failsafes"], 0);
-    assert!(drops(&fly_out, "other_system") > 200, "{fly_out}");
+    assert!(summary_count(&fly_out, "other_system") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
     let runs = phase_runs(&log);
@@ -340,7 +351,7 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
         ],
         "{sitl_out}"
     );
-    assert!(drops(&fly_out, "unsigned") > 200, "{fly_out}");
+    assert!(summary_count(&fly_out, "unsigned") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
     let runs = phase_runs(&log);
@@ -357,17 +368,8 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     let f = fly(port, 10.0, &log, None);
     std::thread::sleep(Duration::from_secs(7));
     // A ground station switches the state streams off: fly's estimate goes stale.
-    let gs = UdpSocket::bind("127.0.0.1:0").unwrap();
     for id in [32.0, 31.0, 331.0] {
-        let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            param1: id,
-            param2: -1.0,
-            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            target_system: 1,
-            target_component: 1,
-            ..Default::default()
-        });
-        gs.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
+        gcs_command(gcs, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0);
     }
     let fly_out = f.finish();
     let (sitl_out, r) = s.finish();
@@ -392,6 +394,32 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     assert!((5..=10).contains(&stale_sent), "{stale_sent} shifted setpoints sent on a stale state");
     let first = rows.iter().position(|r| r[1] == "handed_over").expect("hand-over logged");
     assert!(rows[first..].iter().all(|r| r[18] == "0"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn over_tcp_fly_connects_to_the_vehicle_flies_offboard_and_stops_in_hold() {
+    // PX4 (here the sitl) listens on TCP, as mavlink-router and PX4's TCP port do; fly connects.
+    let url = format!("127.0.0.1:{}", 24690u16);
+    let dir = scratch("tcp");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start_on(&format!("tcpin:{url}"), &["--duration", "13"], &dir);
+    let fly_out = fly_on(&format!("tcpout:{url}"), 9.0, &log, None).finish();
+    let (sitl_out, r) = s.finish();
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
+        ],
+        "{sitl_out}\n{fly_out}"
+    );
+    assert_eq!(r["failsafes"], 0);
+    assert_eq!((summary_count(&fly_out, "connections"), summary_count(&fly_out, "io_errors")), (1, 0), "{fly_out}");
+    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz over TCP, model {} Hz", 1.0 / TS);
+    let runs = phase_runs(&log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

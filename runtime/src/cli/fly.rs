@@ -32,7 +32,9 @@ closes the flight log and prints one line saying why it stopped.
 Exit status: 0 (--duration reached, or SIGTERM: a requested stop, as systemd sends it),
 130 after SIGINT (the shell's convention for an interrupted command), 2 on an error.")]
 pub struct FlyArgs {
-    /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT, serial:DEVICE:BAUD.
+    /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT (connect),
+    /// tcpin:HOST:PORT (listen), serial:DEVICE:BAUD. A lost TCP or serial connection is
+    /// re-established (once a second).
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
     pub connect: String,
     /// TOML config file (every field optional; see the module doc of windmpc::mavlink::config).
@@ -258,7 +260,7 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
 fn summary(f: &Flight, s: &LinkStats) -> String {
     let st = &f.stats;
     format!(
-        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} sent {}",
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
         st.ticks,
         st.setpoints_sent,
         st.in_control_ticks,
@@ -278,6 +280,7 @@ fn summary(f: &Flight, s: &LinkStats) -> String {
         s.bad_signature,
         s.unparsable,
         s.io_errors,
+        s.connections,
         s.sent
     )
 }

@@ -11,19 +11,21 @@
 //! Transports: `udpin:HOST:PORT` (bind, reply to the address the accepted peer last sent
 //! from), `udpout:HOST:PORT` (send to it from an ephemeral port) are this module's own UDP, so
 //! that a datagram from a stranger (another port, wrong system id, garbage) can never redirect
-//! our replies; `tcpout:`, `tcpin:` and `serial:PATH:BAUD` go through the crate's connections
-//! (one peer each). Every dropped frame is counted in [`LinkStats`]; nothing in the receive path
-//! panics on any input, and the thread lives until the [`Link`] is dropped.
+//! our replies; `tcpout:HOST:PORT`, `tcpin:HOST:PORT` and `serial:PATH:BAUD` are byte streams
+//! with one peer each ([`super::stream`]: timeouts, reconnection). Every dropped frame is counted
+//! in [`LinkStats`]; nothing in the receive path panics on any input, and the thread lives until
+//! the [`Link`] is dropped.
 
 use ::mavlink::dialects::common::{MavAutopilot, MavMessage};
-use ::mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavConnection, MavHeader, MavlinkVersion, Message};
+use ::mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
 use std::io;
-use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::net::{SocketAddr, TcpListener, ToSocketAddrs, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::signing::SigningKey;
+use super::stream::{Endpoint, Reader, Received, Stream};
 
 /// Which senders the gate admits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,8 +66,11 @@ pub struct LinkStats {
     pub bad_signature: u64,
     /// Unknown message id or a field the dialect cannot decode.
     pub unparsable: u64,
-    /// Datagrams or reads that failed at the socket.
+    /// Datagrams or reads that failed at the socket, stream connections lost or not made, and
+    /// failed sends.
     pub io_errors: u64,
+    /// Stream transports: connections established (the first one included).
+    pub connections: u64,
     /// Frames sent.
     pub sent: u64,
 }
@@ -171,7 +176,7 @@ impl Gate {
 
 enum Transport {
     Udp { socket: UdpSocket, peer: Mutex<Option<SocketAddr>>, learn_peer: bool },
-    Crate(Box<dyn MavConnection<MavMessage> + Send + Sync>),
+    Stream(Stream),
 }
 
 /// An open link: send from any thread; received messages go to the handler on the link's
@@ -208,6 +213,7 @@ impl Link {
             reason: "expected SCHEME:ADDRESS (udpin:, udpout:, tcpin:, tcpout:, serial:)".into(),
         })?;
         let io_err = |source| LinkError::Io { url: url.to_string(), source };
+        let mut first_reader = None;
         let transport = match scheme {
             "udpin" | "udp" => {
                 let addr = resolve(url, rest)?;
@@ -221,10 +227,27 @@ impl Link {
                 Transport::Udp { socket, peer: Mutex::new(Some(addr)), learn_peer: false }
             }
             "tcpin" | "tcpout" | "serial" => {
-                let mut conn = ::mavlink::connect::<MavMessage>(url).map_err(io_err)?;
-                conn.set_protocol_version(MavlinkVersion::V2);
-                conn.set_allow_recv_any_version(true);
-                Transport::Crate(Box::new(conn))
+                let endpoint = match scheme {
+                    "tcpout" => Endpoint::TcpOut(resolve(url, rest)?),
+                    "tcpin" => Endpoint::TcpIn(TcpListener::bind(resolve(url, rest)?).map_err(io_err)?),
+                    _ => {
+                        let bad = |reason: String| LinkError::Url { url: url.to_string(), reason };
+                        let (path, baud) =
+                            rest.rsplit_once(':').ok_or_else(|| bad("expected serial:PATH:BAUD".into()))?;
+                        let baud = baud
+                            .parse::<u32>()
+                            .ok()
+                            .filter(|b| *b > 0)
+                            .ok_or_else(|| bad(format!("baud rate `{baud}` is not a positive integer")))?;
+                        if path.is_empty() {
+                            return Err(bad("empty device path".into()));
+                        }
+                        Endpoint::Serial { path: path.to_string(), baud }
+                    }
+                };
+                let (stream, reader) = Stream::open(endpoint).map_err(io_err)?;
+                first_reader = reader;
+                Transport::Stream(stream)
             }
             other => {
                 return Err(LinkError::Url {
@@ -243,7 +266,7 @@ impl Link {
             let (transport, gate, stop) = (transport.clone(), gate.clone(), stop.clone());
             std::thread::Builder::new()
                 .name("mavlink-rx".into())
-                .spawn(move || receive_loop(&transport, &gate, &stop, epoch, &mut handler))
+                .spawn(move || receive_loop(&transport, first_reader, &gate, &stop, epoch, &mut handler))
                 .map_err(io_err)?;
         }
         Ok(Link {
@@ -263,6 +286,9 @@ impl Link {
         let mut s = self.gate.lock().map(|g| g.stats).unwrap_or_default();
         s.sent = self.sent.load(Ordering::Relaxed);
         s.io_errors += self.send_errors.load(Ordering::Relaxed);
+        if let Transport::Stream(st) = &*self.transport {
+            s.connections = st.connections.load(Ordering::Relaxed);
+        }
         s
     }
 
@@ -271,11 +297,12 @@ impl Link {
         self.gate.lock().ok().and_then(|g| g.autopilot())
     }
 
-    /// Whether a UDP `udpin` link knows where to send yet (always true for other transports).
+    /// Whether the link knows where to send: a `udpin` link once a peer was heard, a stream
+    /// while it is connected; `udpout` always.
     pub fn has_peer(&self) -> bool {
         match &*self.transport {
             Transport::Udp { peer, .. } => peer.lock().map(|p| p.is_some()).unwrap_or(false),
-            Transport::Crate(_) => true,
+            Transport::Stream(s) => s.connected(),
         }
     }
 
@@ -303,9 +330,7 @@ impl Link {
                     None => Ok(false),
                 }
             }
-            Transport::Crate(conn) => {
-                conn.send_raw(&MAVLinkMessageRaw::V2(raw)).map(|_| true).map_err(|e| io::Error::other(e.to_string()))
-            }
+            Transport::Stream(s) => s.send(raw.raw_bytes()),
         };
         match &result {
             Ok(true) => {
@@ -323,7 +348,7 @@ impl Link {
     pub fn local_addr(&self) -> Option<SocketAddr> {
         match &*self.transport {
             Transport::Udp { socket, .. } => socket.local_addr().ok(),
-            Transport::Crate(_) => None,
+            Transport::Stream(_) => None,
         }
     }
 }
@@ -336,6 +361,7 @@ impl Drop for Link {
 
 fn receive_loop(
     transport: &Transport,
+    mut reader: Option<Reader>,
     gate: &Mutex<Gate>,
     stop: &AtomicBool,
     epoch: Instant,
@@ -367,21 +393,21 @@ fn receive_loop(
                     *p = Some(from);
                 }
             }
-            Transport::Crate(conn) => match conn.recv_raw() {
-                Ok(raw) => {
+            Transport::Stream(s) => {
+                let received = s.receive(&mut reader, stop, |raw| {
                     let t_rx = epoch.elapsed().as_secs_f64();
-                    let Ok(mut g) = gate.lock() else { return };
-                    if let Some((h, m)) = g.admit(&raw) {
+                    if let Ok(mut g) = gate.lock()
+                        && let Some((h, m)) = g.admit(raw)
+                    {
                         handler(h, m, t_rx);
                     }
+                });
+                if let Received::Lost(_) = received
+                    && let Ok(mut g) = gate.lock()
+                {
+                    g.stats.io_errors += 1;
                 }
-                Err(_) => {
-                    if let Ok(mut g) = gate.lock() {
-                        g.stats.io_errors += 1;
-                    }
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-            },
+            }
         }
     }
 }

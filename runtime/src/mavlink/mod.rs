@@ -4,6 +4,7 @@
 //!
 //! - [`link`]: transports (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`, `serial:`), the receive
 //!   thread, the admission [`link::Gate`] (autopilot identity, MAVLink 2 signing) and sending;
+//! - [`stream`]: the TCP and serial byte streams (timeouts, reconnection after a loss);
 //! - [`signing`]: signing key files;
 //! - [`inbox`]: what the receive thread leaves for the loop (telemetry, pitot queue, mode, acks);
 //! - [`clock`]: the autopilot-to-our-clock alignment (receive stamps, sliding minimum);
@@ -63,3 +64,4 @@ pub mod offboard;
 pub mod px4;
 pub mod setpoint;
 pub mod signing;
+pub mod stream;

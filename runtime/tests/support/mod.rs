@@ -112,8 +112,13 @@ impl Drop for Proc {
 
 /// `windmpc fly` listening on UDP `port`, stopping after `duration` s, logging to `log`.
 pub fn fly(port: u16, duration: f64, log: &Path, config: Option<&Path>) -> Proc {
+    fly_on(&format!("udpin:127.0.0.1:{port}"), duration, log, config)
+}
+
+/// `windmpc fly --connect url` for `duration` s, logging to `log`.
+pub fn fly_on(url: &str, duration: f64, log: &Path, config: Option<&Path>) -> Proc {
     let mut c = Command::new(BIN);
-    c.args(["fly", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", &duration.to_string()]);
+    c.args(["fly", "--connect", url, "--duration", &duration.to_string()]);
     c.arg("--log").arg(log);
     if let Some(cfg) = config {
         c.arg("--config").arg(cfg);
