@@ -90,7 +90,9 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
     // Offsets: 0.5 m north -> nose up (positive pitch rate), east -> roll left, down -> more thrust.
     let w = &rep["windows"];
     let base = &w["baseline"];
-    assert!(base["n"].as_u64().unwrap() >= 20);
+    // The baseline window is 1 s: at least 80 % of the model's setpoints in it (a mean of them).
+    let n = base["n"].as_u64().unwrap();
+    assert!(n as f64 >= 0.8 * control_rate, "{n} setpoints in the 1 s baseline window, model {control_rate} Hz");
     assert!((base["thrust"].as_f64().unwrap() - 0.5).abs() < 0.02, "hover throttle at the reference: {base}");
     assert!(base["pitch_rate"].as_f64().unwrap().abs() < 0.05 && base["roll_rate"].as_f64().unwrap().abs() < 0.05);
     let north = w["north"]["pitch_rate"].as_f64().unwrap();

@@ -7,7 +7,9 @@
 //! - pilot takeover: a ground station switches the vehicle to POSCTL; `fly` stops (at most the
 //!   setpoints of one period in flight reach the vehicle after the switch) and logs it;
 //! - Ctrl-C: SIGINT to `fly` in offboard makes it request hold (no failsafe), stream until the
-//!   vehicle shows it, close a complete log and exit 130;
+//!   vehicle shows it, close a complete log and exit 130 (SIGTERM: 0); against an autopilot that
+//!   never answers the request, a second SIGINT stops the setpoints at once;
+//! - TCP: the vehicle listens, `fly` connects, flies offboard and stops in hold;
 //! - strangers: another system id claiming POSCTL, random bytes, truncated frames and wrong CRCs
 //!   sent to `fly`'s port change nothing; with signing on, unsigned frames that claim to be the
 //!   autopilot are dropped and counted.
@@ -17,14 +19,16 @@
 #![cfg(feature = "simulator")]
 
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag,
-    MavState, MavType,
+    ATTITUDE_QUATERNION_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
+    MavMessage, MavModeFlag, MavState, MavType,
 };
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use mpc_generated::generated::TS;
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 mod support;
@@ -483,5 +487,76 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     let rows = log_rows(&log);
     let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
     assert_eq!(rows[last_sent].0, "stopping", "the last setpoint went out while stopping");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Plays an autopilot already in OFFBOARD and armed that never answers a command: every period a
+/// heartbeat, the position and the attitude of a vehicle hovering still, until `stop`; counts
+/// the DO_SET_MODE requests it gets in `set_mode`.
+fn deaf_autopilot(port: u16, stop: Arc<AtomicBool>, set_mode: Arc<AtomicU64>) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sock.set_nonblocking(true).unwrap();
+        let start = Instant::now();
+        let mut buf = [0u8; 2048];
+        while !stop.load(Ordering::Relaxed) {
+            let time_boot_ms = start.elapsed().as_millis() as u32 + 1000;
+            let pos = LOCAL_POSITION_NED_DATA { time_boot_ms, z: -1.0, ..Default::default() };
+            let att = ATTITUDE_QUATERNION_DATA { time_boot_ms, q1: 1.0, ..Default::default() };
+            for m in [heartbeat(6 << 16), MavMessage::LOCAL_POSITION_NED(pos), MavMessage::ATTITUDE_QUATERNION(att)] {
+                let _ = sock.send_to(&frame(1, 1, &m), ("127.0.0.1", port));
+            }
+            while let Ok(n) = sock.recv(&mut buf) {
+                let mut r = mavlink::MavlinkReader::new(&buf[..n]);
+                while let Ok((_, m)) = r.read_any_message::<MavMessage>() {
+                    if let MavMessage::COMMAND_LONG(c) = m {
+                        set_mode.fetch_add(u64::from(c.command == MavCmd::MAV_CMD_DO_SET_MODE), Ordering::Relaxed);
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_secs_f64(TS));
+        }
+    })
+}
+
+#[test]
+fn a_second_sigint_cuts_a_stop_the_autopilot_never_answers_short() {
+    let port = 24700u16;
+    let dir = scratch("second-sigint");
+    let (log, cfg) = (dir.join("fly.csv"), dir.join("fly.toml"));
+    // Without the second signal this stop would stream for a minute.
+    std::fs::write(&cfg, "[thrust]\nhover_throttle = 0.5\n[offboard]\nhandover_timeout = 60.0\n").unwrap();
+    let (stop, requests) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
+    let px4 = deaf_autopilot(port, stop.clone(), requests.clone());
+    let f = fly(port, 120.0, &log, Some(&cfg));
+    let entered = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "fly did not take the vehicle already in offboard");
+    std::thread::sleep(Duration::from_secs(1));
+    f.signal(libc::SIGINT);
+    // The second signal once the autopilot got the hold request (fly is stopping).
+    let requested = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(20));
+        requests.load(Ordering::Relaxed) >= 1
+    });
+    assert!(requested, "no DO_SET_MODE after SIGINT");
+    std::thread::sleep(Duration::from_millis(200));
+    f.signal(libc::SIGINT);
+    let (status, _, fly_err) = f.output();
+    stop.store(true, Ordering::Relaxed);
+    px4.join().unwrap();
+    assert_eq!(status.code(), Some(130), "{fly_err}");
+    assert!(fly_err.contains("stopping: requested PX4 AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains("stopping: cut short by a second signal before PX4 showed AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains("fly: stopped: SIGINT; cut short by a second signal"), "{fly_err}");
+    // Streamed while stopping, then nothing: the last row is the hand-over, no setpoint in it.
+    let runs = phase_runs(&log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+    let rows = log_rows(&log);
+    let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
+    assert_eq!(rows[last_sent].0, "stopping");
+    assert!(rows[last_sent + 1..].iter().all(|(p, _)| p == "handed_over"), "{:?}", &rows[last_sent..]);
     let _ = std::fs::remove_dir_all(&dir);
 }

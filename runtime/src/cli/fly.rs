@@ -27,7 +27,9 @@ use std::sync::atomic::AtomicUsize;
 Stopping: at the end of --duration, on SIGINT (Ctrl-C) or on SIGTERM, fly requests PX4's
 offboard.handover_mode (default hold: AUTO.LOITER) with DO_SET_MODE, keeps streaming setpoints
 until a heartbeat shows PX4 has left OFFBOARD or offboard.handover_timeout (default 2 s) passes,
-closes the flight log and prints one line saying why it stopped.
+closes the flight log and prints one line saying why it stopped. A second SIGINT or SIGTERM
+while it waits stops the setpoints at once (PX4's offboard-loss failsafe then covers a lost
+request).
 
 Exit status: 0 (--duration reached, or SIGTERM: a requested stop, as systemd sends it),
 130 after SIGINT (the shell's convention for an interrupted command), 2 on an error.")]
@@ -155,7 +157,10 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let signal = stop_flag()?;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
         if let Some(e) = r.event {
-            if matches!(e, Event::Stopped(_) | Event::StopUnconfirmed(_) | Event::HandedOver(_)) {
+            if matches!(
+                e,
+                Event::Stopped(_) | Event::StopUnconfirmed(_) | Event::StopCutShort(_) | Event::HandedOver(_)
+            ) {
                 ending = Some(e);
             }
             if tty {
@@ -191,6 +196,10 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         Some(Event::StopUnconfirmed(m)) => {
             format!("PX4 did not show {} within {handover_timeout} s (its offboard-loss failsafe takes over)", m.name())
         }
+        Some(Event::StopCutShort(m)) => format!(
+            "cut short by a second signal before PX4 showed {} (its offboard-loss failsafe takes over if the request was lost)",
+            m.name()
+        ),
         Some(Event::HandedOver(m)) => format!("already handed over to PX4 {}", m.name()),
         _ => format!("not in control ({})", flight.phase().name()),
     };
@@ -210,6 +219,9 @@ fn event_text(e: Event, r: &TickReport) -> String {
         Event::StopRequested(m) => format!("stopping: requested PX4 {}; setpoints go on until it shows", m.name()),
         Event::Stopped(m) => format!("stopping: handed over to PX4 {}", m.name()),
         Event::StopUnconfirmed(m) => format!("stopping: PX4 did not show {}: setpoints stopped", m.name()),
+        Event::StopCutShort(m) => {
+            format!("stopping: cut short by a second signal before PX4 showed {}: setpoints stopped", m.name())
+        }
         Event::HandedOver(m) => {
             format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
         }

@@ -498,6 +498,15 @@ impl Flight {
         Some(report)
     }
 
+    /// Cuts a deliberate stop short (the user signalled again): setpoints stop now, without
+    /// waiting for PX4 to show the mode; the tick after logs it.
+    pub fn cut_stop_short(&mut self, now: f64) -> Option<TickReport> {
+        let d = self.offboard.cut_short(now);
+        let mut report = self.idle_report(now);
+        report.event = Some(d.event?);
+        Some(report)
+    }
+
     /// A deliberate stop is under way (setpoints still flow until PX4 shows the switch).
     pub fn stopping(&self) -> bool {
         matches!(self.offboard.phase(), Phase::Stopping { .. })
@@ -551,9 +560,13 @@ pub enum StopCause {
 }
 
 /// Runs ticks every `Ts` from `epoch` until `duration` (s) has passed (forever with `None`) or
-/// `signal` is non-zero (a signal handler stores the signal's number; read once per period),
-/// then stops deliberately ([`Flight::stop`]) and returns once the stop is done; `status` is
+/// `signal` is non-zero (a signal handler stores the signal's number; read and cleared once per
+/// period), then stops deliberately ([`Flight::stop`]) and returns once the stop is done; a
+/// second signal while stopping cuts the stop short ([`Flight::cut_stop_short`]); `status` is
 /// called after every tick. The caller closes the log ([`Flight::finish`]).
+///
+/// Returns with a tick logged after the stop ended (its phase `handed_over`, or where the
+/// flight already was).
 pub fn run(
     flight: &mut Flight,
     link: &Link,
@@ -576,20 +589,32 @@ pub fn run(
             next = now_i;
         }
         let now = epoch.elapsed().as_secs_f64();
-        if cause.is_none() {
-            cause = match signal.load(Ordering::Relaxed) {
-                0 if duration.is_some_and(|d| now >= d) => Some(StopCause::Duration),
-                0 => None,
-                s => Some(StopCause::Signal(s)),
-            };
-            if cause.is_some()
-                && let Some(r) = flight.stop(now, link)
-            {
-                status(&r, flight, &link.stats());
+        let raised = signal.swap(0, Ordering::Relaxed);
+        let mut last_tick = false;
+        match cause {
+            None => {
+                cause = match raised {
+                    0 if duration.is_some_and(|d| now >= d) => Some(StopCause::Duration),
+                    0 => None,
+                    s => Some(StopCause::Signal(s)),
+                };
+                if cause.is_some()
+                    && let Some(r) = flight.stop(now, link)
+                {
+                    status(&r, flight, &link.stats());
+                }
             }
+            Some(_) if raised != 0 => {
+                if let Some(r) = flight.cut_stop_short(now) {
+                    status(&r, flight, &link.stats());
+                    last_tick = true;
+                }
+            }
+            Some(_) => {}
         }
         if let Some(c) = cause
             && !flight.stopping()
+            && !last_tick
         {
             return c;
         }

@@ -18,6 +18,8 @@
 //!            `stopping`, so the log always shows the request)
 //!          --handover_timeout without one--> HandedOver (setpoints stop; PX4's offboard-loss
 //!            failsafe takes over if the request never arrived)
+//!          --cut_short() (a second SIGINT or SIGTERM: the user will not wait)--> HandedOver
+//!            (setpoints stop at once; the same as the timeout, sooner)
 //! any --no heartbeat for heartbeat_timeout--> WaitingForAutopilot (setpoints stop)
 //! ```
 //!
@@ -173,6 +175,8 @@ pub enum Event {
     Stopped(Px4Mode),
     /// PX4 did not show the requested mode within `handover_timeout`: setpoints stopped.
     StopUnconfirmed(Px4Mode),
+    /// The stop was cut short (a second signal) before PX4 showed this mode: setpoints stopped.
+    StopCutShort(Px4Mode),
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
@@ -218,6 +222,18 @@ impl Offboard {
             }
             Phase::Streaming { .. } => self.phase = Phase::WaitingForArm,
             _ => {}
+        }
+        d
+    }
+
+    /// Ends a deliberate stop at once, before PX4 showed the mode (the user asked twice):
+    /// from `Stopping` to `HandedOver`, setpoints stop; PX4's offboard-loss failsafe covers a
+    /// request that did not arrive. No effect in any other phase.
+    pub fn cut_short(&mut self, now: f64) -> Decision {
+        let mut d = Decision { stream: false, in_control: false, request: None, event: None };
+        if let Phase::Stopping { .. } = self.phase {
+            self.phase = Phase::HandedOver { at: now, last: now, requests: self.cfg.max_requests };
+            d.event = Some(Event::StopCutShort(self.cfg.handover_mode.px4_mode()));
         }
         d
     }
@@ -480,6 +496,18 @@ mod tests {
         let d = o.update(3.0, ap(off, true, 3.0), false, true);
         assert_eq!(d.event, Some(Event::StopUnconfirmed(Px4Mode::HOLD)));
         assert!(!d.stream);
+
+        // Cut short while stopping: passive at once, nothing more requested; elsewhere no effect.
+        let mut o = Offboard::new(OffboardConfig::default());
+        o.update(0.0, ap(off, true, 0.0), false, true);
+        assert_eq!(o.cut_short(0.5).event, None, "not stopping: nothing to cut");
+        assert!(matches!(o.phase(), Phase::Active { .. }));
+        o.stop(1.0);
+        assert!(o.update(1.1, ap(off, true, 1.1), false, true).stream);
+        assert_eq!(o.cut_short(1.2).event, Some(Event::StopCutShort(Px4Mode::HOLD)));
+        let d = o.update(1.3, ap(off, true, 1.3), false, true);
+        assert!(!d.stream && d.request.is_none() && matches!(o.phase(), Phase::HandedOver { .. }));
+        assert!(o.update(2.5, ap(off, true, 2.5), false, true).request.is_none(), "no request after the cut");
 
         // Before the switch nothing is requested and the stream stops.
         let mut o = Offboard::new(OffboardConfig::default());
