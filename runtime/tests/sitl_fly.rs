@@ -119,6 +119,24 @@ fn gcs_command(gcs: u16, command: MavCmd, param1: f32, param2: f32) {
     gs.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
 }
 
+/// The vehicle entered OFFBOARD once, on fly's request, and left it for hold on fly's request:
+/// no failsafe, no takeover.
+fn assert_offboard_by_command_then_hold_by_command(r: &serde_json::Value, context: &str) {
+    let expected: Vec<(String, String, String)> = vec![
+        ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+        ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into()),
+    ];
+    assert_eq!(mode_events(r), expected, "{context}");
+    assert_eq!(r["failsafes"], 0, "{context}");
+}
+
+/// fly's log ends in offboard, then the deliberate stop: hold requested (`stopping`), then the
+/// hand-over.
+fn assert_log_ends_in_a_deliberate_stop(log: &Path) {
+    let runs = phase_runs(log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+}
+
 fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
     r["mode_events"]
         .as_array()
@@ -311,20 +329,11 @@ fn strangers_and_garbage_change_nothing() {
     let (sitl_out, r) = s.finish();
     assert!(sent > 1000);
     // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
-    assert_eq!(
-        mode_events(&r),
-        vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
-            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
-        ],
-        "{sitl_out}"
-    );
-    assert_eq!(r["failsafes"], 0);
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
     assert!(summary_count(&fly_out, "other_system") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
-    let runs = phase_runs(&log);
-    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+    assert_log_ends_in_a_deliberate_stop(&log);
     let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
     assert!((rate * TS - 1.0).abs() < 0.1, "setpoints kept flowing to the vehicle: {rate} Hz");
     let _ = std::fs::remove_dir_all(&dir);
@@ -347,19 +356,11 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     // Signed traffic flew the vehicle; the spoofed unsigned POSCTL heartbeats did nothing.
     assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
     // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
-    assert_eq!(
-        mode_events(&r),
-        vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
-            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
-        ],
-        "{sitl_out}"
-    );
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
     assert!(summary_count(&fly_out, "unsigned") > 200, "{fly_out}");
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
-    let runs = phase_runs(&log);
-    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+    assert_log_ends_in_a_deliberate_stop(&log);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -377,15 +378,8 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     }
     let fly_out = f.finish();
     let (sitl_out, r) = s.finish();
-    assert_eq!(
-        mode_events(&r),
-        vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
-            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
-        ],
-        "{sitl_out}"
-    );
-    assert_eq!(r["failsafes"], 0, "fly handed over before PX4's offboard-loss timeout");
+    // fly handed over by command before PX4's offboard-loss timeout (no failsafe).
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
     assert!(fly_out.contains("handed over to PX4 AUTO.LOITER"), "{fly_out}");
     assert!(!fly_out.contains("stopping: handed over"), "{fly_out}");
     let text = std::fs::read_to_string(&log).unwrap();
@@ -410,20 +404,11 @@ fn over_tcp_fly_connects_to_the_vehicle_flies_offboard_and_stops_in_hold() {
     let s = Sitl::start_on(&format!("tcpin:{url}"), &["--duration", "13"], &dir);
     let fly_out = fly_on(&format!("tcpout:{url}"), 9.0, &log, None).finish();
     let (sitl_out, r) = s.finish();
-    assert_eq!(
-        mode_events(&r),
-        vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
-            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
-        ],
-        "{sitl_out}\n{fly_out}"
-    );
-    assert_eq!(r["failsafes"], 0);
+    assert_offboard_by_command_then_hold_by_command(&r, &format!("{sitl_out}\n{fly_out}"));
     assert_eq!((summary_count(&fly_out, "connections"), summary_count(&fly_out, "io_errors")), (1, 0), "{fly_out}");
     let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
     assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz over TCP, model {} Hz", 1.0 / TS);
-    let runs = phase_runs(&log);
-    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+    assert_log_ends_in_a_deliberate_stop(&log);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -457,16 +442,7 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     let (sitl_out, r) = s.finish();
     assert_eq!(status.code(), Some(code), "fly after {name}:\n{fly_err}");
     // The vehicle was asked for hold (a command, not the offboard-loss failsafe).
-    let events = mode_events(&r);
-    assert_eq!(
-        events,
-        vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
-            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into())
-        ],
-        "{sitl_out}"
-    );
-    assert_eq!(r["failsafes"], 0);
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
     // Setpoints stopped once the hold showed: at most what one period had in flight.
     let after = r["mode_events"][1]["setpoints_after"].as_u64().unwrap();
     assert!(after <= 2, "{after} setpoints after the hold");
@@ -482,8 +458,7 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     assert!(last[0].parse::<f64>().is_ok_and(|t| t > 2.0), "{last:?}");
     assert_eq!(last[1], "handed_over", "{last:?}");
     assert!(matches!(last[columns - 1], "0" | "1"), "{last:?}");
-    let runs = phase_runs(&log);
-    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+    assert_log_ends_in_a_deliberate_stop(&log);
     let rows = log_rows(&log);
     let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
     assert_eq!(rows[last_sent].0, "stopping", "the last setpoint went out while stopping");
@@ -552,8 +527,7 @@ fn a_second_sigint_cuts_a_stop_the_autopilot_never_answers_short() {
     assert!(fly_err.contains("stopping: cut short by a second signal before PX4 showed AUTO.LOITER"), "{fly_err}");
     assert!(fly_err.contains("fly: stopped: SIGINT; cut short by a second signal"), "{fly_err}");
     // Streamed while stopping, then nothing: the last row is the hand-over, no setpoint in it.
-    let runs = phase_runs(&log);
-    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+    assert_log_ends_in_a_deliberate_stop(&log);
     let rows = log_rows(&log);
     let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
     assert_eq!(rows[last_sent].0, "stopping");
