@@ -184,7 +184,8 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     }
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
     let s = link.stats();
-    eprintln!("fly: done: {}", summary(&flight, &s));
+    let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
+    eprintln!("fly: done: {}", summary(&flight, &s, pitot_rejects));
     let (why, code) = match cause {
         StopCause::Duration => (format!("--duration {} s reached", args.duration.unwrap_or(0.0)), 0),
         StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => ("SIGINT".to_string(), 130),
@@ -269,10 +270,10 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
     )
 }
 
-fn summary(f: &Flight, s: &LinkStats) -> String {
+fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
     let st = &f.stats;
     format!(
-        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
         st.ticks,
         st.setpoints_sent,
         st.in_control_ticks,
@@ -284,6 +285,7 @@ fn summary(f: &Flight, s: &LinkStats) -> String {
         st.deadline_misses,
         st.late_ticks,
         st.rejected_acks,
+        pitot_rejects,
         s.frames,
         s.accepted,
         s.other_system,
@@ -306,23 +308,11 @@ fn start_i2c_pitot(
     inbox: &std::sync::Arc<std::sync::Mutex<crate::mavlink::inbox::Inbox>>,
     epoch: std::time::Instant,
 ) -> anyhow::Result<()> {
-    use crate::wind::PressureSource;
     let dlvr = crate::wind::dlvr::Dlvr::new(model.pitot.full_scale);
     let rate = cfg.telemetry.pitot_rate_hz;
-    let mut source = crate::wind::source::open_linux_i2c(&cfg.telemetry.i2c_bus, dlvr, rate)
+    let source = crate::wind::source::open_linux_i2c(&cfg.telemetry.i2c_bus, dlvr, rate)
         .with_context(|| format!("I2C pitot on {}", cfg.telemetry.i2c_bus.display()))?;
-    let inbox = inbox.clone();
-    std::thread::Builder::new().name("pitot-i2c".into()).spawn(move || {
-        let period = std::time::Duration::from_secs_f64(1.0 / rate);
-        loop {
-            if let Some(Ok(r)) = source.poll(epoch.elapsed().as_secs_f64())
-                && let Ok(mut ib) = inbox.lock()
-            {
-                ib.pitot.push_pa(r.t, r.dp_pa);
-            }
-            std::thread::sleep(period);
-        }
-    })?;
+    flight::spawn_pitot_reader(source, rate, inbox, epoch)?;
     Ok(())
 }
 

@@ -44,6 +44,9 @@ pub struct Inbox {
     pub arrivals: Arrivals,
     /// PX4's `MPC_THR_HOVER`, once a `PARAM_VALUE` carried it.
     pub hover_throttle: Option<f64>,
+    /// Readings a pitot source on the companion (the DLVR on I2C) rejected: stale, fault or
+    /// out-of-range frames, failed bus reads ([`super::flight::spawn_pitot_reader`]).
+    pub pitot_source_rejects: u64,
     acks: [Ack; ACK_RING],
     acks_total: u64,
 }
@@ -56,6 +59,7 @@ impl Inbox {
             autopilot: None,
             arrivals: Arrivals::default(),
             hover_throttle: None,
+            pitot_source_rejects: 0,
             acks: [Ack::default(); ACK_RING],
             acks_total: 0,
         }
