@@ -8,7 +8,8 @@ use std::path::PathBuf;
 /// Arguments of `windmpc sitl`.
 #[derive(Debug, clap::Args)]
 pub struct SitlArgs {
-    /// The offboard link (like PX4 SITL: sends to 127.0.0.1:14540).
+    /// The offboard link (like PX4 SITL: sends to 127.0.0.1:14540); any of fly's schemes, e.g.
+    /// tcpin:127.0.0.1:5760 to listen for `fly --connect tcpout:127.0.0.1:5760`.
     #[arg(long, default_value = "udpout:127.0.0.1:14540")]
     pub mavlink: String,
     /// A second link for a ground station (the pilot's mode switches), e.g. udpin:127.0.0.1:14550.
