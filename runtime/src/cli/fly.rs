@@ -217,6 +217,10 @@ fn event_text(e: Event, r: &TickReport) -> String {
             r.xref[0], r.xref[1], r.xref[2], r.xref[8]
         ),
         Event::PilotTookOver(m) => format!("pilot took over (mode {}): setpoints stopped", m.name()),
+        Event::LeftOffboardWhileLost(m) => format!(
+            "autopilot back in {} (it left OFFBOARD while the link was down): fly stays passive (restart it to fly again)",
+            m.name()
+        ),
         Event::StopRequested(m) => format!("stopping: requested PX4 {}; setpoints go on until it shows", m.name()),
         Event::Stopped(m) => format!("stopping: handed over to PX4 {}", m.name()),
         Event::StopUnconfirmed(m) => format!("stopping: PX4 did not show {}: setpoints stopped", m.name()),

@@ -21,6 +21,10 @@
 //!          --cut_short() (a second SIGINT or SIGTERM: the user will not wait)--> HandedOver
 //!            (setpoints stop at once; the same as the timeout, sooner)
 //! any --no heartbeat for heartbeat_timeout--> WaitingForAutopilot (setpoints stop)
+//! WaitingForAutopilot, after losing the autopilot while Active --heartbeat shows OFFBOARD,
+//!   armed--> Active (PX4 kept offboard through the gap)
+//!                     --heartbeat shows another mode--> PilotTookOver (PX4 or the pilot left
+//!   offboard meanwhile, e.g. its offboard-loss failsafe: fly does not take the vehicle back)
 //! ```
 //!
 //! The autopilot's HEARTBEAT is the truth about the mode; a `COMMAND_ACK` that rejects a request
@@ -177,6 +181,9 @@ pub enum Event {
     StopUnconfirmed(Px4Mode),
     /// The stop was cut short (a second signal) before PX4 showed this mode: setpoints stopped.
     StopCutShort(Px4Mode),
+    /// The autopilot, lost while fly was in control, is back in this mode (not OFFBOARD):
+    /// fly stays passive.
+    LeftOffboardWhileLost(Px4Mode),
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
@@ -198,11 +205,14 @@ pub struct Decision {
 pub struct Offboard {
     cfg: OffboardConfig,
     phase: Phase,
+    /// The autopilot was lost while `Active`: when it is back, fly resumes only if the vehicle
+    /// is still in OFFBOARD (the same rule as a pilot's switch within the gap).
+    lost_in_control: bool,
 }
 
 impl Offboard {
     pub fn new(cfg: OffboardConfig) -> Offboard {
-        Offboard { cfg, phase: Phase::WaitingForAutopilot }
+        Offboard { cfg, phase: Phase::WaitingForAutopilot, lost_in_control: false }
     }
 
     pub fn phase(&self) -> Phase {
@@ -270,6 +280,7 @@ impl Offboard {
                     Phase::PilotTookOver { .. } | Phase::HandedOver { .. } | Phase::Refused { .. }
                 );
                 if !passive {
+                    self.lost_in_control = matches!(self.phase, Phase::Active { .. });
                     self.phase = Phase::WaitingForAutopilot;
                     d.event = Some(Event::AutopilotLost);
                 }
@@ -281,7 +292,13 @@ impl Offboard {
             match self.phase {
                 Phase::WaitingForAutopilot => {
                     d.event = Some(Event::AutopilotFound);
-                    self.phase = if ap.mode.is_offboard() && ap.armed {
+                    let resumable = ap.mode.is_offboard() && ap.armed;
+                    if std::mem::take(&mut self.lost_in_control) && !resumable {
+                        self.phase = Phase::PilotTookOver { at: now, mode: ap.mode };
+                        d.event = Some(Event::LeftOffboardWhileLost(ap.mode));
+                        return d;
+                    }
+                    self.phase = if resumable {
                         d.event = Some(Event::OffboardEntered);
                         Phase::Active { since: now }
                     } else if ap.armed || cfg.arm {
@@ -514,6 +531,32 @@ mod tests {
         o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), false, true);
         assert_eq!(o.stop(0.5), Decision { stream: false, in_control: false, request: None, event: None });
         assert_eq!(o.phase(), Phase::WaitingForArm);
+    }
+
+    #[test]
+    fn after_losing_the_autopilot_in_control_fly_resumes_only_if_it_is_still_in_offboard() {
+        let off = Px4Mode::OFFBOARD;
+        let mut o = Offboard::new(OffboardConfig::default());
+        o.update(0.0, ap(off, true, 0.0), false, true);
+        assert_eq!(o.update(3.5, ap(off, true, 0.0), false, true).event, Some(Event::AutopilotLost));
+        // Back in hold (PX4's offboard-loss failsafe ran meanwhile): passive, nothing requested.
+        let mut failsafed = o;
+        let d = failsafed.update(5.0, ap(Px4Mode::HOLD, true, 5.0), false, true);
+        assert_eq!(d.event, Some(Event::LeftOffboardWhileLost(Px4Mode::HOLD)));
+        assert!(!d.stream && d.request.is_none());
+        for t in [6.0, 8.0, 12.0] {
+            let d = failsafed.update(t, ap(Px4Mode::HOLD, true, t), false, true);
+            assert!(!d.stream && d.request.is_none(), "no offboard request at {t} s");
+        }
+        // Back still in OFFBOARD and armed: fly flies on.
+        let d = o.update(5.0, ap(off, true, 5.0), false, true);
+        assert!(d.stream && d.in_control && matches!(o.phase(), Phase::Active { .. }));
+        // Lost before it ever had control: the sequence starts again as at launch.
+        let mut o = Offboard::new(OffboardConfig::default());
+        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), false, true);
+        o.update(3.5, ap(Px4Mode::POSITION, true, 0.0), false, true);
+        o.update(5.0, ap(Px4Mode::POSITION, true, 5.0), false, true);
+        assert!(matches!(o.phase(), Phase::Streaming { .. }));
     }
 
     #[test]
