@@ -9,7 +9,8 @@
 //! - Ctrl-C: SIGINT to `fly` in offboard makes it request hold (no failsafe), stream until the
 //!   vehicle shows it, close a complete log and exit 130 (SIGTERM: 0); against an autopilot that
 //!   never answers the request, a second SIGINT stops the setpoints at once;
-//! - TCP: the vehicle listens, `fly` connects, flies offboard and stops in hold;
+//! - TCP: the vehicle listens, `fly` connects, flies offboard and stops in hold; through a relay
+//!   that goes down for 4.5 s, `fly` hands over, reconnects, and leaves the vehicle in hold;
 //! - strangers: another system id claiming POSCTL, random bytes, truncated frames and wrong CRCs
 //!   sent to `fly`'s port change nothing; with signing on, unsigned frames that claim to be the
 //!   autopilot are dropped and counted.
@@ -532,5 +533,122 @@ fn a_second_sigint_cuts_a_stop_the_autopilot_never_answers_short() {
     let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
     assert_eq!(rows[last_sent].0, "stopping");
     assert!(rows[last_sent + 1..].iter().all(|(p, _)| p == "handed_over"), "{:?}", &rows[last_sent..]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A TCP relay from `listen` to `upstream`, one client at a time, that can be cut: while cut it
+/// closes both connections and listens nowhere (connections are refused), as a link that went
+/// down. Each byte is copied as it comes.
+struct Relay {
+    cut: Arc<AtomicBool>,
+    done: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Relay {
+    fn start(listen: u16, upstream: u16) -> Relay {
+        use std::io::{Read, Write};
+        use std::net::{Shutdown, TcpListener, TcpStream};
+        let (cut, done) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicBool::new(false)));
+        let (c, d) = (cut.clone(), done.clone());
+        let thread = std::thread::spawn(move || {
+            while !d.load(Ordering::Relaxed) {
+                if c.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                    continue;
+                }
+                let listener = TcpListener::bind(("127.0.0.1", listen)).unwrap();
+                listener.set_nonblocking(true).unwrap();
+                let client = loop {
+                    match listener.accept() {
+                        Ok((s, _)) => break Some(s),
+                        Err(_) if !d.load(Ordering::Relaxed) => std::thread::sleep(Duration::from_millis(10)),
+                        Err(_) => break None,
+                    }
+                };
+                drop(listener);
+                let Some(client) = client else { return };
+                client.set_nonblocking(false).unwrap();
+                let server = TcpStream::connect(("127.0.0.1", upstream)).unwrap();
+                let pump = |mut from: TcpStream, mut to: TcpStream| {
+                    std::thread::spawn(move || {
+                        let mut buf = [0u8; 4096];
+                        while let Ok(n @ 1..) = from.read(&mut buf) {
+                            if to.write_all(&buf[..n]).is_err() {
+                                break;
+                            }
+                        }
+                    })
+                };
+                let up = pump(client.try_clone().unwrap(), server.try_clone().unwrap());
+                let down = pump(server.try_clone().unwrap(), client.try_clone().unwrap());
+                while !c.load(Ordering::Relaxed) && !d.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                for s in [&client, &server] {
+                    let _ = s.shutdown(Shutdown::Both);
+                }
+                let _ = (up.join(), down.join());
+            }
+        });
+        Relay { cut, done, thread: Some(thread) }
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+#[test]
+fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in_hold() {
+    let (vehicle, relay_port) = (24710u16, 24711u16);
+    let dir = scratch("outage");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start_on(&format!("tcpin:127.0.0.1:{vehicle}"), &["--duration", "16"], &dir);
+    let relay = Relay::start(relay_port, vehicle);
+    let f = fly_on(&format!("tcpout:127.0.0.1:{relay_port}"), 13.0, &log, None);
+    let entered = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "fly did not reach offboard over the relay");
+    std::thread::sleep(Duration::from_secs(2));
+    // The link is down for 4.5 s: longer than fly's state timeout (0.1 s) and fallback, than
+    // PX4's offboard-loss timeout (1 s) and than fly's heartbeat timeout (3 s).
+    relay.cut.store(true, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(4500));
+    relay.cut.store(false, Ordering::Relaxed);
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
+    drop(relay);
+    // The vehicle failed safe to hold during the outage (fly's hold request could not reach it)
+    // and stayed there: fly, back on the link, did not switch it to OFFBOARD again.
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "failsafe: offboard setpoints lost".into()),
+        ],
+        "{sitl_out}\n{fly_out}"
+    );
+    assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
+    // fly's state went stale: the shifted solution, then the hand-over (passive from then on).
+    assert!(fly_out.contains("the MPC cannot fly (solver failures or stale state): handed over"), "{fly_out}");
+    assert_eq!(fly_out.matches("offboard entered").count(), 1, "{fly_out}");
+    // The link saw the loss and connected again.
+    assert!(summary_count(&fly_out, "connections") >= 2, "{fly_out}");
+    assert!(summary_count(&fly_out, "io_errors") >= 1, "{fly_out}");
+    let rows = log_rows(&log);
+    let first = rows.iter().position(|(p, _)| p == "handed_over").expect("the hand-over logged");
+    assert!(rows[first..].iter().all(|(p, sent)| p == "handed_over" && !sent), "passive to the end");
+    // ... with fresh telemetry again after reconnecting (the state column filled).
+    let text = std::fs::read_to_string(&log).unwrap();
+    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    assert!(last[4].parse::<f64>().is_ok_and(f64::is_finite), "no state after reconnecting: {last:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
