@@ -402,7 +402,7 @@ fn receive_loop(
                         handler(h, m, t_rx);
                     }
                 });
-                if let Received::Lost(_) = received
+                if let Received::Lost = received
                     && let Ok(mut g) = gate.lock()
                 {
                     g.stats.io_errors += 1;

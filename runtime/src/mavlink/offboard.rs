@@ -189,8 +189,8 @@ pub enum Event {
     HoverThrottle(f64, bool),
 }
 
-/// The decision of one tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The decision of one tick (`Default`: nothing sent, nothing requested, no event).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Decision {
     /// Send a setpoint this tick.
     pub stream: bool,
@@ -222,7 +222,7 @@ impl Offboard {
     /// Gives control back to PX4 (the loop cannot fly): from `Active` (or `Stopping`), or while
     /// streaming before the switch. No effect in the passive phases.
     pub fn hand_over(&mut self, now: f64) -> Decision {
-        let mut d = Decision { stream: false, in_control: false, request: None, event: None };
+        let mut d = Decision::default();
         match self.phase {
             Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } | Phase::Stopping { .. } => {
                 let mode = self.cfg.handover_mode.px4_mode();
@@ -240,7 +240,7 @@ impl Offboard {
     /// from `Stopping` to `HandedOver`, setpoints stop; PX4's offboard-loss failsafe covers a
     /// request that did not arrive. No effect in any other phase.
     pub fn cut_short(&mut self, now: f64) -> Decision {
-        let mut d = Decision { stream: false, in_control: false, request: None, event: None };
+        let mut d = Decision::default();
         if let Phase::Stopping { .. } = self.phase {
             self.phase = Phase::HandedOver { at: now, last: now, requests: self.cfg.max_requests };
             d.event = Some(Event::StopCutShort(self.cfg.handover_mode.px4_mode()));
@@ -253,7 +253,7 @@ impl Offboard {
     /// shows the switch); before the switch, stops streaming at once (`WaitingForArm`). No
     /// effect in the passive phases or while `Stopping`.
     pub fn stop(&mut self, now: f64) -> Decision {
-        let mut d = Decision { stream: false, in_control: false, request: None, event: None };
+        let mut d = Decision::default();
         match self.phase {
             Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } => {
                 let mode = self.cfg.handover_mode.px4_mode();
@@ -271,7 +271,7 @@ impl Offboard {
     /// was rejected since the last tick, and whether the loop has a usable setpoint.
     pub fn update(&mut self, now: f64, autopilot: Option<AutopilotView>, rejected: bool, can_stream: bool) -> Decision {
         let cfg = self.cfg;
-        let mut d = Decision { stream: false, in_control: false, request: None, event: None };
+        let mut d = Decision::default();
         let alive = autopilot.filter(|a| now - a.heartbeat_t <= cfg.heartbeat_timeout);
         let Some(ap) = alive else {
             if !matches!(self.phase, Phase::WaitingForAutopilot) {
@@ -529,7 +529,7 @@ mod tests {
         // Before the switch nothing is requested and the stream stops.
         let mut o = Offboard::new(OffboardConfig::default());
         o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), false, true);
-        assert_eq!(o.stop(0.5), Decision { stream: false, in_control: false, request: None, event: None });
+        assert_eq!(o.stop(0.5), Decision::default());
         assert_eq!(o.phase(), Phase::WaitingForArm);
     }
 

@@ -56,7 +56,7 @@ pub enum Received {
     /// Nothing within the read timeout, or no connection yet (`tcpin` without a peer).
     Nothing,
     /// The connection failed or could not be made (counted by the caller as an I/O error).
-    Lost(io::Error),
+    Lost,
 }
 
 impl Stream {
@@ -142,9 +142,9 @@ impl Stream {
                     std::thread::sleep(READ_TIMEOUT);
                     Received::Nothing
                 }
-                Err(e) => {
+                Err(_) => {
                     pause(RECONNECT_INTERVAL, stop);
-                    Received::Lost(e)
+                    Received::Lost
                 }
             };
         };
@@ -158,14 +158,14 @@ impl Stream {
             }
             // The raw reader does not decode payloads; anything else is the byte stream failing.
             Err(MessageReadError::Parse(_)) => Received::Nothing,
-            Err(MessageReadError::Io(e)) => {
+            Err(MessageReadError::Io(_)) => {
                 *reader = None;
                 if let Ok(mut w) = self.writer.lock() {
                     *w = None;
                 }
                 // A serial device that vanished fails at once: wait before reopening it.
                 pause(RECONNECT_INTERVAL, stop);
-                Received::Lost(e)
+                Received::Lost
             }
         }
     }
