@@ -4,11 +4,11 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use mpc_generated::generated::{TS, dynamics, dynamics_jac};
 use mpc_generated::qp::DenseQp;
-use mpc_generated::{N, NC, NU, NV, NX, Params, Solver};
-use windmpc::bench::{SCENARIOS, Scenario, loops::generated_bounds};
-use windmpc::reference::OcpSpec;
-use windmpc::reference::interpreted::InterpretedRti;
-use windmpc::sim::nominal::gusts_around;
+use mpc_generated::{N, NC, NU, NV, NX, Solver};
+use windmpc_baselines::bench::{SCENARIOS, Scenario, loops::generated_bounds};
+use windmpc_baselines::nominal::gusts_around;
+use windmpc_baselines::reference::OcpSpec;
+use windmpc_baselines::reference::interpreted::InterpretedRti;
 
 /// The OCP of loop `sc` for the model the solver was built from.
 fn spec(sc: &Scenario) -> OcpSpec {
@@ -23,7 +23,7 @@ type LoopPoint = ([f64; NX], [f64; N + 1]);
 /// States and previews of the first `steps` steps of loop `sc` (plant: the model itself), and a
 /// solver with the loop's bounds warmed up on them.
 fn loop_states(sc: &Scenario, steps: usize) -> (Vec<LoopPoint>, Solver) {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     let wind = gusts_around(sc.mean_wind);
     let mut solver = Solver::new(params);
     solver.set_bounds(generated_bounds(&params, &spec(sc))).expect("the loop's bounds are valid");
@@ -65,7 +65,7 @@ fn rti_step(c: &mut Criterion) {
 fn phases(c: &mut Criterion) {
     let (states, mut solver) = loop_states(&SCENARIOS[0], 120);
     let (x, w) = states[100];
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     c.bench_function("phase/linearize_N_dynamics_jac", |b| {
         let (mut a, mut bm) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         b.iter(|| {

@@ -1,11 +1,11 @@
-//! The benchmark's own loops (`windmpc::bench::loops`) compare equals: on both loops, at every
+//! The benchmark's own loops (`windmpc_baselines::bench::loops`) compare equals: on both loops, at every
 //! step, the generated solver and its baselines command the same inputs, and the bench's
 //! reading of a constrained step (an input or a bounded state at its bound) is the QP's working
 //! set being non-empty.
 use mpc_generated::Params;
-use windmpc::bench::loops::{self, SolverRun, max_input_difference};
-use windmpc::bench::{SCENARIOS, Scenario};
-use windmpc::reference::OcpSpec;
+use windmpc_baselines::bench::loops::{self, SolverRun, max_input_difference};
+use windmpc_baselines::bench::{SCENARIOS, Scenario};
+use windmpc_baselines::reference::OcpSpec;
 use windmpc_model::Model;
 
 /// The model the solver was built from (`WINDMPC_MODEL`).
@@ -14,7 +14,7 @@ fn spec(sc: &Scenario) -> OcpSpec {
 }
 
 fn params(spec: &OcpSpec) -> Params {
-    Params { mass: spec.params.mass, drag_area: spec.params.drag_area, air_density: spec.params.air_density }
+    spec.params
 }
 
 type Loop = fn(Params, &OcpSpec, &Scenario, f64) -> SolverRun;

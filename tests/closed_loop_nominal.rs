@@ -1,12 +1,11 @@
 //! Closed loop on the nominal model (70 s, 4 m/s wind with sinusoidal gusts, perfect preview):
 //! the wind-aware MPC holds position better than the same MPC with zero preview, and no step fails.
-use mpc_generated::Params;
-use windmpc::sim::nominal::{Preview, gusty_wind, run};
+use windmpc_baselines::nominal::{Preview, gusty_wind, run};
 
 #[test]
 fn wind_preview_lowers_the_x_error_and_no_step_fails() {
-    let aware = run(Params::default(), 70.0, gusty_wind, Preview::Perfect);
-    let unaware = run(Params::default(), 70.0, gusty_wind, Preview::None);
+    let aware = run(mpc_generated::DEFAULT_PARAMS, 70.0, gusty_wind, Preview::Perfect);
+    let unaware = run(mpc_generated::DEFAULT_PARAMS, 70.0, gusty_wind, Preview::None);
     assert_eq!(aware.failures, 0);
     assert_eq!(unaware.failures, 0);
     assert!(aware.rmse[0] < unaware.rmse[0], "preview {:?} vs none {:?}", aware.rmse, unaware.rmse);

@@ -4,7 +4,7 @@ use mpc_codegen::quadrotor::DiscreteModel;
 use mpc_generated::generated::{
     MODEL_PATH, dynamics, dynamics_jac, jac_u_mul_vec, jac_u_t_mul, jac_x_mul, jac_x_t_mul,
 };
-use mpc_generated::{NU, NX, Params};
+use mpc_generated::{NU, NX};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use windmpc_model::Model;
@@ -97,13 +97,13 @@ fn sparse_kernels_equal_dense_products() {
 
 /// The Jacobians' structure that the generator exploits (`JAC_X_STRUCTURE`, `JAC_U_STRUCTURE`:
 /// 0 structural zero, 1 constant, 2 varying) holds exactly against the independent dual-number
-/// Jacobians of `windmpc::reference`: a structural zero is exactly 0 in both at every point, a
+/// Jacobians of `windmpc_baselines::reference`: a structural zero is exactly 0 in both at every point, a
 /// constant is the same number in both at every point, and a varying entry takes more than one
 /// value over the points (so no nonzero the kernels carry is wasted).
 #[test]
 fn jacobian_structure_is_exact_against_the_reference() {
     use mpc_generated::generated::{GRAVITY, JAC_U_STRUCTURE, JAC_X_STRUCTURE, RK4_SUBSTEPS, TS};
-    use windmpc::reference::{PhysicalParams, rk4_jacobians};
+    use windmpc_baselines::reference::rk4_jacobians;
     let mut rng = StdRng::seed_from_u64(13);
     let structure = |i: usize, j: usize| if j < NX { JAC_X_STRUCTURE[i][j] } else { JAC_U_STRUCTURE[i][j - NX] };
     let mut first: Option<Vec<f64>> = None;
@@ -112,8 +112,7 @@ fn jacobian_structure_is_exact_against_the_reference() {
         let (x, u, w, p) = random_flight_point(&mut rng);
         let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
-        let phys = PhysicalParams { mass: p.mass, drag_area: p.drag_area, air_density: p.air_density };
-        let (_, ra, rb) = rk4_jacobians(&x, &u, w, &phys, GRAVITY, TS, RK4_SUBSTEPS);
+        let (_, ra, rb) = rk4_jacobians(&x, &u, w, &p, GRAVITY, TS, RK4_SUBSTEPS);
         let ours: Vec<f64> = (0..NX)
             .flat_map(|i| (0..NX + NU).map(move |j| (i, j)))
             .map(|(i, j)| if j < NX { a[i][j] } else { b[i][j - NX] })
@@ -151,9 +150,9 @@ fn jacobian_structure_is_exact_against_the_reference() {
 
 #[test]
 fn hover_is_an_equilibrium() {
-    let p = Params::default();
+    let p = mpc_generated::DEFAULT_PARAMS;
     let x = [0.0; NX];
-    let next = dynamics(&x, &p.u_hover(), 0.0, &p);
+    let next = dynamics(&x, &mpc_generated::u_hover(&p), 0.0, &p);
     for v in next {
         assert!(v.abs() < 1e-12, "{next:?}");
     }

@@ -1,16 +1,12 @@
-//! The generated solver against the hand-written, runtime-sized reference (`windmpc::reference`)
+//! The generated solver against the hand-written, runtime-sized reference (`windmpc_baselines::reference`)
 //! on the built model (`generated::MODEL_PATH`): the RK4 step, the Jacobians, and the full SQP's u0.
 use mpc_generated::generated::{BOUNDED_STATES, GRAVITY, MODEL_PATH, RK4_SUBSTEPS, TS, dynamics, dynamics_jac};
-use mpc_generated::{N, NU, NX, Params, Solver, SqpOptions, Status};
+use mpc_generated::{N, NU, NX, Solver, SqpOptions, Status};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use windmpc::reference::{OcpSpec, PhysicalParams, ReferenceSqp, rk4_jacobians, rk4_step};
+use windmpc_baselines::reference::{OcpSpec, ReferenceSqp, rk4_jacobians, rk4_step};
 use windmpc_model::Model;
 use windmpc_suite::random_flight_point;
-
-fn phys(p: &Params) -> PhysicalParams {
-    PhysicalParams { mass: p.mass, drag_area: p.drag_area, air_density: p.air_density }
-}
 
 #[test]
 fn generated_rk4_equals_the_hand_written_rk4() {
@@ -19,7 +15,7 @@ fn generated_rk4_equals_the_hand_written_rk4() {
     for _ in 0..1000 {
         let (x, u, w, p) = random_flight_point(&mut rng);
         let got = dynamics(&x, &u, w, &p);
-        let want = rk4_step(&x, &u, w, &phys(&p), GRAVITY, TS, RK4_SUBSTEPS);
+        let want = rk4_step(&x, &u, w, &p, GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..NX {
             let err = (got[i] - want[i]).abs() / want[i].abs().max(1.0);
             worst = worst.max(err);
@@ -36,7 +32,7 @@ fn generated_jacobians_equal_dual_number_jacobians() {
         let (x, u, w, p) = random_flight_point(&mut rng);
         let (mut a, mut b) = ([[0.0; NX]; NX], [[0.0; NU]; NX]);
         dynamics_jac(&x, &u, w, &p, &mut a, &mut b);
-        let (_, ra, rb) = rk4_jacobians(&x, &u, w, &phys(&p), GRAVITY, TS, RK4_SUBSTEPS);
+        let (_, ra, rb) = rk4_jacobians(&x, &u, w, &p, GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..NX {
             for j in 0..NX {
                 assert!(
@@ -94,7 +90,7 @@ fn cases() -> Vec<([f64; NX], [f64; N + 1])> {
 fn full_sqp_matches_the_reference_sqp() {
     let spec = default_spec();
     let mut reference = ReferenceSqp::new(spec);
-    let mut solver = Solver::new(Params::default());
+    let mut solver = Solver::new(mpc_generated::DEFAULT_PARAMS);
     let xref = [0.0; NX];
     let (mut active_cases, mut worst_u0) = (0, 0.0f64);
     for (x0, wind) in cases() {

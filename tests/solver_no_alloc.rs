@@ -2,7 +2,7 @@
 //! counting global allocator, with constraints entering and leaving the working set, and (when
 //! the model bounds the tilt) a kick to a tilt beyond the bound, so the elastic QP runs too.
 use mpc_generated::generated::{BOUNDED_STATES, TS, dynamics};
-use mpc_generated::{N, NX, Params, Solver};
+use mpc_generated::{N, NX, Solver};
 use windmpc_suite::CountingAllocator;
 
 #[global_allocator]
@@ -10,7 +10,7 @@ static ALLOC: CountingAllocator = CountingAllocator::new();
 
 #[test]
 fn thousand_rti_steps_allocate_nothing() {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     let mut solver = Solver::new(params);
     let xref = [0.0; NX];
     let mut x = [0.0; NX];

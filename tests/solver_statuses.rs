@@ -1,5 +1,5 @@
 //! The generated `Solver`'s statuses and guarantees, in closed loop on the nominal model (plant:
-//! the hand-written RK4 of `windmpc::reference`, the model the solver was generated from):
+//! the hand-written RK4 of `windmpc_baselines::reference`, the model the solver was generated from):
 //!
 //! - recovery from a tilt beyond the bound (the soft state bounds make every QP feasible);
 //! - every failing call (NaN state, NaN preview, crossed bounds, a QP iteration cap of 1)
@@ -9,15 +9,11 @@
 //! - along both benchmark loops, and from 6 m off the reference, the hard input bounds hold
 //!   exactly and the soft state bounds whenever the hard QP was feasible.
 use mpc_generated::generated::{BOUNDED_STATES, GRAVITY, RK4_SUBSTEPS, TS};
-use mpc_generated::{N, NB, NU, NX, Params, Solver, Status, StepReport};
-use windmpc::reference::{PhysicalParams, rk4_step};
-use windmpc::sim::nominal::gusts_around;
+use mpc_generated::{N, NB, NU, NX, Solver, Status, StepReport};
+use windmpc_baselines::nominal::gusts_around;
+use windmpc_baselines::reference::rk4_step;
 
 const PHI: usize = 6;
-
-fn plant(params: &Params) -> PhysicalParams {
-    PhysicalParams { mass: params.mass, drag_area: params.drag_area, air_density: params.air_density }
-}
 
 /// The preview `w(t + j Ts)`, j = 0..N.
 fn preview(wind: &impl Fn(f64) -> f64, t: f64) -> [f64; N + 1] {
@@ -45,7 +41,7 @@ fn roll_bound() -> Option<usize> {
 
 #[test]
 fn recovers_from_a_tilt_beyond_the_bound() {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     let mut solver = Solver::new(params);
     let bounds = *solver.bounds();
     let mut x = [0.0; NX];
@@ -57,7 +53,7 @@ fn recovers_from_a_tilt_beyond_the_bound() {
         let report = solver.rti_step(&x, &wind, &[0.0; NX]);
         assert!(report.status.is_usable(), "step {}: {report:?} at x {x:?}", reports.len());
         reports.push(report);
-        x = rk4_step(&x, &solver.u0(), wind[0], &plant(&params), GRAVITY, TS, RK4_SUBSTEPS);
+        x = rk4_step(&x, &solver.u0(), wind[0], &params, GRAVITY, TS, RK4_SUBSTEPS);
         roll.push(x[PHI]);
     }
     eprintln!(
@@ -102,7 +98,7 @@ fn assert_same_state(failed: &Solver, twin: &Solver, what: &str) {
 /// the QP iteration cap of 1 failed on a loop step, and how often on a probe far from a warm,
 /// non-empty working set.
 fn lockstep(x0: [f64; NX], mean_wind: f64, steps: usize) -> (usize, usize) {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     let wind = gusts_around(mean_wind);
     let (mut failing, mut twin) = (Solver::new(params), Solver::new(params));
     let xref = [0.0; NX];
@@ -155,7 +151,7 @@ fn lockstep(x0: [f64; NX], mean_wind: f64, steps: usize) -> (usize, usize) {
         let twin_report = twin.rti_step(&x, &w, &xref);
         assert!(report.status.is_usable() && twin_report.status.is_usable(), "step {k}: {report:?} {twin_report:?}");
         assert_eq!(failing.u0(), twin.u0(), "step {k}: the failures changed the next step");
-        x = rk4_step(&x, &twin.u0(), wind(k as f64 * TS), &plant(&params), GRAVITY, TS, RK4_SUBSTEPS);
+        x = rk4_step(&x, &twin.u0(), wind(k as f64 * TS), &params, GRAVITY, TS, RK4_SUBSTEPS);
     }
     (capped, capped_with_members)
 }
@@ -178,7 +174,7 @@ fn failing_calls_return_their_status_and_leave_the_solver_unchanged() {
 
 #[test]
 fn prepare_then_feedback_equals_rti_step() {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     for (name, x0, mean) in bench_loops() {
         let wind = gusts_around(mean);
         let (mut split, mut whole) = (Solver::new(params), Solver::new(params));
@@ -190,7 +186,7 @@ fn prepare_then_feedback_equals_rti_step() {
             let b = whole.rti_step(&x, &w, &[0.0; NX]);
             assert_eq!(a, b, "{name}, step {k}");
             assert_eq!(split.inputs(), whole.inputs(), "{name}, step {k}");
-            x = rk4_step(&x, &whole.u0(), wind(k as f64 * TS), &plant(&params), GRAVITY, TS, RK4_SUBSTEPS);
+            x = rk4_step(&x, &whole.u0(), wind(k as f64 * TS), &params, GRAVITY, TS, RK4_SUBSTEPS);
         }
     }
 }
@@ -220,7 +216,7 @@ fn check_bounds(solver: &Solver, report: &StepReport, what: &str) -> bool {
 
 #[test]
 fn bounds_hold_along_the_bench_loops_and_far_off_the_reference() {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     let far = ("far behind", far_behind(), 10.0);
     for (name, x0, mean) in bench_loops().into_iter().chain([far]) {
         let wind = gusts_around(mean);
@@ -234,7 +230,7 @@ fn bounds_hold_along_the_bench_loops_and_far_off_the_reference() {
             assert_eq!(report.bound_slack, 0.0, "{name}, step {k}: the bench loops stay feasible");
             state_bound_steps += usize::from(check_bounds(&solver, &report, &format!("{name}, step {k}")));
             constrained_steps += usize::from(report.active_constraints > 0);
-            x = rk4_step(&x, &solver.u0(), wind(k as f64 * TS), &plant(&params), GRAVITY, TS, RK4_SUBSTEPS);
+            x = rk4_step(&x, &solver.u0(), wind(k as f64 * TS), &params, GRAVITY, TS, RK4_SUBSTEPS);
         }
         eprintln!("{name}: {constrained_steps} steps with active constraints, {state_bound_steps} at a state bound");
         if name == "far behind" {

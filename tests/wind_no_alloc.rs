@@ -3,9 +3,9 @@
 
 use mpc_generated::generated::MODEL_PATH;
 use std::hint::black_box;
-use windmpc::wind::sensor_model::DlvrSensorModel;
-use windmpc::wind::{Attitude, Motion, Pipeline, PipelineConfig, PushSource};
 use windmpc_model::Model;
+use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig, PushSource};
+use windmpc_sim::sensor_model::DlvrSensorModel;
 
 #[global_allocator]
 static ALLOC: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocator::new();
@@ -46,7 +46,7 @@ fn wind_step_path_allocates_nothing() {
             5 => {
                 src.push_press_diff_hpa(t, 0.098 + noise * 0.01);
                 p.drain(&mut src, t);
-                Err(windmpc::wind::RejectReason::SourceError)
+                Err(windmpc_runtime::wind::RejectReason::SourceError)
             }
             _ if (30_000..30_200).contains(&i) => p.push_dp(t, 9.8), // stuck, then recovers
             _ => {

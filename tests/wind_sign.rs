@@ -4,10 +4,10 @@
 //! gains a component toward the probe, which in FRD means pitching nose-down first. With the
 //! old sign (`v^w = +w Rz(psi) e1`) every assertion here flips.
 use mpc_generated::generated::dynamics;
-use mpc_generated::{N, NX, Params, Solver, SqpOptions};
+use mpc_generated::{N, NX, Solver, SqpOptions};
 
 fn solve_at_hover(wind: f64, psi: f64) -> Solver {
-    let params = Params::default();
+    let params = mpc_generated::DEFAULT_PARAMS;
     let mut solver = Solver::new(params);
     let mut x0 = [0.0; NX];
     x0[8] = psi;
@@ -22,8 +22,8 @@ fn solve_at_hover(wind: f64, psi: f64) -> Solver {
 fn a_headwind_pushes_the_vehicle_away_from_its_probe() {
     // The plant side of the sign: at rest, level, facing +x, a 4 m/s headwind accelerates the
     // vehicle toward -x (away from the probe), and by symmetry nothing else moves sideways.
-    let p = Params::default();
-    let u = p.u_hover();
+    let p = mpc_generated::DEFAULT_PARAMS;
+    let u = mpc_generated::u_hover(&p);
     let next = dynamics(&[0.0; NX], &u, 4.0, &p);
     assert!(next[3] < -1e-3, "vx after one interval: {} (expected < 0)", next[3]);
     assert!(next[4].abs() < 1e-12, "vy: {}", next[4]);

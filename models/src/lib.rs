@@ -11,6 +11,9 @@
 
 pub mod tape;
 
+mod params;
+pub use params::Params;
+
 use serde::Deserialize;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -361,6 +364,22 @@ impl Model {
         }
         pitot.check().map_err(|i| FieldIssue { field: format!("pitot_profiles.{name}.{}", i.field), ..i })?;
         Ok(pitot)
+    }
+
+    /// The prediction model's run-time parameters for this file's vehicle and boom.
+    pub fn params(&self) -> Params {
+        self.params_for_boom(self.boom.length)
+    }
+
+    /// The prediction model's run-time parameters with a boom of `length` m instead of the
+    /// file's (the MPC mass is drone + boom + sensor; drag and air density are the file's): a
+    /// boom-length sweep needs no rebuild.
+    pub fn params_for_boom(&self, length: f64) -> Params {
+        Params {
+            mass: self.vehicle.mass + self.boom.linear_density * length + self.boom.sensor_mass,
+            drag_area: self.drag_area(),
+            air_density: self.environment.air_density,
+        }
     }
 
     /// Cd * A (m^2).

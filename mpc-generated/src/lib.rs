@@ -82,33 +82,14 @@ pub use condense::qp_index;
 pub use generated::{N, NB, NC, NU, NV, NX};
 pub use solver::{Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport};
 
-/// Physical parameters that can change at run time without regenerating.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Params {
-    /// kg, the MPC mass (drone + boom + sensor).
-    pub mass: f64,
-    /// m^2, Cd * A.
-    pub drag_area: f64,
-    /// kg/m^3.
-    pub air_density: f64,
-}
+/// Physical parameters that can change at run time without regenerating (the model crate's
+/// type, shared with the baselines and the simulator).
+pub use windmpc_model::Params;
 
-impl Default for Params {
-    fn default() -> Self {
-        generated::DEFAULT_PARAMS
-    }
-}
+/// The physical parameters of the model file the solver was generated from.
+pub use generated::DEFAULT_PARAMS;
 
-impl Params {
-    /// The hover input `(m g, 0, 0, 0)`.
-    pub fn u_hover(&self) -> [f64; NU] {
-        let mut u = [0.0; NU];
-        u[0] = self.mass * generated::GRAVITY;
-        u
-    }
-
-    fn is_valid(&self) -> bool {
-        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
-        non_negative(self.mass) && self.mass > 0.0 && non_negative(self.drag_area) && non_negative(self.air_density)
-    }
+/// The hover input `(m g, 0, 0, 0)` of `params` under the model's gravity.
+pub fn u_hover(params: &Params) -> [f64; NU] {
+    params.u_hover(generated::GRAVITY)
 }

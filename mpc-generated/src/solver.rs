@@ -98,7 +98,7 @@ pub struct Bounds {
 impl Bounds {
     /// The model file's bounds for a vehicle of `params.mass` (thrust bounds scale with weight).
     pub fn from_model(params: &Params) -> Bounds {
-        let weight = params.u_hover()[0];
+        let weight = crate::u_hover(&params)[0];
         let mut u_lower = [0.0; NU];
         let mut u_upper = [0.0; NU];
         u_lower[0] = THRUST_OVER_WEIGHT[0] * weight;
@@ -226,7 +226,7 @@ pub struct Solver {
 
 impl Default for Solver {
     fn default() -> Self {
-        Solver::new(Params::default())
+        Solver::new(crate::DEFAULT_PARAMS)
     }
 }
 
@@ -328,7 +328,7 @@ impl Solver {
 
     /// Cold start around `x0`.
     fn initialize(&mut self, x0: &[f64; NX]) {
-        let hover = self.params.u_hover();
+        let hover = crate::u_hover(&self.params);
         let it = &mut self.ws.iterate;
         it.xbar = [*x0; N + 1];
         it.ubar = [hover; N];
@@ -508,7 +508,7 @@ impl Solver {
     /// Vector condensing, QP (hard, then elastic if the hard one is infeasible), full step. On
     /// failure the iterate is untouched and the working sets are as before the call.
     fn sqp_iteration(&mut self, x0: &[f64; NX], max_qp_iterations: usize) -> StepReport {
-        let hover = self.params.u_hover();
+        let hover = crate::u_hover(&self.params);
         let ws = &mut *self.ws;
         condense::free_response(&ws.a, &ws.defect, x0, &ws.iterate.xbar[0], &mut ws.dx);
         let trajectory =
@@ -569,7 +569,7 @@ impl Solver {
     pub fn cost(&self) -> f64 {
         let ws = &*self.ws;
         let it = &ws.iterate;
-        let hover = self.params.u_hover();
+        let hover = crate::u_hover(&self.params);
         let weighted = |x: &[f64; NX], w: &[f64; NX]| (0..NX).map(|i| w[i] * (x[i] - ws.xref[i]).powi(2)).sum::<f64>();
         let stages: f64 = (0..N)
             .map(|j| {

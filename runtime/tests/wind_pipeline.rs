@@ -1,12 +1,12 @@
 //! The wind pipeline end to end: the paper's chain value for value, each bad input's defined
 //! answer, the preview's start-up behaviour, and the two switchable extensions.
 
-use windmpc::wind::dlvr::{Dlvr, DlvrStatus};
-use windmpc::wind::pipeline::CLOCK_RESET_SAMPLES;
-use windmpc::wind::{
+use windmpc_model::Model;
+use windmpc_runtime::wind::dlvr::{Dlvr, DlvrStatus};
+use windmpc_runtime::wind::pipeline::CLOCK_RESET_SAMPLES;
+use windmpc_runtime::wind::{
     Attitude, DegradedReason, Motion, Pipeline, PipelineConfig, PreviewStatus, PushSource, RejectReason,
 };
-use windmpc_model::Model;
 
 const RATE: f64 = 100.0;
 /// The preview horizon these tests ask for (the pipeline takes any; not the solver's).

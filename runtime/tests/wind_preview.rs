@@ -8,8 +8,8 @@
 //! field's components have whole numbers of periods in T_MA, so the moving average is U itself.
 
 use std::f64::consts::PI;
-use windmpc::wind::{Pipeline, PipelineConfig};
 use windmpc_model::Model;
+use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 
 const RATE: f64 = 100.0;
 const T_MA: f64 = 10.0;

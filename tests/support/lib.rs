@@ -81,7 +81,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
 /// 0..12 m/s, thrust 0.3..2 m g, rates within the model's bounds, mass from 0.7 to 1.4 times the
 /// model's, Cd*A from 0.4 to 2 times, rho from 1.0 to 1.3 kg/m^3.
 pub fn random_flight_point(rng: &mut StdRng) -> ([f64; NX], [f64; NU], f64, Params) {
-    let nominal = Params::default();
+    let nominal = mpc_generated::DEFAULT_PARAMS;
     let p = Params {
         mass: nominal.mass * rng.random_range(0.7..1.4),
         drag_area: nominal.drag_area * rng.random_range(0.4..2.0),

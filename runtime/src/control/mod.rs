@@ -17,10 +17,10 @@
 //! ```
 //!
 //! `step(&x, &wind)` is `prepare(&wind)` then `feedback(&x)`, with the same result.
+//!
+//! Its fallback and recovery are tested on the nominal closed loop by the baselines
+//! (`runtime/baselines/tests/control_fallback.rs`: the plant there is the reference RK4).
 pub mod fallback;
-
-#[cfg(test)]
-mod tests;
 
 use fallback::{DEFAULT_MAX_FALLBACK_STEPS, Fallback, FallbackPlan};
 use mpc_generated::{Bounds, N, NU, NX, Params, Solver, Status, StepReport};
@@ -166,7 +166,7 @@ impl Controller {
         self.failures += 1;
         let (u, hand_over) = match self.fallback.failed() {
             Fallback::Shifted(u) => (u, false),
-            Fallback::HandOver => (self.solver.params().u_hover(), true),
+            Fallback::HandOver => (mpc_generated::u_hover(&self.solver.params()), true),
         };
         ControlOutput {
             u,

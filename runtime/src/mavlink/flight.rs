@@ -132,7 +132,7 @@ pub fn unwrap_heading(psi: f64, reference: f64) -> f64 {
 impl Flight {
     pub fn new(cfg: FlyConfig, params: Params, pipeline: Option<Pipeline>, log: Option<FlightLog>) -> Flight {
         let offboard = Offboard::new(cfg.offboard);
-        let hover = params.u_hover();
+        let hover = mpc_generated::u_hover(&params);
         Flight {
             weight: hover[0],
             thrust: cfg.thrust.model(ThrustModel::default().hover_throttle),

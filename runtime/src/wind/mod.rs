@@ -7,8 +7,8 @@
 //! and the I2C reader), the airspeed and its angle and motion corrections ([`airspeed`],
 //! [`cp`]), the filters (one small type each: [`ema`], [`rolling_max`], [`sigmoid`],
 //! [`moving_average`]), the delay estimate ([`delay`]), the buffer B ([`buffer`]) and the chain
-//! that ties them together ([`pipeline`]). A sensor model for tests and the simulator lives in
-//! [`sensor_model`]. There is no I/O in the math: only [`source`] touches hardware, and only
+//! that ties them together ([`pipeline`]). The sensor model the tests and the simulator read it through
+//! is the simulator's (`windmpc_sim::sensor_model`). There is no I/O in the math: only [`source`] touches hardware, and only
 //! behind the `i2c` feature; time always comes from the caller.
 //!
 //! # Data flow (the design map's chain)
@@ -73,7 +73,6 @@ pub mod ema;
 pub mod moving_average;
 pub mod pipeline;
 pub mod rolling_max;
-pub mod sensor_model;
 pub mod sigmoid;
 pub mod source;
 
@@ -81,5 +80,4 @@ pub use airspeed::{Attitude, Motion};
 pub use pipeline::{
     ConfigError, DegradedReason, Estimate, Pipeline, PipelineConfig, PipelineStats, PreviewStatus, RejectReason,
 };
-pub use sensor_model::DlvrSensorModel;
 pub use source::{PressureReading, PressureSource, PushSource};

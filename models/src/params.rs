@@ -1,0 +1,45 @@
+//! The prediction model's physical parameters that can change at run time without regenerating
+//! the solver: the one type the generated solver, the baselines' reference model and the
+//! simulator's MPC share.
+use crate::NU;
+
+/// Physical parameters of the prediction model (mass, drag, air density).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// kg, the MPC mass (drone + boom + sensor).
+    pub mass: f64,
+    /// m^2, Cd * A.
+    pub drag_area: f64,
+    /// kg/m^3, rho.
+    pub air_density: f64,
+}
+
+impl Params {
+    /// The hover input `(m g, 0, 0, 0)` under gravity `gravity` (m/s^2).
+    pub fn u_hover(&self, gravity: f64) -> [f64; NU] {
+        let mut u = [0.0; NU];
+        u[0] = self.mass * gravity;
+        u
+    }
+
+    /// Mass finite and > 0; drag area and air density finite and >= 0.
+    pub fn is_valid(&self) -> bool {
+        let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+        non_negative(self.mass) && self.mass > 0.0 && non_negative(self.drag_area) && non_negative(self.air_density)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hover_input_is_the_weight_and_bad_values_are_invalid() {
+        let p = Params { mass: 2.0, drag_area: 0.05, air_density: 1.225 };
+        assert_eq!(p.u_hover(9.81), [19.62, 0.0, 0.0, 0.0]);
+        assert!(p.is_valid());
+        assert!(!Params { mass: 0.0, ..p }.is_valid());
+        assert!(!Params { drag_area: -1e-9, ..p }.is_valid());
+        assert!(!Params { air_density: f64::NAN, ..p }.is_valid());
+    }
+}

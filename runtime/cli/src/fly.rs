@@ -1,0 +1,331 @@
+//! `windmpc fly --connect URL [--config FILE]`: flies the wind-preview MPC on PX4 in offboard
+//! mode (see [`windmpc_runtime::mavlink`] for the protocol and [`windmpc_runtime::mavlink::config`] for the file).
+//!
+//! With no config file the defaults fly PX4 SITL: the model the solver was generated from, the
+//! pitot from `SCALED_PRESSURE.press_diff`, no arming (the vehicle must be armed and hovering;
+//! `fly` switches it to OFFBOARD), the reference is where offboard is entered. Prints one live
+//! status line (refreshed in place on a terminal, one line a second otherwise) and event lines;
+//! writes the CSV flight log. SIGINT (Ctrl-C) and SIGTERM set a flag the loop reads once per
+//! period: the flight stops as at the end of `--duration` (see `--help`).
+use anyhow::Context;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicUsize;
+use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::{self, Flight, StopCause, TickReport, preview_name};
+use windmpc_runtime::mavlink::flight_log::FlightLog;
+use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
+use windmpc_runtime::mavlink::offboard::Event;
+use windmpc_runtime::mavlink::signing::SigningKey;
+use windmpc_runtime::wind::{Pipeline, PipelineConfig};
+
+/// Arguments of `windmpc fly`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "\
+Stopping: at the end of --duration, on SIGINT (Ctrl-C) or on SIGTERM, fly requests PX4's
+offboard.handover_mode (default hold: AUTO.LOITER) with DO_SET_MODE, keeps streaming setpoints
+until a heartbeat shows PX4 has left OFFBOARD or offboard.handover_timeout (default 2 s) passes,
+closes the flight log and prints one line saying why it stopped. A second SIGINT or SIGTERM
+while it waits stops the setpoints at once (PX4's offboard-loss failsafe then covers a lost
+request).
+
+Exit status: 0 (--duration reached, or SIGTERM: a requested stop, as systemd sends it),
+130 after SIGINT (the shell's convention for an interrupted command), 2 on an error.")]
+pub struct FlyArgs {
+    /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT (connect),
+    /// tcpin:HOST:PORT (listen), serial:DEVICE:BAUD. A lost TCP or serial connection is
+    /// re-established (once a second).
+    #[arg(long, default_value = "udpin:0.0.0.0:14540")]
+    pub connect: String,
+    /// TOML config file (every field optional; see the module doc of windmpc::mavlink::config).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// CSV flight log (default: windmpc-flight-<unix seconds>.csv in the current folder).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// Stop after this many seconds (default: run until SIGINT or SIGTERM).
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+/// The model file: the config's, else the one the solver was generated from (by its workspace
+/// path in the current folder, as on a deployed companion computer, then where it was built,
+/// `MODEL_PATH`). It must be that model.
+pub fn model_path(configured: Option<&Path>) -> PathBuf {
+    if let Some(p) = configured {
+        return p.to_path_buf();
+    }
+    let rel = Path::new(mpc_generated::generated::MODEL_FILE);
+    if rel.is_absolute() || rel.exists() {
+        return rel.to_path_buf();
+    }
+    PathBuf::from(mpc_generated::generated::MODEL_PATH)
+}
+
+/// Loads the model and checks it is the one the solver was generated from.
+pub fn load_model(path: &Path) -> anyhow::Result<windmpc_model::Model> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("model file {}: cannot read", path.display()))?;
+    let model = windmpc_model::Model::parse(&text, path)?;
+    anyhow::ensure!(
+        format!("{:016x}", windmpc_model::fnv1a64(&text)) == mpc_generated::generated::MODEL_HASH,
+        "model file {} is not the model the solver was generated from ({}); rebuild with WINDMPC_MODEL={}",
+        path.display(),
+        mpc_generated::generated::MODEL_FILE,
+        path.display()
+    );
+    Ok(model)
+}
+
+/// SIGINT and SIGTERM store their number in the returned flag (no thread, nothing else done in
+/// the handler); the control loop reads it once per period.
+fn stop_flag() -> anyhow::Result<Arc<AtomicUsize>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(AtomicUsize::new(0));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_usize(sig, Arc::clone(&flag), sig as usize)
+            .with_context(|| format!("cannot catch signal {sig}"))?;
+    }
+    Ok(flag)
+}
+
+pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
+    let cfg = match &args.config {
+        Some(f) => FlyConfig::load(f)?,
+        None => FlyConfig::default(),
+    };
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 s, got {d}");
+    }
+    let config_name = args.config.as_deref().unwrap_or(Path::new("<defaults>"));
+    let model_file = model_path(cfg.model.as_deref());
+    let model = load_model(&model_file)?;
+    let pipeline = match cfg.telemetry.pitot {
+        PitotSource::None => None,
+        _ => {
+            let mut pcfg = PipelineConfig::from_model(&model);
+            pcfg.pitot = model.pitot_profile(cfg.telemetry.pitot_profile.as_deref()).map_err(|i| {
+                anyhow::anyhow!("{}: `telemetry.pitot_profile` = {}: {}", config_name.display(), i.value, i.reason)
+            })?;
+            Some(Pipeline::new(pcfg).with_context(|| format!("model file {}", model_file.display()))?)
+        }
+    };
+    let signing = match &cfg.signing {
+        Some(s) => Some(SigningKey::load(&s.key_file, s.link_id)?),
+        None => None,
+    };
+    let accept = match (cfg.autopilot.system_id, cfg.autopilot.component_id) {
+        (0, _) => Accept::FirstAutopilot,
+        (s, 0) => Accept::Only { system: s, component: None },
+        (s, c) => Accept::Only { system: s, component: Some(c) },
+    };
+    let log_path = args.log.clone().unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        PathBuf::from(format!("windmpc-flight-{secs}.csv"))
+    });
+    let epoch = std::time::Instant::now();
+    let (inbox, handler) = flight::inbox_handler(4096);
+    let opts = LinkOptions {
+        url: args.connect.clone(),
+        own: (cfg.companion.system_id, cfg.companion.component_id),
+        accept,
+        signing: signing.clone(),
+    };
+    let link = Link::open(&opts, epoch, handler)?;
+    if cfg.telemetry.pitot == PitotSource::I2c {
+        start_i2c_pitot(&cfg, &model, &inbox, epoch)?;
+    }
+    let log =
+        FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
+    eprintln!(
+        "fly: {} ({}), model {}, log {}, signing {}, thrust hover {} curve {:.2}, {} Hz",
+        args.connect,
+        config_name.display(),
+        model_file.display(),
+        log_path.display(),
+        if signing.is_some() { "on" } else { "off" },
+        cfg.thrust.hover_throttle.map_or("from MPC_THR_HOVER".to_string(), |h| format!("{h:.3}")),
+        cfg.thrust.curve,
+        (1.0 / mpc_generated::generated::TS).round()
+    );
+    let handover_timeout = cfg.offboard.handover_timeout;
+    let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, pipeline, Some(log));
+    let tty = std::io::stderr().is_terminal();
+    let mut next_status = 0.0;
+    let mut ending = None;
+    let signal = stop_flag()?;
+    let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
+        if let Some(e) = r.event {
+            if matches!(
+                e,
+                Event::Stopped(_) | Event::StopUnconfirmed(_) | Event::StopCutShort(_) | Event::HandedOver(_)
+            ) {
+                ending = Some(e);
+            }
+            if tty {
+                eprintln!();
+            }
+            eprintln!("fly: t={:.2} event: {}", r.t, event_text(e, r));
+        }
+        if r.t >= next_status {
+            next_status = r.t + if tty { 0.2 } else { 1.0 };
+            let line = status_line(r, f, s);
+            if tty {
+                eprint!("\r\x1b[2K{line}");
+            } else {
+                eprintln!("{line}");
+            }
+            let _ = std::io::stderr().flush();
+        }
+    });
+    if tty {
+        eprintln!();
+    }
+    flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
+    let s = link.stats();
+    let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
+    eprintln!("fly: done: {}", summary(&flight, &s, pitot_rejects));
+    let (why, code) = match cause {
+        StopCause::Duration => (format!("--duration {} s reached", args.duration.unwrap_or(0.0)), 0),
+        StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => ("SIGINT".to_string(), 130),
+        StopCause::Signal(n) if n == signal_hook::consts::SIGTERM as usize => ("SIGTERM".to_string(), 0),
+        StopCause::Signal(n) => (format!("signal {n}"), 0),
+    };
+    let outcome = match ending {
+        Some(Event::Stopped(m)) => format!("PX4 shows {}", m.name()),
+        Some(Event::StopUnconfirmed(m)) => {
+            format!("PX4 did not show {} within {handover_timeout} s (its offboard-loss failsafe takes over)", m.name())
+        }
+        Some(Event::StopCutShort(m)) => format!(
+            "cut short by a second signal before PX4 showed {} (its offboard-loss failsafe takes over if the request was lost)",
+            m.name()
+        ),
+        Some(Event::HandedOver(m)) => format!("already handed over to PX4 {}", m.name()),
+        _ => format!("not in control ({})", flight.phase().name()),
+    };
+    eprintln!("fly: stopped: {why}; {outcome}; log {} closed; exit {code}", log_path.display());
+    Ok(ExitCode::from(code))
+}
+
+fn event_text(e: Event, r: &TickReport) -> String {
+    match e {
+        Event::AutopilotFound => "autopilot found".into(),
+        Event::AutopilotLost => "autopilot lost (no heartbeat): setpoints stopped".into(),
+        Event::OffboardEntered => format!(
+            "offboard entered; reference NED ({:.2}, {:.2}, {:.2}) m, heading {:.3} rad",
+            r.xref[0], r.xref[1], r.xref[2], r.xref[8]
+        ),
+        Event::PilotTookOver(m) => format!("pilot took over (mode {}): setpoints stopped", m.name()),
+        Event::LeftOffboardWhileLost(m) => format!(
+            "autopilot back in {} (it left OFFBOARD while the link was down): fly stays passive (restart it to fly again)",
+            m.name()
+        ),
+        Event::StopRequested(m) => format!("stopping: requested PX4 {}; setpoints go on until it shows", m.name()),
+        Event::Stopped(m) => format!("stopping: handed over to PX4 {}", m.name()),
+        Event::StopUnconfirmed(m) => format!("stopping: PX4 did not show {}: setpoints stopped", m.name()),
+        Event::StopCutShort(m) => {
+            format!("stopping: cut short by a second signal before PX4 showed {}: setpoints stopped", m.name())
+        }
+        Event::HandedOver(m) => {
+            format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
+        }
+        Event::HoverThrottle(h, true) => format!("hover throttle {h:.3} (the autopilot's MPC_THR_HOVER)"),
+        Event::HoverThrottle(h, false) => {
+            format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
+        }
+        Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
+    }
+}
+
+/// The one-line live status.
+pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
+    let pos = r.state.map_or("no state".to_string(), |st| {
+        let e = [st.x[0] - r.xref[0], st.x[1] - r.xref[1], st.x[2] - r.xref[2]];
+        format!(
+            "pos ({:.2},{:.2},{:.2}) err {:.2} m age {:.0} ms",
+            st.x[0],
+            st.x[1],
+            st.x[2],
+            (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt(),
+            (r.t - st.t) * 1e3
+        )
+    });
+    let sp = r.setpoint.map_or("-".to_string(), |sp| {
+        format!("thr {:.3} rates ({:.2},{:.2},{:.2})", sp.thrust, sp.rates[0], sp.rates[1], sp.rates[2])
+    });
+    format!(
+        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} fb {} | drop other {} unsigned {} badsig {}",
+        r.t,
+        r.mode.map_or("-", |m| m.name()),
+        if r.armed { "armed" } else { "disarmed" },
+        r.phase.name(),
+        r.preview_w0,
+        preview_name(r.preview),
+        r.tau,
+        r.solve_us,
+        r.prepare_us,
+        f.stats.setpoints_sent,
+        f.stats.deadline_misses,
+        f.stats.fallback_ticks,
+        s.other_system,
+        s.unsigned,
+        s.bad_signature
+    )
+}
+
+fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
+    let st = &f.stats;
+    format!(
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
+        st.ticks,
+        st.setpoints_sent,
+        st.in_control_ticks,
+        st.solver_failures,
+        st.stale_ticks,
+        st.fallback_ticks,
+        st.handovers,
+        st.degraded_preview_ticks,
+        st.deadline_misses,
+        st.late_ticks,
+        st.rejected_acks,
+        pitot_rejects,
+        s.frames,
+        s.accepted,
+        s.other_system,
+        s.before_autopilot,
+        s.unsigned,
+        s.bad_signature,
+        s.unparsable,
+        s.io_errors,
+        s.connections,
+        s.sent
+    )
+}
+
+/// Reads the DLVR on the companion's I2C bus on its own thread at `telemetry.pitot_rate_hz`
+/// and queues the readings where SCALED_PRESSURE would go (stamped with our clock at the read).
+#[cfg(feature = "i2c")]
+fn start_i2c_pitot(
+    cfg: &FlyConfig,
+    model: &windmpc_model::Model,
+    inbox: &std::sync::Arc<std::sync::Mutex<windmpc_runtime::mavlink::inbox::Inbox>>,
+    epoch: std::time::Instant,
+) -> anyhow::Result<()> {
+    let dlvr = windmpc_runtime::wind::dlvr::Dlvr::new(model.pitot.full_scale);
+    let rate = cfg.telemetry.pitot_rate_hz;
+    let source = windmpc_runtime::wind::source::open_linux_i2c(&cfg.telemetry.i2c_bus, dlvr, rate)
+        .with_context(|| format!("I2C pitot on {}", cfg.telemetry.i2c_bus.display()))?;
+    flight::spawn_pitot_reader(source, rate, inbox, epoch)?;
+    Ok(())
+}
+
+#[cfg(not(feature = "i2c"))]
+fn start_i2c_pitot(
+    _cfg: &FlyConfig,
+    _model: &windmpc_model::Model,
+    _inbox: &std::sync::Arc<std::sync::Mutex<windmpc_runtime::mavlink::inbox::Inbox>>,
+    _epoch: std::time::Instant,
+) -> anyhow::Result<()> {
+    anyhow::bail!("`telemetry.pitot` = \"i2c\": this build has no I2C support (build with --features i2c)")
+}

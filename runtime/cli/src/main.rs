@@ -1,0 +1,68 @@
+//! `windmpc`: onboard wind-preview MPC for multirotors.
+//!
+//! The binary's subcommands over the crates below it: `fly`, `solve`, `pitot` (the onboard crate,
+//! `windmpc-runtime`), `bench` (`windmpc-baselines`), and with the default feature `simulator`
+//! `sim` and `sitl` (`windmpc-sim`). One module a subcommand: its argument type and what it
+//! prints or writes.
+use clap::{Parser, Subcommand};
+
+mod bench;
+mod fly;
+mod pitot;
+#[cfg(feature = "simulator")]
+mod sim;
+#[cfg(feature = "simulator")]
+mod sitl;
+mod solve;
+
+#[derive(Parser)]
+#[command(
+    name = "windmpc",
+    version,
+    about = "Onboard wind-preview MPC for multirotors (pitot-static preview, generated SQP-RTI solver)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// One OCP solve from a JSON case (x0, wind, optional xref and mode); JSON result on stdout.
+    Solve(solve::SolveArgs),
+    /// The paper's experiments on the simulator (hover, gust, booms, sweep, rates, outdoor): tables, plots, reports.
+    #[cfg(feature = "simulator")]
+    Sim(sim::SimArgs),
+    /// Benchmark the generated solver against the generic reference, side by side.
+    Bench(bench::BenchArgs),
+    /// Replay a recorded pitot log through the wind pipeline (CSV out: t, v_raw, v_filtered, tau).
+    Pitot(pitot::PitotArgs),
+    /// Fly PX4 in offboard mode with the wind-preview MPC (MAVLink: body rates + thrust).
+    Fly(fly::FlyArgs),
+    /// The simulated vehicle as a PX4-SITL-like MAVLink vehicle (flies with `windmpc fly`).
+    #[cfg(feature = "simulator")]
+    Sitl(sitl::SitlArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let done = |r: anyhow::Result<()>| r.map(|()| std::process::ExitCode::SUCCESS);
+    let result = match &cli.command {
+        Command::Solve(a) => done(solve::run(a)),
+        #[cfg(feature = "simulator")]
+        Command::Sim(a) => done(sim::run(a)),
+        Command::Bench(a) => done(bench::run(a)),
+        Command::Pitot(a) => done(pitot::run(a)),
+        // 0, or 130 after SIGINT (see `windmpc fly --help`).
+        Command::Fly(a) => fly::run(a),
+        #[cfg(feature = "simulator")]
+        Command::Sitl(a) => done(sitl::run(a)),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("windmpc: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,111 @@
+//! Interop: `windmpc fly` against a PX4 autopilot played by pymavlink (not our MAVLink code),
+//! over UDP loopback (`tests/interop/px4_autopilot.py`).
+//!
+//! Checked from the autopilot's side: every frame decodes with a valid CRC; fly heartbeats as an
+//! onboard controller; it asks for telemetry with SET_MESSAGE_INTERVAL; setpoints are
+//! SET_ATTITUDE_TARGET with type_mask 128 (rates + thrust), finite rates within the model's
+//! bounds, thrust in [0, 1], addressed to the autopilot; the offboard sequence is PX4's (setpoints
+//! for more than a second, then DO_SET_MODE with param1 = 1, param2 = 6; no arming by default);
+//! and a position offset makes the vehicle command the rates that push it back (north -> nose up,
+//! east -> roll left, down -> more thrust). Skipped, loudly, when python3 or pymavlink is missing
+//! outside CI; in CI (`CI` set) a missing pymavlink fails the test.
+use std::process::{Command, Stdio};
+
+// Each test crate uses a part of the shared harness.
+#[allow(dead_code)]
+mod support;
+use support::{Proc, fly, scratch};
+
+fn pymavlink_available() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import pymavlink"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(std::env::var_os("CI").is_none(), "CI must have python3 with pymavlink (.ci/run installs it)");
+        eprintln!(
+            "\n!!!!! SKIPPED: python3 with pymavlink not found; `pip install pymavlink` to run the interop test !!!!!\n"
+        );
+    }
+    ok
+}
+
+fn script() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/interop/px4_autopilot.py")
+}
+
+#[test]
+fn fly_speaks_px4_offboard_to_pymavlink() {
+    if !pymavlink_available() {
+        return;
+    }
+    let port = 24541;
+    let dir = scratch("pymavlink");
+    let log = dir.join("flight.csv");
+    let fly = fly(port, 13.0, &log, None);
+    let autopilot = Proc::spawn(
+        "autopilot script",
+        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "12"]),
+    );
+    let (status, out, err) = autopilot.output();
+    assert!(status.success(), "autopilot script failed: {err}");
+    let fly_err = fly.finish();
+    let rep: serde_json::Value = serde_json::from_str(&out).expect("JSON report");
+    eprintln!("report: {rep}");
+
+    assert_eq!(rep["bad_frames"], 0, "frames pymavlink could not decode (CRC)");
+    assert!(rep["fly_heartbeats"].as_u64().unwrap() >= 10, "about 1 Hz heartbeat over 12 s");
+    assert!(rep["fly_heartbeat_types"].as_array().unwrap().iter().all(|t| t == 18), "MAV_TYPE_ONBOARD_CONTROLLER");
+    let requested: Vec<u64> =
+        rep["interval_requests"].as_array().unwrap().iter().map(|r| r[0].as_f64().unwrap() as u64).collect();
+    for id in [32, 31, 29] {
+        assert!(requested.contains(&id), "SET_MESSAGE_INTERVAL for message {id}: {requested:?}");
+    }
+    assert!(rep["param_requests"].as_array().unwrap().iter().any(|p| p == "MPC_THR_HOVER"), "reads the hover throttle");
+    assert_eq!(rep["type_masks"], serde_json::json!([128]));
+    assert_eq!(rep["targets"], serde_json::json!([[1, 1]]));
+    assert_eq!(rep["rates_finite"], true);
+    let (tmin, tmax) = (rep["thrust_min"].as_f64().unwrap(), rep["thrust_max"].as_f64().unwrap());
+    assert!((0.0..=1.0).contains(&tmin) && (0.0..=1.0).contains(&tmax), "thrust {tmin}..{tmax}");
+    let rate_max = mpc_generated::generated::BODY_RATE_MAX.iter().copied().fold(0.0, f64::max);
+    assert!(rep["max_abs_rate"].as_f64().unwrap() <= rate_max + 1e-6, "rates within the model's bounds");
+    // Setpoints at the model's control rate (30 Hz on s500), within 15 % (the script stamps
+    // receive times; a count, not a timing claim).
+    let rate = rep["setpoint_rate_hz"].as_f64().unwrap();
+    let control_rate = 1.0 / mpc_generated::generated::TS;
+    assert!((rate - control_rate).abs() < 0.15 * control_rate, "setpoint rate {rate} Hz, model {control_rate} Hz");
+
+    // PX4's order: stream, then DO_SET_MODE(1, 6); the first request came after > 1 s of setpoints.
+    let modes = rep["set_mode"].as_array().unwrap();
+    assert!(!modes.is_empty(), "no DO_SET_MODE");
+    let first = &modes[0];
+    assert_eq!((first["p1"].as_f64().unwrap() as u32) & 1, 1, "custom-mode flag in param1");
+    assert_eq!(first["p2"].as_f64().unwrap(), 6.0, "main mode number in param2, not the packed word");
+    assert_eq!(first["streamed"], true, "setpoints streamed > 1 s before the switch");
+    assert!(rep["offboard_t"].is_number(), "offboard entered");
+    assert_eq!(rep["arm_commands"], 0, "no arming unless configured");
+
+    // Offsets: 0.5 m north -> nose up (positive pitch rate), east -> roll left, down -> more thrust.
+    let w = &rep["windows"];
+    let base = &w["baseline"];
+    // The baseline window is 1 s: at least 80 % of the model's setpoints in it (a mean of them).
+    let n = base["n"].as_u64().unwrap();
+    assert!(n as f64 >= 0.8 * control_rate, "{n} setpoints in the 1 s baseline window, model {control_rate} Hz");
+    assert!((base["thrust"].as_f64().unwrap() - 0.5).abs() < 0.02, "hover throttle at the reference: {base}");
+    assert!(base["pitch_rate"].as_f64().unwrap().abs() < 0.05 && base["roll_rate"].as_f64().unwrap().abs() < 0.05);
+    let north = w["north"]["pitch_rate"].as_f64().unwrap();
+    let east = w["east"]["roll_rate"].as_f64().unwrap();
+    let down = w["down"]["thrust"].as_f64().unwrap();
+    assert!(north > 0.1, "north offset -> pitch up to push back south, got {north} rad/s");
+    assert!(east < -0.1, "east offset -> roll left to push back west, got {east} rad/s");
+    assert!(down > base["thrust"].as_f64().unwrap() + 0.02, "down offset -> more thrust, got {down}");
+
+    // fly's own log: time first, and it reached offboard.
+    let csv = std::fs::read_to_string(&log).unwrap();
+    assert!(csv.starts_with("t,phase,"));
+    assert!(csv.lines().any(|l| l.split(',').nth(1) == Some("offboard")));
+    assert!(fly_err.contains("offboard entered"), "{fly_err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,654 @@
+//! End to end over UDP loopback: `windmpc sitl` (the simulator's vehicle as a PX4-like MAVLink
+//! vehicle) and `windmpc fly`, as two processes, in real time.
+//!
+//! - the fan-gust hover: >= 20 s in OFFBOARD, x RMSE within 25 % of the in-process closed loop
+//!   (`sim::closed_loop::run`, `aware`, the same seed and field);
+//! - offboard loss: killing `fly` makes the vehicle fail safe to hold; a new `fly` resumes;
+//! - pilot takeover: a ground station switches the vehicle to POSCTL; `fly` stops (at most the
+//!   setpoints of one period in flight reach the vehicle after the switch) and logs it;
+//! - Ctrl-C: SIGINT to `fly` in offboard makes it request hold (no failsafe), stream until the
+//!   vehicle shows it, close a complete log and exit 130 (SIGTERM: 0); against an autopilot that
+//!   never answers the request, a second SIGINT stops the setpoints at once;
+//! - TCP: the vehicle listens, `fly` connects, flies offboard and stops in hold; through a relay
+//!   that goes down for 4.5 s, `fly` hands over, reconnects, and leaves the vehicle in hold;
+//! - strangers: another system id claiming POSCTL, random bytes, truncated frames and wrong CRCs
+//!   sent to `fly`'s port change nothing; with signing on, unsigned frames that claim to be the
+//!   autopilot are dropped and counted.
+//!
+//! Every test uses its own ports, so they run in parallel. Figures are counts and positions,
+//! never wall-clock timings.
+#![cfg(feature = "simulator")]
+
+use mavlink::dialects::common::{
+    ATTITUDE_QUATERNION_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
+    MavMessage, MavModeFlag, MavState, MavType,
+};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader};
+use mpc_generated::generated::TS;
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+mod support;
+use support::{BIN, Proc, fly, fly_on, scratch};
+
+/// `windmpc sitl` sending to fly's UDP `port`, writing its JSON report into `dir`.
+struct Sitl {
+    proc: Proc,
+    report: PathBuf,
+}
+
+impl Sitl {
+    /// Starts it and gives it 300 ms to open its link before fly starts.
+    fn start(port: u16, args: &[&str], dir: &Path) -> Sitl {
+        Sitl::start_on(&format!("udpout:127.0.0.1:{port}"), args, dir)
+    }
+
+    /// The same, on the link `url`.
+    fn start_on(url: &str, args: &[&str], dir: &Path) -> Sitl {
+        let report = dir.join("sitl.json");
+        let mut c = Command::new(BIN);
+        c.args(["sitl", "--mavlink", url]).args(args).arg("--report").arg(&report);
+        let proc = Proc::spawn("sitl", &mut c);
+        std::thread::sleep(Duration::from_millis(300));
+        Sitl { proc, report }
+    }
+
+    /// Waits for it to end (asserting success): its output and its report.
+    fn finish(self) -> (String, serde_json::Value) {
+        let out = self.proc.finish();
+        let report = serde_json::from_str(&std::fs::read_to_string(&self.report).unwrap()).unwrap();
+        (out, report)
+    }
+}
+
+fn frame(sys: u8, comp: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message(MavHeader { system_id: u32::from(sys), component_id: comp, sequence: 0 }, msg);
+    raw.raw_bytes().to_vec()
+}
+
+fn heartbeat(custom_mode: u32) -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: MavModeFlag::from_bits_truncate(1 | 128),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// Rows of fly's CSV log as (phase, sent).
+fn log_rows(log: &Path) -> Vec<(String, bool)> {
+    std::fs::read_to_string(log)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[1].to_string(), c[18] == "1")
+        })
+        .collect()
+}
+
+/// fly's log as its phases, each run of equal phases once.
+fn phase_runs(log: &Path) -> Vec<String> {
+    let mut runs: Vec<String> = Vec::new();
+    for (phase, _) in log_rows(log) {
+        if runs.last() != Some(&phase) {
+            runs.push(phase);
+        }
+    }
+    runs
+}
+
+/// A ground station (system 255) sends the sitl's `--gcs` port a COMMAND_LONG for the vehicle.
+fn gcs_command(gcs: u16, command: MavCmd, param1: f32, param2: f32) {
+    let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1,
+        param2,
+        command,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    let gs = UdpSocket::bind("127.0.0.1:0").unwrap();
+    gs.send_to(&frame(255, 190, &cmd), ("127.0.0.1", gcs)).unwrap();
+}
+
+/// The vehicle entered OFFBOARD once, on fly's request, and left it for hold on fly's request:
+/// no failsafe, no takeover.
+fn assert_offboard_by_command_then_hold_by_command(r: &serde_json::Value, context: &str) {
+    let expected: Vec<(String, String, String)> = vec![
+        ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+        ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into()),
+    ];
+    assert_eq!(mode_events(r), expected, "{context}");
+    assert_eq!(r["failsafes"], 0, "{context}");
+}
+
+/// fly's log ends in offboard, then the deliberate stop: hold requested (`stopping`), then the
+/// hand-over.
+fn assert_log_ends_in_a_deliberate_stop(log: &Path) {
+    let runs = phase_runs(log);
+    assert!(runs.ends_with(&["offboard".into(), "stopping".into(), "handed_over".into()]), "{runs:?}");
+}
+
+fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
+    r["mode_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (e["from"].as_str().unwrap().into(), e["to"].as_str().unwrap().into(), e["reason"].as_str().unwrap().into())
+        })
+        .collect()
+}
+
+#[test]
+fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
+    use windmpc_sim::closed_loop::{ControllerKind, RunConfig, Site, run};
+    use windmpc_sim::experiments::fields::{FieldSpec, build};
+    use windmpc_sim::wind_field::FanSetting;
+    let (port, seed) = (24610u16, 3u64);
+    let dir = scratch("fan");
+    let (log, cfg) = (dir.join("fly.csv"), dir.join("fly.toml"));
+    // The in-process experiments fly the indoor pitot profile.
+    std::fs::write(&cfg, "[telemetry]\npitot_profile = \"indoor\"\n").unwrap();
+    let (from, window) = (2.0, 20.0);
+    let s = Sitl::start(
+        port,
+        &[
+            "--wind",
+            "fan:high",
+            "--seed",
+            &seed.to_string(),
+            "--duration",
+            "27",
+            "--eval-from",
+            "2",
+            "--eval-for",
+            "20",
+        ],
+        &dir,
+    );
+    let f = fly(port, 26.0, &log, Some(&cfg));
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
+    eprintln!("{sitl_out}\n{}", fly_out.lines().last().unwrap_or(""));
+
+    assert_eq!(mode_events(&r)[0], ("POSCTL".into(), "OFFBOARD".into(), "command".into()), "{sitl_out}");
+    assert_eq!(r["failsafes"], 0);
+    assert_eq!(r["lost"], false);
+    // >= 20 s of hover evaluated, one sample per control period.
+    let samples = r["eval_samples"].as_u64().unwrap();
+    assert!(samples as f64 >= 0.98 * window / TS, "{samples} samples");
+
+    let model = windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
+    let field = build(&FieldSpec::FanSetting { fan: FanSetting::High, seed, duration: 100.0 }).unwrap();
+    let mut rc =
+        RunConfig::new(ControllerKind::Aware, windmpc_sim::BoomConfig::from_model(&model), window, seed, Site::Indoor);
+    rc.settle = from;
+    let in_process = run(&model, &*field.field, &rc).unwrap();
+    let (e2e_x, sim_x) = (r["rmse"][0].as_f64().unwrap(), in_process.rmse[0]);
+    eprintln!("x RMSE: over MAVLink {e2e_x:.4} m, in process {sim_x:.4} m (ratio {:.3})", e2e_x / sim_x);
+    assert!(in_process.lost.is_none());
+    assert!((e2e_x / sim_x - 1.0).abs() <= 0.25, "x RMSE over MAVLink {e2e_x} m vs in process {sim_x} m");
+    // Setpoints stream at the model's rate while in offboard (a count over the run).
+    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz, model {} Hz", 1.0 / TS);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
+    let port = 24620u16;
+    let dir = scratch("loss");
+    let (log1, log2) = (dir.join("fly1.csv"), dir.join("fly2.csv"));
+    let s = Sitl::start(port, &["--duration", "19"], &dir);
+    let f1 = fly(port, 60.0, &log1, None);
+    std::thread::sleep(Duration::from_secs(6));
+    f1.kill();
+    std::thread::sleep(Duration::from_secs(3));
+    let f2 = fly(port, 8.0, &log2, None);
+    let fly2 = f2.finish();
+    let (sitl_out, r) = s.finish();
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "failsafe: offboard setpoints lost".into()),
+            ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()),
+            // The second fly ran out of --duration and handed over politely.
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into()),
+        ],
+        "{sitl_out}"
+    );
+    assert_eq!(r["failsafes"], 1);
+    assert_eq!(r["offboard_entries"], 2);
+    assert!(fly2.contains("offboard entered"), "{fly2}");
+    assert!(fly2.contains("stopping: handed over to PX4 AUTO.LOITER"), "{fly2}");
+    // The second fly held the vehicle in offboard until it stopped.
+    let rows = log_rows(&log2);
+    assert!(rows.iter().filter(|(p, sent)| p == "offboard" && *sent).count() > 100);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn pilot_takeover_stops_the_setpoints_within_one_period() {
+    let (port, gcs) = (24630u16, 24631u16);
+    let dir = scratch("takeover");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "10", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
+    let f = fly(port, 9.0, &log, None);
+    std::thread::sleep(Duration::from_secs(6));
+    // The pilot's ground station: DO_SET_MODE POSCTL (param1 custom flag, param2 main mode 3).
+    gcs_command(gcs, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 3.0);
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
+    let events = r["mode_events"].as_array().unwrap();
+    assert_eq!(events.len(), 2, "{sitl_out}");
+    assert_eq!((events[1]["from"].as_str(), events[1]["to"].as_str()), (Some("OFFBOARD"), Some("POSCTL")));
+    // After the heartbeat that announced POSCTL, at most what one period had in flight arrives.
+    let after = events[1]["setpoints_after"].as_u64().unwrap();
+    assert!(after <= 2, "{after} setpoints after the takeover");
+    assert!(fly_out.contains("pilot took over (mode POSCTL)"), "{fly_out}");
+    let rows = log_rows(&log);
+    let first = rows.iter().position(|(p, _)| p == "pilot_took_over").expect("takeover logged");
+    assert!(rows[first..].iter().all(|(_, sent)| !sent), "no setpoint after the takeover was seen");
+    assert!(rows[..first].iter().any(|(p, sent)| p == "offboard" && *sent));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Sends, until `stop`, to fly's port: another system claiming POSCTL and an absurd position,
+/// unsigned frames from the autopilot's own ids (when `spoof_autopilot`), random bytes,
+/// truncated frames and frames with a wrong CRC.
+fn stranger(port: u16, seconds: f64, spoof_autopilot: bool) -> std::thread::JoinHandle<u64> {
+    std::thread::spawn(move || {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let posctl = heartbeat(3 << 16);
+        let far =
+            MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA { time_boot_ms: 1, x: 50.0, ..Default::default() });
+        let start = Instant::now();
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut sent = 0u64;
+        while start.elapsed().as_secs_f64() < seconds {
+            let mut datagrams = vec![frame(42, 1, &posctl), frame(42, 1, &far)];
+            if spoof_autopilot {
+                datagrams.push(frame(1, 1, &posctl));
+                datagrams.push(frame(1, 1, &far));
+            }
+            let good = frame(1, 1, &posctl);
+            datagrams.push(good[..good.len() / 2].to_vec());
+            let mut bad = good.clone();
+            let n = bad.len();
+            bad[n - 2] ^= 0x5a;
+            datagrams.push(bad);
+            let random: Vec<u8> = (0..(x % 280) as usize)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    if x.is_multiple_of(7) { 0xfd } else { x as u8 }
+                })
+                .collect();
+            datagrams.push(random);
+            for d in &datagrams {
+                let _ = sock.send_to(d, ("127.0.0.1", port));
+                sent += 1;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        sent
+    })
+}
+
+/// A counter from fly's closing line (`fly: done: ... key N ...`).
+fn summary_count(fly_out: &str, key: &str) -> u64 {
+    let line = fly_out.lines().find(|l| l.starts_with("fly: done")).expect("summary line");
+    let tail = &line[line.find(&format!(" {key} ")).expect(key) + key.len() + 2..];
+    tail.split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn strangers_and_garbage_change_nothing() {
+    let port = 24640u16;
+    let dir = scratch("strangers");
+    let log = dir.join("fly.csv");
+    // The sitl outlives fly by 4 s: fly's start, its 11 s and the hand-over at its end must fit
+    // in it on a loaded machine.
+    let s = Sitl::start(port, &["--duration", "15"], &dir);
+    let f = fly(port, 11.0, &log, None);
+    std::thread::sleep(Duration::from_secs(4));
+    let noise = stranger(port, 5.0, false);
+    let fly_out = f.finish();
+    let sent = noise.join().unwrap();
+    let (sitl_out, r) = s.finish();
+    assert!(sent > 1000);
+    // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
+    assert!(summary_count(&fly_out, "other_system") > 200, "{fly_out}");
+    assert!(!fly_out.contains("pilot took over"), "{fly_out}");
+    // In offboard until the end, then the deliberate stop: hold requested, then seen.
+    assert_log_ends_in_a_deliberate_stop(&log);
+    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate * TS - 1.0).abs() < 0.1, "setpoints kept flowing to the vehicle: {rate} Hz");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
+    let port = 24650u16;
+    let dir = scratch("signing");
+    let (log, key, cfg) = (dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
+    std::fs::write(&key, "8f2b9c6d0e1a4b3c5d7e9f0a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e\n").unwrap();
+    std::fs::write(&cfg, format!("[signing]\nkey_file = \"{}\"\n", key.display())).unwrap();
+    let s = Sitl::start(port, &["--duration", "15", "--signing-key", key.to_str().unwrap()], &dir);
+    let f = fly(port, 11.0, &log, Some(&cfg));
+    std::thread::sleep(Duration::from_secs(4));
+    let noise = stranger(port, 5.0, true);
+    let fly_out = f.finish();
+    noise.join().unwrap();
+    let (sitl_out, r) = s.finish();
+    // Signed traffic flew the vehicle; the spoofed unsigned POSCTL heartbeats did nothing.
+    assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
+    // Entered once, left only when fly stopped and handed over (no takeover, no failsafe).
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
+    assert!(summary_count(&fly_out, "unsigned") > 200, "{fly_out}");
+    assert!(!fly_out.contains("pilot took over"), "{fly_out}");
+    // In offboard until the end, then the deliberate stop: hold requested, then seen.
+    assert_log_ends_in_a_deliberate_stop(&log);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
+    let (port, gcs) = (24660u16, 24661u16);
+    let dir = scratch("stale");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "11", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
+    let f = fly(port, 10.0, &log, None);
+    std::thread::sleep(Duration::from_secs(7));
+    // A ground station switches the state streams off: fly's estimate goes stale.
+    for id in [32.0, 31.0, 331.0] {
+        gcs_command(gcs, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, id, -1.0);
+    }
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
+    // fly handed over by command before PX4's offboard-loss timeout (no failsafe).
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
+    assert!(fly_out.contains("handed over to PX4 AUTO.LOITER"), "{fly_out}");
+    assert!(!fly_out.contains("stopping: handed over"), "{fly_out}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    fn status<'a>(r: &[&'a str]) -> &'a str {
+        r[r.len() - 3]
+    }
+    // Stale ticks flew the shifted solution (sent, fallback counter rising) before the hand-over.
+    let stale_sent = rows.iter().filter(|r| status(r) == "stale_state" && r[18] == "1").count();
+    assert!((5..=10).contains(&stale_sent), "{stale_sent} shifted setpoints sent on a stale state");
+    let first = rows.iter().position(|r| r[1] == "handed_over").expect("hand-over logged");
+    assert!(rows[first..].iter().all(|r| r[18] == "0"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn over_tcp_fly_connects_to_the_vehicle_flies_offboard_and_stops_in_hold() {
+    // PX4 (here the sitl) listens on TCP, as mavlink-router and PX4's TCP port do; fly connects.
+    let url = format!("127.0.0.1:{}", 24690u16);
+    let dir = scratch("tcp");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start_on(&format!("tcpin:{url}"), &["--duration", "13"], &dir);
+    let fly_out = fly_on(&format!("tcpout:{url}"), 9.0, &log, None).finish();
+    let (sitl_out, r) = s.finish();
+    assert_offboard_by_command_then_hold_by_command(&r, &format!("{sitl_out}\n{fly_out}"));
+    assert_eq!((summary_count(&fly_out, "connections"), summary_count(&fly_out, "io_errors")), (1, 0), "{fly_out}");
+    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
+    assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz over TCP, model {} Hz", 1.0 / TS);
+    assert_log_ends_in_a_deliberate_stop(&log);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
+    deliberate_stop(24670, libc::SIGINT, "SIGINT", 130);
+}
+
+#[test]
+fn sigterm_stops_the_same_way_and_exits_0() {
+    deliberate_stop(24680, libc::SIGTERM, "SIGTERM", 0);
+}
+
+/// Sends `signal` to a fly in offboard: it requests hold, streams setpoints until PX4 shows it,
+/// closes a complete log and exits with `code`.
+fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
+    let dir = scratch(&name.to_lowercase());
+    let log = dir.join("fly.csv");
+    let s = Sitl::start(port, &["--duration", "12"], &dir);
+    // Longer than the sitl runs: only the signal ends this fly.
+    let f = fly(port, 60.0, &log, None);
+    // The log is flushed on every event, so offboard entry shows in the file.
+    let entered = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "fly did not reach offboard");
+    std::thread::sleep(Duration::from_secs(2));
+    f.signal(signal);
+    let (status, _, fly_err) = f.output();
+    let (sitl_out, r) = s.finish();
+    assert_eq!(status.code(), Some(code), "fly after {name}:\n{fly_err}");
+    // The vehicle was asked for hold (a command, not the offboard-loss failsafe).
+    assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
+    // Setpoints stopped once the hold showed: at most what one period had in flight.
+    let after = r["mode_events"][1]["setpoints_after"].as_u64().unwrap();
+    assert!(after <= 2, "{after} setpoints after the hold");
+    assert!(fly_err.contains("stopping: handed over to PX4 AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains(&format!("fly: stopped: {name}; PX4 shows AUTO.LOITER")), "{fly_err}");
+    // The log is complete: every row has the header's columns, the last one included, and it
+    // ends on the hand-over after setpoints kept flowing while stopping.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let columns = windmpc_runtime::mavlink::flight_log::HEADER.split(',').count();
+    assert!(text.ends_with('\n'));
+    assert!(text.lines().all(|l| l.split(',').count() == columns));
+    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    assert!(last[0].parse::<f64>().is_ok_and(|t| t > 2.0), "{last:?}");
+    assert_eq!(last[1], "handed_over", "{last:?}");
+    assert!(matches!(last[columns - 1], "0" | "1"), "{last:?}");
+    assert_log_ends_in_a_deliberate_stop(&log);
+    let rows = log_rows(&log);
+    let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
+    assert_eq!(rows[last_sent].0, "stopping", "the last setpoint went out while stopping");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Plays an autopilot already in OFFBOARD and armed that never answers a command: every period a
+/// heartbeat, the position and the attitude of a vehicle hovering still, until `stop`; counts
+/// the DO_SET_MODE requests it gets in `set_mode`.
+fn deaf_autopilot(port: u16, stop: Arc<AtomicBool>, set_mode: Arc<AtomicU64>) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sock.set_nonblocking(true).unwrap();
+        let start = Instant::now();
+        let mut buf = [0u8; 2048];
+        while !stop.load(Ordering::Relaxed) {
+            let time_boot_ms = start.elapsed().as_millis() as u32 + 1000;
+            let pos = LOCAL_POSITION_NED_DATA { time_boot_ms, z: -1.0, ..Default::default() };
+            let att = ATTITUDE_QUATERNION_DATA { time_boot_ms, q1: 1.0, ..Default::default() };
+            for m in [heartbeat(6 << 16), MavMessage::LOCAL_POSITION_NED(pos), MavMessage::ATTITUDE_QUATERNION(att)] {
+                let _ = sock.send_to(&frame(1, 1, &m), ("127.0.0.1", port));
+            }
+            while let Ok(n) = sock.recv(&mut buf) {
+                let mut r = mavlink::MavlinkReader::new(&buf[..n]);
+                while let Ok((_, m)) = r.read_any_message::<MavMessage>() {
+                    if let MavMessage::COMMAND_LONG(c) = m {
+                        set_mode.fetch_add(u64::from(c.command == MavCmd::MAV_CMD_DO_SET_MODE), Ordering::Relaxed);
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_secs_f64(TS));
+        }
+    })
+}
+
+#[test]
+fn a_second_sigint_cuts_a_stop_the_autopilot_never_answers_short() {
+    let port = 24700u16;
+    let dir = scratch("second-sigint");
+    let (log, cfg) = (dir.join("fly.csv"), dir.join("fly.toml"));
+    // Without the second signal this stop would stream for a minute.
+    std::fs::write(&cfg, "[thrust]\nhover_throttle = 0.5\n[offboard]\nhandover_timeout = 60.0\n").unwrap();
+    let (stop, requests) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
+    let px4 = deaf_autopilot(port, stop.clone(), requests.clone());
+    let f = fly(port, 120.0, &log, Some(&cfg));
+    let entered = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "fly did not take the vehicle already in offboard");
+    std::thread::sleep(Duration::from_secs(1));
+    f.signal(libc::SIGINT);
+    // The second signal once the autopilot got the hold request (fly is stopping).
+    let requested = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(20));
+        requests.load(Ordering::Relaxed) >= 1
+    });
+    assert!(requested, "no DO_SET_MODE after SIGINT");
+    std::thread::sleep(Duration::from_millis(200));
+    f.signal(libc::SIGINT);
+    let (status, _, fly_err) = f.output();
+    stop.store(true, Ordering::Relaxed);
+    px4.join().unwrap();
+    assert_eq!(status.code(), Some(130), "{fly_err}");
+    assert!(fly_err.contains("stopping: requested PX4 AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains("stopping: cut short by a second signal before PX4 showed AUTO.LOITER"), "{fly_err}");
+    assert!(fly_err.contains("fly: stopped: SIGINT; cut short by a second signal"), "{fly_err}");
+    // Streamed while stopping, then nothing: the last row is the hand-over, no setpoint in it.
+    assert_log_ends_in_a_deliberate_stop(&log);
+    let rows = log_rows(&log);
+    let last_sent = rows.iter().rposition(|(_, sent)| *sent).unwrap();
+    assert_eq!(rows[last_sent].0, "stopping");
+    assert!(rows[last_sent + 1..].iter().all(|(p, _)| p == "handed_over"), "{:?}", &rows[last_sent..]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A TCP relay from `listen` to `upstream`, one client at a time, that can be cut: while cut it
+/// closes both connections and listens nowhere (connections are refused), as a link that went
+/// down. Each byte is copied as it comes.
+struct Relay {
+    cut: Arc<AtomicBool>,
+    done: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Relay {
+    fn start(listen: u16, upstream: u16) -> Relay {
+        use std::io::{Read, Write};
+        use std::net::{Shutdown, TcpListener, TcpStream};
+        let (cut, done) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicBool::new(false)));
+        let (c, d) = (cut.clone(), done.clone());
+        let thread = std::thread::spawn(move || {
+            while !d.load(Ordering::Relaxed) {
+                if c.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(20));
+                    continue;
+                }
+                let listener = TcpListener::bind(("127.0.0.1", listen)).unwrap();
+                listener.set_nonblocking(true).unwrap();
+                let client = loop {
+                    match listener.accept() {
+                        Ok((s, _)) => break Some(s),
+                        Err(_) if !d.load(Ordering::Relaxed) => std::thread::sleep(Duration::from_millis(10)),
+                        Err(_) => break None,
+                    }
+                };
+                drop(listener);
+                let Some(client) = client else { return };
+                client.set_nonblocking(false).unwrap();
+                let server = TcpStream::connect(("127.0.0.1", upstream)).unwrap();
+                let pump = |mut from: TcpStream, mut to: TcpStream| {
+                    std::thread::spawn(move || {
+                        let mut buf = [0u8; 4096];
+                        while let Ok(n @ 1..) = from.read(&mut buf) {
+                            if to.write_all(&buf[..n]).is_err() {
+                                break;
+                            }
+                        }
+                    })
+                };
+                let up = pump(client.try_clone().unwrap(), server.try_clone().unwrap());
+                let down = pump(server.try_clone().unwrap(), client.try_clone().unwrap());
+                while !c.load(Ordering::Relaxed) && !d.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                for s in [&client, &server] {
+                    let _ = s.shutdown(Shutdown::Both);
+                }
+                let _ = (up.join(), down.join());
+            }
+        });
+        Relay { cut, done, thread: Some(thread) }
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+#[test]
+fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in_hold() {
+    let (vehicle, relay_port) = (24710u16, 24711u16);
+    let dir = scratch("outage");
+    let log = dir.join("fly.csv");
+    let s = Sitl::start_on(&format!("tcpin:127.0.0.1:{vehicle}"), &["--duration", "16"], &dir);
+    let relay = Relay::start(relay_port, vehicle);
+    let f = fly_on(&format!("tcpout:127.0.0.1:{relay_port}"), 13.0, &log, None);
+    let entered = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "fly did not reach offboard over the relay");
+    std::thread::sleep(Duration::from_secs(2));
+    // The link is down for 4.5 s: longer than fly's state timeout (0.1 s) and fallback, than
+    // PX4's offboard-loss timeout (1 s) and than fly's heartbeat timeout (3 s).
+    relay.cut.store(true, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(4500));
+    relay.cut.store(false, Ordering::Relaxed);
+    let fly_out = f.finish();
+    let (sitl_out, r) = s.finish();
+    drop(relay);
+    // The vehicle failed safe to hold during the outage (fly's hold request could not reach it)
+    // and stayed there: fly, back on the link, did not switch it to OFFBOARD again.
+    assert_eq!(
+        mode_events(&r),
+        vec![
+            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("OFFBOARD".into(), "AUTO.LOITER".into(), "failsafe: offboard setpoints lost".into()),
+        ],
+        "{sitl_out}\n{fly_out}"
+    );
+    assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
+    // fly's state went stale: the shifted solution, then the hand-over (passive from then on).
+    assert!(fly_out.contains("the MPC cannot fly (solver failures or stale state): handed over"), "{fly_out}");
+    assert_eq!(fly_out.matches("offboard entered").count(), 1, "{fly_out}");
+    // The link saw the loss and connected again.
+    assert!(summary_count(&fly_out, "connections") >= 2, "{fly_out}");
+    assert!(summary_count(&fly_out, "io_errors") >= 1, "{fly_out}");
+    let rows = log_rows(&log);
+    let first = rows.iter().position(|(p, _)| p == "handed_over").expect("the hand-over logged");
+    assert!(rows[first..].iter().all(|(p, sent)| p == "handed_over" && !sent), "passive to the end");
+    // ... with fresh telemetry again after reconnecting (the state column filled).
+    let text = std::fs::read_to_string(&log).unwrap();
+    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    assert!(last[4].parse::<f64>().is_ok_and(f64::is_finite), "no state after reconnecting: {last:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

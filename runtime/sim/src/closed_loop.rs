@@ -1,0 +1,414 @@
+//! One closed-loop run: the plant under PX4's rate loop, the simulated pitot feeding the real wind
+//! pipeline, the state estimate, and one controller, in one wind field.
+//!
+//! ```text
+//! every physics step (1/1200 s):   commands due (after command_latency) -> rate setpoint
+//!                                  SimVehicle::step (rate loop every 3rd step) -> estimator.record
+//!                                  lost? |p - p_ref|_inf > LOSS_BOX or tilt > LOSS_TILT -> stop
+//! every pitot period (1/100 s):    SimPitot::sample -> Pipeline::push_frame (attitude, motion: latest estimate)
+//! every control period (Ts):       estimate -> preview (by controller) -> Controller::step -> queue
+//!   (px4: its cascade at position_control.loop_rate instead, no offboard latency)
+//! ```
+//!
+//! The controllers ([`ControllerKind`]) differ only in what they read; the plant, the field, the
+//! sensor and estimate noise (seeded from the run's seed alone: common random numbers) and
+//! every gain are the same. The MPC's mass follows the configured boom at run time
+//! ([`super::vehicle::mpc_params`]); nothing is tuned per scenario, boom or controller.
+use super::estimate::{StateEstimate, StateEstimator};
+use super::inner_loop::SimVehicle;
+use super::pitot::SimPitot;
+use super::position_control::{PoseEstimate, Px4PositionControl};
+use super::rate_control::RateSetpoint;
+use super::vehicle::{BoomConfig, mpc_params};
+use super::wind_field::WindField;
+use mpc_generated::generated::TS;
+use mpc_generated::{Bounds, N, NX};
+use std::collections::VecDeque;
+use windmpc_model::{EstimateNoise, Model};
+use windmpc_runtime::control::Controller;
+use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig};
+
+/// A run is lost when the vehicle leaves this box (m, any axis, about the reference).
+pub const LOSS_BOX: f64 = 3.0;
+/// ... or tilts beyond this (deg).
+pub const LOSS_TILT_DEG: f64 = 60.0;
+
+/// The controllers compared in every experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ControllerKind {
+    /// PX4's position mode with default gains (the baseline).
+    Px4,
+    /// The MPC with a zero preview.
+    Unaware,
+    /// The MPC with the pipeline's eq. (9) preview (the paper's system).
+    Aware,
+    /// The MPC with the wind now at the vehicle (eq. 9's `w_0`) held over the horizon.
+    Hold,
+    /// The MPC with the true future wind at the vehicle: an upper bound, not a controller.
+    Oracle,
+    /// `aware` with the pipeline's motion and filter-delay compensation on.
+    AwareComp,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 6] = [
+        ControllerKind::Px4,
+        ControllerKind::Unaware,
+        ControllerKind::Aware,
+        ControllerKind::Hold,
+        ControllerKind::Oracle,
+        ControllerKind::AwareComp,
+    ];
+
+    /// The key in every output.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Px4 => "px4",
+            ControllerKind::Unaware => "unaware",
+            ControllerKind::Aware => "aware",
+            ControllerKind::Hold => "hold",
+            ControllerKind::Oracle => "oracle",
+            ControllerKind::AwareComp => "aware+comp",
+        }
+    }
+
+    pub fn is_mpc(self) -> bool {
+        self != ControllerKind::Px4
+    }
+}
+
+impl std::fmt::Display for ControllerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        ControllerKind::ALL.into_iter().find(|c| c.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = ControllerKind::ALL.iter().map(|c| c.name()).collect();
+            format!("unknown controller `{s}` (known: {})", names.join(", "))
+        })
+    }
+}
+
+/// Where the run is flown: which state estimate and which pipeline profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Site {
+    /// The paper's simulation study (Gazebo + PX4 SITL): a clean, motion-capture-like
+    /// estimate and the model file's pipeline as written (`T_MA` = 60 s).
+    Simulation,
+    /// The indoor fan experiments: motion capture, the `indoor` pipeline profile (`T_MA` = 0.1 s).
+    Indoor,
+    /// The outdoor flight: a GPS-like estimate, the pipeline as written.
+    Outdoor,
+}
+
+impl Site {
+    pub fn estimate_noise(self, model: &Model) -> EstimateNoise {
+        match self {
+            Site::Simulation | Site::Indoor => model.simulator.estimate_indoor.clone(),
+            Site::Outdoor => model.simulator.estimate_outdoor.clone(),
+        }
+    }
+
+    /// The pipeline profile of the site (`[pitot_profiles.indoor]` indoors).
+    pub fn pitot_profile(self) -> Option<&'static str> {
+        match self {
+            Site::Indoor => Some("indoor"),
+            Site::Simulation | Site::Outdoor => None,
+        }
+    }
+}
+
+/// What one run does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    pub controller: ControllerKind,
+    pub boom: BoomConfig,
+    /// s simulated before the evaluation window (start-up, pipeline warm-up).
+    pub settle: f64,
+    /// s of the evaluation window.
+    pub duration: f64,
+    /// Seeds the sensor and estimate noise (the same for every controller of a run).
+    pub seed: u64,
+    pub site: Site,
+    /// Pitot profile override (`None`: the site's).
+    pub pitot_profile: Option<String>,
+    /// rad/s, a tighter bound on the MPC's roll and pitch rates (`rates` scenario).
+    pub body_rate_limit: Option<f64>,
+    /// Keep a trace row per control period.
+    pub trace: bool,
+}
+
+impl RunConfig {
+    pub fn new(controller: ControllerKind, boom: BoomConfig, duration: f64, seed: u64, site: Site) -> RunConfig {
+        RunConfig {
+            controller,
+            boom,
+            settle: 5.0,
+            duration,
+            seed,
+            site,
+            pitot_profile: None,
+            body_rate_limit: None,
+            trace: false,
+        }
+    }
+}
+
+/// Why a run was lost, and when.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Loss {
+    /// s.
+    pub t: f64,
+    pub reason: &'static str,
+}
+
+/// One row per control period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceRow {
+    pub t: f64,
+    /// m, true position error.
+    pub position: [f64; 3],
+    /// rad, true ZYX Euler angles.
+    pub euler: [f64; 3],
+    /// Normalized collective thrust commanded.
+    pub thrust: f64,
+    /// m/s, the true headwind at the vehicle.
+    pub wind_vehicle: f64,
+    /// m/s, the true headwind at the probe tip at the last pitot sample.
+    pub wind_probe: f64,
+    /// m/s, the pipeline's filtered value at the last sample.
+    pub wind_filtered: f64,
+    /// m/s, stage 0 of the preview the controller used.
+    pub preview0: f64,
+    /// s, the pipeline's delay estimate.
+    pub tau: f64,
+}
+
+impl TraceRow {
+    pub const HEADER: &'static str = "t,x,y,z,phi,theta,psi,thrust,wind_vehicle,wind_probe,wind_filtered,preview0,tau";
+
+    pub fn csv(&self) -> String {
+        let v = [
+            self.t,
+            self.position[0],
+            self.position[1],
+            self.position[2],
+            self.euler[0],
+            self.euler[1],
+            self.euler[2],
+            self.thrust,
+            self.wind_vehicle,
+            self.wind_probe,
+            self.wind_filtered,
+            self.preview0,
+            self.tau,
+        ];
+        v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(",")
+    }
+}
+
+/// What one run measured (over the evaluation window).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    pub controller: ControllerKind,
+    pub lost: Option<Loss>,
+    /// m, per axis.
+    pub rmse: [f64; 3],
+    /// m, standard deviation of the error per axis.
+    pub std: [f64; 3],
+    /// m, mean error per axis.
+    pub mean: [f64; 3],
+    /// m, RMSE of the estimated position's error (what the vehicle itself could measure).
+    pub rmse_estimate: [f64; 3],
+    /// Control periods evaluated.
+    pub samples: usize,
+    /// MPC steps that fell back to hover.
+    pub fallbacks: usize,
+    /// Control periods whose pipeline preview was degraded (zero preview flown).
+    pub degraded_previews: usize,
+    pub trace: Vec<TraceRow>,
+}
+
+/// The true headwind (m/s, positive into a probe facing `psi`) of an air velocity.
+pub fn headwind(air: [f64; 3], psi: f64) -> f64 {
+    -(air[0] * psi.cos() + air[1] * psi.sin())
+}
+
+/// Runs one closed loop. Errors only for a configuration the pipeline refuses.
+pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Result<RunResult> {
+    let mut vehicle = SimVehicle::new(model, &cfg.boom);
+    let props = vehicle.plant().mass_properties().clone();
+    let dt = vehicle.dt();
+    let physics_rate = model.simulator.physics_rate;
+    let every = |rate: f64| ((physics_rate / rate).round() as u64).max(1);
+    let control_every = ((TS / dt).round() as u64).max(1);
+    let pitot_every = every(model.pitot.sample_rate);
+    let position_every = every(model.simulator.position_control.loop_rate);
+    let latency_steps = (model.simulator.command_latency / dt).round() as u64;
+    let settle_steps = (cfg.settle / dt).round() as u64;
+    let total_steps = settle_steps + (cfg.duration / dt).round() as u64;
+
+    let mut estimator = StateEstimator::new(&cfg.site.estimate_noise(model), dt, cfg.seed.wrapping_mul(3) ^ 0xe571);
+    let mut pitot = SimPitot::new(model, &props, cfg.seed.wrapping_mul(7) ^ 0x9170);
+    let profile = cfg.pitot_profile.as_deref().or(cfg.site.pitot_profile());
+    let mut pcfg = PipelineConfig::from_model(model);
+    pcfg.pitot = model
+        .pitot_profile(profile)
+        .map_err(|i| anyhow::anyhow!("{}: {} = {}: {}", "model", i.field, i.value, i.reason))?;
+    pcfg.boom_length = cfg.boom.length;
+    pcfg.tip_position_body = props.probe_position;
+    if cfg.controller == ControllerKind::AwareComp {
+        pcfg.pitot.motion_compensation = true;
+        pcfg.pitot.delay_compensation = true;
+    }
+    let mut pipeline = Pipeline::new(pcfg)?;
+
+    let params = mpc_params(model, &cfg.boom);
+    let mut mpc = Controller::new(params, [0.0; NX]);
+    if let Some(limit) = cfg.body_rate_limit {
+        let mut b = Bounds::from_model(&params);
+        for i in 1..3 {
+            b.u_lower[i] = b.u_lower[i].max(-limit);
+            b.u_upper[i] = b.u_upper[i].min(limit);
+        }
+        mpc.solver_mut().set_bounds(b).map_err(|s| anyhow::anyhow!("body rate limit {limit}: {}", s.as_str()))?;
+    }
+    let mut px4 =
+        Px4PositionControl::new(&model.simulator.position_control, model.environment.gravity, vehicle.hover_command());
+
+    let mut pending: VecDeque<(u64, RateSetpoint)> = VecDeque::new();
+    let mut last_est: Option<StateEstimate> = None;
+    let mut preview = [0.0; N + 1];
+    let mut last_sample = None;
+    let (mut sum, mut sq, mut sq_est, mut samples) = ([0.0; 3], [0.0; 3], [0.0; 3], 0usize);
+    let mut degraded = 0usize;
+    let mut trace = Vec::new();
+    let mut lost = None;
+    estimator.record(0.0, vehicle.state());
+
+    for k in 0..total_steps {
+        let t = k as f64 * dt;
+        if k % pitot_every == 0 {
+            if let Some(e) = &last_est {
+                pipeline.set_attitude(Attitude { phi: e.euler[0], theta: e.euler[1], psi: e.euler[2] });
+                pipeline.set_motion(Motion { velocity_ned: e.velocity, body_rates: e.body_rates });
+            }
+            let s = pitot.sample(t, vehicle.state(), field);
+            let _ = pipeline.push_frame(t, &s.frame);
+            last_sample = Some(s);
+        }
+        let control_tick = k % control_every == 0;
+        if cfg.controller.is_mpc() && control_tick {
+            let est = estimator.estimate().unwrap_or_else(|| unreachable_estimate(vehicle.state()));
+            last_est = Some(est);
+            let status = match cfg.controller {
+                ControllerKind::Unaware => {
+                    preview = [0.0; N + 1];
+                    None
+                }
+                ControllerKind::Aware | ControllerKind::AwareComp => Some(pipeline.preview(t, TS, &mut preview)),
+                ControllerKind::Hold => {
+                    let s = pipeline.preview(t, TS, &mut preview);
+                    preview = [preview[0]; N + 1];
+                    Some(s)
+                }
+                ControllerKind::Oracle => {
+                    for (j, w) in preview.iter_mut().enumerate() {
+                        *w = headwind(field.velocity(est.position, t + j as f64 * TS), est.euler[2]);
+                    }
+                    None
+                }
+                ControllerKind::Px4 => None,
+            };
+            if status.is_some_and(|s| !s.is_good()) {
+                degraded += 1;
+            }
+            let out = mpc.step(&est.mpc_state(), &preview);
+            let sp =
+                RateSetpoint { body_rates: [out.u[1], out.u[2], out.u[3]], thrust: vehicle.thrust_command(out.u[0]) };
+            pending.push_back((k + latency_steps, sp));
+        }
+        if cfg.controller == ControllerKind::Px4 && k % position_every == 0 {
+            let est = estimator.estimate().unwrap_or_else(|| unreachable_estimate(vehicle.state()));
+            last_est = Some(est);
+            let pose = PoseEstimate { position: est.position, velocity: est.velocity, attitude: est.attitude };
+            let sp = px4.update(&pose, &[0.0; 3], dt * position_every as f64);
+            vehicle.set_rate_setpoint(sp);
+        }
+        while pending.front().is_some_and(|(due, _)| *due <= k) {
+            if let Some((_, sp)) = pending.pop_front() {
+                vehicle.set_rate_setpoint(sp);
+            }
+        }
+        if control_tick {
+            let s = vehicle.state();
+            let e = s.euler();
+            if k >= settle_steps {
+                for i in 0..3 {
+                    sum[i] += s.position[i];
+                    sq[i] += s.position[i] * s.position[i];
+                    if let Some(est) = &last_est {
+                        sq_est[i] += est.position[i] * est.position[i];
+                    }
+                }
+                samples += 1;
+            }
+            if cfg.trace {
+                let est = pipeline.last_estimate();
+                trace.push(TraceRow {
+                    t,
+                    position: s.position,
+                    euler: e,
+                    thrust: vehicle.setpoint().thrust,
+                    wind_vehicle: headwind(field.velocity(s.position, t), 0.0),
+                    wind_probe: last_sample.map_or(f64::NAN, |p| p.true_headwind),
+                    wind_filtered: est.map_or(f64::NAN, |e| e.v_filtered),
+                    preview0: if cfg.controller.is_mpc() { preview[0] } else { f64::NAN },
+                    tau: pipeline.tau(),
+                });
+            }
+        }
+        vehicle.step(field);
+        let s = vehicle.state();
+        estimator.record(t + dt, s);
+        if s.position.iter().any(|p| p.abs() > LOSS_BOX || !p.is_finite()) {
+            lost = Some(Loss { t: t + dt, reason: "left the 3 m box" });
+            break;
+        }
+        if s.tilt() > LOSS_TILT_DEG.to_radians() || !s.tilt().is_finite() {
+            lost = Some(Loss { t: t + dt, reason: "tilted beyond 60 deg" });
+            break;
+        }
+    }
+    let n = samples.max(1) as f64;
+    let mean = sum.map(|s| s / n);
+    Ok(RunResult {
+        controller: cfg.controller,
+        lost,
+        rmse: sq.map(|s| (s / n).sqrt()),
+        std: std::array::from_fn(|i| (sq[i] / n - mean[i] * mean[i]).max(0.0).sqrt()),
+        mean,
+        rmse_estimate: sq_est.map(|s| (s / n).sqrt()),
+        samples,
+        fallbacks: mpc.failures(),
+        degraded_previews: degraded,
+        trace,
+    })
+}
+
+/// The estimator always has a record before the first query (the run records the initial
+/// state); this keeps the loop free of panics regardless.
+fn unreachable_estimate(s: &super::plant::RigidBodyState) -> StateEstimate {
+    StateEstimate {
+        t: 0.0,
+        position: s.position,
+        velocity: s.velocity,
+        euler: s.euler(),
+        attitude: s.attitude,
+        body_rates: s.body_rates,
+    }
+}

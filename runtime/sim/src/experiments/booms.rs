@@ -1,0 +1,117 @@
+//! `booms`: the indoor boom-length comparison (paper Table II): booms 0.5, 0.75, 1.0, 1.25 m at
+//! both fan settings, 10 runs each, the `aware` controller unless `--controllers` says more;
+//! the same fan realizations for every boom (common random numbers).
+use super::Common;
+use super::fields::fan_name;
+use super::gust::{BEFORE_ONSET, fan_runs};
+use super::output::{ensure_dir, write_report, write_summary};
+use super::plot::{Line, Panel, draw};
+use super::stats::{fmt_m, pool};
+use crate::closed_loop::ControllerKind;
+use crate::wind_field::FanSetting;
+use serde_json::json;
+
+/// A mean RMSE with its standard deviation over runs (m).
+pub type MeanSd = (f64, f64);
+
+/// Paper Table II: boom (m), mean RMSE (sd) at 2 m/s, at 4 m/s.
+pub const PAPER_TABLE2: [(f64, MeanSd, MeanSd); 4] = [
+    (0.5, (0.0593, 0.010), (0.0836, 0.009)),
+    (0.75, (0.0602, 0.008), (0.0722, 0.009)),
+    (1.0, (0.0569, 0.010), (0.0652, 0.017)),
+    (1.25, (0.0552, 0.006), (0.0538, 0.009)),
+];
+
+pub fn run(common: &Common, fans: &[FanSetting], booms: Option<Vec<f64>>) -> anyhow::Result<String> {
+    let runs = common.runs_or(10);
+    let duration = common.duration_or(12.0);
+    let controllers = common.controllers_or(&[ControllerKind::Aware]);
+    let booms = booms.unwrap_or_else(|| PAPER_TABLE2.iter().map(|r| r.0).collect());
+    let settings = fan_runs(common, fans, &booms, &controllers, runs, duration, "booms")?;
+    ensure_dir(&common.out)?;
+    let mut cells = Vec::new();
+    let mut table = format!(
+        "booms: indoor fan gust, {runs} runs per cell, window {duration:.0} s from {BEFORE_ONSET} s before onset\n{:<11} {:>5} {:>6} {:>9} {:>8} {:>16} {:>5}\n",
+        "controller", "fan", "boom m", "rmse_x m", "(sd)", "paper m (sd)", "lost"
+    );
+    let mut panels = Vec::new();
+    for &fan in fans {
+        let mut panel = Panel {
+            title: format!(
+                "x RMSE against boom length, fan {} (~{} m/s), mean and sd over runs",
+                fan_name(fan),
+                fan.nominal_speed()
+            ),
+            x_label: "boom length [m]".into(),
+            y_label: "x RMSE [m]".into(),
+            lines: Vec::new(),
+        };
+        for &c in &controllers {
+            let mut line = Line { label: c.name().into(), ..Line::default() };
+            for s in settings.iter().filter(|s| s.fan == fan && s.controller == c) {
+                let st = pool(&s.runs);
+                let paper = PAPER_TABLE2
+                    .iter()
+                    .find(|r| (r.0 - s.boom).abs() < 1e-9)
+                    .map(|r| if fan == FanSetting::Low { r.1 } else { r.2 });
+                table += &format!(
+                    "{:<11} {:>5} {:>6.2} {:>9} {:>8} {:>16} {:>5}\n",
+                    c.name(),
+                    fan_name(fan),
+                    s.boom,
+                    fmt_m(st.rmse_x),
+                    fmt_m(st.rmse_x_sd),
+                    paper.map_or("-".into(), |(m, sd)| format!("{m:.4} ({sd:.3})")),
+                    st.lost
+                );
+                if let (Some(m), Some(sd)) = (st.rmse_x, st.rmse_x_sd) {
+                    line.points.push((s.boom, m));
+                    line.band.push((s.boom, m - sd, m + sd));
+                }
+                let mut cell = serde_json::to_value(&st)?;
+                if let Some(o) = cell.as_object_mut() {
+                    o.insert("controller".into(), json!(c.name()));
+                    o.insert("wind".into(), json!(fan.nominal_speed()));
+                    o.insert("fan".into(), json!(fan_name(fan)));
+                    o.insert("boom".into(), json!(s.boom));
+                    o.insert("paper_rmse_x".into(), json!(paper.map(|p| p.0)));
+                }
+                cells.push(cell);
+            }
+            panel.lines.push(line);
+        }
+        panel.lines.push(Line {
+            label: "paper (aware, hardware)".into(),
+            points: PAPER_TABLE2.iter().map(|r| (r.0, if fan == FanSetting::Low { r.1.0 } else { r.2.0 })).collect(),
+            ..Line::default()
+        });
+        panels.push(panel);
+    }
+    draw(&common.out.join("booms.png"), &panels)?;
+    let summary = json!({
+        "scenario": "booms",
+        "inputs": {
+            "model": common.model_path.display().to_string(), "runs": runs, "seed": common.seed,
+            "window_s": duration, "booms_m": booms, "fans": fans.iter().map(|&f| fan_name(f)).collect::<Vec<_>>(),
+            "com_shift": common.com_shift, "site": "indoor (motion capture, pitot profile `indoor`)",
+            "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
+        },
+        "cells": cells,
+    });
+    write_summary(&common.out, &summary)?;
+    write_report(
+        &common.out,
+        &common.model,
+        &format!(
+            "# booms\n\n```\n{table}```\n\nHow measured: as `gust` (each run its own fan realization, the same for every \
+             boom), the x RMSE per run over the window, mean and sd over {runs} runs. The paper's column is its Table II \
+             (hardware, 10 runs).\n\n\
+             Where ours differ: the trend with boom length is the paper's (longer is better at the high setting, flat at \
+             the low one), the magnitudes are not: every RMSE is about ten times below the hardware's, for the reasons \
+             the `gust` report gives (the plant's only wind force is the MPC's own drag model, so the preview's \
+             feed-forward has the right size and no unmodelled residual is left; the fan jet is modelled, not measured). \
+             The paper's 1.5 m boom was not flown for safety; our rate loop holds to about 1.5 m (see `sweep`).\n"
+        ),
+    )?;
+    Ok(table)
+}

@@ -1,0 +1,231 @@
+//! The paper's experiments (Section V) on the simulator: scenarios, statistics, outputs.
+//!
+//! # What this module owns
+//!
+//! - [`fields`]: the wind fields of the scenarios (IEC turbulence, the fan gust), built once
+//!   per realization and shared by every controller and boom (common random numbers);
+//! - [`stats`]: per-run figures pooled into the numbers of the summary (lost runs counted,
+//!   never averaged in);
+//! - [`plot`]: PNG figures in the spirit of the paper's (plotters, embedded DejaVu Sans: no
+//!   system font needed);
+//! - [`output`]: `summary.json`, CSV traces and `report.md` writers;
+//! - one module per scenario: [`hover`], [`gust`], [`booms`], [`sweep`], [`rates`],
+//!   [`outdoor`].
+//!
+//! # Contract (`../shared/design.md`, issue 7)
+//!
+//! `DIR/summary.json` holds `scenario`, the inputs, and either `controllers` (an object keyed
+//! by controller: `rmse_x`, `rmse_y`, `rmse_z`, `std_x`, `runs`, `lost`, ...) or `cells` (a
+//! list: `controller`, `wind`, `boom`, `rate_limit_deg_s` where it applies, `std_x`, `rmse_x`,
+//! `runs`, `lost`, ...). A figure over zero surviving runs is `null`. Nothing in it depends on
+//! the wall clock or the thread count: the same seed gives a byte-identical file.
+pub mod booms;
+pub mod fields;
+pub mod gust;
+pub mod hover;
+pub mod outdoor;
+pub mod output;
+pub mod plot;
+pub mod rates;
+pub mod stats;
+pub mod sweep;
+
+use crate::closed_loop::{self, ControllerKind, RunConfig, RunResult};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::path::PathBuf;
+use windmpc_model::Model;
+
+/// The settings every scenario shares (the common flags).
+#[derive(Debug, Clone)]
+pub struct Common {
+    pub model: Model,
+    pub model_path: PathBuf,
+    /// Runs (seeds) per setting (`None`: the scenario's default).
+    pub runs: Option<usize>,
+    pub seed: u64,
+    pub out: PathBuf,
+    /// s of evaluation per run (`None`: the scenario's default).
+    pub duration: Option<f64>,
+    /// `None`: the scenario's default set.
+    pub controllers: Option<Vec<ControllerKind>>,
+    /// IEC field coherence models (`None`: the scenario's default).
+    pub coherence: Option<Vec<crate::wind_field::Coherence>>,
+    /// Whether the boom's centre-of-mass shift is left unbalanced.
+    pub com_shift: bool,
+    /// Hide the progress bar.
+    pub quiet: bool,
+}
+
+impl Common {
+    pub fn runs_or(&self, default: usize) -> usize {
+        self.runs.unwrap_or(default).max(1)
+    }
+
+    pub fn duration_or(&self, default: f64) -> f64 {
+        self.duration.unwrap_or(default)
+    }
+
+    pub fn coherence_or(&self, default: &[crate::wind_field::Coherence]) -> Vec<crate::wind_field::Coherence> {
+        self.coherence.clone().unwrap_or_else(|| default.to_vec())
+    }
+
+    pub fn controllers_or(&self, default: &[ControllerKind]) -> Vec<ControllerKind> {
+        self.controllers.clone().unwrap_or_else(|| default.to_vec())
+    }
+
+    /// The seed of run `r` (fields and sensor noise): one per run, shared by every controller,
+    /// boom and wind of that run.
+    pub fn run_seed(&self, r: usize) -> u64 {
+        splitmix(self.seed.wrapping_mul(0x9e37_79b9).wrapping_add(r as u64))
+    }
+
+    pub fn boom(&self, length: f64) -> crate::BoomConfig {
+        crate::BoomConfig { length, counterweighted: !self.com_shift }
+    }
+}
+
+/// Builds every field in parallel (results in spec order).
+pub fn build_fields(common: &Common, specs: &[fields::FieldSpec]) -> anyhow::Result<Vec<fields::BuiltField>> {
+    let bar = if common.quiet { ProgressBar::hidden() } else { ProgressBar::new(specs.len() as u64) };
+    bar.set_message("fields");
+    let built: anyhow::Result<Vec<fields::BuiltField>> = specs
+        .par_iter()
+        .map(|s| {
+            let f = fields::build(s);
+            bar.inc(1);
+            f
+        })
+        .collect();
+    bar.finish_and_clear();
+    built
+}
+
+/// One closed-loop run to do: which field (index into the scenario's fields) and how.
+#[derive(Debug, Clone)]
+pub struct Job {
+    pub field: usize,
+    pub cfg: RunConfig,
+}
+
+/// The hover scenarios (`hover`, `outdoor`): every controller of `controllers` on each of `runs`
+/// IEC class A fields at `mean` m/s (one realization per run, shared by every controller), after
+/// `settle` s, with traces. Results in run-major, controller-minor order.
+pub struct IecHover {
+    pub mean: f64,
+    pub coherence: crate::wind_field::Coherence,
+    pub boom: f64,
+    pub runs: usize,
+    pub duration: f64,
+    pub settle: f64,
+    pub site: closed_loop::Site,
+}
+
+/// Builds the fields of an [`IecHover`] and flies every controller on them.
+pub fn run_iec_hover(
+    common: &Common,
+    h: &IecHover,
+    controllers: &[ControllerKind],
+    what: &str,
+) -> anyhow::Result<Vec<RunResult>> {
+    let specs: Vec<fields::FieldSpec> = (0..h.runs)
+        .map(|r| fields::FieldSpec::Iec {
+            mean: h.mean,
+            coherence: h.coherence,
+            seed: common.run_seed(r),
+            duration: h.settle + h.duration + 2.0,
+        })
+        .collect();
+    let built = build_fields(common, &specs)?;
+    let mut jobs = Vec::new();
+    for r in 0..h.runs {
+        for &c in controllers {
+            let mut cfg = RunConfig::new(c, common.boom(h.boom), h.duration, common.run_seed(r), h.site);
+            cfg.settle = h.settle;
+            cfg.trace = true;
+            jobs.push(Job { field: r, cfg });
+        }
+    }
+    run_jobs(common, &built, &jobs, what)
+}
+
+/// Runs every job in parallel (rayon) with a progress bar; results in job order.
+pub fn run_jobs(
+    common: &Common,
+    fields: &[fields::BuiltField],
+    jobs: &[Job],
+    what: &str,
+) -> anyhow::Result<Vec<RunResult>> {
+    let bar = if common.quiet { ProgressBar::hidden() } else { ProgressBar::new(jobs.len() as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ~{eta} left")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    let results: anyhow::Result<Vec<RunResult>> = jobs
+        .par_iter()
+        .map(|job| {
+            let field = fields.get(job.field).ok_or_else(|| anyhow::anyhow!("job names field {}", job.field))?;
+            let r = closed_loop::run(&common.model, field.field.as_ref(), &job.cfg);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    results
+}
+
+/// A 64-bit mix (splitmix64 finalizer): decorrelates consecutive seeds.
+pub fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Parses `a:b:step` (inclusive) or a comma list into values.
+pub fn parse_range(text: &str) -> Result<Vec<f64>, String> {
+    let bad = |why: &str| format!("`{text}`: {why} (expected `start:end:step` or `a,b,c`)");
+    if text.contains(':') {
+        let parts: Vec<&str> = text.split(':').collect();
+        if parts.len() != 3 {
+            return Err(bad("three fields needed"));
+        }
+        let v: Vec<f64> =
+            parts.iter().map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad("not a number"))?;
+        let (a, b, s) = (v[0], v[1], v[2]);
+        if !(s > 0.0 && a.is_finite() && b.is_finite() && b >= a) {
+            return Err(bad("needs start <= end and step > 0"));
+        }
+        let n = ((b - a) / s + 1e-9).floor() as usize;
+        if n > 10_000 {
+            return Err(bad("too many values"));
+        }
+        Ok((0..=n).map(|i| a + i as f64 * s).map(|x| (x * 1e9).round() / 1e9).collect())
+    } else {
+        let v: Vec<f64> = text
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad("not a number"))?;
+        if v.is_empty() || v.iter().any(|x| !x.is_finite()) {
+            return Err(bad("empty or not finite"));
+        }
+        Ok(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_parse_inclusive_and_lists() {
+        assert_eq!(parse_range("0:2.5:0.25").unwrap().len(), 11);
+        assert_eq!(parse_range("0:2.5:0.25").unwrap()[10], 2.5);
+        assert_eq!(parse_range("2,4,7,10").unwrap(), vec![2.0, 4.0, 7.0, 10.0]);
+        assert!(parse_range("1:0:0.5").is_err());
+        assert!(parse_range("a,b").is_err());
+    }
+}

@@ -1,0 +1,153 @@
+//! The filtered estimate against the true wind, through the sensor model: DLVR quantization
+//! (0.38 Pa/count), Gaussian vibration noise, the probe's Cp fall-off under attitude changes,
+//! and occasional stale and fault frames. The RMSE is reported at 2, 4 and 7 m/s and must be
+//! below 1 m/s at 4 m/s (the paper measured 0.72 m/s on hardware, indoors).
+//!
+//! The true along-boom wind is an Ornstein-Uhlenbeck process around the mean U (turbulence
+//! intensity 15 %, integral time scale 1 s), sampled exactly at the sensor rate. The attitude
+//! tilts the boom by up to about 26 deg (inside the Cp fall-off), with one 0.3 s excursion to
+//! 45 deg (outside the table: those samples are unusable and skipped).
+//!
+//! The sensor model shares no angle or Cp code with the pipeline (its own rotation, its own
+//! 3-D flow angle, its own Cp table), so the tilt tests below hold the two conventions against
+//! each other: a wrong sign or unit in either shows as a wrong corrected airspeed.
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use windmpc_model::Model;
+use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig};
+use windmpc_sim::sensor_model::{DlvrSensorModel, standard_normal};
+
+const RATE: f64 = 100.0;
+const DURATION: f64 = 120.0;
+const WARMUP: f64 = 5.0;
+const INTENSITY: f64 = 0.15;
+const T_L: f64 = 1.0;
+/// Pa rms: DLVR noise (1-3 counts) plus vibration, about 4 counts.
+const NOISE_PA: f64 = 1.5;
+
+struct Result {
+    rmse: f64,
+    rmse_shifted: f64,
+    rejected: u64,
+    samples: usize,
+}
+
+fn model() -> Model {
+    Model::load(mpc_generated::generated::MODEL_PATH).unwrap()
+}
+
+fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
+    let model = model();
+    let cfg = PipelineConfig::from_model(&model);
+    let mut p = Pipeline::new(cfg).unwrap();
+    let sensor = DlvrSensorModel::from_model(&model, noise_pa);
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut normal = || standard_normal(1.0 - rng.random::<f64>(), rng.random::<f64>());
+    let h = 1.0 / RATE;
+    let phi = (-h / T_L).exp();
+    let sigma = INTENSITY * u;
+    let mut w = u;
+    let n = (DURATION * RATE) as usize;
+    let lag = p.timestamp_shift().max((1.0 - 0.05) / 0.05 / RATE);
+    let lag_steps = (lag * RATE).round() as usize;
+    let mut truth = Vec::with_capacity(n);
+    let (mut se, mut se_shift, mut count) = (0.0, 0.0, 0usize);
+    for i in 0..n {
+        let t = i as f64 * h;
+        w = u + phi * (w - u) + sigma * (1.0 - phi * phi).sqrt() * normal();
+        truth.push(w);
+        let mut theta = -0.01 * u
+            + 0.25 * (2.0 * std::f64::consts::PI * 0.25 * t).sin()
+            + 0.12 * (2.0 * std::f64::consts::PI * 0.9 * t + 1.0).sin()
+            + 0.08 * (2.0 * std::f64::consts::PI * 2.3 * t + 2.0).sin();
+        if (60.0..60.3).contains(&t) {
+            theta = -45f64.to_radians();
+        }
+        let att = Attitude { phi: 0.02, theta, psi: 0.0 };
+        let mut frame = sensor.frame_for_wind(w, &att, &Motion::default(), normal());
+        let r = (i * 2654435761) % 1000;
+        if r < 50 {
+            frame = DlvrSensorModel::stale(frame);
+        } else if r < 52 {
+            frame = DlvrSensorModel::fault(frame);
+        }
+        p.set_attitude(att);
+        if let Ok(e) = p.push_frame(t, &frame)
+            && t >= WARMUP
+        {
+            se += (e.v_filtered - w).powi(2);
+            se_shift += (e.v_filtered - truth[i - lag_steps]).powi(2);
+            count += 1;
+        }
+    }
+    Result {
+        rmse: (se / count as f64).sqrt(),
+        rmse_shifted: (se_shift / count as f64).sqrt(),
+        rejected: p.stats().rejected_total(),
+        samples: n,
+    }
+}
+
+#[test]
+fn wind_filtered_estimate_rmse_against_the_true_wind() {
+    let mut rmse4 = 0.0;
+    for noise in [NOISE_PA, 2.0 * NOISE_PA] {
+        for (u, seed) in [(2.0, 11), (4.0, 12), (7.0, 13)] {
+            let r = run(u, noise, seed);
+            // 5 % stale and 0.2 % fault frames, and the 0.3 s at 45 deg outside the Cp table.
+            let rejected = r.rejected as f64 / r.samples as f64;
+            assert!(
+                (0.04..0.08).contains(&rejected),
+                "noise {noise} Pa, U = {u} m/s: {rejected:.3} of frames rejected"
+            );
+            assert!(r.rmse.is_finite() && r.rmse_shifted.is_finite());
+            if u >= 4.0 {
+                // The EMA's lag is a large part of the error in fast-changing wind.
+                assert!(r.rmse_shifted < r.rmse, "U = {u}: {} vs {}", r.rmse_shifted, r.rmse);
+            }
+            if u == 4.0 && noise == NOISE_PA {
+                rmse4 = r.rmse;
+            }
+        }
+    }
+    assert!(rmse4 < 1.0, "RMSE at 4 m/s = {rmse4}");
+}
+
+/// The corrected, unfiltered airspeed the pipeline computes for a noiseless frame.
+fn corrected(p: &mut Pipeline, t: f64, sensor: &DlvrSensorModel, wind: f64, att: Attitude) -> f64 {
+    p.set_attitude(att);
+    p.push_frame(t, &sensor.frame_for_wind(wind, &att, &Motion::default(), 0.0)).unwrap().v_raw
+}
+
+#[test]
+fn a_tilted_boom_reads_the_true_wind_after_the_cp_correction() {
+    let model = model();
+    let sensor = DlvrSensorModel::from_model(&model, 0.0);
+    let mut p = Pipeline::new(PipelineConfig::from_model(&model)).unwrap();
+    let u = 6.0;
+    let mut t = 0.0;
+    for deg in [-38.0, -30.0, -20.0, -10.0, 0.0, 10.0, 22.0, 30.0, 38.0] {
+        for phi in [0.0, 0.3] {
+            t += 0.01;
+            let v = corrected(&mut p, t, &sensor, u, Attitude { phi, theta: f64::to_radians(deg), psi: 0.4 });
+            // Quantization: half a count (0.19 Pa) of 22 Pa, over the Cp fall-off: < 1.5 %.
+            assert!((v - u).abs() < 0.015 * u, "theta {deg} deg, phi {phi}: {v} m/s for {u} m/s");
+        }
+    }
+}
+
+#[test]
+fn the_sensor_does_not_follow_the_pipelines_table() {
+    let model = model();
+    let sensor = DlvrSensorModel::from_model(&model, 0.0);
+    let mut cfg = PipelineConfig::from_model(&model);
+    // A pipeline calibrated as if the probe had no fall-off reads low at 30 deg, by sqrt(Cp).
+    cfg.pitot.cp_value = vec![1.0; cfg.pitot.cp_value.len()];
+    let mut p = Pipeline::new(cfg).unwrap();
+    let u = 6.0;
+    let v = corrected(&mut p, 0.01, &sensor, u, Attitude { phi: 0.0, theta: f64::to_radians(30.0), psi: 0.0 });
+    let expected = u * windmpc_sim::sensor_model::TRUE_CP[4].sqrt();
+    assert!((v - expected).abs() < 0.015 * u, "{v} vs {expected}");
+    assert!(v < 0.95 * u);
+}
