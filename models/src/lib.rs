@@ -118,7 +118,7 @@ pub struct Weights {
 /// finite) is fixed at build time.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Bounds {
+pub struct ModelBounds {
     /// Thrust bounds as multiples of the MPC weight m g.
     pub thrust_over_weight: [f64; 2],
     /// rad/s, symmetric bounds on the body rates.
@@ -313,7 +313,7 @@ pub struct Model {
     pub environment: Environment,
     pub horizon: Horizon,
     pub weights: Weights,
-    pub bounds: Bounds,
+    pub bounds: ModelBounds,
     pub pitot: Pitot,
     /// Named pipeline profiles (`[pitot_profiles.indoor]`), applied with [`Model::pitot_profile`].
     #[serde(default)]

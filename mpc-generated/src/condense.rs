@@ -20,7 +20,7 @@ use crate::generated::{
     BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, jac_u_mul_vec, jac_u_t_mul, jac_u_t_mul_vec, jac_x_mul, jac_x_mul_vec,
     jac_x_t_mul, jac_x_t_mul_vec,
 };
-use crate::{Bounds, N, NB, NC, NU, NV, NX};
+use crate::{N, NB, NC, NU, NV, NX, SolverBounds};
 
 /// `A_j` of every interval.
 pub(crate) type StateJacobians = [[[f64; NX]; NX]; N];
@@ -229,7 +229,7 @@ pub(crate) struct QpBounds<'a> {
     pub uc: &'a mut [f64; NC],
 }
 
-pub(crate) fn qp_bounds(bounds: &Bounds, t: &Trajectory<'_>, out: QpBounds<'_>) {
+pub(crate) fn qp_bounds(bounds: &SolverBounds, t: &Trajectory<'_>, out: QpBounds<'_>) {
     for i in 0..N {
         for r in 0..NU {
             out.lb[qp_index(i, r)] = bounds.u_lower[r] - t.ubar[i][r];

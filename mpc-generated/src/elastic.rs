@@ -28,7 +28,7 @@
 
 use crate::generated::{SLACK_L1, SLACK_L2};
 use crate::qp::{DenseQp, QpOutcome};
-use crate::{NC, NV};
+use crate::{CondensedQp, NC, NV};
 
 /// Variables of the elastic QP: the slacks, then the condensed QP's.
 pub(crate) const NVE: usize = NC + NV;
@@ -47,18 +47,6 @@ pub(crate) struct ElasticQp {
     ub: [f64; NVE],
     lc: [f64; NCE],
     uc: [f64; NCE],
-}
-
-/// The hard condensed QP, as the solver holds it.
-pub(crate) struct HardQp<'a> {
-    /// `L^T` (see `CondensedQp::lt`).
-    pub lt: &'a [[f64; NV]; NV],
-    pub c: &'a [[f64; NV]; NC],
-    pub g: &'a [f64; NV],
-    pub lb: &'a [f64; NV],
-    pub ub: &'a [f64; NV],
-    pub lc: &'a [f64; NC],
-    pub uc: &'a [f64; NC],
 }
 
 impl ElasticQp {
@@ -83,7 +71,7 @@ impl ElasticQp {
 
     /// Solves the elastic version of `hard` with at most `max_iter` working-set changes.
     /// The working set is warm-started from the previous elastic solve.
-    pub(crate) fn solve(&mut self, hard: &HardQp<'_>, max_iter: usize) -> QpOutcome {
+    pub(crate) fn solve(&mut self, hard: &CondensedQp<'_>, max_iter: usize) -> QpOutcome {
         for (row, hard_row) in self.lt[NC..].iter_mut().zip(hard.lt) {
             row[NC..].copy_from_slice(hard_row);
         }

@@ -80,7 +80,7 @@ mod solver;
 
 pub use condense::qp_index;
 pub use generated::{N, NB, NC, NU, NV, NX};
-pub use solver::{Bounds, CondensedQp, Solver, SqpOptions, Status, StepReport};
+pub use solver::{CondensedQp, Solver, SolverBounds, SqpOptions, Status, StepReport};
 
 /// Physical parameters that can change at run time without regenerating (the model crate's
 /// type, shared with the baselines and the simulator).

@@ -121,7 +121,7 @@ use bytemuck::Zeroable;
 
 use factor::Factor;
 pub(crate) use factor::all_finite;
-use rows::{Bounds, Constraint, RowKind, Side, violation_tolerance};
+use rows::{Constraint, QpBounds, RowKind, Side, violation_tolerance};
 use working_set::{Blocking, Normal, WorkingSet};
 
 /// Feasibility tolerance, relative: a unit-normal row with bound `b` counts as violated when it
@@ -431,7 +431,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     #[allow(clippy::too_many_arguments)]
     fn solve_by(
         &mut self,
-        run: fn(&mut Self, &[f64; NV], &Bounds<NV, NC>, &mut Budget) -> QpStatus,
+        run: fn(&mut Self, &[f64; NV], &QpBounds<NV, NC>, &mut Budget) -> QpStatus,
         g: &[f64; NV],
         lb: &[f64; NV],
         ub: &[f64; NV],
@@ -446,7 +446,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
         if !all_finite(g) {
             return rejected(QpStatus::NonFinite);
         }
-        let bounds = match Bounds::checked(lb, ub, lc, uc, &self.c_norm) {
+        let bounds = match QpBounds::checked(lb, ub, lc, uc, &self.c_norm) {
             Ok(bounds) => bounds,
             Err(status) => return rejected(status),
         };
@@ -460,7 +460,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// [`Self::run_portable`], compiled for AVX2 when the processor has it (detected at run
     /// time): the same operations in the same order (no fused multiply-add), so the same
     /// result to the bit, on vectors twice as wide as the SSE2 baseline's.
-    fn run(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+    fn run(&mut self, g: &[f64; NV], bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> QpStatus {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2 (checked just above).
@@ -472,7 +472,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// [`Self::run_portable`] with AVX2 enabled (its kernels are inlined into it).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn run_avx2(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+    fn run_avx2(&mut self, g: &[f64; NV], bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> QpStatus {
         self.run_portable(g, bounds, budget)
     }
 
@@ -480,7 +480,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// factorization (removing the drift of the incremental updates) and ends when that exact
     /// iterate violates nothing.
     #[inline(always)]
-    fn run_portable(&mut self, g: &[f64; NV], bounds: &Bounds<NV, NC>, budget: &mut Budget) -> QpStatus {
+    fn run_portable(&mut self, g: &[f64; NV], bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> QpStatus {
         self.warm_working_set(bounds);
         loop {
             if let Err(status) = self.start_dual_feasible(g, bounds, budget) {
@@ -504,7 +504,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// now absent leaves it; after new matrices, the rest is re-factored from scratch,
     /// in order, leaving out constraints that became linearly dependent.
     #[inline(always)]
-    fn warm_working_set(&mut self, bounds: &Bounds<NV, NC>) {
+    fn warm_working_set(&mut self, bounds: &QpBounds<NV, NC>) {
         let has_bound = |c: Constraint| bounds.value(c.kind, c.index, c.side).is_finite();
         if self.refactor_pending {
             let c_unit = &self.c_unit;
@@ -521,7 +521,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     fn start_dual_feasible(
         &mut self,
         g: &[f64; NV],
-        bounds: &Bounds<NV, NC>,
+        bounds: &QpBounds<NV, NC>,
         budget: &mut Budget,
     ) -> Result<(), QpStatus> {
         loop {
@@ -546,7 +546,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// The dual active-set iteration: adds `first`, then the most violated constraint, until
     /// none is left.
     #[inline(always)]
-    fn iterate(&mut self, first: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
+    fn iterate(&mut self, first: Violation, bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let mut next = Some(first);
         while let Some(violation) = next {
             if !budget.spend() {
@@ -560,7 +560,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// The most violated side of a row outside the working set, in unit-normal scaling.
     #[inline(always)]
-    fn most_violated(&self, bounds: &Bounds<NV, NC>) -> Option<Violation> {
+    fn most_violated(&self, bounds: &QpBounds<NV, NC>) -> Option<Violation> {
         let mut worst: Option<Violation> = None;
         let mut consider = |kind: RowKind, index: usize, value: f64| {
             let violation = Self::violation(bounds, kind, index, value);
@@ -585,7 +585,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
 
     /// The violated side of the row, if any, whose unit-normal product with `z` is `value`.
     #[inline(always)]
-    fn violation(bounds: &Bounds<NV, NC>, kind: RowKind, index: usize, value: f64) -> Option<Violation> {
+    fn violation(bounds: &QpBounds<NV, NC>, kind: RowKind, index: usize, value: f64) -> Option<Violation> {
         let lower = bounds.value(kind, index, Side::Lower);
         let upper = bounds.value(kind, index, Side::Upper);
         // At most one side is violated (lower <= upper); an absent side gives -inf.
@@ -599,7 +599,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// One Goldfarb-Idnani iteration: moves along the primal-dual direction of the violated
     /// constraint, dropping blocking members, until it is active and joins the working set.
     #[inline(always)]
-    fn add(&mut self, violation: Violation, bounds: &Bounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
+    fn add(&mut self, violation: Violation, bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> Result<(), QpStatus> {
         let constraint = violation.constraint;
         self.working_set.load_candidate(oriented_normal(&self.c_unit, constraint), &self.factor);
         let mut slack = -violation.amount;
@@ -644,7 +644,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// Writes the multipliers in the public sign convention and moves `z` into the box.
-    fn publish(&mut self, bounds: &Bounds<NV, NC>) {
+    fn publish(&mut self, bounds: &QpBounds<NV, NC>) {
         self.bound_multipliers.fill(0.0);
         self.general_multipliers.fill(0.0);
         for (constraint, u) in self.working_set.members() {

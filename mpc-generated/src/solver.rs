@@ -8,7 +8,7 @@
 //! the solver starts cold.
 
 use crate::condense::{self, InputJacobians, QpBounds, Sensitivities, StateJacobians, Trajectory};
-use crate::elastic::{ElasticQp, HardQp};
+use crate::elastic::ElasticQp;
 use crate::generated::{
     BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, SLACK_L1, SLACK_L2, STATE_LOWER, STATE_UPPER,
     THRUST_OVER_WEIGHT, dynamics, dynamics_jac,
@@ -37,7 +37,7 @@ pub enum Status {
     /// An input (x0, wind, reference, bounds or parameters) is NaN or infinite where it may not
     /// be, or the iterate left the finite numbers.
     NonFiniteInput,
-    /// Bounds with a lower side above the upper side (e.g. `T_min > T_max`); rejected.
+    /// SolverBounds with a lower side above the upper side (e.g. `T_min > T_max`); rejected.
     InvalidBounds,
     /// The condensed Hessian is not positive definite (cannot happen with R > 0 unless the
     /// linearization is non-finite).
@@ -87,17 +87,17 @@ pub struct StepReport {
 /// build time); an infinite entry switches a bound off. Input bounds are hard; state bounds are
 /// soft (exact penalty, see [`crate::elastic`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Bounds {
+pub struct SolverBounds {
     pub u_lower: [f64; NU],
     pub u_upper: [f64; NU],
-    /// Bounds on `x[BOUNDED_STATES[b]]`, stages 1..N.
+    /// SolverBounds on `x[BOUNDED_STATES[b]]`, stages 1..N.
     pub x_lower: [f64; NB],
     pub x_upper: [f64; NB],
 }
 
-impl Bounds {
+impl SolverBounds {
     /// The model file's bounds for a vehicle of `params.mass` (thrust bounds scale with weight).
-    pub fn from_model(params: &Params) -> Bounds {
+    pub fn from_model(params: &Params) -> SolverBounds {
         let weight = crate::u_hover(&params)[0];
         let mut u_lower = [0.0; NU];
         let mut u_upper = [0.0; NU];
@@ -107,7 +107,7 @@ impl Bounds {
             u_lower[i + 1] = -BODY_RATE_MAX[i];
             u_upper[i + 1] = BODY_RATE_MAX[i];
         }
-        Bounds {
+        SolverBounds {
             u_lower,
             u_upper,
             x_lower: BOUNDED_STATES.map(|s| STATE_LOWER[s]),
@@ -213,6 +213,14 @@ struct Workspace {
     prepared: bool,
 }
 
+impl Workspace {
+    /// The condensed QP this workspace holds (the hard QP the feedback solves first, and the
+    /// elastic QP's data when that one is infeasible).
+    fn condensed_qp(&self) -> CondensedQp<'_> {
+        CondensedQp { lt: &self.lt, c: &self.c, g: &self.grad, lb: &self.lb, ub: &self.ub, lc: &self.lc, uc: &self.uc }
+    }
+}
+
 /// The generated SQP-RTI solver. Create once; every later call is allocation-free.
 pub struct Solver {
     ws: Box<Workspace>,
@@ -220,7 +228,7 @@ pub struct Solver {
     /// The softened QP, when the model has state bounds.
     elastic: Option<Box<ElasticQp>>,
     params: Params,
-    bounds: Bounds,
+    bounds: SolverBounds,
     max_qp_iterations: usize,
 }
 
@@ -238,7 +246,7 @@ impl Solver {
             qp: DenseQp::new_boxed(),
             elastic: HAS_STATE_BOUNDS.then(ElasticQp::new_boxed),
             params,
-            bounds: Bounds::from_model(&params),
+            bounds: SolverBounds::from_model(&params),
             max_qp_iterations: SqpOptions::default().max_qp_iterations,
         }
     }
@@ -256,12 +264,12 @@ impl Solver {
         &self.params
     }
 
-    pub fn bounds(&self) -> &Bounds {
+    pub fn bounds(&self) -> &SolverBounds {
         &self.bounds
     }
 
-    /// Changes the physical parameters (the next step re-linearizes with them). Bounds stay as
-    /// they are; call [`Solver::set_bounds`] with `Bounds::from_model(&params)` to rescale the
+    /// Changes the physical parameters (the next step re-linearizes with them). SolverBounds stay as
+    /// they are; call [`Solver::set_bounds`] with `SolverBounds::from_model(&params)` to rescale the
     /// thrust bounds with the new weight. `Err(NonFiniteInput)` (nothing changed) for a mass
     /// that is not positive and finite, or a negative or non-finite drag area or air density.
     pub fn set_params(&mut self, params: Params) -> Result<(), Status> {
@@ -276,7 +284,7 @@ impl Solver {
     /// Changes the bounds from the next feedback on. `Err` (nothing changed): `NonFiniteInput`
     /// for a NaN, `InvalidBounds` for a lower side above its upper side (or a side that can
     /// never hold, `lower = +inf`).
-    pub fn set_bounds(&mut self, bounds: Bounds) -> Result<(), Status> {
+    pub fn set_bounds(&mut self, bounds: SolverBounds) -> Result<(), Status> {
         bounds.check()?;
         self.bounds = bounds;
         Ok(())
@@ -322,8 +330,7 @@ impl Solver {
     /// The condensed QP of the last feedback (matrices of the last prepare), for benchmarks and
     /// tests that hold the dense QP solver against others.
     pub fn condensed_qp(&self) -> CondensedQp<'_> {
-        let ws = &*self.ws;
-        CondensedQp { lt: &ws.lt, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc }
+        self.ws.condensed_qp()
     }
 
     /// Cold start around `x0`.
@@ -526,7 +533,7 @@ impl Solver {
         if outcome.status == QpStatus::Infeasible
             && let Some(elastic) = &mut self.elastic
         {
-            let hard = HardQp { lt: &ws.lt, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
+            let hard = ws.condensed_qp();
             outcome = elastic.solve(&hard, max_qp_iterations.saturating_add(NC));
             iterations += outcome.iterations;
             if outcome.status != QpStatus::Optimal {
@@ -668,7 +675,7 @@ mod tests {
             let active_rows = solver.qp.general_multipliers().iter().filter(|m| **m != 0.0).count();
             let hard_du = *solver.qp.solution();
             let ws = &*solver.ws;
-            let hard = HardQp { lt: &ws.lt, c: &ws.c, g: &ws.grad, lb: &ws.lb, ub: &ws.ub, lc: &ws.lc, uc: &ws.uc };
+            let hard = ws.condensed_qp();
             let mut elastic = ElasticQp::new_boxed();
             let outcome = elastic.solve(&hard, 1000);
             assert_eq!(outcome.status, QpStatus::Optimal);

@@ -129,7 +129,7 @@ fn random_rows<const NV: usize, const NC: usize>(rng: &mut StdRng, kind: Rows) -
     c
 }
 
-/// Bounds around `value` for one row: `(lower, upper, multiplier)`. Active with the shape's
+/// SolverBounds around `value` for one row: `(lower, upper, multiplier)`. Active with the shape's
 /// probability (at a random side, multiplier of the right sign or zero); an inactive or the
 /// other side is strictly away from `value` or absent.
 fn bounds_around(rng: &mut StdRng, value: f64, active_probability: f64, weakly_active: f64) -> (f64, f64, f64) {

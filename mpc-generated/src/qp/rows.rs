@@ -47,7 +47,7 @@ pub(super) struct Constraint {
 }
 
 /// The bounds of one `solve` call, checked, with general rows in unit-normal scaling.
-pub(super) struct Bounds<'a, const NV: usize, const NC: usize> {
+pub(super) struct QpBounds<'a, const NV: usize, const NC: usize> {
     lb: &'a [f64; NV],
     ub: &'a [f64; NV],
     /// `lc / |c_j|`, or `-inf` for an all-zero row.
@@ -74,7 +74,7 @@ fn check_pairs(lower: &[f64], upper: &[f64]) -> Result<(), QpStatus> {
     Ok(())
 }
 
-impl<'a, const NV: usize, const NC: usize> Bounds<'a, NV, NC> {
+impl<'a, const NV: usize, const NC: usize> QpBounds<'a, NV, NC> {
     /// Validates the bounds; `c_norm` are the row norms of `C` (0 for an all-zero row).
     ///
     /// An all-zero row of `C` reads `lc <= 0 <= uc`: it is checked here (to the feasibility

@@ -22,7 +22,7 @@ use super::rate_control::RateSetpoint;
 use super::vehicle::{BoomConfig, mpc_params};
 use super::wind_field::WindField;
 use mpc_generated::generated::TS;
-use mpc_generated::{Bounds, N, NX};
+use mpc_generated::{N, NX, SolverBounds};
 use std::collections::VecDeque;
 use windmpc_model::{EstimateNoise, Model};
 use windmpc_runtime::control::Controller;
@@ -270,7 +270,7 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
     let params = mpc_params(model, &cfg.boom);
     let mut mpc = Controller::new(params, [0.0; NX]);
     if let Some(limit) = cfg.body_rate_limit {
-        let mut b = Bounds::from_model(&params);
+        let mut b = SolverBounds::from_model(&params);
         for i in 1..3 {
             b.u_lower[i] = b.u_lower[i].max(-limit);
             b.u_upper[i] = b.u_upper[i].min(limit);

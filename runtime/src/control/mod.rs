@@ -23,7 +23,7 @@
 pub mod fallback;
 
 use fallback::{DEFAULT_MAX_FALLBACK_STEPS, Fallback, FallbackPlan};
-use mpc_generated::{Bounds, N, NU, NX, Params, Solver, Status, StepReport};
+use mpc_generated::{N, NU, NX, Params, Solver, SolverBounds, Status, StepReport};
 
 /// What one control step commands and how it got there.
 #[derive(Debug, Clone, Copy)]
@@ -105,7 +105,7 @@ impl Controller {
 
     /// Changes the bounds from the next step on. `Err(NonFiniteInput)` for a NaN,
     /// `Err(InvalidBounds)` for a lower side above its upper side; nothing changed.
-    pub fn set_bounds(&mut self, bounds: Bounds) -> Result<(), Status> {
+    pub fn set_bounds(&mut self, bounds: SolverBounds) -> Result<(), Status> {
         self.solver.set_bounds(bounds)
     }
 

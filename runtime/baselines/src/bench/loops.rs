@@ -8,7 +8,7 @@ use crate::reference::interpreted::InterpretedRti;
 use crate::reference::{OcpSpec, PhaseTimes, ReferenceSqp, SparseClarabelRti};
 use crate::stats::median;
 use mpc_generated::generated::BOUNDED_STATES;
-use mpc_generated::{Bounds, NU, NX, Params, Solver};
+use mpc_generated::{NU, NX, Params, Solver, SolverBounds};
 use std::time::Instant;
 
 /// One run of a loop by one solver.
@@ -83,8 +83,8 @@ pub fn interleaved(repetitions: usize, runs: &[&dyn Fn() -> SolverRun]) -> Vec<R
 }
 
 /// The generated solver's bounds for `spec` (the model file's, with the loop's tilt bound).
-pub fn generated_bounds(params: &Params, spec: &OcpSpec) -> Bounds {
-    let mut b = Bounds::from_model(params);
+pub fn generated_bounds(params: &Params, spec: &OcpSpec) -> SolverBounds {
+    let mut b = SolverBounds::from_model(params);
     for (bi, &s) in BOUNDED_STATES.iter().enumerate() {
         b.x_lower[bi] = spec.x_lower[s];
         b.x_upper[bi] = spec.x_upper[s];

@@ -18,7 +18,7 @@
 //!
 //! `1/2 z'Pz + q'z = cost(xbar + dx, ubar + du) - cost(xbar, ubar)` exactly ([`OcpSpec::cost`],
 //! no 1/2), the scaling of the condensed QP; the two objectives differ only by their constants,
-//! and [`SubproblemStep::cost`] adds them back. Bounds are handled as in [`solve_dense_qp`]: an
+//! and [`SubproblemStep::cost`] adds them back. SolverBounds are handled as in [`solve_dense_qp`]: an
 //! infinite bound is dropped, a pair of equal bounds is one equality row. `P` (upper triangle) and
 //! `A` are assembled as sparse matrices directly: `P` is diagonal and `A` block-banded, `O(N)`
 //! nonzeros.
