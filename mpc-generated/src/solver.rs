@@ -98,7 +98,7 @@ pub struct SolverBounds {
 impl SolverBounds {
     /// The model file's bounds for a vehicle of `params.mass` (thrust bounds scale with weight).
     pub fn from_model(params: &Params) -> SolverBounds {
-        let weight = crate::u_hover(&params)[0];
+        let weight = crate::u_hover(params)[0];
         let mut u_lower = [0.0; NU];
         let mut u_upper = [0.0; NU];
         u_lower[0] = THRUST_OVER_WEIGHT[0] * weight;

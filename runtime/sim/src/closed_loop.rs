@@ -12,21 +12,21 @@
 //!
 //! The controllers ([`ControllerKind`]) differ only in what they read; the plant, the field, the
 //! sensor and estimate noise (seeded from the run's seed alone: common random numbers) and
-//! every gain are the same. The MPC's mass follows the configured boom at run time
-//! ([`super::vehicle::mpc_params`]); nothing is tuned per scenario, boom or controller.
-use super::estimate::{StateEstimate, StateEstimator};
-use super::inner_loop::SimVehicle;
-use super::pitot::SimPitot;
-use super::position_control::{PoseEstimate, Px4PositionControl};
-use super::rate_control::RateSetpoint;
-use super::vehicle::{BoomConfig, mpc_params};
-use super::wind_field::WindField;
+//! every gain are the same. The plant, its probe and its estimate are the [`SimRig`] the SITL
+//! vehicle flies too. The MPC's mass follows the configured boom at run time
+//! ([`Model::params_for_boom`]); nothing is tuned per scenario, boom or controller.
+use crate::estimate::StateEstimate;
+use crate::position_control::PoseEstimate;
+use crate::rate_control::RateSetpoint;
+use crate::rig::SimRig;
+use crate::vehicle::BoomConfig;
+use crate::wind_field::WindField;
 use mpc_generated::generated::TS;
 use mpc_generated::{N, NX, SolverBounds};
 use std::collections::VecDeque;
 use windmpc_model::{EstimateNoise, Model};
 use windmpc_runtime::control::Controller;
-use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig};
+use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig, PreviewStatus};
 
 /// A run is lost when the vehicle leaves this box (m, any axis, about the reference).
 pub const LOSS_BOX: f64 = 3.0;
@@ -238,36 +238,26 @@ pub fn headwind(air: [f64; 3], psi: f64) -> f64 {
     -(air[0] * psi.cos() + air[1] * psi.sin())
 }
 
-/// Runs one closed loop. Errors only for a configuration the pipeline refuses.
-pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Result<RunResult> {
-    let mut vehicle = SimVehicle::new(model, &cfg.boom);
-    let props = vehicle.plant().mass_properties().clone();
-    let dt = vehicle.dt();
-    let physics_rate = model.simulator.physics_rate;
-    let every = |rate: f64| ((physics_rate / rate).round() as u64).max(1);
-    let control_every = ((TS / dt).round() as u64).max(1);
-    let pitot_every = every(model.pitot.sample_rate);
-    let position_every = every(model.simulator.position_control.loop_rate);
-    let latency_steps = (model.simulator.command_latency / dt).round() as u64;
-    let settle_steps = (cfg.settle / dt).round() as u64;
-    let total_steps = settle_steps + (cfg.duration / dt).round() as u64;
-
-    let mut estimator = StateEstimator::new(&cfg.site.estimate_noise(model), dt, cfg.seed.wrapping_mul(3) ^ 0xe571);
-    let mut pitot = SimPitot::new(model, &props, cfg.seed.wrapping_mul(7) ^ 0x9170);
+/// The wind pipeline of a run: the site's profile (or the run's override), the run's boom, the
+/// compensations on for `aware+comp`.
+fn pipeline_config(model: &Model, cfg: &RunConfig, tip_position_body: [f64; 3]) -> anyhow::Result<PipelineConfig> {
     let profile = cfg.pitot_profile.as_deref().or(cfg.site.pitot_profile());
     let mut pcfg = PipelineConfig::from_model(model);
     pcfg.pitot = model
         .pitot_profile(profile)
         .map_err(|i| anyhow::anyhow!("{}: {} = {}: {}", "model", i.field, i.value, i.reason))?;
     pcfg.boom_length = cfg.boom.length;
-    pcfg.tip_position_body = props.probe_position;
+    pcfg.tip_position_body = tip_position_body;
     if cfg.controller == ControllerKind::AwareComp {
         pcfg.pitot.motion_compensation = true;
         pcfg.pitot.delay_compensation = true;
     }
-    let mut pipeline = Pipeline::new(pcfg)?;
+    Ok(pcfg)
+}
 
-    let params = mpc_params(model, &cfg.boom);
+/// The MPC of a run: the boom's mass, the run's rate limit.
+fn mpc(model: &Model, cfg: &RunConfig) -> anyhow::Result<Controller> {
+    let params = model.params_for_boom(cfg.boom.length);
     let mut mpc = Controller::new(params, [0.0; NX]);
     if let Some(limit) = cfg.body_rate_limit {
         let mut b = SolverBounds::from_model(&params);
@@ -277,93 +267,140 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
         }
         mpc.solver_mut().set_bounds(b).map_err(|s| anyhow::anyhow!("body rate limit {limit}: {}", s.as_str()))?;
     }
-    let mut px4 =
-        Px4PositionControl::new(&model.simulator.position_control, model.environment.gravity, vehicle.hover_command());
+    Ok(mpc)
+}
+
+/// The preview controller `c` flies at `t` from the estimate `est` (eq. 9 from the pipeline, a
+/// zero one, the wind now held, or the true future wind), and the pipeline's status where the
+/// pipeline gave it.
+fn preview_for(
+    c: ControllerKind,
+    pipeline: &mut Pipeline,
+    field: &dyn WindField,
+    est: &StateEstimate,
+    t: f64,
+    preview: &mut [f64; N + 1],
+) -> Option<PreviewStatus> {
+    match c {
+        ControllerKind::Unaware | ControllerKind::Px4 => {
+            *preview = [0.0; N + 1];
+            None
+        }
+        ControllerKind::Aware | ControllerKind::AwareComp => Some(pipeline.preview(t, TS, preview)),
+        ControllerKind::Hold => {
+            let s = pipeline.preview(t, TS, preview);
+            *preview = [preview[0]; N + 1];
+            Some(s)
+        }
+        ControllerKind::Oracle => {
+            for (j, w) in preview.iter_mut().enumerate() {
+                *w = headwind(field.velocity(est.position, t + j as f64 * TS), est.euler[2]);
+            }
+            None
+        }
+    }
+}
+
+/// Running sums of the true (and estimated) position error over the evaluation window.
+#[derive(Default)]
+struct ErrorSums {
+    sum: [f64; 3],
+    sq: [f64; 3],
+    sq_est: [f64; 3],
+    samples: usize,
+}
+
+impl ErrorSums {
+    fn add(&mut self, position: &[f64; 3], estimate: Option<&StateEstimate>) {
+        for i in 0..3 {
+            self.sum[i] += position[i];
+            self.sq[i] += position[i] * position[i];
+            if let Some(est) = estimate {
+                self.sq_est[i] += est.position[i] * est.position[i];
+            }
+        }
+        self.samples += 1;
+    }
+}
+
+/// Why the vehicle at `s` is lost, if it is.
+fn loss(s: &crate::plant::RigidBodyState, t: f64) -> Option<Loss> {
+    if s.position.iter().any(|p| p.abs() > LOSS_BOX || !p.is_finite()) {
+        return Some(Loss { t, reason: "left the 3 m box" });
+    }
+    if s.tilt() > LOSS_TILT_DEG.to_radians() || !s.tilt().is_finite() {
+        return Some(Loss { t, reason: "tilted beyond 60 deg" });
+    }
+    None
+}
+
+/// Runs one closed loop. Errors only for a configuration the pipeline refuses.
+pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Result<RunResult> {
+    let mut rig = SimRig::new(model, &cfg.boom, cfg.site, cfg.seed, None);
+    let dt = rig.dt();
+    let latency_steps = (model.simulator.command_latency / dt).round() as u64;
+    let settle_steps = (cfg.settle / dt).round() as u64;
+    let total_steps = settle_steps + (cfg.duration / dt).round() as u64;
+    let tip = rig.vehicle().plant().mass_properties().probe_position;
+    let mut pipeline = Pipeline::new(pipeline_config(model, cfg, tip)?)?;
+    let mut mpc = mpc(model, cfg)?;
+    let mut px4 = rig.position_control(model);
 
     let mut pending: VecDeque<(u64, RateSetpoint)> = VecDeque::new();
     let mut last_est: Option<StateEstimate> = None;
     let mut preview = [0.0; N + 1];
     let mut last_sample = None;
-    let (mut sum, mut sq, mut sq_est, mut samples) = ([0.0; 3], [0.0; 3], [0.0; 3], 0usize);
+    let mut errors = ErrorSums::default();
     let mut degraded = 0usize;
     let mut trace = Vec::new();
     let mut lost = None;
-    estimator.record(0.0, vehicle.state());
 
     for k in 0..total_steps {
-        let t = k as f64 * dt;
-        if k % pitot_every == 0 {
+        let t = rig.time();
+        if rig.pitot_due() {
             if let Some(e) = &last_est {
                 pipeline.set_attitude(Attitude { phi: e.euler[0], theta: e.euler[1], psi: e.euler[2] });
                 pipeline.set_motion(Motion { velocity_ned: e.velocity, body_rates: e.body_rates });
             }
-            let s = pitot.sample(t, vehicle.state(), field);
+            let s = rig.sample_pitot(field);
             let _ = pipeline.push_frame(t, &s.frame);
             last_sample = Some(s);
         }
-        let control_tick = k % control_every == 0;
+        let control_tick = rig.control_due();
         if cfg.controller.is_mpc() && control_tick {
-            let est = estimator.estimate().unwrap_or_else(|| unreachable_estimate(vehicle.state()));
+            let est = rig.estimate();
             last_est = Some(est);
-            let status = match cfg.controller {
-                ControllerKind::Unaware => {
-                    preview = [0.0; N + 1];
-                    None
-                }
-                ControllerKind::Aware | ControllerKind::AwareComp => Some(pipeline.preview(t, TS, &mut preview)),
-                ControllerKind::Hold => {
-                    let s = pipeline.preview(t, TS, &mut preview);
-                    preview = [preview[0]; N + 1];
-                    Some(s)
-                }
-                ControllerKind::Oracle => {
-                    for (j, w) in preview.iter_mut().enumerate() {
-                        *w = headwind(field.velocity(est.position, t + j as f64 * TS), est.euler[2]);
-                    }
-                    None
-                }
-                ControllerKind::Px4 => None,
-            };
-            if status.is_some_and(|s| !s.is_good()) {
+            if preview_for(cfg.controller, &mut pipeline, field, &est, t, &mut preview).is_some_and(|s| !s.is_good()) {
                 degraded += 1;
             }
             let out = mpc.step(&est.mpc_state(), &preview);
-            let sp =
-                RateSetpoint { body_rates: [out.u[1], out.u[2], out.u[3]], thrust: vehicle.thrust_command(out.u[0]) };
-            pending.push_back((k + latency_steps, sp));
+            let thrust = rig.vehicle().thrust_command(out.u[0]);
+            pending.push_back((k + latency_steps, RateSetpoint { body_rates: [out.u[1], out.u[2], out.u[3]], thrust }));
         }
-        if cfg.controller == ControllerKind::Px4 && k % position_every == 0 {
-            let est = estimator.estimate().unwrap_or_else(|| unreachable_estimate(vehicle.state()));
+        if cfg.controller == ControllerKind::Px4 && rig.position_due() {
+            let est = rig.estimate();
             last_est = Some(est);
             let pose = PoseEstimate { position: est.position, velocity: est.velocity, attitude: est.attitude };
-            let sp = px4.update(&pose, &[0.0; 3], dt * position_every as f64);
-            vehicle.set_rate_setpoint(sp);
+            let sp = px4.update(&pose, &[0.0; 3], rig.position_period());
+            rig.vehicle_mut().set_rate_setpoint(sp);
         }
         while pending.front().is_some_and(|(due, _)| *due <= k) {
             if let Some((_, sp)) = pending.pop_front() {
-                vehicle.set_rate_setpoint(sp);
+                rig.vehicle_mut().set_rate_setpoint(sp);
             }
         }
         if control_tick {
-            let s = vehicle.state();
-            let e = s.euler();
+            let s = rig.state();
             if k >= settle_steps {
-                for i in 0..3 {
-                    sum[i] += s.position[i];
-                    sq[i] += s.position[i] * s.position[i];
-                    if let Some(est) = &last_est {
-                        sq_est[i] += est.position[i] * est.position[i];
-                    }
-                }
-                samples += 1;
+                errors.add(&s.position, last_est.as_ref());
             }
             if cfg.trace {
                 let est = pipeline.last_estimate();
                 trace.push(TraceRow {
                     t,
                     position: s.position,
-                    euler: e,
-                    thrust: vehicle.setpoint().thrust,
+                    euler: s.euler(),
+                    thrust: rig.vehicle().setpoint().thrust,
                     wind_vehicle: headwind(field.velocity(s.position, t), 0.0),
                     wind_probe: last_sample.map_or(f64::NAN, |p| p.true_headwind),
                     wind_filtered: est.map_or(f64::NAN, |e| e.v_filtered),
@@ -372,43 +409,24 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
                 });
             }
         }
-        vehicle.step(field);
-        let s = vehicle.state();
-        estimator.record(t + dt, s);
-        if s.position.iter().any(|p| p.abs() > LOSS_BOX || !p.is_finite()) {
-            lost = Some(Loss { t: t + dt, reason: "left the 3 m box" });
-            break;
-        }
-        if s.tilt() > LOSS_TILT_DEG.to_radians() || !s.tilt().is_finite() {
-            lost = Some(Loss { t: t + dt, reason: "tilted beyond 60 deg" });
+        rig.step(field, None);
+        lost = loss(rig.state(), t + dt);
+        if lost.is_some() {
             break;
         }
     }
-    let n = samples.max(1) as f64;
-    let mean = sum.map(|s| s / n);
+    let n = errors.samples.max(1) as f64;
+    let mean = errors.sum.map(|s| s / n);
     Ok(RunResult {
         controller: cfg.controller,
         lost,
-        rmse: sq.map(|s| (s / n).sqrt()),
-        std: std::array::from_fn(|i| (sq[i] / n - mean[i] * mean[i]).max(0.0).sqrt()),
+        rmse: errors.sq.map(|s| (s / n).sqrt()),
+        std: std::array::from_fn(|i| (errors.sq[i] / n - mean[i] * mean[i]).max(0.0).sqrt()),
         mean,
-        rmse_estimate: sq_est.map(|s| (s / n).sqrt()),
-        samples,
+        rmse_estimate: errors.sq_est.map(|s| (s / n).sqrt()),
+        samples: errors.samples,
         fallbacks: mpc.failures(),
         degraded_previews: degraded,
         trace,
     })
-}
-
-/// The estimator always has a record before the first query (the run records the initial
-/// state); this keeps the loop free of panics regardless.
-fn unreachable_estimate(s: &super::plant::RigidBodyState) -> StateEstimate {
-    StateEstimate {
-        t: 0.0,
-        position: s.position,
-        velocity: s.velocity,
-        euler: s.euler(),
-        attitude: s.attitude,
-        body_rates: s.body_rates,
-    }
 }

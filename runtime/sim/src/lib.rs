@@ -19,6 +19,8 @@
 //! - [`pitot`]: the probe tip sampled through the independent DLVR sensor model, rotor
 //!   downwash included, into frames for the real wind pipeline;
 //! - [`estimate`]: the motion-capture-like or GPS-like state estimate;
+//! - [`rig`]: [`SimRig`], the vehicle with its probe and estimate on one physics clock, what
+//!   the closed loop and the SITL vehicle both fly;
 //! - [`closed_loop`]: one run of one controller ([`ControllerKind`]) in one field;
 //! - [`wind_field`]: the wind the plant flies in and the probe samples;
 //! - [`sensor_model`]: the DLVR probe as the pipeline sees it (frames from the relative flow),
@@ -51,6 +53,7 @@ pub mod pitot;
 pub mod plant;
 pub mod position_control;
 pub mod rate_control;
+pub mod rig;
 pub mod sensor_model;
 pub mod sitl;
 pub mod vehicle;
@@ -60,4 +63,5 @@ pub use closed_loop::{ControllerKind, RunConfig, RunResult, Site};
 pub use inner_loop::SimVehicle;
 pub use plant::{Plant, RigidBodyState};
 pub use rate_control::RateSetpoint;
+pub use rig::SimRig;
 pub use vehicle::BoomConfig;

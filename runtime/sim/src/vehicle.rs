@@ -9,7 +9,6 @@
 //! massless: the paper's simulation adds inertia only). With the shift, the inertia about the
 //! centre of mass is `I_o - M d^2` on `y` and `z` (parallel axes), and every lever arm (motors,
 //! probe) is measured from the shifted centre.
-use mpc_generated::Params;
 use windmpc_model::Model;
 
 /// The boom on the vehicle in one run.
@@ -70,16 +69,6 @@ impl MassProperties {
             probe_position: [l - d, 0.0, 0.0],
             boom,
         }
-    }
-}
-
-/// The MPC's run-time parameters for this vehicle: mass = drone + boom + sensor for the
-/// configured boom (no rebuild per boom), the model file's drag and air density.
-pub fn mpc_params(model: &Model, boom: &BoomConfig) -> Params {
-    Params {
-        mass: model.vehicle.mass + model.boom.linear_density * boom.length + model.boom.sensor_mass,
-        drag_area: model.drag_area(),
-        air_density: model.environment.air_density,
     }
 }
 

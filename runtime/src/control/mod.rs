@@ -166,7 +166,7 @@ impl Controller {
         self.failures += 1;
         let (u, hand_over) = match self.fallback.failed() {
             Fallback::Shifted(u) => (u, false),
-            Fallback::HandOver => (mpc_generated::u_hover(&self.solver.params()), true),
+            Fallback::HandOver => (mpc_generated::u_hover(self.solver.params()), true),
         };
         ControlOutput {
             u,
