@@ -8,7 +8,7 @@ use mpc_generated::{N, NC, NU, NV, NX, Solver};
 use windmpc_baselines::bench::{SCENARIOS, Scenario, loops::generated_bounds};
 use windmpc_baselines::nominal::gusts_around;
 use windmpc_baselines::reference::OcpSpec;
-use windmpc_baselines::reference::interpreted::InterpretedRti;
+use windmpc_baselines::reference::interpreted::{InterpretedRti, Vm};
 
 /// The OCP of loop `sc` for the model the solver was built from.
 fn spec(sc: &Scenario) -> OcpSpec {
@@ -79,6 +79,19 @@ fn phases(c: &mut Criterion) {
                     &mut bm,
                 ));
                 std::hint::black_box((&mut a, &mut bm));
+            }
+        })
+    });
+    // The same N Jacobian evaluations by the interpreted baseline's tape VM (what was the
+    // ignored `vm_timing` test): the ratio to the line above is what generating the Jacobian
+    // code buys. The VM's dispatch loop follows code placement (4.3-8.3 us a tape measured
+    // across builds of the same source), so compare the two lines of one run only.
+    let mut vm = Vm::new(&mpc_generated::tape::DYNAMICS_JAC);
+    c.bench_function("phase/linearize_N_tape_vm", |b| {
+        b.iter(|| {
+            for j in 0..N {
+                vm.run(std::hint::black_box(&solver.states()[j]), &solver.inputs()[j], w[j], &params);
+                std::hint::black_box(vm.output(0));
             }
         })
     });

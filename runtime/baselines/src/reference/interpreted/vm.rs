@@ -104,25 +104,4 @@ mod tests {
             }
         }
     }
-
-    /// Timing of one Jacobian tape evaluation (release, never asserted), the fastest of 200
-    /// batches of 100: `cargo test -p windmpc --release --lib vm_timing -- --ignored --nocapture`.
-    /// The dispatch loop's speed depends on where the linker places code and data (its indirect
-    /// branch is what it waits for): the same source measured 4.3-8.3 us across builds.
-    #[test]
-    #[ignore]
-    fn vm_timing() {
-        let mut jac = Vm::new(&DYNAMICS_JAC);
-        let (x, u) = ([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.05, 0.04, 0.3], [15.0, 0.1, 0.2, 0.3]);
-        let p = Params { mass: 1.5, drag_area: 0.05, air_density: 1.2 };
-        let mut fastest = f64::INFINITY;
-        for _ in 0..200 {
-            let start = std::time::Instant::now();
-            for _ in 0..100 {
-                jac.run(std::hint::black_box(&x), &u, 4.0, &p);
-            }
-            fastest = fastest.min(start.elapsed().as_secs_f64() * 1e4);
-        }
-        println!("one DYNAMICS_JAC evaluation by the tape VM: fastest {fastest:.2} us");
-    }
 }
