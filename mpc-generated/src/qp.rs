@@ -110,7 +110,7 @@
 //! - Active-set solutions are exact: multipliers and active rows to rounding, rather than an
 //!   interior point `1e-8` away from the boundary.
 //!
-//! Timings (`timing_report` in `tests/qp_kkt.rs`) and their history are in
+//! Timings (`cargo bench -p mpc-generated --bench qp`) and their history are in
 //! `benches/README.md`.
 
 mod factor;

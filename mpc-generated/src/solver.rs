@@ -85,7 +85,7 @@ pub struct StepReport {
 
 /// Run-time bounds. Only the states of `BOUNDED_STATES` can be bounded (the structure is fixed at
 /// build time); an infinite entry switches a bound off. Input bounds are hard; state bounds are
-/// soft (exact penalty, see [`crate::elastic`]).
+/// soft (exact penalty, see `elastic.rs`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverBounds {
     pub u_lower: [f64; NU],

@@ -1,6 +1,6 @@
 //! The hand-written prediction model: exact Jacobians, RK4 order, hover equilibrium, wind frame.
 
-// Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
+// Inside `mod reference` so that `cargo test -p windmpc-baselines reference` selects these tests.
 mod reference {
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};

@@ -1,6 +1,6 @@
 //! The clarabel-backed dense QP: analytic solutions, equality rows, and errors as values.
 
-// Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
+// Inside `mod reference` so that `cargo test -p windmpc-baselines reference` selects these tests.
 mod reference {
     use nalgebra::DMatrix;
     use windmpc_baselines::reference::{ReferenceError, solve_dense_qp};

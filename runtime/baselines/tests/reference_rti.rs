@@ -1,6 +1,6 @@
 //! Real-time iterations of the reference SQP: cold start, closed loop, tracking of the optimum.
 
-// Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
+// Inside `mod reference` so that `cargo test -p windmpc-baselines reference` selects these tests.
 mod reference {
     use windmpc_baselines::reference::{DEFAULT_TOL, OcpSpec, ReferenceSqp, rk4_step};
     use windmpc_model::Model;

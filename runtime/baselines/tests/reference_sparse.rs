@@ -1,6 +1,6 @@
 //! The sparse (uncondensed) subproblem against the condensed one: same step, same cost.
 
-// Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
+// Inside `mod reference` so that `cargo test -p windmpc-baselines reference` selects these tests.
 mod reference {
     use windmpc_baselines::reference::{OcpSpec, ReferenceSqp, SubproblemStep, rk4_jacobians, solve_sparse_subproblem};
     use windmpc_model::Model;

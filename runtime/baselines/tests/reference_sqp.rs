@@ -1,6 +1,6 @@
 //! The reference SQP solved to convergence: optimality, bounds, and errors as values.
 
-// Inside `mod reference` so that `cargo test -p windmpc reference` selects these tests.
+// Inside `mod reference` so that `cargo test -p windmpc-baselines reference` selects these tests.
 mod reference {
     use windmpc_baselines::reference::{
         DEFAULT_TOL, OcpSpec, ReferenceError, ReferenceSolution, ReferenceSqp, rk4_step,

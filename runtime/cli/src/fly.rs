@@ -42,7 +42,7 @@ pub struct FlyArgs {
     /// TOML config file (every field optional; see the module doc of windmpc::mavlink::config).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// CSV flight log (default: windmpc-flight-<unix seconds>.csv in the current folder).
+    /// CSV flight log (default: `windmpc-flight-<unix seconds>.csv` in the current folder).
     #[arg(long)]
     pub log: Option<PathBuf>,
     /// Stop after this many seconds (default: run until SIGINT or SIGTERM).

@@ -1,6 +1,6 @@
 //! The simulator's wind fields against their definitions: IEC/Kaimal standard deviations and
 //! spectra, the frozen-turbulence delay and the coherence of wind evolution, the fan gust's
-//! front, determinism. Release mode: `cargo test --release -p windmpc --test wind_field`.
+//! front, determinism. Release mode: `cargo test --release -p windmpc-sim --test wind_field`.
 //!
 //! Statistics are taken over one full period of the record (the FFT bins then are the
 //! synthesized frequencies: no leakage) and averaged over seeds and frequency bands, so each
