@@ -13,10 +13,6 @@ fn spec(sc: &Scenario) -> OcpSpec {
     sc.spec(&OcpSpec::from_model(&Model::load(mpc_generated::generated::MODEL_PATH).unwrap()))
 }
 
-fn params(spec: &OcpSpec) -> Params {
-    spec.params
-}
-
 type Loop = fn(Params, &OcpSpec, &Scenario, f64) -> SolverRun;
 
 /// Largest |u0 difference| between the generated solver and `baseline` over `duration` s of
@@ -24,8 +20,8 @@ type Loop = fn(Params, &OcpSpec, &Scenario, f64) -> SolverRun;
 fn agreement(k: usize, baseline: Loop, duration: f64) -> f64 {
     let sc = &SCENARIOS[k];
     let spec = spec(sc);
-    let generated = loops::generated(params(&spec), &spec, sc, duration);
-    let other = baseline(params(&spec), &spec, sc, duration);
+    let generated = loops::generated(spec.params, &spec, sc, duration);
+    let other = baseline(spec.params, &spec, sc, duration);
     assert_eq!((generated.result.failures, other.result.failures), (0, 0), "{}", sc.name);
     max_input_difference(&generated.result, &other.result)
 }
@@ -65,13 +61,21 @@ fn sparse_clarabel_baseline_agrees_on_both_loops() {
 fn constrained_steps_are_the_steps_with_a_working_set() {
     for sc in &SCENARIOS {
         let spec = spec(sc);
-        let generated = loops::generated(params(&spec), &spec, sc, 70.0);
-        let interpreted = loops::interpreted(params(&spec), &spec, sc, 70.0);
+        let generated = loops::generated(spec.params, &spec, sc, 70.0);
+        let interpreted = loops::interpreted(spec.params, &spec, sc, 70.0);
         assert_eq!(generated.active.len(), interpreted.active.len());
         for (step, (g, i)) in generated.active.iter().zip(&interpreted.active).enumerate() {
             assert_eq!(g, i, "{}: step {step}: generated working set non-empty {g}, interpreted {i}", sc.name);
         }
         let tilt_bounded = spec.x_upper[6].is_finite() && spec.x_upper[7].is_finite();
+        let generated_bounds = [6, 7].iter().all(|s| mpc_generated::generated::BOUNDED_STATES.contains(s));
+        assert_eq!(tilt_bounded, generated_bounds, "the model file's tilt bounds and the solver's differ");
+        if sc.tilt_bound.is_some() && !tilt_bounded {
+            windmpc_suite::not_applicable(
+                &format!("{}: constrained throughout", sc.name),
+                "the model does not bound the tilt",
+            );
+        }
         if sc.tilt_bound.is_some() && tilt_bounded {
             let quarters: Vec<usize> = generated
                 .active

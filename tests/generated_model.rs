@@ -157,3 +157,11 @@ fn hover_is_an_equilibrium() {
         assert!(v.abs() < 1e-12, "{next:?}");
     }
 }
+
+/// The generated solver bounds exactly the states the model file bounds: the tests whose checks
+/// apply only to a bounded state key on `BOUNDED_STATES`, so a generator that dropped a bound
+/// would otherwise skip them silently.
+#[test]
+fn the_bounded_states_are_the_model_files() {
+    assert_eq!(mpc_generated::generated::BOUNDED_STATES.to_vec(), windmpc_suite::model_bounded_states());
+}

@@ -3,7 +3,7 @@
 //! the model bounds the tilt) a kick to a tilt beyond the bound, so the elastic QP runs too.
 use mpc_generated::generated::{BOUNDED_STATES, TS, dynamics};
 use mpc_generated::{N, NX, Solver};
-use windmpc_suite::CountingAllocator;
+use windmpc_suite::{CountingAllocator, model_bounded_states, not_applicable};
 
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator::new();
@@ -43,5 +43,9 @@ fn thousand_rti_steps_allocate_nothing() {
     assert!(added > 0 && dropped > 0, "the working set must grow and shrink ({added} / {dropped} steps)");
     if BOUNDED_STATES.contains(&6) {
         assert!(elastic > 0, "the tilt kick must need the elastic QP");
+    } else {
+        assert!(!model_bounded_states().contains(&6), "the model file bounds the roll; the solver does not");
+        assert_eq!(elastic, 0, "without state bounds the elastic QP never runs");
+        not_applicable("the elastic QP's steps allocate nothing", "the model does not bound the roll");
     }
 }

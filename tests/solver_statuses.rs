@@ -12,6 +12,7 @@ use mpc_generated::generated::{BOUNDED_STATES, GRAVITY, RK4_SUBSTEPS, TS};
 use mpc_generated::{N, NB, NU, NX, Solver, Status, StepReport};
 use windmpc_baselines::nominal::gusts_around;
 use windmpc_baselines::reference::rk4_step;
+use windmpc_suite::{model_bounded_states, not_applicable};
 
 const PHI: usize = 6;
 
@@ -66,7 +67,13 @@ fn recovers_from_a_tilt_beyond_the_bound() {
         roll[89],
         x[..3].iter().map(|v| v * v).sum::<f64>().sqrt()
     );
-    if let Some(b) = roll_bound() {
+    let Some(b) = roll_bound() else {
+        assert!(!model_bounded_states().contains(&PHI), "the model file bounds the roll; the solver does not");
+        not_applicable("the elastic QP's slack and holding the roll bound", "the model does not bound the roll");
+        assert!(roll[89].abs() < 0.1, "roll after 3 s: {}", roll[89]);
+        return;
+    };
+    {
         // Stage 1 cannot come closer to the bound than the roll rate allows in one interval
         // (phi' = wx at theta = 0): the elastic QP relaxes it by about that much, no more.
         let reachable = 0.8 - bounds.u_upper[1] * TS;
@@ -235,6 +242,12 @@ fn bounds_hold_along_the_bench_loops_and_far_off_the_reference() {
         eprintln!("{name}: {constrained_steps} steps with active constraints, {state_bound_steps} at a state bound");
         if name == "far behind" {
             assert!(constrained_steps > 0, "6 m off the reference must activate bounds");
+            if NB > 0 {
+                assert!(state_bound_steps > 0, "6 m off the reference the tilt must reach its bound");
+            } else {
+                assert_eq!(state_bound_steps, 0);
+                not_applicable("state bounds reached far off the reference", "the model bounds no state");
+            }
         }
     }
 }

@@ -13,6 +13,21 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// The states that the model file the solver was built from bounds (a finite lower or upper
+/// bound), in order: what the generated `BOUNDED_STATES` must be. A check that applies only to
+/// a bounded state asserts against this, so a model without the bound skips it visibly
+/// ([`not_applicable`]) and a solver that lost a bound the file has fails.
+pub fn model_bounded_states() -> Vec<usize> {
+    let model = windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH).expect("the solver's model loads");
+    (0..NX).filter(|&s| model.bounds.state_lower[s].is_finite() || model.bounds.state_upper[s].is_finite()).collect()
+}
+
+/// Says on stderr (shown with `--nocapture`, and in the log of a failing run) that the part
+/// `what` of a test does not apply to the model the solver was built from, and why.
+pub fn not_applicable(what: &str, why: &str) {
+    eprintln!("not applicable to {}: {what}: {why}", mpc_generated::generated::MODEL_PATH);
+}
+
 /// A global allocator that counts allocations, for the zero-allocation tests of the hot paths.
 ///
 /// A test binary installs it with
