@@ -8,7 +8,12 @@ fn wind_preview_lowers_the_x_error_and_no_step_fails() {
     let unaware = run(mpc_generated::DEFAULT_PARAMS, 70.0, gusty_wind, Preview::None);
     assert_eq!(aware.failures, 0);
     assert_eq!(unaware.failures, 0);
-    assert!(aware.rmse[0] < unaware.rmse[0], "preview {:?} vs none {:?}", aware.rmse, unaware.rmse);
+    let ratio = aware.rmse[0] / unaware.rmse[0];
+    println!("x RMSE: preview {:.4} m, none {:.4} m, ratio {ratio:.3}", aware.rmse[0], unaware.rmse[0]);
+    // With the perfect preview of the nominal model the feed-forward is all but exact: measured
+    // ratio 0.053 on s500 and HEXA on hexa, asserted < 0.075. A preview 0.1 s late (three stages
+    // of s500) gives 0.094 and fails; so does one that helps only a little.
+    assert!(ratio < 0.075, "preview {:?} vs none {:?}: ratio {ratio}", aware.rmse, unaware.rmse);
     // The unaware loop must really be disturbed (otherwise the comparison says nothing).
     assert!(unaware.rmse[0] > 0.01, "{:?}", unaware.rmse);
 }

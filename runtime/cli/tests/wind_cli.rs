@@ -49,8 +49,23 @@ fn wind_cli_replays_a_log_and_writes_the_contract_columns() {
     let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), 300);
     assert!(rows.iter().all(|r| r.len() == 4 && r.iter().all(|x| x.is_finite())));
-    let last = rows.last().unwrap();
-    assert!(last[3] > 0.0 && last[3] <= 1.0, "tau {}", last[3]);
+    // v_raw is the logged airspeed: dp = 1/2 rho v^2 with the model's rho, and the boom's tilt
+    // (under 6 deg) inside the flat part of the Cp table.
+    for r in &rows {
+        let v = 4.0 + (1.7 * r[0]).sin();
+        assert!((r[1] - v).abs() < 1e-9, "t {}: v_raw {} for {v} m/s", r[0], r[1]);
+    }
+    // tau = D / V_safe, V_safe = max(moving average of v_filtered, V_th): over this 3 s log the
+    // average is over every sample so far (the window is the model file's T_MA, 60 s).
+    let m = windmpc_model::Model::load(model()).unwrap();
+    assert!(m.pitot.moving_average_window >= 3.0, "the check below assumes a window longer than the log");
+    let mut sum = 0.0;
+    for (k, r) in rows.iter().enumerate() {
+        sum += r[2];
+        let v_safe = (sum / (k + 1) as f64).max(m.pitot.v_threshold);
+        let tau = m.boom.length / v_safe;
+        assert!((r[3] - tau).abs() < 0.02 * tau, "row {k}: tau {} for D / V_safe = {tau}", r[3]);
+    }
     // The summary line.
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     assert!(stderr.contains("303 samples") && stderr.contains("300 used") && stderr.contains("3 rejected"), "{stderr}");

@@ -1,7 +1,8 @@
 //! The filtered estimate against the true wind, through the sensor model: DLVR quantization
 //! (0.38 Pa/count), Gaussian vibration noise, the probe's Cp fall-off under attitude changes,
-//! and occasional stale and fault frames. The RMSE is reported at 2, 4 and 7 m/s and must be
-//! below 1 m/s at 4 m/s (the paper measured 0.72 m/s on hardware, indoors).
+//! and occasional stale and fault frames. The RMSE at 2, 4 and 7 m/s is held against the
+//! constant-mean and the lagged-truth predictors, and must be below 1 m/s at 4 m/s (the paper
+//! measured 0.72 m/s on hardware, indoors).
 //!
 //! The true along-boom wind is an Ornstein-Uhlenbeck process around the mean U (turbulence
 //! intensity 15 %, integral time scale 1 s), sampled exactly at the sensor rate. The attitude
@@ -27,8 +28,16 @@ const T_L: f64 = 1.0;
 const NOISE_PA: f64 = 1.5;
 
 struct Result {
+    /// The pipeline's filtered value against the true wind now.
     rmse: f64,
+    /// ... against the true wind `lag` earlier (the EMA's group delay).
     rmse_shifted: f64,
+    /// The constant-mean predictor (the wind's mean over the record) against the true wind: the
+    /// wind's own standard deviation, what a pipeline that outputs a constant would score.
+    rmse_mean: f64,
+    /// The true wind `lag` earlier against the true wind now: a noiseless predictor with the
+    /// EMA's lag.
+    rmse_delayed: f64,
     rejected: u64,
     samples: usize,
 }
@@ -53,6 +62,7 @@ fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
     let lag_steps = (lag * RATE).round() as usize;
     let mut truth = Vec::with_capacity(n);
     let (mut se, mut se_shift, mut count) = (0.0, 0.0, 0usize);
+    let mut scored = Vec::with_capacity(n);
     for i in 0..n {
         let t = i as f64 * h;
         w = u + phi * (w - u) + sigma * (1.0 - phi * phi).sqrt() * normal();
@@ -78,39 +88,75 @@ fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
         {
             se += (e.v_filtered - w).powi(2);
             se_shift += (e.v_filtered - truth[i - lag_steps]).powi(2);
+            scored.push(i);
             count += 1;
         }
     }
+    let mean = scored.iter().map(|&i| truth[i]).sum::<f64>() / count as f64;
+    let rms = |f: &dyn Fn(usize) -> f64| (scored.iter().map(|&i| f(i).powi(2)).sum::<f64>() / count as f64).sqrt();
     Result {
         rmse: (se / count as f64).sqrt(),
         rmse_shifted: (se_shift / count as f64).sqrt(),
+        rmse_mean: rms(&|i| truth[i] - mean),
+        rmse_delayed: rms(&|i| truth[i] - truth[i - lag_steps]),
         rejected: p.stats().rejected_total(),
         samples: n,
     }
 }
 
+/// The filtered estimate against two predictors that know the truth: the constant mean (the
+/// wind's own standard deviation: what a pipeline stuck at the mean would score) and the truth
+/// delayed by the EMA's group delay (a noiseless filter with the same lag). Measured (s500,
+/// these seeds), RMSE m/s, estimate / constant mean / delayed truth:
+///
+/// | noise | 2 m/s | 4 m/s | 7 m/s |
+/// | --- | --- | --- | --- |
+/// | 1.5 Pa | 0.249 / 0.257 / 0.175 | 0.296 / 0.638 / 0.365 | 0.523 / 1.098 / 0.644 |
+/// | 3 Pa | 0.583 / 0.257 / 0.175 | 0.312 / 0.638 / 0.365 | 0.526 / 1.098 / 0.644 |
+///
+/// From 4 m/s the estimate halves the constant predictor's error and beats the lagged truth
+/// (the EMA smooths as it lags); at 2 m/s the dynamic pressure (2.5 Pa) is near the noise and
+/// the DLVR's 0.38 Pa count, the estimate only matches the constant mean at 1.5 Pa and is worse
+/// than it at 3 Pa: the sensor's floor, which the bands below hold.
 #[test]
 fn wind_filtered_estimate_rmse_against_the_true_wind() {
     let mut rmse4 = 0.0;
     for noise in [NOISE_PA, 2.0 * NOISE_PA] {
         for (u, seed) in [(2.0, 11), (4.0, 12), (7.0, 13)] {
             let r = run(u, noise, seed);
+            println!(
+                "noise {noise} Pa, U = {u} m/s: rmse {:.3}, lag-shifted {:.3}, constant mean {:.3}, delayed truth {:.3} m/s",
+                r.rmse, r.rmse_shifted, r.rmse_mean, r.rmse_delayed
+            );
             // 5 % stale and 0.2 % fault frames, and the 0.3 s at 45 deg outside the Cp table.
             let rejected = r.rejected as f64 / r.samples as f64;
             assert!(
                 (0.04..0.08).contains(&rejected),
                 "noise {noise} Pa, U = {u} m/s: {rejected:.3} of frames rejected"
             );
-            assert!(r.rmse.is_finite() && r.rmse_shifted.is_finite());
+            let what = format!("noise {noise} Pa, U = {u} m/s");
+            let vs_mean = r.rmse / r.rmse_mean;
             if u >= 4.0 {
                 // The EMA's lag is a large part of the error in fast-changing wind.
-                assert!(r.rmse_shifted < r.rmse, "U = {u}: {} vs {}", r.rmse_shifted, r.rmse);
+                assert!(r.rmse_shifted < r.rmse, "{what}: {} vs {}", r.rmse_shifted, r.rmse);
+                // Measured 0.46-0.49: a constant output scores 1.
+                assert!(vs_mean < 0.6, "{what}: {vs_mean:.3} of the constant predictor's error");
+                // Measured 0.81-0.85.
+                let vs_delayed = r.rmse / r.rmse_delayed;
+                assert!(vs_delayed < 0.95, "{what}: {vs_delayed:.3} of the lagged truth's error");
+            } else if noise == NOISE_PA {
+                // Measured 0.97: no better than the mean, no worse by more than 10 %.
+                assert!(vs_mean < 1.1, "{what}: {vs_mean:.3} of the constant predictor's error");
+            } else {
+                // Measured 2.27: the noise floor at 2.5 Pa of dynamic pressure.
+                assert!((1.8..3.0).contains(&vs_mean), "{what}: {vs_mean:.3} of the constant predictor's error");
             }
             if u == 4.0 && noise == NOISE_PA {
                 rmse4 = r.rmse;
             }
         }
     }
+    // The paper measured 0.72 m/s on hardware indoors.
     assert!(rmse4 < 1.0, "RMSE at 4 m/s = {rmse4}");
 }
 
