@@ -3,7 +3,7 @@
 
 use mpc_generated::generated::MODEL_PATH;
 use std::hint::black_box;
-use windmpc_model::Model;
+use windmpc_model::{Model, WindEstimator};
 use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig, PushSource};
 use windmpc_sim::sensor_model::DlvrSensorModel;
 
@@ -12,8 +12,15 @@ static ALLOC: windmpc_suite::CountingAllocator = windmpc_suite::CountingAllocato
 
 #[test]
 fn wind_step_path_allocates_nothing() {
+    for estimator in [WindEstimator::Ema, WindEstimator::Kalman] {
+        step_path_allocates_nothing(estimator);
+    }
+}
+
+fn step_path_allocates_nothing(estimator: WindEstimator) {
     let model = Model::load(MODEL_PATH).unwrap();
     let mut cfg = PipelineConfig::from_model(&model);
+    cfg.pitot.estimator = estimator;
     cfg.pitot.motion_compensation = true;
     cfg.pitot.delay_compensation = true;
     cfg.pitot.buffer_duration = 10.0; // so the run wraps the ring buffer and crosses a reset gap
@@ -61,7 +68,7 @@ fn wind_step_path_allocates_nothing() {
         }
     }
     let allocations = ALLOC.allocations() - before;
-    assert_eq!(allocations, 0, "the step path allocated {allocations} times");
+    assert_eq!(allocations, 0, "{estimator:?}: the step path allocated {allocations} times");
     assert!(good > 30_000, "{good}");
     assert!(p.stats().resets >= 2, "{:?}", p.stats());
 }

@@ -155,6 +155,45 @@ pub struct Pitot {
     pub cp_value: Vec<f64>,
     pub motion_compensation: bool,
     pub delay_compensation: bool,
+    /// The first filtering stage: `"ema"` (the paper's, the default) or `"kalman"`.
+    #[serde(default)]
+    pub estimator: WindEstimator,
+    /// The Kalman estimator's wind and sensor model (`[pitot.kalman]`; used with
+    /// `estimator = "kalman"`).
+    #[serde(default)]
+    pub kalman: KalmanSettings,
+}
+
+/// The first filtering stage of the wind pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WindEstimator {
+    /// The paper's exponential moving average (`ema_alpha`).
+    #[default]
+    Ema,
+    /// A Kalman filter on a mean-plus-turbulence wind model (`[pitot.kalman]`).
+    Kalman,
+}
+
+/// The Kalman wind estimator's model (`runtime/src/wind/kalman.rs`). The defaults are
+/// assumptions, stated with the model files' values.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KalmanSettings {
+    /// Pa rms, the pressure noise of one reading (sensor and vibration).
+    pub noise_pa: f64,
+    /// -, the turbulence's standard deviation over the mean wind.
+    pub turbulence_intensity: f64,
+    /// s, the turbulence's integral time scale (its first-order correlation time).
+    pub integral_time: f64,
+    /// m/s per sqrt(s), how fast the mean wind wanders.
+    pub mean_walk: f64,
+}
+
+impl Default for KalmanSettings {
+    fn default() -> Self {
+        KalmanSettings { noise_pa: 1.5, turbulence_intensity: 0.15, integral_time: 1.0, mean_walk: 0.05 }
+    }
 }
 
 /// A field of one table that failed a check: the field's name within the table, its value, why.
@@ -174,6 +213,10 @@ impl Pitot {
             return Err(err("ema_alpha", fmt_f64(p.ema_alpha), "must be in (0, 1]"));
         }
         non_negative("rolling_max_window", p.rolling_max_window)?;
+        positive("kalman.noise_pa", p.kalman.noise_pa)?;
+        positive("kalman.turbulence_intensity", p.kalman.turbulence_intensity)?;
+        positive("kalman.integral_time", p.kalman.integral_time)?;
+        non_negative("kalman.mean_walk", p.kalman.mean_walk)?;
         positive("v_threshold", p.v_threshold)?;
         positive("sigmoid_width", p.sigmoid_width)?;
         positive("moving_average_window", p.moving_average_window)?;

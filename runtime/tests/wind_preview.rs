@@ -93,3 +93,42 @@ fn wind_frozen_turbulence_preview_equals_the_delayed_signal() {
     }
     println!("{report}");
 }
+
+/// Beyond the probe's reach (stages past tau) eq. (9) holds the last preview value; the Kalman
+/// estimator lets a gust decay toward its estimated mean instead, by exp(-Ts / T) a stage.
+#[test]
+fn beyond_the_probe_the_kalman_preview_decays_to_the_mean_and_the_ema_holds() {
+    let model = Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
+    let mut previews = Vec::new();
+    for estimator in [windmpc_model::WindEstimator::Ema, windmpc_model::WindEstimator::Kalman] {
+        let mut cfg = PipelineConfig::from_model(&model);
+        cfg.pitot.estimator = estimator;
+        cfg.pitot.rolling_max_window = 0.0;
+        // A steady reading here is the test's, not a stuck sensor.
+        cfg.pitot.stuck_window = f64::INFINITY;
+        let mut p = Pipeline::new(cfg).unwrap();
+        // 6 s of 4 m/s, then a 6 m/s gust for the last second.
+        let n = (6.0 * RATE) as usize;
+        for i in 0..n {
+            let t = i as f64 / RATE;
+            let v: f64 = if t < 5.0 { 4.0 } else { 6.0 };
+            p.push_dp(t, 0.5 * model.environment.air_density * v * v).unwrap();
+        }
+        let t_k = (n - 1) as f64 / RATE;
+        let mut out = [0.0; N + 1];
+        assert!(p.preview(t_k, TS, &mut out).is_good());
+        let reach = out.iter().enumerate().position(|(j, _)| j as f64 * TS >= p.tau()).expect("tau inside the horizon");
+        previews.push((out, reach));
+    }
+    let (ema, reach) = previews[0];
+    assert!(ema[reach..].iter().all(|&w| w == ema[reach - 1]), "eq. (9) holds: {ema:?}");
+    let (kalman, reach) = previews[1];
+    let decay = (-TS / model.pitot.kalman.integral_time).exp();
+    for j in reach..=N {
+        let (prev, now) = (kalman[j - 1], kalman[j]);
+        // The gust (above the ~4 m/s mean) shrinks by the model's decay each stage.
+        assert!(now < prev && now > 4.0, "stage {j}: {now} after {prev}");
+        let mean = (now - decay * prev) / (1.0 - decay);
+        assert!((3.5..6.0).contains(&mean), "stage {j}: implied mean {mean}");
+    }
+}

@@ -16,6 +16,7 @@
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use windmpc_model::Model;
+use windmpc_model::WindEstimator;
 use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig};
 use windmpc_sim::sensor_model::{DlvrSensorModel, standard_normal};
 
@@ -28,6 +29,8 @@ const T_L: f64 = 1.0;
 const NOISE_PA: f64 = 1.5;
 
 struct Result {
+    /// s, the delay of the truth that the estimate matches best (0 to 0.4 s in 10 ms steps).
+    best_lag: f64,
     /// The pipeline's filtered value against the true wind now.
     rmse: f64,
     /// ... against the true wind `lag` earlier (the EMA's group delay).
@@ -47,8 +50,13 @@ fn model() -> Model {
 }
 
 fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
+    run_with(u, noise_pa, seed, WindEstimator::Ema)
+}
+
+fn run_with(u: f64, noise_pa: f64, seed: u64, estimator: WindEstimator) -> Result {
     let model = model();
-    let cfg = PipelineConfig::from_model(&model);
+    let mut cfg = PipelineConfig::from_model(&model);
+    cfg.pitot.estimator = estimator;
     let mut p = Pipeline::new(cfg).unwrap();
     let sensor = DlvrSensorModel::from_model(&model, noise_pa);
     let mut rng = StdRng::seed_from_u64(seed);
@@ -61,6 +69,7 @@ fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
     let lag = p.timestamp_shift().max((1.0 - 0.05) / 0.05 / RATE);
     let lag_steps = (lag * RATE).round() as usize;
     let mut truth = Vec::with_capacity(n);
+    let mut estimates = Vec::with_capacity(n);
     let (mut se, mut se_shift, mut count) = (0.0, 0.0, 0usize);
     let mut scored = Vec::with_capacity(n);
     for i in 0..n {
@@ -89,12 +98,19 @@ fn run(u: f64, noise_pa: f64, seed: u64) -> Result {
             se += (e.v_filtered - w).powi(2);
             se_shift += (e.v_filtered - truth[i - lag_steps]).powi(2);
             scored.push(i);
+            estimates.push(e.v_filtered);
             count += 1;
         }
     }
     let mean = scored.iter().map(|&i| truth[i]).sum::<f64>() / count as f64;
     let rms = |f: &dyn Fn(usize) -> f64| (scored.iter().map(|&i| f(i).powi(2)).sum::<f64>() / count as f64).sqrt();
+    let lagged_rmse = |l: usize| {
+        let e: f64 = scored.iter().zip(&estimates).map(|(&i, v)| (v - truth[i.saturating_sub(l)]).powi(2)).sum();
+        (e / count as f64).sqrt()
+    };
+    let best = (0..=40).min_by(|&a, &b| lagged_rmse(a).total_cmp(&lagged_rmse(b))).unwrap_or(0);
     Result {
+        best_lag: best as f64 / RATE,
         rmse: (se / count as f64).sqrt(),
         rmse_shifted: (se_shift / count as f64).sqrt(),
         rmse_mean: rms(&|i| truth[i] - mean),
@@ -158,6 +174,48 @@ fn wind_filtered_estimate_rmse_against_the_true_wind() {
     }
     // The paper measured 0.72 m/s on hardware indoors.
     assert!(rmse4 < 1.0, "RMSE at 4 m/s = {rmse4}");
+}
+
+/// The Kalman estimator (`pitot.estimator = "kalman"`, its model the file's `[pitot.kalman]`:
+/// 1.5 Pa of noise) beside the paper's EMA on the same probe, wind and noise: the delay of the
+/// truth each matches best, and the RMSE against the truth now. Measured (s500, these seeds):
+///
+/// | noise | U m/s | lag EMA / Kalman s | RMSE EMA / Kalman m/s |
+/// | --- | --- | --- | --- |
+/// | 1.5 Pa | 2 | 0.18 / 0.16 | 0.249 / 0.222 |
+/// | 1.5 Pa | 4 | 0.16 / 0.08 | 0.296 / 0.253 |
+/// | 1.5 Pa | 7 | 0.17 / 0.05 | 0.523 / 0.397 |
+/// | 3 Pa | 2 | 0.20 / 0.20 | 0.583 / 0.571 |
+/// | 3 Pa | 4 | 0.16 / 0.08 | 0.312 / 0.329 |
+/// | 3 Pa | 7 | 0.17 / 0.05 | 0.526 / 0.475 |
+///
+/// From 4 m/s the Kalman estimate lags half as much or less; with the noise it was told of it
+/// is more accurate at every speed, and with twice that noise within 10 % of the EMA. At 2 m/s
+/// the reading's noise (carried through dp = 1/2 rho v^2) makes it filter as hard as the EMA.
+#[test]
+fn the_kalman_estimate_lags_less_than_the_ema_chain() {
+    for noise in [NOISE_PA, 2.0 * NOISE_PA] {
+        for (u, seed) in [(2.0, 11), (4.0, 12), (7.0, 13)] {
+            let ema = run_with(u, noise, seed, WindEstimator::Ema);
+            let kalman = run_with(u, noise, seed, WindEstimator::Kalman);
+            println!(
+                "noise {noise} Pa, U = {u} m/s: lag EMA {:.2} s, Kalman {:.2} s; rmse EMA {:.3}, Kalman {:.3} m/s",
+                ema.best_lag, kalman.best_lag, ema.rmse, kalman.rmse
+            );
+            let what = format!("noise {noise} Pa, U = {u} m/s");
+            if u >= 4.0 {
+                assert!(kalman.best_lag <= 0.6 * ema.best_lag, "{what}: lag {} vs {}", kalman.best_lag, ema.best_lag);
+            } else {
+                assert!(kalman.best_lag <= ema.best_lag + 0.011, "{what}: lag {} vs {}", kalman.best_lag, ema.best_lag);
+            }
+            let ratio = kalman.rmse / ema.rmse;
+            if noise == NOISE_PA {
+                assert!(ratio < 0.95, "{what}: Kalman RMSE {ratio:.3} of the EMA's");
+            } else {
+                assert!(ratio < 1.1, "{what}: Kalman RMSE {ratio:.3} of the EMA's");
+            }
+        }
+    }
 }
 
 /// The corrected, unfiltered airspeed the pipeline computes for a noiseless frame.

@@ -5,7 +5,7 @@
 //! Everything between the pitot sensor and the `N + 1` preview values the controller reads:
 //! decoding the DLVR frame ([`dlvr`]), the reading sources ([`source`]: the MAVLink push seam
 //! and the I2C reader), the airspeed and its angle and motion corrections ([`airspeed`],
-//! [`cp`]), the filters (one small type each: [`ema`], [`rolling_max`], [`sigmoid`],
+//! [`cp`]), the filters (one small type each: [`ema`] or [`kalman`], [`rolling_max`], [`sigmoid`],
 //! [`moving_average`]), the delay estimate ([`delay`]), the buffer B ([`buffer`]) and the chain
 //! that ties them together ([`pipeline`]). The sensor model the tests and the simulator read it through
 //! is the simulator's (`windmpc_sim::sensor_model`). There is no I/O in the math: only [`source`] touches hardware, and only
@@ -19,11 +19,13 @@
 //!   -> V_p = sign(dp) sqrt(2 |dp| / rho)                      (sign kept: flow from behind < 0)
 //!   -> v = V_p / sqrt(Cp(alpha)), alpha from the attitude     (outside the table: unusable)
 //!   -> [motion compensation: v -= tip velocity along the boom]                (switch, off)
-//!   -> EMA (alpha_EMA) -> rolling max (T_RM) -> sigmoid around V_th          = v_filtered
+//!   -> EMA (alpha_EMA) [or the Kalman estimate]
+//!   -> rolling max (T_RM) -> sigmoid around V_th                              = v_filtered
 //!   -> buffer B at t [- EMA group delay: delay compensation]                  (switch, off)
 //!   -> moving average (T_MA) -> V_safe = max(MA, V_th) -> tau = D / V_safe          (eq. 8)
 //! control step at t_k (30 Hz):
 //!   w_j = interp(B, t_k + j Ts - tau) for j Ts < tau (always for j = 0), else w_{j-1} (eq. 9)
+//!   [Kalman: else the gust decays toward the estimated mean, exp(-Ts / T) a stage]
 //! ```
 //!
 //! [`Pipeline`] is the entry point: `push_frame` / `push_dp` / `push_press_diff_hpa` per
@@ -70,6 +72,7 @@ pub mod cp;
 pub mod delay;
 pub mod dlvr;
 pub mod ema;
+pub mod kalman;
 pub mod moving_average;
 pub mod pipeline;
 pub mod rolling_max;

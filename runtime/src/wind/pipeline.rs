@@ -21,10 +21,11 @@ use super::cp::CpTable;
 use super::delay::DelayEstimator;
 use super::dlvr::{Dlvr, DlvrError};
 use super::ema::Ema;
+use super::kalman::KalmanWind;
 use super::rolling_max::RollingMax;
 use super::sigmoid::SigmoidWeight;
 use super::source::PressureSource;
-use windmpc_model::{Model, Pitot};
+use windmpc_model::{Model, Pitot, WindEstimator};
 
 /// A raw reading bit-identical for `pitot.stuck_window` and at least this many consecutive
 /// samples means the sensor is stuck.
@@ -261,7 +262,7 @@ pub struct Pipeline {
     cfg: PipelineConfig,
     dlvr: Dlvr,
     cp: CpTable,
-    ema: Ema,
+    first: FirstStage,
     rolling_max: RollingMax,
     sigmoid: SigmoidWeight,
     delay: DelayEstimator,
@@ -320,7 +321,7 @@ impl Pipeline {
         Ok(Pipeline {
             dlvr: Dlvr::new(cfg.pitot.full_scale),
             cp,
-            ema: Ema::new(cfg.pitot.ema_alpha, cfg.pitot.sample_rate),
+            first: FirstStage::new(&cfg),
             rolling_max: RollingMax::new(cfg.pitot.rolling_max_window, cfg.pitot.sample_rate),
             sigmoid: SigmoidWeight::new(cfg.pitot.v_threshold, cfg.pitot.sigmoid_width),
             delay: DelayEstimator::new(
@@ -384,7 +385,7 @@ impl Pipeline {
     /// The shift applied to the buffer's timestamps (s): the EMA's group delay with delay
     /// compensation, zero without (the paper).
     pub fn timestamp_shift(&self) -> f64 {
-        if self.cfg.pitot.delay_compensation { self.ema.group_delay() } else { 0.0 }
+        if self.cfg.pitot.delay_compensation { self.first.group_delay() } else { 0.0 }
     }
 
     /// Whether the stuck detector currently holds the sensor for stuck.
@@ -404,7 +405,7 @@ impl Pipeline {
 
     /// Forgets all data (filters, moving average, buffer); keeps the statistics.
     pub fn reset(&mut self) {
-        self.ema.reset();
+        self.first.reset();
         self.rolling_max.reset();
         self.delay.reset();
         self.buffer.clear();
@@ -502,7 +503,7 @@ impl Pipeline {
             } else if gap > self.cfg.pitot.max_gap {
                 // Restart the short filters on fresh data; the buffer keeps the hole, which the
                 // preview then refuses to interpolate across.
-                self.ema.reset();
+                self.first.reset();
                 self.rolling_max.reset();
             }
         }
@@ -512,7 +513,7 @@ impl Pipeline {
         {
             return self.reject(RejectReason::TimeNotIncreasing);
         }
-        let y = self.ema.update(t, v_raw);
+        let y = self.first.update(t, v_raw);
         let y = self.rolling_max.update(t, y);
         let v_filtered = self.sigmoid.apply(y);
         if self.buffer.push(t_buffer, v_filtered).is_err() {
@@ -565,9 +566,63 @@ impl Pipeline {
                     Lookup::Empty => return Err(DegradedReason::NoData),
                 }
             } else {
-                out[j - 1]
+                self.first.beyond_preview(out[j - 1], jts - tau, ts)
             };
         }
         Ok(())
+    }
+}
+
+/// The first filtering stage: the paper's EMA or the Kalman estimator (`pitot.estimator`).
+#[derive(Debug, Clone, PartialEq)]
+enum FirstStage {
+    Ema(Ema),
+    Kalman(KalmanWind),
+}
+
+impl FirstStage {
+    fn new(cfg: &PipelineConfig) -> FirstStage {
+        match cfg.pitot.estimator {
+            WindEstimator::Ema => FirstStage::Ema(Ema::new(cfg.pitot.ema_alpha, cfg.pitot.sample_rate)),
+            WindEstimator::Kalman => {
+                FirstStage::Kalman(KalmanWind::new(cfg.pitot.kalman, cfg.air_density, cfg.pitot.sample_rate))
+            }
+        }
+    }
+
+    fn update(&mut self, t: f64, x: f64) -> f64 {
+        match self {
+            FirstStage::Ema(e) => e.update(t, x),
+            FirstStage::Kalman(k) => k.update(t, x),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            FirstStage::Ema(e) => e.reset(),
+            FirstStage::Kalman(k) => k.reset(),
+        }
+    }
+
+    /// s, the lag the delay compensation removes: the EMA's group delay; none for the Kalman
+    /// estimate, the conditional mean of the wind now.
+    fn group_delay(&self) -> f64 {
+        match self {
+            FirstStage::Ema(e) => e.group_delay(),
+            FirstStage::Kalman(_) => 0.0,
+        }
+    }
+
+    /// A stage `beyond` s past the probe's reach, after the stage that held `previous`: eq. (9)
+    /// holds it (the paper, with the EMA); the Kalman estimator lets the gust decay toward its
+    /// mean wind over the stage interval `ts` (the model's conditional mean).
+    fn beyond_preview(&self, previous: f64, beyond: f64, ts: f64) -> f64 {
+        match self {
+            FirstStage::Ema(_) => previous,
+            FirstStage::Kalman(k) => match k.mean() {
+                Some(mean) if beyond >= 0.0 => mean + (previous - mean) * k.decay(ts),
+                _ => previous,
+            },
+        }
     }
 }
