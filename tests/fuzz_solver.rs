@@ -117,7 +117,7 @@ fn any_input_gives_a_status_and_a_usable_one_respects_the_bounds() {
     // that CI runs the same cases every time (a long run with another seed explores others).
     let mut config = ProptestConfig::default();
     if config.rng_seed == RngSeed::Random {
-        config.rng_seed = RngSeed::Fixed(0x5eed_0f_5017);
+        config.rng_seed = RngSeed::Fixed(0x5eed_5017);
     }
     let mut runner = proptest::test_runner::TestRunner::new(config);
     let usable = std::cell::Cell::new(0usize);

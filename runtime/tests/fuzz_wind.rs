@@ -17,7 +17,7 @@ use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig};
 fn config() -> ProptestConfig {
     let mut c = ProptestConfig::default();
     if c.rng_seed == RngSeed::Random {
-        c.rng_seed = RngSeed::Fixed(0x5eed_0f_3157);
+        c.rng_seed = RngSeed::Fixed(0x5eed_3157);
     }
     c
 }
