@@ -497,7 +497,12 @@ mod tests {
         let last = bad_crc.len() - 1;
         bad_crc[last] ^= 0xff;
         assert_eq!(count(&mut g, &bad_crc), 0);
+        // 2000 datagrams of noise, one byte in five a MAVLink 2 start byte (so the decoder tries
+        // a frame there): none reaches the handler. (A random frame passes the CRC and a known
+        // message id with odds of about 1 in 3e9; the sequence is fixed, so this is not luck
+        // that can change.)
         let mut x: u64 = 0x9e3779b97f4a7c15;
+        let mut starts = 0usize;
         for len in 0..2000 {
             let bytes: Vec<u8> = (0..len % 300)
                 .map(|_| {
@@ -507,8 +512,10 @@ mod tests {
                     if x.is_multiple_of(5) { 0xfd } else { x as u8 }
                 })
                 .collect();
-            count(&mut g, &bytes);
+            starts += bytes.iter().filter(|b| **b == 0xfd).count();
+            assert_eq!(count(&mut g, &bytes), 0, "noise datagram {len} reached the handler: {bytes:02x?}");
         }
+        assert!(starts > 50_000, "the noise holds {starts} start bytes");
         // Two good frames back to back in one datagram, after garbage, are both found.
         let mut two = vec![0xfd, 0x09, 0x00];
         two.extend_from_slice(&good);
