@@ -1,6 +1,6 @@
 //! The generated solver on arbitrary input (the model it was built from): any x0, wind preview,
-//! reference and run-time bounds. Nothing panics; a rejected input is a status and leaves the
-//! solver as it was; a usable status means `u0` is finite and within the input bounds it ran
+//! reference and run-time bounds. Nothing panics; a non-finite input is rejected with a status
+//! and leaves the solver as it was; a usable status means `u0` is finite and within the input bounds it ran
 //! with. `PROPTEST_CASES=10000 cargo test --release -p windmpc-suite --test fuzz_solver` for a
 //! long run.
 use mpc_generated::{N, NB, NU, NX, Solver, SolverBounds, Status};
@@ -87,10 +87,14 @@ fn check_case(
         let before = (*solver.states(), *solver.inputs());
         let report = solver.rti_step(x0, &w, xref);
         let finite = x0.iter().chain(&w).chain(xref).all(|v| v.is_finite());
-        prop_assert_eq!(report.status == Status::NonFiniteInput, !finite, "{:?}", report.status);
-        if report.status == Status::NonFiniteInput {
+        if !finite {
+            // Rejected before anything is computed: the solver is as it was.
+            prop_assert_eq!(report.status, Status::NonFiniteInput);
             prop_assert_eq!((*solver.states(), *solver.inputs()), before, "a rejected call changed the solver");
         }
+        // With finite input, NonFiniteInput says the iterate left the finite numbers (far off the
+        // envelope, e.g. rolled past 80 deg on the hexa model's longer interval): the solver
+        // starts cold, as documented; nothing to check here but that it said so.
         if report.status.is_usable() {
             *usable += 1;
             let u = solver.u0();
