@@ -14,24 +14,25 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::flight::{self, Flight, StopCause, TickReport, preview_name};
+use windmpc_runtime::mavlink::flight::{self, Flight, SetpointKind, StopCause, TickReport, preview_name};
 use windmpc_runtime::mavlink::flight_log::FlightLog;
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
-use windmpc_runtime::mavlink::offboard::Event;
+use windmpc_runtime::mavlink::offboard::{Event, Why};
+use windmpc_runtime::mavlink::px4::Px4Mode;
 use windmpc_runtime::mavlink::signing::SigningKey;
 use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 
 /// Arguments of `windmpc fly`.
 #[derive(Debug, clap::Args)]
 #[command(after_help = "\
-Stopping: at the end of --duration, on SIGINT (Ctrl-C) or on SIGTERM, fly requests PX4's
-offboard.handover_mode (default hold: AUTO.LOITER) with DO_SET_MODE, keeps streaming setpoints
-until a heartbeat shows PX4 has left OFFBOARD or offboard.handover_timeout (default 2 s) passes,
-closes the flight log and prints one line saying why it stopped. A second SIGINT or SIGTERM
-while it waits stops the setpoints at once (PX4's offboard-loss failsafe then covers a lost
-request).
+Stopping: at the end of --duration, on SIGINT (Ctrl-C), SIGTERM or SIGHUP, fly requests PX4's
+offboard.handover_mode with DO_SET_MODE (default auto: Hold, then Position if PX4 refuses it,
+then Land), keeps streaming setpoints until a heartbeat shows PX4 has left OFFBOARD or
+offboard.handover_timeout (default 3 s) passes, closes the flight log and prints one line
+saying what PX4 shows. A second signal while it waits stops the setpoints at once (PX4's
+offboard-loss failsafe then covers a lost request).
 
-Exit status: 0 (--duration reached, or SIGTERM: a requested stop, as systemd sends it),
+Exit status: 0 (--duration reached, SIGTERM: a requested stop, as systemd sends it, or SIGHUP),
 130 after SIGINT (the shell's convention for an interrupted command), 2 on an error.")]
 pub struct FlyArgs {
     /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT (connect),
@@ -78,12 +79,28 @@ pub fn load_model(path: &Path) -> anyhow::Result<windmpc_model::Model> {
     Ok(model)
 }
 
-/// SIGINT and SIGTERM store their number in the returned flag (no thread, nothing else done in
-/// the handler); the control loop reads it once per period.
+/// Writes one line to stderr; a closed stderr (a dead `| tee`, a hung-up ssh) is ignored:
+/// `say!` would panic, and the flight must go on.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
+/// The same without the newline.
+macro_rules! say_partial {
+    ($($arg:tt)*) => {{
+        let _ = write!(std::io::stderr(), $($arg)*);
+    }};
+}
+
+/// SIGINT, SIGTERM and SIGHUP (the terminal or ssh session went away) store their number in the
+/// returned flag (no thread, nothing else done in the handler); the control loop reads it once
+/// per period.
 fn stop_flag() -> anyhow::Result<Arc<AtomicUsize>> {
-    use signal_hook::consts::{SIGINT, SIGTERM};
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
     let flag = Arc::new(AtomicUsize::new(0));
-    for sig in [SIGINT, SIGTERM] {
+    for sig in [SIGINT, SIGTERM, SIGHUP] {
         signal_hook::flag::register_usize(sig, Arc::clone(&flag), sig as usize)
             .with_context(|| format!("cannot catch signal {sig}"))?;
     }
@@ -138,7 +155,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     }
     let log =
         FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
-    eprintln!(
+    say!(
         "fly: {} ({}), model {}, log {}, signing {}, thrust hover {} curve {:.2}, {} Hz",
         args.connect,
         config_name.display(),
@@ -157,61 +174,65 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let signal = stop_flag()?;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
         if let Some(e) = r.event {
-            if matches!(
-                e,
-                Event::Stopped(_) | Event::StopUnconfirmed(_) | Event::StopCutShort(_) | Event::HandedOver(_)
-            ) {
+            if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
                 ending = Some(e);
             }
             if tty {
-                eprintln!();
+                say!();
             }
-            eprintln!("fly: t={:.2} event: {}", r.t, event_text(e, r));
+            say!("fly: t={:.2} event: {}", r.t, event_text(e, r));
         }
         if r.t >= next_status {
             next_status = r.t + if tty { 0.2 } else { 1.0 };
             let line = status_line(r, f, s);
             if tty {
-                eprint!("\r\x1b[2K{line}");
+                say_partial!("\r\x1b[2K{line}");
             } else {
-                eprintln!("{line}");
+                say!("{line}");
             }
             let _ = std::io::stderr().flush();
         }
     });
     if tty {
-        eprintln!();
+        say!();
     }
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
     let s = link.stats();
     let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
-    eprintln!("fly: done: {}", summary(&flight, &s, pitot_rejects));
+    let loss = inbox.lock().map_or(0.0, |i| i.sequence.loss());
+    say!("fly: done: {}, autopilot frames lost {:.1} %", summary(&flight, &s, pitot_rejects), 100.0 * loss);
     let (why, code) = match cause {
         StopCause::Duration => (format!("--duration {} s reached", args.duration.unwrap_or(0.0)), 0),
         StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => ("SIGINT".to_string(), 130),
         StopCause::Signal(n) if n == signal_hook::consts::SIGTERM as usize => ("SIGTERM".to_string(), 0),
+        StopCause::Signal(n) if n == signal_hook::consts::SIGHUP as usize => ("SIGHUP".to_string(), 0),
         StopCause::Signal(n) => (format!("signal {n}"), 0),
     };
     let outcome = match ending {
-        Some(Event::Stopped(m)) => format!("PX4 shows {}", m.name()),
-        Some(Event::StopUnconfirmed(m)) => {
-            format!("PX4 did not show {} within {handover_timeout} s (its offboard-loss failsafe takes over)", m.name())
-        }
+        Some(Event::HandedOver { granted, asked, .. }) => match asked {
+            Some(m) if m != granted => format!("PX4 shows {} (fly asked for {})", granted.name(), m.name()),
+            _ => format!("PX4 shows {}", granted.name()),
+        },
+        Some(Event::HandoverUnconfirmed(_, m)) => format!(
+            "PX4 did not leave OFFBOARD within {handover_timeout} s ({}; its offboard-loss failsafe takes over)",
+            m.map_or("nothing requested".to_string(), |m| format!("asked for {}", m.name()))
+        ),
         Some(Event::StopCutShort(m)) => format!(
             "cut short by a second signal before PX4 showed {} (its offboard-loss failsafe takes over if the request was lost)",
-            m.name()
+            m.map_or("a mode of its own", Px4Mode::name)
         ),
-        Some(Event::HandedOver(m)) => format!("already handed over to PX4 {}", m.name()),
         _ => format!("not in control ({})", flight.phase().name()),
     };
-    eprintln!("fly: stopped: {why}; {outcome}; log {} closed; exit {code}", log_path.display());
+    say!("fly: stopped: {why}; {outcome}; log {} closed; exit {code}", log_path.display());
     Ok(ExitCode::from(code))
 }
 
 fn event_text(e: Event, r: &TickReport) -> String {
+    let cannot = "the MPC cannot fly (solver failures or stale state)";
+    let prefix = |why: Why| if why == Why::Stop { "stopping" } else { cannot };
     match e {
         Event::AutopilotFound => "autopilot found".into(),
-        Event::AutopilotLost => "autopilot lost (no heartbeat): setpoints stopped".into(),
+        Event::AutopilotLost => "autopilot lost (no frame from it): setpoints stopped".into(),
         Event::OffboardEntered => format!(
             "offboard entered; reference NED ({:.2}, {:.2}, {:.2}) m, heading {:.3} rad",
             r.xref[0], r.xref[1], r.xref[2], r.xref[8]
@@ -221,15 +242,41 @@ fn event_text(e: Event, r: &TickReport) -> String {
             "autopilot back in {} (it left OFFBOARD while the link was down): fly stays passive (restart it to fly again)",
             m.name()
         ),
-        Event::StopRequested(m) => format!("stopping: requested PX4 {}; setpoints go on until it shows", m.name()),
-        Event::Stopped(m) => format!("stopping: handed over to PX4 {}", m.name()),
-        Event::StopUnconfirmed(m) => format!("stopping: PX4 did not show {}: setpoints stopped", m.name()),
-        Event::StopCutShort(m) => {
-            format!("stopping: cut short by a second signal before PX4 showed {}: setpoints stopped", m.name())
+        Event::HandoverStarted(why, Some(m)) => format!(
+            "{}: requested PX4 {}; setpoints go on until it shows a mode other than OFFBOARD",
+            prefix(why),
+            m.name()
+        ),
+        Event::HandoverStarted(why, None) => format!(
+            "{}: PX4 is not in OFFBOARD, nothing requested; setpoints go on until its next heartbeat",
+            prefix(why)
+        ),
+        Event::ModeRefused { refused, next } if refused == next => {
+            format!("PX4 refused {}: asked again at the retry pace", refused.name())
         }
-        Event::HandedOver(m) => {
-            format!("the MPC cannot fly (solver failures or stale state): handed over to PX4 {}", m.name())
+        Event::ModeRefused { refused, next } => {
+            format!("PX4 refused {}: requested PX4 {}", refused.name(), next.name())
         }
+        Event::HandedOver { why, granted, asked } => match asked {
+            Some(m) if m != granted => {
+                format!(
+                    "{}: handed over to PX4 {} (its heartbeat; fly asked for {})",
+                    prefix(why),
+                    granted.name(),
+                    m.name()
+                )
+            }
+            _ => format!("{}: handed over to PX4 {} (its heartbeat)", prefix(why), granted.name()),
+        },
+        Event::HandoverUnconfirmed(why, m) => format!(
+            "{}: PX4 did not leave OFFBOARD ({}): setpoints stopped, its offboard-loss failsafe decides",
+            prefix(why),
+            m.map_or("nothing requested".to_string(), |m| format!("asked for {}", m.name()))
+        ),
+        Event::StopCutShort(m) => format!(
+            "stopping: cut short by a second signal before PX4 showed {}: setpoints stopped",
+            m.map_or("a mode of its own", Px4Mode::name)
+        ),
         Event::HoverThrottle(h, true) => format!("hover throttle {h:.3} (the autopilot's MPC_THR_HOVER)"),
         Event::HoverThrottle(h, false) => {
             format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
@@ -251,11 +298,15 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
             (r.t - st.t) * 1e3
         )
     });
-    let sp = r.setpoint.map_or("-".to_string(), |sp| {
-        format!("thr {:.3} rates ({:.2},{:.2},{:.2})", sp.thrust, sp.rates[0], sp.rates[1], sp.rates[2])
-    });
+    let sp = match (r.setpoint, r.setpoint_kind) {
+        (Some(sp), SetpointKind::Level) => format!("level thr {:.3}", sp.thrust),
+        (Some(sp), _) => {
+            format!("thr {:.3} rates ({:.2},{:.2},{:.2})", sp.thrust, sp.rates[0], sp.rates[1], sp.rates[2])
+        }
+        (None, _) => "-".to_string(),
+    };
     format!(
-        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} fb {} | drop other {} unsigned {} badsig {}",
+        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} fb {} | loss {:.1} % drop other {} unsigned {} badsig {}",
         r.t,
         r.mode.map_or("-", |m| m.name()),
         if r.armed { "armed" } else { "disarmed" },
@@ -268,6 +319,7 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
         f.stats.setpoints_sent,
         f.stats.deadline_misses,
         f.stats.fallback_ticks,
+        100.0 * r.link_loss,
         s.other_system,
         s.unsigned,
         s.bad_signature

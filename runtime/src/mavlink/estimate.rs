@@ -62,6 +62,17 @@ pub enum TelemetryReject {
     NonFinite,
     BadQuaternion,
     UnsupportedFrame,
+    /// Not newer than the stream's last sample (a duplicate, or reordered on the link): the
+    /// newer sample is kept.
+    OutOfOrder,
+}
+
+/// The streams whose sample times must increase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stream {
+    Odometry = 0,
+    LocalPosition = 1,
+    Attitude = 2,
 }
 
 /// The latest usable telemetry, as the link thread stores it.
@@ -72,6 +83,10 @@ pub struct Telemetry {
     pub local_position: Option<Stamped<PosVel>>,
     pub attitude: Option<Stamped<AttitudeRates>>,
     pub rejected: u64,
+    /// Samples dropped as duplicates or reordered ([`TelemetryReject::OutOfOrder`]).
+    pub out_of_order: u64,
+    /// The autopilot time (s) of each stream's last sample.
+    last_remote: [Option<f64>; 3],
 }
 
 /// A state estimate ready for the controller.
@@ -108,7 +123,9 @@ impl Telemetry {
         rates: [f32; 3],
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
+        let remote = time_usec as f64 * 1e-6;
         let r = (|| {
+            self.in_order(Stream::Odometry, remote)?;
             if !(frame_id == FRAME_LOCAL_NED || frame_id == FRAME_LOCAL_FRD) {
                 return Err(TelemetryReject::UnsupportedFrame);
             }
@@ -121,13 +138,16 @@ impl Telemetry {
                 FRAME_BODY_FRD => rotate(&q, v),
                 _ => return Err(TelemetryReject::UnsupportedFrame),
             };
-            let t = self.clock.observe(time_usec as f64 * 1e-6, t_rx);
+            let t = self.clock.observe(remote, t_rx);
             Ok((
                 Stamped { value: PosVel { p, v }, t },
                 Stamped { value: AttitudeRates { euler: euler_zyx(&q), rates }, t },
             ))
         })();
-        let r = r.map(|o| self.odometry = Some(o));
+        let r = r.map(|o| {
+            self.odometry = Some(o);
+            self.last_remote[Stream::Odometry as usize] = Some(remote);
+        });
         self.store(r)
     }
 
@@ -139,10 +159,13 @@ impl Telemetry {
         v: [f32; 3],
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
-        let r = finite3(p).and_then(|p| Ok((p, finite3(v)?)));
+        let remote = f64::from(time_boot_ms) * 1e-3;
+        let r = self.in_order(Stream::LocalPosition, remote);
+        let r = r.and_then(|()| finite3(p)).and_then(|p| Ok((p, finite3(v)?)));
         let r = r.map(|(p, v)| {
-            let t = self.clock.observe(f64::from(time_boot_ms) * 1e-3, t_rx);
+            let t = self.clock.observe(remote, t_rx);
             self.local_position = Some(Stamped { value: PosVel { p, v }, t });
+            self.last_remote[Stream::LocalPosition as usize] = Some(remote);
         });
         self.store(r)
     }
@@ -155,17 +178,33 @@ impl Telemetry {
         rates: [f32; 3],
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
-        let r = unit_quaternion(q).and_then(|q| Ok((q, finite3(rates)?)));
+        let remote = f64::from(time_boot_ms) * 1e-3;
+        let r = self.in_order(Stream::Attitude, remote);
+        let r = r.and_then(|()| unit_quaternion(q)).and_then(|q| Ok((q, finite3(rates)?)));
         let r = r.map(|(q, rates)| {
-            let t = self.clock.observe(f64::from(time_boot_ms) * 1e-3, t_rx);
+            let t = self.clock.observe(remote, t_rx);
             self.attitude = Some(Stamped { value: AttitudeRates { euler: euler_zyx(&q), rates }, t });
+            self.last_remote[Stream::Attitude as usize] = Some(remote);
         });
         self.store(r)
     }
 
+    /// A sample at autopilot time `remote` is newer than the stream's last one, or the
+    /// autopilot's clock went back by more than [`super::clock::RESET_JUMP`] (it restarted).
+    fn in_order(&self, stream: Stream, remote: f64) -> Result<(), TelemetryReject> {
+        match self.last_remote[stream as usize] {
+            Some(last) if remote <= last && remote >= last - super::clock::RESET_JUMP => {
+                Err(TelemetryReject::OutOfOrder)
+            }
+            _ => Ok(()),
+        }
+    }
+
     fn store(&mut self, r: Result<(), TelemetryReject>) -> Result<(), TelemetryReject> {
-        if r.is_err() {
-            self.rejected += 1;
+        match r {
+            Err(TelemetryReject::OutOfOrder) => self.out_of_order += 1,
+            Err(_) => self.rejected += 1,
+            Ok(()) => {}
         }
         r
     }

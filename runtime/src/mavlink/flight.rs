@@ -1,15 +1,21 @@
-//! The control loop of `fly`: one tick per model period (`Ts`), in this order:
+//! The control loop of `fly`: one tick per model period (`Ts`), each step a method of
+//! [`Flight`], in this order:
 //!
 //! ```text
-//! 1. lock the inbox: copy telemetry, mode and acks; state estimate (staleness check);
-//!    drain the pitot queue into the wind pipeline (attitude = the estimate's)
-//! 2. offboard state machine (heartbeat mode, acks) -> stream? in control? request?
-//! 3. feedback: MPC step with the new state and the preview (degraded -> zero preview);
-//!    solver failure or stale state -> the shifted previous solution, at most
-//!    `max_fallback_steps` periods, then hand over to PX4 (hold / position / land)
-//! 4. send SET_ATTITUDE_TARGET (rates + normalized thrust) if the machine streams
-//! 5. preparation for the next period (RTI split; see `prepare`)
-//! 6. requests (mode, arm, message intervals), 1 Hz HEARTBEAT, log row, deadline monitor
+//! 1. snapshot:      lock the inbox: copy telemetry, mode and acks; state estimate (staleness
+//!                   check); drain the pitot queue into the wind pipeline (the estimate's attitude)
+//! 2. read_acks:     refusals of our DO_SET_MODE / ARM (acks addressed to our ids only)
+//! 3. read_hover_throttle: PX4's MPC_THR_HOVER until known
+//! 4. feedback:      MPC step with the new state and the preview (degraded -> zero preview);
+//!                   solver failure or stale state -> the shifted previous solution, at most
+//!                   `max_fallback_steps` periods
+//! 5. decide:        offboard state machine (mode, liveness, acks) -> stream? in control?
+//!                   request? No input while streaming on our account -> hand over
+//! 6. send_setpoint: SET_ATTITUDE_TARGET: rates + normalized thrust from the MPC, or, handing
+//!                   over without a plan, level attitude at hover thrust
+//! 7. prepare_next:  preparation for the next period (RTI split; see `prepare`)
+//! 8. send_requests: mode, arm, message intervals, 1 Hz HEARTBEAT
+//! 9. write_log:     the log row; the deadline monitor counts overruns
 //! ```
 //!
 //! The reference is the position (and heading) where offboard is entered, plus the configured
@@ -23,11 +29,11 @@
 //! setpoints included, until PX4 shows it has left OFFBOARD or `handover_timeout` passes.
 
 use super::config::{FlyConfig, PitotSource};
-use super::estimate::StateEstimate;
+use super::estimate::{NoState, StateEstimate};
 use super::flight_log::{FlightLog, Row};
-use super::inbox::{ACK_RING, Ack, Inbox};
+use super::inbox::{ACK_RING, Ack, Arrivals, Inbox, Sequence};
 use super::link::{Link, LinkStats};
-use super::offboard::{Decision, Event, Offboard, Phase, Request};
+use super::offboard::{AutopilotView, Decision, Event, Offboard, Phase, Rejected, Request};
 use super::px4::{self, Px4Mode};
 use super::setpoint::{RateSetpoint, ThrustModel};
 use crate::control::Controller;
@@ -60,7 +66,57 @@ pub struct FlightStats {
     pub deadline_misses: u64,
     pub late_ticks: u64,
     pub handovers: u64,
+    /// Our mode and arm requests the autopilot refused (acks addressed to us).
     pub rejected_acks: u64,
+    /// Level-attitude hover setpoints sent during a hand-over (the MPC's plan used up).
+    pub level_setpoints: u64,
+}
+
+/// What one tick sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SetpointKind {
+    None,
+    /// The MPC's rates and thrust (or its shifted previous solution).
+    Mpc,
+    /// Level attitude at the heading, hover thrust (a hand-over without a plan).
+    Level,
+}
+
+impl SetpointKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SetpointKind::None => "none",
+            SetpointKind::Mpc => "mpc",
+            SetpointKind::Level => "level",
+        }
+    }
+}
+
+const NO_PREVIEW: PreviewStatus = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
+
+/// The inbox as one tick sees it.
+struct Snapshot {
+    estimate: Result<StateEstimate, NoState>,
+    autopilot: Option<AutopilotView>,
+    arrivals: Arrivals,
+    n_acks: usize,
+    hover_param: Option<f64>,
+    sequence: Sequence,
+}
+
+/// The feedback step's result.
+struct Feedback {
+    /// The input to send (`None`: no state to act on, or the fallback is used up).
+    u: Option<[f64; NU]>,
+    solve_us: f64,
+    solver_status: &'static str,
+    fallback_steps: usize,
+}
+
+impl Feedback {
+    fn none() -> Feedback {
+        Feedback { u: None, solve_us: f64::NAN, solver_status: "none", fallback_steps: 0 }
+    }
 }
 
 /// What one tick did (for the status line and tests).
@@ -72,7 +128,9 @@ pub struct TickReport {
     pub armed: bool,
     pub state: Option<StateEstimate>,
     pub xref: [f64; NX],
+    /// What was sent (a level setpoint shows as zero rates and its thrust).
     pub setpoint: Option<RateSetpoint>,
+    pub setpoint_kind: SetpointKind,
     pub u: [f64; NU],
     pub preview: PreviewStatus,
     pub preview_w0: f64,
@@ -82,6 +140,8 @@ pub struct TickReport {
     /// us, the preparation phase (after the send).
     pub prepare_us: f64,
     pub event: Option<Event>,
+    /// The autopilot's frames lost so far (0..1, from sequence numbers).
+    pub link_loss: f64,
 }
 
 /// The loop's state between ticks.
@@ -97,6 +157,8 @@ pub struct Flight {
     pipeline: Option<Pipeline>,
     offboard: Offboard,
     xref: [f64; NX],
+    /// rad, the last estimated heading (the level setpoint's).
+    heading: f64,
     preview: [f64; N + 1],
     acks_seen: u64,
     acks: [Ack; ACK_RING],
@@ -148,6 +210,7 @@ impl Flight {
             pipeline,
             offboard,
             xref: [0.0; NX],
+            heading: 0.0,
             preview: [0.0; N + 1],
             acks_seen: 0,
             acks: [Ack::default(); ACK_RING],
@@ -201,7 +264,7 @@ impl Flight {
     /// The telemetry `fly` needs at the configured rates: every message once, then again each
     /// `retry_interval` until it arrives (the ack of `MAV_CMD_SET_MESSAGE_INTERVAL` does not say
     /// which message it answers), at most `max_requests` rounds.
-    fn request_intervals(&mut self, link: &Link, target: (u8, u8), inbox: &super::inbox::Arrivals, now: f64) {
+    fn request_intervals(&mut self, link: &Link, target: (u8, u8), inbox: &Arrivals, now: f64) {
         if now < self.next_interval_request || self.interval_requests >= self.cfg.offboard.max_requests {
             return;
         }
@@ -228,160 +291,238 @@ impl Flight {
         }
     }
 
-    /// One control period at `now` (s since start).
+    /// One control period at `now` (s since start): the steps below, in this order.
     pub fn tick(&mut self, now: f64, link: &Link, inbox: &Mutex<Inbox>) -> TickReport {
         self.stats.ticks += 1;
         let tick_start = std::time::Instant::now();
-        // 1. Snapshot.
-        let (estimate, autopilot, arrivals, n_acks, hover_param) = {
-            let Ok(mut ib) = inbox.lock() else {
-                return self.idle_report(now);
-            };
-            let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
-            if let Some(p) = &mut self.pipeline {
-                if let Ok(s) = &est {
-                    p.set_attitude(Attitude { phi: s.x[6], theta: s.x[7], psi: s.x[8] });
-                }
-                p.drain(&mut ib.pitot, now);
-            } else {
-                while !ib.pitot.is_empty() {
-                    let _ = crate::wind::PressureSource::poll(&mut ib.pitot, now);
-                }
-            }
-            let (n, total) = ib.acks_since(self.acks_seen, &mut self.acks);
-            self.acks_seen = total;
-            (est, ib.autopilot, ib.arrivals, n, ib.hover_throttle)
+        let Some(snap) = self.snapshot(now, inbox) else {
+            return self.idle_report(now);
         };
-        let mut rejected = false;
-        for a in &self.acks[..n_acks] {
-            let ours = a.command == MavCmd::MAV_CMD_DO_SET_MODE as u32
-                || a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u32;
-            let ok =
-                a.result == MavResult::MAV_RESULT_ACCEPTED as u8 || a.result == MavResult::MAV_RESULT_IN_PROGRESS as u8;
-            if ours && !ok {
-                rejected = true;
-                self.stats.rejected_acks += 1;
-            }
-        }
+        let rejected = self.read_acks(snap.n_acks);
         let target = link.autopilot().unwrap_or((1, 1));
-        let mut hover_event = None;
-        if !self.hover_known {
-            if let Some(h) = hover_param {
-                self.thrust.hover_throttle = h;
-                self.hover_known = true;
-                hover_event = Some(Event::HoverThrottle(h, true));
-            } else if self.hover_requests >= self.cfg.offboard.max_requests && now >= self.next_hover_request {
-                self.hover_known = true;
-                hover_event = Some(Event::HoverThrottle(self.thrust.hover_throttle, false));
-            } else if autopilot.is_some() && now >= self.next_hover_request {
-                self.hover_requests += 1;
-                self.next_hover_request = now + self.cfg.offboard.retry_interval;
-                Self::send(
-                    link,
-                    &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-                        param_index: -1,
-                        target_system: target.0,
-                        target_component: target.1,
-                        param_id: super::inbox::HOVER_PARAM.into(),
-                    }),
-                );
-            }
-        }
-
-        // 2.-3. Feedback (when the sequence is past waiting), then the offboard decision.
-        let phase = self.offboard.phase();
-        let passive = matches!(
-            phase,
-            Phase::WaitingForAutopilot
-                | Phase::WaitingForArm
-                | Phase::PilotTookOver { .. }
-                | Phase::HandedOver { .. }
-                | Phase::Refused { .. }
-        );
-        // The reference holds from offboard entry until the flight ends.
-        let active = matches!(phase, Phase::Active { .. } | Phase::Stopping { .. });
-        let mut preview_status = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
-        let mut solve_us = f64::NAN;
-        let mut prepare_us = f64::NAN;
-        let mut solver_status = "none";
-        let mut u = [f64::NAN; NU];
-        let mut have_u = false;
-        let mut fallback_steps = 0;
-        if !passive && self.hover_known {
-            // Feedback on the preparation made after the last send. Without a fresh state the
-            // step fails as a non-finite state does, so the controller's fallback (the shifted
-            // previous solution, then hand-over) covers a stale estimate too.
-            let x = match &estimate {
-                Ok(s) => {
-                    if !active {
-                        self.set_reference(s);
-                    }
-                    let mut x = s.x;
-                    x[8] = unwrap_heading(x[8], self.xref[8]);
-                    Some(x)
-                }
-                Err(_) => {
-                    self.stats.stale_ticks += 1;
-                    active.then_some([f64::NAN; NX])
-                }
-            };
-            if let Some(x) = x {
-                let t0 = std::time::Instant::now();
-                let out = self.controller.feedback(&x);
-                solve_us = t0.elapsed().as_secs_f64() * 1e6;
-                solver_status = if estimate.is_ok() { out.report.status.as_str() } else { "stale_state" };
-                fallback_steps = out.consecutive_failures;
-                if out.fallback {
-                    self.stats.solver_failures += u64::from(estimate.is_ok());
-                    self.stats.fallback_ticks += u64::from(!out.hand_over);
-                }
-                if !out.hand_over {
-                    u = out.u;
-                    have_u = true;
-                }
-            }
-        }
-        let mut d: Decision = self.offboard.update(now, autopilot, rejected, have_u);
-        let in_control_phase = matches!(
-            self.offboard.phase(),
-            Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } | Phase::Stopping { .. }
-        );
-        if !have_u && !passive && in_control_phase && self.hover_known {
-            let h = self.offboard.hand_over(now);
-            self.stats.handovers += 1;
-            d = Decision { event: h.event.or(d.event), request: h.request, stream: false, in_control: false };
-        }
-        if matches!(d.event, Some(Event::OffboardEntered))
-            && let Ok(s) = &estimate
-        {
-            self.set_reference(s);
-        }
-
-        // 4. Send.
-        let mut setpoint = None;
-        if d.stream && have_u {
-            let sp = RateSetpoint::from_input(&u, &self.thrust, self.weight);
-            Self::send(link, &sp.message((now * 1e3) as u32, target));
-            self.stats.setpoints_sent += 1;
-            setpoint = Some(sp);
-        }
+        let hover_event = self.read_hover_throttle(now, link, target, &snap);
+        let passive = self.offboard.phase().is_passive();
+        let fb = if !passive && self.hover_known { self.feedback(&snap.estimate) } else { Feedback::none() };
+        let d = self.decide(now, &snap, rejected, fb.u.is_some(), passive);
+        let (setpoint, kind) = self.send_setpoint(now, link, target, &d, fb.u);
         if d.in_control {
             self.stats.in_control_ticks += 1;
         }
         let work = tick_start.elapsed().as_secs_f64();
         let deadline_miss = work > self.cfg.control.deadline * TS;
         self.stats.deadline_misses += u64::from(deadline_miss);
+        let (preview_status, prepare_us) =
+            if !passive && self.hover_known { self.prepare_next(now) } else { (NO_PREVIEW, f64::NAN) };
+        self.send_requests(now, link, target, &d, &snap.arrivals);
+        let tau = self.pipeline.as_ref().map_or(f64::NAN, Pipeline::tau);
+        let report = TickReport {
+            t: now,
+            phase: self.offboard.phase(),
+            mode: snap.autopilot.map(|a| a.mode),
+            armed: snap.autopilot.is_some_and(|a| a.armed),
+            state: snap.estimate.ok(),
+            xref: self.xref,
+            setpoint,
+            setpoint_kind: kind,
+            u: fb.u.unwrap_or([f64::NAN; NU]),
+            preview: preview_status,
+            preview_w0: self.preview[0],
+            tau,
+            solve_us: fb.solve_us,
+            prepare_us,
+            event: d.event.or(hover_event),
+            link_loss: snap.sequence.loss(),
+        };
+        self.write_log(&report, fb.solver_status, fb.fallback_steps, deadline_miss);
+        report
+    }
 
-        // 5. Preparation for the next period, off the latency path: the preview at the next
-        //    tick's time (its samples are the ones in B now; eq. 9 holds the newest beyond).
-        if !passive && self.hover_known {
-            let t0 = std::time::Instant::now();
-            preview_status = self.fill_preview(now + TS);
-            let _ = self.controller.prepare(&self.preview);
-            prepare_us = t0.elapsed().as_secs_f64() * 1e6;
+    /// Step 1: the inbox under its lock, copied; the pitot queue drained into the wind pipeline
+    /// (with the estimate's attitude). `None` if the lock is poisoned.
+    fn snapshot(&mut self, now: f64, inbox: &Mutex<Inbox>) -> Option<Snapshot> {
+        let mut ib = inbox.lock().ok()?;
+        let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
+        if let Ok(s) = &est {
+            self.heading = s.x[8];
         }
+        if let Some(p) = &mut self.pipeline {
+            if let Ok(s) = &est {
+                p.set_attitude(Attitude { phi: s.x[6], theta: s.x[7], psi: s.x[8] });
+            }
+            p.drain(&mut ib.pitot, now);
+        } else {
+            while !ib.pitot.is_empty() {
+                let _ = crate::wind::PressureSource::poll(&mut ib.pitot, now);
+            }
+        }
+        let (n, total) = ib.acks_since(self.acks_seen, &mut self.acks);
+        self.acks_seen = total;
+        Some(Snapshot {
+            estimate: est,
+            autopilot: ib.autopilot,
+            arrivals: ib.arrivals,
+            n_acks: n,
+            hover_param: ib.hover_throttle,
+            sequence: ib.sequence,
+        })
+    }
 
-        // 6. Requests, heartbeat, log.
+    /// Step 2: the new acks that answer our mode and arm requests (addressed to our system
+    /// and component: PX4 sends every ack on every link, a ground station's refusal is not
+    /// ours) and are refusals.
+    fn read_acks(&mut self, n_acks: usize) -> Rejected {
+        let own = (self.cfg.companion.system_id, self.cfg.companion.component_id);
+        let mut rejected = Rejected::default();
+        for a in &self.acks[..n_acks] {
+            let ok =
+                a.result == MavResult::MAV_RESULT_ACCEPTED as u8 || a.result == MavResult::MAV_RESULT_IN_PROGRESS as u8;
+            if ok || !a.is_for(own) {
+                continue;
+            }
+            if a.command == MavCmd::MAV_CMD_DO_SET_MODE as u32 {
+                rejected.set_mode = true;
+            } else if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u32 {
+                rejected.arm = true;
+            } else {
+                continue;
+            }
+            self.stats.rejected_acks += 1;
+        }
+        rejected
+    }
+
+    /// Step 3: PX4's `MPC_THR_HOVER`, asked for at the retry pace until it arrives or the
+    /// requests run out (then the config's or 0.5).
+    fn read_hover_throttle(&mut self, now: f64, link: &Link, target: (u8, u8), snap: &Snapshot) -> Option<Event> {
+        if self.hover_known {
+            return None;
+        }
+        if let Some(h) = snap.hover_param {
+            self.thrust.hover_throttle = h;
+            self.hover_known = true;
+            return Some(Event::HoverThrottle(h, true));
+        }
+        if self.hover_requests >= self.cfg.offboard.max_requests && now >= self.next_hover_request {
+            self.hover_known = true;
+            return Some(Event::HoverThrottle(self.thrust.hover_throttle, false));
+        }
+        if snap.autopilot.is_some() && now >= self.next_hover_request {
+            self.hover_requests += 1;
+            self.next_hover_request = now + self.cfg.offboard.retry_interval;
+            Self::send(
+                link,
+                &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                    param_index: -1,
+                    target_system: target.0,
+                    target_component: target.1,
+                    param_id: super::inbox::HOVER_PARAM.into(),
+                }),
+            );
+        }
+        None
+    }
+
+    /// Step 4: the MPC's feedback on the preparation made after the last send. Without a fresh
+    /// state the step fails as a non-finite state does, so the controller's fallback (the
+    /// shifted previous solution, then hand-over) covers a stale estimate too, in every phase
+    /// where fly streams on its own account (requesting, arming, in control, handing over).
+    fn feedback(&mut self, estimate: &Result<StateEstimate, NoState>) -> Feedback {
+        let phase = self.offboard.phase();
+        // The reference holds from offboard entry until the flight ends.
+        let holds_reference = matches!(phase, Phase::Active { .. } | Phase::HandingOver { .. });
+        let on_our_account = holds_reference || matches!(phase, Phase::Requesting { .. } | Phase::Arming { .. });
+        let x = match estimate {
+            Ok(s) => {
+                if !holds_reference {
+                    self.set_reference(s);
+                }
+                let mut x = s.x;
+                x[8] = unwrap_heading(x[8], self.xref[8]);
+                Some(x)
+            }
+            Err(_) => {
+                self.stats.stale_ticks += 1;
+                on_our_account.then_some([f64::NAN; NX])
+            }
+        };
+        let Some(x) = x else {
+            return Feedback::none();
+        };
+        let t0 = std::time::Instant::now();
+        let out = self.controller.feedback(&x);
+        let solve_us = t0.elapsed().as_secs_f64() * 1e6;
+        if out.fallback {
+            self.stats.solver_failures += u64::from(estimate.is_ok());
+            self.stats.fallback_ticks += u64::from(!out.hand_over);
+        }
+        Feedback {
+            u: (!out.hand_over).then_some(out.u),
+            solve_us,
+            solver_status: if estimate.is_ok() { out.report.status.as_str() } else { "stale_state" },
+            fallback_steps: out.consecutive_failures,
+        }
+    }
+
+    /// Step 5: the offboard decision; a loop that cannot fly (no input) while streaming on its
+    /// own account hands over.
+    fn decide(&mut self, now: f64, snap: &Snapshot, rejected: Rejected, have_u: bool, passive: bool) -> Decision {
+        let mut d = self.offboard.update(now, snap.autopilot, rejected, have_u);
+        let on_our_account =
+            matches!(self.offboard.phase(), Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. });
+        if !have_u && !passive && on_our_account && self.hover_known {
+            let h = self.offboard.hand_over(now);
+            self.stats.handovers += 1;
+            d = Decision { event: h.event.or(d.event), request: h.request, stream: h.stream, in_control: false };
+        }
+        if matches!(d.event, Some(Event::OffboardEntered))
+            && let Ok(s) = &snap.estimate
+        {
+            self.set_reference(s);
+        }
+        d
+    }
+
+    /// Step 6: the setpoint, if the machine streams: the MPC's input while it has one; during a
+    /// hand-over without one, level attitude at the heading with hover thrust.
+    fn send_setpoint(
+        &mut self,
+        now: f64,
+        link: &Link,
+        target: (u8, u8),
+        d: &Decision,
+        u: Option<[f64; NU]>,
+    ) -> (Option<RateSetpoint>, SetpointKind) {
+        if !d.stream {
+            return (None, SetpointKind::None);
+        }
+        let time_boot_ms = (now * 1e3) as u32;
+        if let Some(u) = u {
+            let sp = RateSetpoint::from_input(&u, &self.thrust, self.weight);
+            Self::send(link, &sp.message(time_boot_ms, target));
+            self.stats.setpoints_sent += 1;
+            return (Some(sp), SetpointKind::Mpc);
+        }
+        if matches!(self.offboard.phase(), Phase::HandingOver { .. }) {
+            let thrust = self.thrust.hover_throttle.clamp(self.thrust.min, self.thrust.max);
+            Self::send(link, &super::setpoint::level_message(self.heading, thrust, time_boot_ms, target));
+            self.stats.setpoints_sent += 1;
+            self.stats.level_setpoints += 1;
+            return (Some(RateSetpoint { rates: [0.0; 3], thrust }), SetpointKind::Level);
+        }
+        (None, SetpointKind::None)
+    }
+
+    /// Step 7: preparation for the next period, off the latency path: the preview at the next
+    /// tick's time (its samples are the ones in B now; eq. 9 holds the newest beyond).
+    fn prepare_next(&mut self, now: f64) -> (PreviewStatus, f64) {
+        let t0 = std::time::Instant::now();
+        let status = self.fill_preview(now + TS);
+        let _ = self.controller.prepare(&self.preview);
+        (status, t0.elapsed().as_secs_f64() * 1e6)
+    }
+
+    /// Step 8: the mode or arm request of this tick, the 1 Hz heartbeat, the telemetry rates.
+    fn send_requests(&mut self, now: f64, link: &Link, target: (u8, u8), d: &Decision, arrivals: &Arrivals) {
         if let Some(r) = d.request {
             self.request(link, target, r);
         }
@@ -390,60 +531,47 @@ impl Flight {
             self.next_heartbeat = now + 1.0;
         }
         if link.autopilot().is_some() {
-            self.request_intervals(link, target, &arrivals, now);
+            self.request_intervals(link, target, arrivals, now);
         }
-        let (tau, v_raw, v_filt) = match &self.pipeline {
-            Some(p) => {
-                let e = p.last_estimate();
-                (p.tau(), e.map_or(f64::NAN, |e| e.v_raw), e.map_or(f64::NAN, |e| e.v_filtered))
-            }
-            None => (f64::NAN, f64::NAN, f64::NAN),
+    }
+
+    /// Step 9: the log row (flushed on an event).
+    fn write_log(&mut self, report: &TickReport, solver_status: &str, fallback_steps: usize, deadline_miss: bool) {
+        let Some(log) = &mut self.log else {
+            return;
         };
-        let report = TickReport {
+        let (v_raw, v_filt) = match self.pipeline.as_ref().and_then(Pipeline::last_estimate) {
+            Some(e) => (e.v_raw, e.v_filtered),
+            None => (f64::NAN, f64::NAN),
+        };
+        let now = report.t;
+        let _ = log.write(&Row {
             t: now,
-            phase: self.offboard.phase(),
-            mode: autopilot.map(|a| a.mode),
-            armed: autopilot.is_some_and(|a| a.armed),
-            state: estimate.ok(),
-            xref: self.xref,
-            setpoint,
-            u,
-            preview: preview_status,
+            phase: report.phase.name(),
+            mode: report.mode.map_or("none", Px4Mode::name),
+            armed: report.armed,
+            x: report.state.map_or([f64::NAN; NX], |s| s.x),
+            state_age: report.state.map_or(f64::NAN, |s| now - s.t),
+            xref: [self.xref[0], self.xref[1], self.xref[2], self.xref[8]],
+            sent: report.setpoint.is_some(),
+            u: report.u,
+            thrust_norm: report.setpoint.map_or(f64::NAN, |s| s.thrust),
+            pitot_raw: v_raw,
+            pitot_filtered: v_filt,
             preview_w0: self.preview[0],
-            tau,
-            solve_us,
-            prepare_us,
-            event: d.event.or(hover_event),
-        };
-        if let Some(log) = &mut self.log {
-            let x = report.state.map_or([f64::NAN; NX], |s| s.x);
-            let _ = log.write(&Row {
-                t: now,
-                phase: report.phase.name(),
-                mode: report.mode.map_or("none", Px4Mode::name),
-                armed: report.armed,
-                x,
-                state_age: report.state.map_or(f64::NAN, |s| now - s.t),
-                xref: [self.xref[0], self.xref[1], self.xref[2], self.xref[8]],
-                sent: setpoint.is_some(),
-                u,
-                thrust_norm: setpoint.map_or(f64::NAN, |s| s.thrust),
-                pitot_raw: v_raw,
-                pitot_filtered: v_filt,
-                preview_w0: self.preview[0],
-                preview_status: preview_name(preview_status),
-                tau,
-                solve_us,
-                prepare_us,
-                solver_status,
-                fallback_steps: fallback_steps as u32,
-                deadline_miss,
-            });
-            if report.event.is_some() {
-                let _ = log.flush();
-            }
+            preview_status: preview_name(report.preview),
+            tau: report.tau,
+            solve_us: report.solve_us,
+            prepare_us: report.prepare_us,
+            solver_status,
+            fallback_steps: fallback_steps as u32,
+            deadline_miss,
+            setpoint: report.setpoint_kind.name(),
+            link_loss: report.link_loss,
+        });
+        if report.event.is_some() {
+            let _ = log.flush();
         }
-        report
     }
 
     fn idle_report(&self, now: f64) -> TickReport {
@@ -455,13 +583,15 @@ impl Flight {
             state: None,
             xref: self.xref,
             setpoint: None,
+            setpoint_kind: SetpointKind::None,
             u: [f64::NAN; NU],
-            preview: PreviewStatus::Degraded(crate::wind::DegradedReason::NoData),
+            preview: NO_PREVIEW,
             preview_w0: 0.0,
             tau: f64::NAN,
             solve_us: f64::NAN,
             prepare_us: f64::NAN,
             event: None,
+            link_loss: 0.0,
         }
     }
 
@@ -490,9 +620,11 @@ impl Flight {
     /// streaming until PX4 shows the switch ([`Flight::stopping`]).
     pub fn stop(&mut self, now: f64, link: &Link) -> Option<TickReport> {
         let d = self.offboard.stop(now);
-        let r = d.request?;
+        d.event?;
         self.stats.handovers += 1;
-        self.request(link, link.autopilot().unwrap_or((1, 1)), r);
+        if let Some(r) = d.request {
+            self.request(link, link.autopilot().unwrap_or((1, 1)), r);
+        }
         let mut report = self.idle_report(now);
         report.event = d.event;
         Some(report)
@@ -509,7 +641,7 @@ impl Flight {
 
     /// A deliberate stop is under way (setpoints still flow until PX4 shows the switch).
     pub fn stopping(&self) -> bool {
-        matches!(self.offboard.phase(), Phase::Stopping { .. })
+        matches!(self.offboard.phase(), Phase::HandingOver { .. })
     }
 
     /// Flushes, syncs and closes the log (nothing written is lost).

@@ -4,7 +4,9 @@
 //! estimate and its age, the reference, what was sent (`sent` = 1 when a setpoint went out:
 //! thrust in N, body rates, normalized thrust), the pitot (raw and filtered along-boom wind), the
 //! first preview value, its status and `tau`, the feedback and preparation times, the solver status, the fallback
-//! counter and the deadline flag. Rows are written after the setpoint is sent, into a 64 KiB
+//! counter and the deadline flag, then `setpoint` (what went out: `mpc`, `level` = the
+//! hand-over's level attitude at hover thrust, `none`) and `link_loss` (the autopilot's frames
+//! lost so far, from their MAVLink sequence numbers, 0..1). Rows are written after the setpoint is sent, into a 64 KiB
 //! buffer (formatting writes straight into it: no allocation per row).
 
 use std::fs::File;
@@ -13,7 +15,7 @@ use std::path::Path;
 
 pub const HEADER: &str = "t,phase,mode,armed,px,py,pz,vx,vy,vz,phi,theta,psi,state_age,ref_px,ref_py,ref_pz,ref_psi,\
 sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,solver_status,\
-fallback_steps,deadline_miss";
+fallback_steps,deadline_miss,setpoint,link_loss";
 
 /// One row.
 #[derive(Debug, Clone, Copy)]
@@ -38,6 +40,8 @@ pub struct Row<'a> {
     pub solver_status: &'a str,
     pub fallback_steps: u32,
     pub deadline_miss: bool,
+    pub setpoint: &'a str,
+    pub link_loss: f64,
 }
 
 /// The CSV writer.
@@ -68,7 +72,7 @@ impl FlightLog {
         }
         writeln!(
             o,
-            ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{:.1},{},{},{}",
+            ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{:.1},{},{},{},{},{:.4}",
             r.thrust_norm,
             r.pitot_raw,
             r.pitot_filtered,
@@ -79,7 +83,9 @@ impl FlightLog {
             r.prepare_us,
             r.solver_status,
             r.fallback_steps,
-            u8::from(r.deadline_miss)
+            u8::from(r.deadline_miss),
+            r.setpoint,
+            r.link_loss
         )
     }
 

@@ -24,6 +24,74 @@ pub struct Ack {
     pub command: u32,
     /// `MAV_RESULT`.
     pub result: u8,
+    /// Whom it answers (`target_system`, `target_component`; MAVLink 2 extensions, 0 when the
+    /// frame had none). PX4 sends every ack on every link with these set to the requester.
+    pub target: (u8, u8),
+}
+
+impl Ack {
+    /// The ack answers a request of `own` (system, component): addressed to it, or to nobody in
+    /// particular (a MAVLink 1 ack or an autopilot that leaves the target empty).
+    pub fn is_for(&self, own: (u8, u8)) -> bool {
+        self.target == own || self.target == (0, 0)
+    }
+}
+
+/// The autopilot's frame sequence numbers: loss, duplicates and reordering, from the MAVLink
+/// header's `sequence` (one counter per sending link; PX4 increments it for every frame).
+///
+/// A frame `d = seq - last` (mod 256) ahead, `1 <= d <= 128`, is new and `d - 1` frames were lost;
+/// `d = 0` is a duplicate; a frame behind (`d > 128`) arrived late, after a newer one: it is not
+/// new, and the loss counted for it is taken back. A gap of more than 128 frames in a row (a few
+/// seconds at PX4's rates) reads as late frames: the loss figure is a lower bound then.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Sequence {
+    last: Option<u8>,
+    pub received: u64,
+    pub lost: u64,
+    pub duplicates: u64,
+    pub late: u64,
+}
+
+/// How a frame relates to the ones before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    New,
+    Duplicate,
+    Late,
+}
+
+impl Sequence {
+    pub fn observe(&mut self, seq: u8) -> Order {
+        self.received += 1;
+        let Some(last) = self.last else {
+            self.last = Some(seq);
+            return Order::New;
+        };
+        match seq.wrapping_sub(last) {
+            0 => {
+                self.duplicates += 1;
+                Order::Duplicate
+            }
+            d @ 1..=128 => {
+                self.lost += u64::from(d - 1);
+                self.last = Some(seq);
+                Order::New
+            }
+            _ => {
+                self.late += 1;
+                self.lost = self.lost.saturating_sub(1);
+                Order::Late
+            }
+        }
+    }
+
+    /// Lost frames over those sent (received and lost), 0 before any frame.
+    pub fn loss(&self) -> f64 {
+        let new = self.received - self.duplicates;
+        let sent = new + self.lost;
+        if sent == 0 { 0.0 } else { self.lost as f64 / sent as f64 }
+    }
 }
 
 /// Telemetry messages whose arrival the loop tracks (for the interval requests).
@@ -47,6 +115,11 @@ pub struct Inbox {
     /// Readings a pitot source on the companion (the DLVR on I2C) rejected: stale, fault or
     /// out-of-range frames, failed bus reads ([`super::flight::spawn_pitot_reader`]).
     pub pitot_source_rejects: u64,
+    /// The autopilot's sequence numbers (loss, duplicates, late frames).
+    pub sequence: Sequence,
+    /// Heartbeats dropped because they were duplicates or arrived after a newer frame (their
+    /// mode could be older than the one shown).
+    pub stale_heartbeats: u64,
     acks: [Ack; ACK_RING],
     acks_total: u64,
 }
@@ -60,6 +133,8 @@ impl Inbox {
             arrivals: Arrivals::default(),
             hover_throttle: None,
             pitot_source_rejects: 0,
+            sequence: Sequence::default(),
+            stale_heartbeats: 0,
             acks: [Ack::default(); ACK_RING],
             acks_total: 0,
         }
@@ -76,8 +151,14 @@ impl Inbox {
     }
 
     /// One admitted message received at `t_rx`.
-    pub fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, t_rx: f64) {
+    pub fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, t_rx: f64) {
+        let order = self.sequence.observe(header.sequence);
+        if let Some(a) = &mut self.autopilot {
+            // Any admitted frame proves the autopilot alive, not the 1 Hz heartbeat alone.
+            a.seen_t = a.seen_t.max(t_rx);
+        }
         match msg {
+            MavMessage::HEARTBEAT(_) if order != Order::New => self.stale_heartbeats += 1,
             MavMessage::HEARTBEAT(h) => {
                 let base = h.base_mode.bits();
                 let mode = if base & MODE_FLAG_CUSTOM_MODE_ENABLED != 0 {
@@ -85,12 +166,19 @@ impl Inbox {
                 } else {
                     Px4Mode { main: 0, sub: 0 }
                 };
-                self.autopilot =
-                    Some(AutopilotView { mode, armed: base & MODE_FLAG_SAFETY_ARMED != 0, heartbeat_t: t_rx });
+                self.autopilot = Some(AutopilotView {
+                    mode,
+                    armed: base & MODE_FLAG_SAFETY_ARMED != 0,
+                    heartbeat_t: t_rx,
+                    seen_t: t_rx,
+                });
             }
             MavMessage::COMMAND_ACK(a) => {
-                self.acks[(self.acks_total % ACK_RING as u64) as usize] =
-                    Ack { command: a.command as u32, result: a.result as u8 };
+                self.acks[(self.acks_total % ACK_RING as u64) as usize] = Ack {
+                    command: a.command as u32,
+                    result: a.result as u8,
+                    target: (a.target_system, a.target_component),
+                };
                 self.acks_total += 1;
             }
             MavMessage::ODOMETRY(o) => {

@@ -5,34 +5,47 @@
 //!                                --> Streaming (armed, or arming configured)
 //! WaitingForArm --armed--> Streaming
 //! Streaming (setpoints flow) --after stream_before_switch--> Requesting: DO_SET_MODE OFFBOARD
-//!   (param1 = 1 custom-mode flag, param2 = 6 main mode), repeated every retry_interval
+//!   (param1 = 1 custom-mode flag, param2 = 6 main mode), repeated every retry_interval (a
+//!   rejection is counted, and retried at that pace too, never on the next tick)
 //! Requesting --heartbeat shows OFFBOARD, armed--> Active
 //!            --heartbeat shows OFFBOARD, disarmed, arming configured--> Arming: ARM_DISARM(1)
 //!            --max_requests rejected or unanswered--> Refused
 //! Active --heartbeat leaves OFFBOARD or disarms--> PilotTookOver (setpoints stop at once)
-//! Active --hand_over() (the loop gave up: solver or state lost)--> HandedOver: DO_SET_MODE hold
-//! Active, Requesting, Arming --stop() (a deliberate end: --duration, SIGINT, SIGTERM)-->
-//!   Stopping: DO_SET_MODE hold, setpoints still flow, the request repeated every retry_interval
-//! Stopping --from the next period on, a heartbeat after the request shows a mode other than
-//!            OFFBOARD--> HandedOver (the period that requests the hold still streams and logs
-//!            `stopping`, so the log always shows the request)
-//!          --handover_timeout without one--> HandedOver (setpoints stop; PX4's offboard-loss
-//!            failsafe takes over if the request never arrived)
-//!          --cut_short() (a second SIGINT or SIGTERM: the user will not wait)--> HandedOver
-//!            (setpoints stop at once; the same as the timeout, sooner)
-//! any --no heartbeat for heartbeat_timeout--> WaitingForAutopilot (setpoints stop)
+//! Active, Requesting, Arming --stop() (a deliberate end: --duration, SIGINT, SIGTERM) or
+//!   hand_over() (the loop cannot fly: solver or state lost)--> HandingOver
+//! HandingOver: setpoints go on (the MPC's while it can fly, else level attitude at hover
+//!   thrust, chosen by the loop); while PX4 shows OFFBOARD the first mode of the hand-over chain
+//!   is requested (`handover_mode`; "auto": Hold, then Position, then Land), each refusal
+//!   (COMMAND_ACK not accepted) moving to the next, an unanswered request repeated every
+//!   retry_interval
+//! HandingOver --from the next period on, a heartbeat after the start shows a mode other than
+//!               OFFBOARD (the one PX4 granted, or the pilot's)--> HandedOver
+//!             --handover_timeout without one--> HandedOver (setpoints stop; PX4's
+//!               offboard-loss failsafe takes over if every request was lost)
+//!             --cut_short() (a second SIGINT or SIGTERM: the user will not wait)--> HandedOver
+//!             --the autopilot silent for heartbeat_timeout--> HandedOver
+//! any other --the autopilot silent for heartbeat_timeout--> WaitingForAutopilot (setpoints stop)
 //! WaitingForAutopilot, after losing the autopilot while Active --heartbeat shows OFFBOARD,
 //!   armed--> Active (PX4 kept offboard through the gap)
 //!                     --heartbeat shows another mode--> PilotTookOver (PX4 or the pilot left
 //!   offboard meanwhile, e.g. its offboard-loss failsafe: fly does not take the vehicle back)
 //! ```
 //!
-//! The autopilot's HEARTBEAT is the truth about the mode; a `COMMAND_ACK` that rejects a request
-//! is logged and counted against `max_requests`. After `PilotTookOver`, `HandedOver` and
-//! `Refused` the machine stays passive (no setpoints, no mode requests): `fly` does not fight
-//! the pilot or PX4; restarting `fly` starts the sequence again. If the vehicle is already in
-//! OFFBOARD and armed when the first heartbeat arrives (a restart within `COM_OF_LOSS_T`), the
-//! machine goes straight to `Active`.
+//! The autopilot's HEARTBEAT is the truth about the mode; any admitted frame proves it alive
+//! ([`AutopilotView::seen_t`]: at 30 % frame loss three heartbeats in a row are lost every
+//! ~40 s, the 50 Hz telemetry never for long). A `COMMAND_ACK` that rejects a request is logged
+//! and counted against `max_requests`. After `PilotTookOver`, `HandedOver` and `Refused` the
+//! machine stays passive (no setpoints, no mode requests): `fly` does not fight the pilot or
+//! PX4; restarting `fly` starts the sequence again. If the vehicle is already in OFFBOARD and
+//! armed when the first heartbeat arrives (a restart within `COM_OF_LOSS_T`), the machine goes
+//! straight to `Active`.
+//!
+//! Why the hand-over streams: PX4 keeps OFFBOARD engaged and flies the last rate and thrust
+//! setpoint until the offboard signal is older than `COM_OF_LOSS_T` (1 s by default); stopping
+//! the setpoints at the request would leave the vehicle on a stale command and, if the mode is
+//! refused (Hold without a global position, indoors), end in the offboard-loss failsafe. PX4's
+//! commander grants AUTO.LOITER only with a global position, POSCTL only with RC (manual
+//! control), AUTO.LAND whenever armed, and answers the rest TEMPORARILY_REJECTED.
 
 use super::px4::Px4Mode;
 
@@ -48,12 +61,11 @@ pub struct OffboardConfig {
     pub retry_interval: f64,
     /// Requests (mode or arm) before giving up.
     pub max_requests: u32,
-    /// s, no heartbeat for this long means the autopilot is gone.
+    /// s, no admitted frame from the autopilot for this long means it is gone.
     pub heartbeat_timeout: f64,
     /// The mode requested when `fly` hands control back to PX4.
     pub handover_mode: HandoverMode,
-    /// s, a deliberate stop streams setpoints until PX4 shows it has left OFFBOARD, at most
-    /// this long.
+    /// s, a hand-over streams setpoints until PX4 shows it has left OFFBOARD, at most this long.
     pub handover_timeout: f64,
 }
 
@@ -65,8 +77,8 @@ impl Default for OffboardConfig {
             retry_interval: 1.0,
             max_requests: 5,
             heartbeat_timeout: 3.0,
-            handover_mode: HandoverMode::Hold,
-            handover_timeout: 2.0,
+            handover_mode: HandoverMode::Auto,
+            handover_timeout: 3.0,
         }
     }
 }
@@ -75,22 +87,38 @@ impl Default for OffboardConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HandoverMode {
-    /// AUTO.LOITER: holds position, needs no RC.
+    /// Hold, else Position, else Land: each refusal moves to the next (the modes PX4 grants
+    /// with a global position, with RC, always).
+    Auto,
+    /// AUTO.LOITER only: holds position, needs a global position (GPS) and no RC.
     Hold,
-    /// POSCTL: position mode, for a pilot on the sticks.
+    /// POSCTL only: position mode, for a pilot on the sticks (needs RC).
     Position,
-    /// AUTO.LAND.
+    /// AUTO.LAND only.
     Land,
 }
 
+const AUTO_CHAIN: [Px4Mode; 3] = [Px4Mode::HOLD, Px4Mode::POSITION, Px4Mode::LAND];
+
 impl HandoverMode {
-    pub fn px4_mode(self) -> Px4Mode {
+    /// The modes requested in turn, each after the refusal of the one before.
+    pub fn chain(self) -> &'static [Px4Mode] {
         match self {
-            HandoverMode::Hold => Px4Mode::HOLD,
-            HandoverMode::Position => Px4Mode::POSITION,
-            HandoverMode::Land => Px4Mode::LAND,
+            HandoverMode::Auto => &AUTO_CHAIN,
+            HandoverMode::Hold => &AUTO_CHAIN[0..1],
+            HandoverMode::Position => &AUTO_CHAIN[1..2],
+            HandoverMode::Land => &AUTO_CHAIN[2..3],
         }
     }
+}
+
+/// Why `fly` hands control back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Why {
+    /// A deliberate end (`--duration`, SIGINT, SIGTERM, SIGHUP): the MPC can still fly.
+    Stop,
+    /// The MPC cannot fly (solver failures or a stale state beyond the fallback).
+    CannotFly,
 }
 
 /// Where the sequence is.
@@ -112,11 +140,14 @@ pub enum Phase {
     Active {
         since: f64,
     },
-    /// Stopping deliberately: `handover_mode` requested at `at`, setpoints still flowing.
-    Stopping {
+    /// Giving control back since `at`: setpoints still flow; `step` indexes the hand-over
+    /// chain, `requests` of that mode were sent, the last at `last`.
+    HandingOver {
+        why: Why,
         at: f64,
         last: f64,
         requests: u32,
+        step: usize,
     },
     PilotTookOver {
         at: f64,
@@ -124,8 +155,6 @@ pub enum Phase {
     },
     HandedOver {
         at: f64,
-        last: f64,
-        requests: u32,
     },
     Refused {
         at: f64,
@@ -141,11 +170,24 @@ impl Phase {
             Phase::Requesting { .. } => "requesting_offboard",
             Phase::Arming { .. } => "arming",
             Phase::Active { .. } => "offboard",
-            Phase::Stopping { .. } => "stopping",
+            Phase::HandingOver { why: Why::Stop, .. } => "stopping",
+            Phase::HandingOver { why: Why::CannotFly, .. } => "handing_over",
             Phase::PilotTookOver { .. } => "pilot_took_over",
             Phase::HandedOver { .. } => "handed_over",
             Phase::Refused { .. } => "refused",
         }
+    }
+
+    /// No setpoints, no requests: the pilot or PX4 has the vehicle (or it never was fly's).
+    pub fn is_passive(&self) -> bool {
+        matches!(
+            self,
+            Phase::WaitingForAutopilot
+                | Phase::WaitingForArm
+                | Phase::PilotTookOver { .. }
+                | Phase::HandedOver { .. }
+                | Phase::Refused { .. }
+        )
     }
 }
 
@@ -154,8 +196,10 @@ impl Phase {
 pub struct AutopilotView {
     pub mode: Px4Mode,
     pub armed: bool,
-    /// s, when its last heartbeat arrived.
+    /// s, when its last heartbeat arrived (the mode's time).
     pub heartbeat_t: f64,
+    /// s, when its last admitted frame of any kind arrived (proof of life).
+    pub seen_t: f64,
 }
 
 /// A command to send this tick.
@@ -165,6 +209,14 @@ pub enum Request {
     Arm,
 }
 
+/// Which of our requests the autopilot rejected since the last tick (`COMMAND_ACK` addressed to
+/// us, result neither ACCEPTED nor IN_PROGRESS).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Rejected {
+    pub set_mode: bool,
+    pub arm: bool,
+}
+
 /// Something worth a log line.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
@@ -172,15 +224,25 @@ pub enum Event {
     AutopilotLost,
     OffboardEntered,
     PilotTookOver(Px4Mode),
-    HandedOver(Px4Mode),
-    /// A deliberate stop requested this mode; setpoints go on until PX4 shows it.
-    StopRequested(Px4Mode),
-    /// The stop is done: PX4 shows this mode (not OFFBOARD).
-    Stopped(Px4Mode),
-    /// PX4 did not show the requested mode within `handover_timeout`: setpoints stopped.
-    StopUnconfirmed(Px4Mode),
-    /// The stop was cut short (a second signal) before PX4 showed this mode: setpoints stopped.
-    StopCutShort(Px4Mode),
+    /// A hand-over began; this mode requested (`None`: PX4 was not in OFFBOARD, nothing to
+    /// request). Setpoints go on until PX4 shows it has left OFFBOARD.
+    HandoverStarted(Why, Option<Px4Mode>),
+    /// PX4 refused `refused`; `next` requested now (the same mode: retried at the retry pace).
+    ModeRefused {
+        refused: Px4Mode,
+        next: Px4Mode,
+    },
+    /// Done: PX4's heartbeat shows `granted` (not OFFBOARD); `asked` was the last request.
+    HandedOver {
+        why: Why,
+        granted: Px4Mode,
+        asked: Option<Px4Mode>,
+    },
+    /// PX4 did not show a mode other than OFFBOARD within `handover_timeout` (or fell silent):
+    /// setpoints stopped.
+    HandoverUnconfirmed(Why, Option<Px4Mode>),
+    /// The stop was cut short (a second signal) before PX4 showed a mode: setpoints stopped.
+    StopCutShort(Option<Px4Mode>),
     /// The autopilot, lost while fly was in control, is back in this mode (not OFFBOARD):
     /// fly stays passive.
     LeftOffboardWhileLost(Px4Mode),
@@ -208,58 +270,40 @@ pub struct Offboard {
     /// The autopilot was lost while `Active`: when it is back, fly resumes only if the vehicle
     /// is still in OFFBOARD (the same rule as a pilot's switch within the gap).
     lost_in_control: bool,
+    /// The mode of the last heartbeat seen by [`Offboard::update`].
+    last_mode: Option<Px4Mode>,
 }
 
 impl Offboard {
     pub fn new(cfg: OffboardConfig) -> Offboard {
-        Offboard { cfg, phase: Phase::WaitingForAutopilot, lost_in_control: false }
+        Offboard { cfg, phase: Phase::WaitingForAutopilot, lost_in_control: false, last_mode: None }
     }
 
     pub fn phase(&self) -> Phase {
         self.phase
     }
 
-    /// Gives control back to PX4 (the loop cannot fly): from `Active` (or `Stopping`), or while
-    /// streaming before the switch. No effect in the passive phases.
-    pub fn hand_over(&mut self, now: f64) -> Decision {
-        let mut d = Decision::default();
+    /// The mode the hand-over asks for now (`None` outside a hand-over).
+    pub fn handover_target(&self) -> Option<Px4Mode> {
         match self.phase {
-            Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } | Phase::Stopping { .. } => {
-                let mode = self.cfg.handover_mode.px4_mode();
-                self.phase = Phase::HandedOver { at: now, last: now, requests: 1 };
-                d.request = Some(Request::SetMode(mode));
-                d.event = Some(Event::HandedOver(mode));
-            }
-            Phase::Streaming { .. } => self.phase = Phase::WaitingForArm,
-            _ => {}
+            Phase::HandingOver { step, .. } => self.cfg.handover_mode.chain().get(step).copied(),
+            _ => None,
         }
-        d
     }
 
-    /// Ends a deliberate stop at once, before PX4 showed the mode (the user asked twice):
-    /// from `Stopping` to `HandedOver`, setpoints stop; PX4's offboard-loss failsafe covers a
-    /// request that did not arrive. No effect in any other phase.
-    pub fn cut_short(&mut self, now: f64) -> Decision {
-        let mut d = Decision::default();
-        if let Phase::Stopping { .. } = self.phase {
-            self.phase = Phase::HandedOver { at: now, last: now, requests: self.cfg.max_requests };
-            d.event = Some(Event::StopCutShort(self.cfg.handover_mode.px4_mode()));
-        }
-        d
-    }
-
-    /// Ends the flight deliberately (the loop can still fly): from `Active`, `Requesting` or
-    /// `Arming`, requests `handover_mode` and goes `Stopping` (setpoints keep flowing until PX4
-    /// shows the switch); before the switch, stops streaming at once (`WaitingForArm`). No
-    /// effect in the passive phases or while `Stopping`.
-    pub fn stop(&mut self, now: f64) -> Decision {
+    fn begin_handover(&mut self, why: Why, now: f64) -> Decision {
         let mut d = Decision::default();
         match self.phase {
             Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. } => {
-                let mode = self.cfg.handover_mode.px4_mode();
-                self.phase = Phase::Stopping { at: now, last: now, requests: 1 };
-                d.request = Some(Request::SetMode(mode));
-                d.event = Some(Event::StopRequested(mode));
+                // A mode request only while PX4 is in OFFBOARD: otherwise the request would
+                // switch the pilot's own mode.
+                let first = self.cfg.handover_mode.chain()[0];
+                let ask = self.last_mode.is_some_and(Px4Mode::is_offboard).then_some(first);
+                self.phase =
+                    Phase::HandingOver { why, at: now, last: now, requests: u32::from(ask.is_some()), step: 0 };
+                d.stream = true;
+                d.request = ask.map(Request::SetMode);
+                d.event = Some(Event::HandoverStarted(why, ask));
             }
             Phase::Streaming { .. } => self.phase = Phase::WaitingForArm,
             _ => {}
@@ -267,26 +311,58 @@ impl Offboard {
         d
     }
 
-    /// One tick at `now`: the autopilot's latest heartbeat (if any), whether a request of ours
-    /// was rejected since the last tick, and whether the loop has a usable setpoint.
-    pub fn update(&mut self, now: f64, autopilot: Option<AutopilotView>, rejected: bool, can_stream: bool) -> Decision {
+    /// Gives control back to PX4 because the loop cannot fly: from `Active`, `Requesting` or
+    /// `Arming` to `HandingOver` (a deliberate stop under way stays one); before the switch,
+    /// stops streaming. No effect in the passive phases.
+    pub fn hand_over(&mut self, now: f64) -> Decision {
+        self.begin_handover(Why::CannotFly, now)
+    }
+
+    /// Ends the flight deliberately (the loop can still fly): from `Active`, `Requesting` or
+    /// `Arming` to `HandingOver`; before the switch, stops streaming at once (`WaitingForArm`).
+    /// No effect in the passive phases or while handing over.
+    pub fn stop(&mut self, now: f64) -> Decision {
+        self.begin_handover(Why::Stop, now)
+    }
+
+    /// Ends a hand-over at once, before PX4 showed a mode (the user asked twice):
+    /// setpoints stop; PX4's offboard-loss failsafe covers a request that did not arrive. No
+    /// effect in any other phase.
+    pub fn cut_short(&mut self, now: f64) -> Decision {
+        let mut d = Decision::default();
+        if let Phase::HandingOver { requests, .. } = self.phase {
+            let asked = self.handover_target().filter(|_| requests > 0);
+            self.phase = Phase::HandedOver { at: now };
+            d.event = Some(Event::StopCutShort(asked));
+        }
+        d
+    }
+
+    /// One tick at `now`: the autopilot's latest view (if any), which requests of ours were
+    /// rejected since the last tick, and whether the loop has a usable setpoint.
+    pub fn update(
+        &mut self,
+        now: f64,
+        autopilot: Option<AutopilotView>,
+        rejected: Rejected,
+        can_stream: bool,
+    ) -> Decision {
         let cfg = self.cfg;
         let mut d = Decision::default();
-        let alive = autopilot.filter(|a| now - a.heartbeat_t <= cfg.heartbeat_timeout);
+        let alive = autopilot.filter(|a| now - a.seen_t.max(a.heartbeat_t) <= cfg.heartbeat_timeout);
         let Some(ap) = alive else {
-            if !matches!(self.phase, Phase::WaitingForAutopilot) {
-                let passive = matches!(
-                    self.phase,
-                    Phase::PilotTookOver { .. } | Phase::HandedOver { .. } | Phase::Refused { .. }
-                );
-                if !passive {
-                    self.lost_in_control = matches!(self.phase, Phase::Active { .. });
-                    self.phase = Phase::WaitingForAutopilot;
-                    d.event = Some(Event::AutopilotLost);
-                }
+            if let Phase::HandingOver { why, requests, .. } = self.phase {
+                let asked = self.handover_target().filter(|_| requests > 0);
+                self.phase = Phase::HandedOver { at: now };
+                d.event = Some(Event::HandoverUnconfirmed(why, asked));
+            } else if !self.phase.is_passive() || matches!(self.phase, Phase::WaitingForArm) {
+                self.lost_in_control = matches!(self.phase, Phase::Active { .. });
+                self.phase = Phase::WaitingForAutopilot;
+                d.event = Some(Event::AutopilotLost);
             }
             return d;
         };
+        self.last_mode = Some(ap.mode);
         let due = |last: f64| now - last >= cfg.retry_interval;
         loop {
             match self.phase {
@@ -336,11 +412,11 @@ impl Offboard {
                             self.phase = Phase::Arming { last: now, requests: 1 };
                             d.request = Some(Request::Arm);
                         }
-                    } else if requests >= cfg.max_requests && (rejected || due(last)) {
+                    } else if requests >= cfg.max_requests && (rejected.set_mode || due(last)) {
                         self.phase = Phase::Refused { at: now };
                         d.event = Some(Event::Refused);
                         d.stream = false;
-                    } else if due(last) || rejected {
+                    } else if due(last) {
                         self.phase = Phase::Requesting { last: now, requests: requests + 1 };
                         d.request = Some(Request::SetMode(Px4Mode::OFFBOARD));
                     }
@@ -355,11 +431,11 @@ impl Offboard {
                         self.phase = Phase::Active { since: now };
                         d.event = Some(Event::OffboardEntered);
                         d.in_control = can_stream;
-                    } else if requests >= cfg.max_requests && (rejected || due(last)) {
+                    } else if requests >= cfg.max_requests && (rejected.arm || due(last)) {
                         self.phase = Phase::Refused { at: now };
                         d.event = Some(Event::Refused);
                         d.stream = false;
-                    } else if due(last) || rejected {
+                    } else if due(last) {
                         self.phase = Phase::Arming { last: now, requests: requests + 1 };
                         d.request = Some(Request::Arm);
                     }
@@ -373,33 +449,42 @@ impl Offboard {
                         d.in_control = can_stream;
                     }
                 }
-                Phase::Stopping { at, last, requests } => {
-                    let target = cfg.handover_mode.px4_mode();
+                Phase::HandingOver { why, at, last, requests, step } => {
+                    let chain = cfg.handover_mode.chain();
+                    let asked = chain[step];
                     if now > at && ap.heartbeat_t > at && !ap.mode.is_offboard() {
-                        // Done: PX4 flies in its own mode; nothing more to request. Not in the
-                        // period of the request itself (a reply within it is read in the next).
-                        self.phase = Phase::HandedOver { at: now, last: now, requests: cfg.max_requests };
-                        d.event = Some(Event::Stopped(ap.mode));
+                        // Done: PX4 (or the pilot) flies in a mode of its own; nothing more is
+                        // requested. Not in the period of the start itself (a reply within it is
+                        // read in the next).
+                        self.phase = Phase::HandedOver { at: now };
+                        let asked = (requests > 0 || step > 0).then_some(asked);
+                        d.event = Some(Event::HandedOver { why, granted: ap.mode, asked });
                     } else if now - at >= cfg.handover_timeout {
-                        self.phase = Phase::HandedOver { at: now, last: now, requests: cfg.max_requests };
-                        d.event = Some(Event::StopUnconfirmed(target));
+                        self.phase = Phase::HandedOver { at: now };
+                        let asked = (requests > 0 || step > 0).then_some(asked);
+                        d.event = Some(Event::HandoverUnconfirmed(why, asked));
                     } else {
-                        d.stream = can_stream;
+                        d.stream = true;
                         d.in_control = can_stream && ap.mode.is_offboard() && ap.armed;
-                        if requests < cfg.max_requests && (due(last) || rejected) {
-                            self.phase = Phase::Stopping { at, last: now, requests: requests + 1 };
-                            d.request = Some(Request::SetMode(target));
+                        if !ap.mode.is_offboard() {
+                            // An older heartbeat: wait for one after the start.
+                        } else if rejected.set_mode && requests > 0 && step + 1 < chain.len() {
+                            let next = chain[step + 1];
+                            self.phase = Phase::HandingOver { why, at, last: now, requests: 1, step: step + 1 };
+                            d.request = Some(Request::SetMode(next));
+                            d.event = Some(Event::ModeRefused { refused: asked, next });
+                        } else if requests == 0 || (requests < cfg.max_requests && due(last)) {
+                            self.phase = Phase::HandingOver { why, at, last: now, requests: requests + 1, step };
+                            d.request = Some(Request::SetMode(asked));
+                            if rejected.set_mode {
+                                d.event = Some(Event::ModeRefused { refused: asked, next: asked });
+                            }
+                        } else if rejected.set_mode {
+                            d.event = Some(Event::ModeRefused { refused: asked, next: asked });
                         }
                     }
                 }
-                Phase::HandedOver { at, last, requests } => {
-                    let target = cfg.handover_mode.px4_mode();
-                    if ap.mode.main != target.main && requests < cfg.max_requests && due(last) {
-                        self.phase = Phase::HandedOver { at, last: now, requests: requests + 1 };
-                        d.request = Some(Request::SetMode(target));
-                    }
-                }
-                Phase::PilotTookOver { .. } | Phase::Refused { .. } => {}
+                Phase::PilotTookOver { .. } | Phase::HandedOver { .. } | Phase::Refused { .. } => {}
             }
             return d;
         }
@@ -410,162 +495,269 @@ impl Offboard {
 mod tests {
     use super::*;
 
+    const NONE: Rejected = Rejected { set_mode: false, arm: false };
+    const MODE_REFUSED: Rejected = Rejected { set_mode: true, arm: false };
+
     fn ap(mode: Px4Mode, armed: bool, t: f64) -> Option<AutopilotView> {
-        Some(AutopilotView { mode, armed, heartbeat_t: t })
+        Some(AutopilotView { mode, armed, heartbeat_t: t, seen_t: t })
+    }
+
+    /// In OFFBOARD and armed at t = 0.
+    fn active(cfg: OffboardConfig) -> Offboard {
+        let mut o = Offboard::new(cfg);
+        o.update(0.0, ap(Px4Mode::OFFBOARD, true, 0.0), NONE, true);
+        assert!(matches!(o.phase(), Phase::Active { .. }));
+        o
     }
 
     #[test]
     fn streams_before_requesting_and_enters_offboard_from_a_hover() {
         let mut o = Offboard::new(OffboardConfig::default());
         let hold = Px4Mode::HOLD;
-        assert!(!o.update(0.0, None, false, true).stream);
-        let d = o.update(0.1, ap(hold, true, 0.1), false, true);
+        assert!(!o.update(0.0, None, NONE, true).stream);
+        let d = o.update(0.1, ap(hold, true, 0.1), NONE, true);
         assert_eq!(d.event, Some(Event::AutopilotFound));
         assert!(d.stream && d.request.is_none());
         // Not before stream_before_switch.
-        assert!(o.update(1.5, ap(hold, true, 1.5), false, true).request.is_none());
-        let d = o.update(1.7, ap(hold, true, 1.7), false, true);
+        assert!(o.update(1.5, ap(hold, true, 1.5), NONE, true).request.is_none());
+        let d = o.update(1.7, ap(hold, true, 1.7), NONE, true);
         assert_eq!(d.request, Some(Request::SetMode(Px4Mode::OFFBOARD)));
         assert!(d.stream && !d.in_control);
-        let d = o.update(1.8, ap(Px4Mode::OFFBOARD, true, 1.8), false, true);
+        let d = o.update(1.8, ap(Px4Mode::OFFBOARD, true, 1.8), NONE, true);
         assert_eq!(d.event, Some(Event::OffboardEntered));
         assert!(d.stream && d.in_control);
         // The pilot switches away: no setpoint on that very tick.
-        let d = o.update(5.0, ap(Px4Mode::POSITION, true, 5.0), false, true);
+        let d = o.update(5.0, ap(Px4Mode::POSITION, true, 5.0), NONE, true);
         assert_eq!(d.event, Some(Event::PilotTookOver(Px4Mode::POSITION)));
         assert!(!d.stream);
         // ... and none later, even if the mode comes back: no fighting.
-        assert!(!o.update(6.0, ap(Px4Mode::OFFBOARD, true, 6.0), false, true).stream);
+        assert!(!o.update(6.0, ap(Px4Mode::OFFBOARD, true, 6.0), NONE, true).stream);
     }
 
     #[test]
     fn disarmed_waits_unless_arming_is_configured_then_arms_after_the_switch() {
         let mut o = Offboard::new(OffboardConfig::default());
         let pos = Px4Mode::POSITION;
-        assert!(!o.update(0.0, ap(pos, false, 0.0), false, true).stream);
+        assert!(!o.update(0.0, ap(pos, false, 0.0), NONE, true).stream);
         assert_eq!(o.phase(), Phase::WaitingForArm);
         let mut o = Offboard::new(OffboardConfig { arm: true, ..OffboardConfig::default() });
-        assert!(o.update(0.0, ap(pos, false, 0.0), false, true).stream);
-        assert_eq!(o.update(2.0, ap(pos, false, 2.0), false, true).request, Some(Request::SetMode(Px4Mode::OFFBOARD)));
-        assert_eq!(o.update(2.1, ap(Px4Mode::OFFBOARD, false, 2.1), false, true).request, Some(Request::Arm));
-        assert_eq!(o.update(2.2, ap(Px4Mode::OFFBOARD, true, 2.2), false, true).event, Some(Event::OffboardEntered));
+        assert!(o.update(0.0, ap(pos, false, 0.0), NONE, true).stream);
+        assert_eq!(o.update(2.0, ap(pos, false, 2.0), NONE, true).request, Some(Request::SetMode(Px4Mode::OFFBOARD)));
+        assert_eq!(o.update(2.1, ap(Px4Mode::OFFBOARD, false, 2.1), NONE, true).request, Some(Request::Arm));
+        // A rejected arm is retried at the retry pace, not on the next tick.
+        let arm_refused = Rejected { set_mode: false, arm: true };
+        assert!(o.update(2.2, ap(Px4Mode::OFFBOARD, false, 2.2), arm_refused, true).request.is_none());
+        assert_eq!(o.update(3.1, ap(Px4Mode::OFFBOARD, false, 3.1), NONE, true).request, Some(Request::Arm));
+        assert_eq!(o.update(3.2, ap(Px4Mode::OFFBOARD, true, 3.2), NONE, true).event, Some(Event::OffboardEntered));
     }
 
     #[test]
-    fn rejections_are_bounded_and_handover_requests_the_configured_mode() {
-        let cfg = OffboardConfig { max_requests: 2, ..OffboardConfig::default() };
+    fn a_rejection_is_retried_at_the_retry_pace_and_the_requests_are_bounded() {
+        let cfg = OffboardConfig { max_requests: 3, ..OffboardConfig::default() };
         let mut o = Offboard::new(cfg);
         let hold = Px4Mode::HOLD;
-        o.update(0.0, ap(hold, true, 0.0), false, true);
-        assert!(o.update(2.0, ap(hold, true, 2.0), false, true).request.is_some());
-        assert!(o.update(2.1, ap(hold, true, 2.1), true, true).request.is_some());
-        assert_eq!(o.update(2.2, ap(hold, true, 2.2), true, true).event, Some(Event::Refused));
-        assert!(!o.update(9.0, ap(hold, true, 9.0), false, true).stream);
+        o.update(0.0, ap(hold, true, 0.0), NONE, true);
+        assert!(o.update(2.0, ap(hold, true, 2.0), NONE, true).request.is_some());
+        // Rejected at once: not requested again before retry_interval (1 s) has passed.
+        for t in [2.05, 2.1, 2.5, 2.9] {
+            assert!(o.update(t, ap(hold, true, t), MODE_REFUSED, true).request.is_none(), "retried at {t} s");
+        }
+        assert!(o.update(3.0, ap(hold, true, 3.0), NONE, true).request.is_some());
+        assert!(o.update(4.0, ap(hold, true, 4.0), MODE_REFUSED, true).request.is_some());
+        assert_eq!(o.update(4.1, ap(hold, true, 4.1), MODE_REFUSED, true).event, Some(Event::Refused));
+        assert!(!o.update(9.0, ap(hold, true, 9.0), NONE, true).stream);
+    }
 
-        let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(Px4Mode::OFFBOARD, true, 0.0), false, true);
-        assert!(matches!(o.phase(), Phase::Active { .. }));
-        let d = o.hand_over(1.0);
-        assert_eq!(d.request, Some(Request::SetMode(Px4Mode::HOLD)));
-        assert!(!o.update(1.1, ap(Px4Mode::OFFBOARD, true, 1.1), false, true).stream);
-        // Repeated until PX4 shows the mode.
+    #[test]
+    fn any_admitted_frame_keeps_the_autopilot_alive_between_lost_heartbeats() {
+        let mut o = active(OffboardConfig::default());
+        // Heartbeats lost for 10 s, telemetry arriving: still in control.
+        for k in 1..=100 {
+            let t = 0.1 * k as f64;
+            let view = Some(AutopilotView { mode: Px4Mode::OFFBOARD, armed: true, heartbeat_t: 0.0, seen_t: t - 0.02 });
+            let d = o.update(t, view, NONE, true);
+            assert!(d.stream && d.in_control && d.event.is_none(), "at {t} s: {d:?}");
+        }
+        // Nothing at all for heartbeat_timeout: lost.
+        let view = Some(AutopilotView { mode: Px4Mode::OFFBOARD, armed: true, heartbeat_t: 0.0, seen_t: 9.98 });
+        assert_eq!(o.update(13.0, view, NONE, true).event, Some(Event::AutopilotLost));
+    }
+
+    /// PX4's commander indoors without RC (motion capture, no GPS): Hold and Position are
+    /// TEMPORARILY_REJECTED, Land granted. The chain moves on at each refusal and the setpoints
+    /// flow until PX4's heartbeat shows the granted mode.
+    #[test]
+    fn auto_handover_moves_down_the_chain_on_refusals_and_streams_until_px4_shows_the_granted_mode() {
+        for why in [Why::Stop, Why::CannotFly] {
+            let mut o = active(OffboardConfig::default());
+            let off = Px4Mode::OFFBOARD;
+            let d = if why == Why::Stop { o.stop(1.0) } else { o.hand_over(1.0) };
+            assert_eq!(d.request, Some(Request::SetMode(Px4Mode::HOLD)));
+            assert_eq!(d.event, Some(Event::HandoverStarted(why, Some(Px4Mode::HOLD))));
+            assert!(d.stream);
+            let d = o.update(1.03, ap(off, true, 0.9), MODE_REFUSED, false);
+            assert_eq!(d.request, Some(Request::SetMode(Px4Mode::POSITION)));
+            assert_eq!(d.event, Some(Event::ModeRefused { refused: Px4Mode::HOLD, next: Px4Mode::POSITION }));
+            assert!(d.stream, "streams while the loop cannot fly (the loop sends the safe setpoint)");
+            let d = o.update(1.07, ap(off, true, 0.9), MODE_REFUSED, false);
+            assert_eq!(d.request, Some(Request::SetMode(Px4Mode::LAND)));
+            assert_eq!(o.handover_target(), Some(Px4Mode::LAND));
+            // Land accepted; PX4's next heartbeat comes up to a second later: setpoints go on.
+            for k in 0..25 {
+                let t = 1.1 + 0.033 * k as f64;
+                let d = o.update(t, ap(off, true, 0.9), NONE, false);
+                assert!(d.stream && d.request.is_none(), "at {t} s: {d:?}");
+            }
+            let d = o.update(2.0, ap(Px4Mode::LAND, true, 1.95), NONE, false);
+            assert_eq!(d.event, Some(Event::HandedOver { why, granted: Px4Mode::LAND, asked: Some(Px4Mode::LAND) }));
+            assert!(!d.stream && matches!(o.phase(), Phase::HandedOver { .. }));
+        }
+    }
+
+    #[test]
+    fn an_explicit_handover_mode_is_retried_at_the_retry_pace_not_replaced() {
+        let cfg = OffboardConfig { handover_mode: HandoverMode::Hold, ..OffboardConfig::default() };
+        let mut o = active(cfg);
+        let off = Px4Mode::OFFBOARD;
+        assert_eq!(o.hand_over(1.0).request, Some(Request::SetMode(Px4Mode::HOLD)));
+        let d = o.update(1.05, ap(off, true, 1.0), MODE_REFUSED, false);
+        assert!(d.request.is_none() && d.stream);
+        assert_eq!(d.event, Some(Event::ModeRefused { refused: Px4Mode::HOLD, next: Px4Mode::HOLD }));
+        assert_eq!(o.update(2.0, ap(off, true, 1.9), NONE, false).request, Some(Request::SetMode(Px4Mode::HOLD)));
+        // Unanswered up to handover_timeout: setpoints stop, PX4's failsafe decides.
+        assert!(o.update(3.9, ap(off, true, 3.8), NONE, false).stream);
+        let d = o.update(4.0, ap(off, true, 3.9), NONE, false);
+        assert_eq!(d.event, Some(Event::HandoverUnconfirmed(Why::CannotFly, Some(Px4Mode::HOLD))));
+        assert!(!d.stream);
+    }
+
+    /// The outdoor case of the report: Hold granted, then the pilot switches to Position. Today's
+    /// machine asked for Hold again; fly must never request a mode once PX4 shows one of its own.
+    #[test]
+    fn after_the_handover_fly_never_requests_a_mode_again_whatever_the_pilot_selects() {
+        let mut o = active(OffboardConfig::default());
+        o.hand_over(1.0);
+        let d = o.update(1.5, ap(Px4Mode::HOLD, true, 1.4), NONE, false);
+        assert!(matches!(d.event, Some(Event::HandedOver { granted: Px4Mode::HOLD, .. })));
+        for k in 0..100 {
+            let t = 2.0 + 0.1 * k as f64;
+            let d = o.update(t, ap(Px4Mode::POSITION, true, t), MODE_REFUSED, true);
+            assert!(d.request.is_none() && !d.stream, "at {t} s: {d:?}");
+        }
+        // The pilot switches during the hand-over: that mode ends it, nothing more requested.
+        let mut o = active(OffboardConfig::default());
+        o.stop(1.0);
+        let d = o.update(1.2, ap(Px4Mode::POSITION, true, 1.1), NONE, true);
         assert_eq!(
-            o.update(2.1, ap(Px4Mode::OFFBOARD, true, 2.1), false, true).request,
-            Some(Request::SetMode(Px4Mode::HOLD))
+            d.event,
+            Some(Event::HandedOver { why: Why::Stop, granted: Px4Mode::POSITION, asked: Some(Px4Mode::HOLD) })
         );
-        assert!(o.update(3.2, ap(Px4Mode::HOLD, true, 3.2), false, true).request.is_none());
+        for t in [2.5, 4.0] {
+            assert!(o.update(t, ap(Px4Mode::POSITION, true, t), NONE, true).request.is_none());
+        }
     }
 
     #[test]
     fn a_stop_streams_until_px4_shows_the_handover_mode_or_the_timeout() {
-        let mut o = Offboard::new(OffboardConfig::default());
+        let mut o = active(OffboardConfig::default());
         let off = Px4Mode::OFFBOARD;
-        o.update(0.0, ap(off, true, 0.0), false, true);
         let d = o.stop(1.0);
         assert_eq!(
             (d.request, d.event),
-            (Some(Request::SetMode(Px4Mode::HOLD)), Some(Event::StopRequested(Px4Mode::HOLD)))
+            (Some(Request::SetMode(Px4Mode::HOLD)), Some(Event::HandoverStarted(Why::Stop, Some(Px4Mode::HOLD))))
         );
-        assert!(matches!(o.phase(), Phase::Stopping { .. }));
+        assert_eq!(o.phase().name(), "stopping");
         // PX4 answered within the very period of the request: that period still streams.
         let mut quick = o;
-        let d = quick.update(1.0, ap(Px4Mode::HOLD, true, 1.0 + 1e-4), false, true);
-        assert!(d.stream && d.event.is_none() && matches!(quick.phase(), Phase::Stopping { .. }));
-        assert_eq!(
-            quick.update(1.1, ap(Px4Mode::HOLD, true, 1.0 + 1e-4), false, true).event,
-            Some(Event::Stopped(Px4Mode::HOLD))
-        );
+        let d = quick.update(1.0, ap(Px4Mode::HOLD, true, 1.0 + 1e-4), NONE, true);
+        assert!(d.stream && d.event.is_none() && quick.phase().name() == "stopping");
+        assert!(matches!(
+            quick.update(1.1, ap(Px4Mode::HOLD, true, 1.0 + 1e-4), NONE, true).event,
+            Some(Event::HandedOver { granted: Px4Mode::HOLD, .. })
+        ));
         // A heartbeat older than the request still shows OFFBOARD: keep streaming.
-        let d = o.update(1.1, ap(off, true, 0.9), false, true);
+        let d = o.update(1.1, ap(off, true, 0.9), NONE, true);
         assert!(d.stream && d.in_control && d.event.is_none());
         assert!(o.stop(1.1).request.is_none(), "a second stop changes nothing");
         // Unanswered: repeated after retry_interval.
-        assert_eq!(o.update(2.05, ap(off, true, 2.0), false, true).request, Some(Request::SetMode(Px4Mode::HOLD)));
-        let d = o.update(2.2, ap(Px4Mode::HOLD, true, 2.15), false, true);
-        assert_eq!(d.event, Some(Event::Stopped(Px4Mode::HOLD)));
+        assert_eq!(o.update(2.05, ap(off, true, 2.0), NONE, true).request, Some(Request::SetMode(Px4Mode::HOLD)));
+        let d = o.update(2.2, ap(Px4Mode::HOLD, true, 2.15), NONE, true);
+        assert!(matches!(d.event, Some(Event::HandedOver { granted: Px4Mode::HOLD, .. })));
         assert!(!d.stream && matches!(o.phase(), Phase::HandedOver { .. }));
-        assert!(o.update(4.0, ap(off, true, 4.0), false, true).request.is_none(), "passive after the stop");
+        assert!(o.update(4.0, ap(off, true, 4.0), NONE, true).request.is_none(), "passive after the stop");
 
-        let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(off, true, 0.0), false, true);
+        let mut o = active(OffboardConfig::default());
         o.stop(1.0);
-        assert!(o.update(2.9, ap(off, true, 2.9), false, true).stream);
-        let d = o.update(3.0, ap(off, true, 3.0), false, true);
-        assert_eq!(d.event, Some(Event::StopUnconfirmed(Px4Mode::HOLD)));
+        assert!(o.update(3.9, ap(off, true, 3.9), NONE, true).stream);
+        let d = o.update(4.0, ap(off, true, 4.0), NONE, true);
+        assert_eq!(d.event, Some(Event::HandoverUnconfirmed(Why::Stop, Some(Px4Mode::HOLD))));
         assert!(!d.stream);
 
         // Cut short while stopping: passive at once, nothing more requested; elsewhere no effect.
-        let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(off, true, 0.0), false, true);
+        let mut o = active(OffboardConfig::default());
         assert_eq!(o.cut_short(0.5).event, None, "not stopping: nothing to cut");
-        assert!(matches!(o.phase(), Phase::Active { .. }));
         o.stop(1.0);
-        assert!(o.update(1.1, ap(off, true, 1.1), false, true).stream);
-        assert_eq!(o.cut_short(1.2).event, Some(Event::StopCutShort(Px4Mode::HOLD)));
-        let d = o.update(1.3, ap(off, true, 1.3), false, true);
+        assert!(o.update(1.1, ap(off, true, 1.1), NONE, true).stream);
+        assert_eq!(o.cut_short(1.2).event, Some(Event::StopCutShort(Some(Px4Mode::HOLD))));
+        let d = o.update(1.3, ap(off, true, 1.3), NONE, true);
         assert!(!d.stream && d.request.is_none() && matches!(o.phase(), Phase::HandedOver { .. }));
-        assert!(o.update(2.5, ap(off, true, 2.5), false, true).request.is_none(), "no request after the cut");
+        assert!(o.update(2.5, ap(off, true, 2.5), NONE, true).request.is_none(), "no request after the cut");
 
         // Before the switch nothing is requested and the stream stops.
         let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), false, true);
+        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), NONE, true);
         assert_eq!(o.stop(0.5), Decision::default());
         assert_eq!(o.phase(), Phase::WaitingForArm);
+        // While the OFFBOARD request is pending (PX4 still in the pilot's Position): no mode
+        // request, which would switch the pilot's mode; the next heartbeat ends it.
+        let mut o = Offboard::new(OffboardConfig::default());
+        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), NONE, true);
+        o.update(2.0, ap(Px4Mode::POSITION, true, 2.0), NONE, true);
+        assert!(matches!(o.phase(), Phase::Requesting { .. }));
+        let d = o.stop(2.1);
+        assert_eq!((d.request, d.event), (None, Some(Event::HandoverStarted(Why::Stop, None))));
+        let d = o.update(2.2, ap(Px4Mode::POSITION, true, 2.15), NONE, true);
+        assert_eq!(d.event, Some(Event::HandedOver { why: Why::Stop, granted: Px4Mode::POSITION, asked: None }));
+        assert!(d.request.is_none());
     }
 
     #[test]
     fn after_losing_the_autopilot_in_control_fly_resumes_only_if_it_is_still_in_offboard() {
         let off = Px4Mode::OFFBOARD;
-        let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(off, true, 0.0), false, true);
-        assert_eq!(o.update(3.5, ap(off, true, 0.0), false, true).event, Some(Event::AutopilotLost));
+        let mut o = active(OffboardConfig::default());
+        assert_eq!(o.update(3.5, ap(off, true, 0.0), NONE, true).event, Some(Event::AutopilotLost));
         // Back in hold (PX4's offboard-loss failsafe ran meanwhile): passive, nothing requested.
         let mut failsafed = o;
-        let d = failsafed.update(5.0, ap(Px4Mode::HOLD, true, 5.0), false, true);
+        let d = failsafed.update(5.0, ap(Px4Mode::HOLD, true, 5.0), NONE, true);
         assert_eq!(d.event, Some(Event::LeftOffboardWhileLost(Px4Mode::HOLD)));
         assert!(!d.stream && d.request.is_none());
         for t in [6.0, 8.0, 12.0] {
-            let d = failsafed.update(t, ap(Px4Mode::HOLD, true, t), false, true);
+            let d = failsafed.update(t, ap(Px4Mode::HOLD, true, t), NONE, true);
             assert!(!d.stream && d.request.is_none(), "no offboard request at {t} s");
         }
         // Back still in OFFBOARD and armed: fly flies on.
-        let d = o.update(5.0, ap(off, true, 5.0), false, true);
+        let d = o.update(5.0, ap(off, true, 5.0), NONE, true);
         assert!(d.stream && d.in_control && matches!(o.phase(), Phase::Active { .. }));
         // Lost before it ever had control: the sequence starts again as at launch.
         let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), false, true);
-        o.update(3.5, ap(Px4Mode::POSITION, true, 0.0), false, true);
-        o.update(5.0, ap(Px4Mode::POSITION, true, 5.0), false, true);
+        o.update(0.0, ap(Px4Mode::POSITION, true, 0.0), NONE, true);
+        o.update(3.5, ap(Px4Mode::POSITION, true, 0.0), NONE, true);
+        o.update(5.0, ap(Px4Mode::POSITION, true, 5.0), NONE, true);
         assert!(matches!(o.phase(), Phase::Streaming { .. }));
     }
 
     #[test]
     fn a_silent_autopilot_stops_the_stream() {
-        let mut o = Offboard::new(OffboardConfig::default());
-        o.update(0.0, ap(Px4Mode::OFFBOARD, true, 0.0), false, true);
-        assert!(o.update(1.0, ap(Px4Mode::OFFBOARD, true, 0.0), false, true).stream);
-        let d = o.update(3.5, ap(Px4Mode::OFFBOARD, true, 0.0), false, true);
+        let mut o = active(OffboardConfig::default());
+        assert!(o.update(1.0, ap(Px4Mode::OFFBOARD, true, 0.0), NONE, true).stream);
+        let d = o.update(3.5, ap(Px4Mode::OFFBOARD, true, 0.0), NONE, true);
         assert_eq!(d.event, Some(Event::AutopilotLost));
         assert!(!d.stream);
+        // Silent during a hand-over: it ends (unconfirmed), setpoints stop.
+        let mut o = active(OffboardConfig::default());
+        o.hand_over(1.0);
+        let d = o.update(3.5, ap(Px4Mode::OFFBOARD, true, 0.4), NONE, false);
+        assert_eq!(d.event, Some(Event::HandoverUnconfirmed(Why::CannotFly, Some(Px4Mode::HOLD))));
+        assert!(!d.stream && matches!(o.phase(), Phase::HandedOver { .. }));
     }
 }

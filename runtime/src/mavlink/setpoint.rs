@@ -110,6 +110,35 @@ impl RateSetpoint {
     }
 }
 
+/// `ATTITUDE_TARGET_TYPEMASK` for attitude + thrust, the body rates ignored (1 | 2 | 4).
+pub const TYPE_MASK_ATTITUDE_THRUST: u8 = 7;
+
+/// The safe setpoint of a hand-over once the MPC's plan is used up: level attitude at heading
+/// `yaw` (rad) with the normalized thrust `thrust`, as `SET_ATTITUDE_TARGET` with attitude +
+/// thrust (`type_mask` 7, one of the two combinations PX4 flies in offboard on a multicopter).
+pub fn level_message(
+    yaw: f64,
+    thrust: f64,
+    time_boot_ms: u32,
+    target: (u8, u8),
+) -> ::mavlink::dialects::common::MavMessage {
+    use ::mavlink::dialects::common::{AttitudeTargetTypemask, MavMessage, SET_ATTITUDE_TARGET_DATA};
+    let yaw = if yaw.is_finite() { yaw } else { 0.0 };
+    let q = super::estimate::quaternion_zyx(&[0.0, 0.0, yaw]);
+    MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
+        time_boot_ms,
+        q: q.map(|v| v as f32),
+        body_roll_rate: 0.0,
+        body_pitch_rate: 0.0,
+        body_yaw_rate: 0.0,
+        thrust: thrust as f32,
+        target_system: target.0,
+        target_component: target.1,
+        type_mask: AttitudeTargetTypemask::from_bits_truncate(TYPE_MASK_ATTITUDE_THRUST),
+        thrust_body: [0.0; 3],
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,5 +169,17 @@ mod tests {
         };
         assert_eq!(m.type_mask.bits(), 128);
         assert_eq!((m.thrust, m.body_roll_rate, m.target_system), (0.5, 0.1, 1));
+    }
+
+    #[test]
+    fn the_level_setpoint_is_attitude_and_thrust_at_the_heading() {
+        let ::mavlink::dialects::common::MavMessage::SET_ATTITUDE_TARGET(m) = level_message(1.0, 0.45, 7, (1, 1))
+        else {
+            panic!("not SET_ATTITUDE_TARGET")
+        };
+        assert_eq!(m.type_mask.bits(), 7);
+        let q = m.q.map(f64::from);
+        assert!((q[0] - 0.5f64.cos()).abs() < 1e-6 && q[1] == 0.0 && q[2] == 0.0 && (q[3] - 0.5f64.sin()).abs() < 1e-6);
+        assert_eq!(m.thrust, 0.45);
     }
 }
