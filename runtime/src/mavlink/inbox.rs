@@ -42,16 +42,21 @@ impl Ack {
 ///
 /// A frame `d = seq - last` (mod 256) ahead, `1 <= d <= 128`, is new and `d - 1` frames were lost;
 /// `d = 0` is a duplicate; a frame behind (`d > 128`) arrived late, after a newer one: it is not
-/// new, and the loss counted for it is taken back. A gap of more than 128 frames in a row (a few
-/// seconds at PX4's rates) reads as late frames: the loss figure is a lower bound then.
+/// new, and the loss counted for it is taken back. A gap of more than 128 frames in a row, or a
+/// counter that restarted (the autopilot rebooted, a new connection), reads as late frames:
+/// after [`RESYNC`] of them in a row the counter is followed from there.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Sequence {
     last: Option<u8>,
+    late_run: u32,
     pub received: u64,
     pub lost: u64,
     pub duplicates: u64,
     pub late: u64,
 }
+
+/// Late frames in a row after which the counter is taken to have restarted.
+pub const RESYNC: u32 = 8;
 
 /// How a frame relates to the ones before it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,10 +81,17 @@ impl Sequence {
             d @ 1..=128 => {
                 self.lost += u64::from(d - 1);
                 self.last = Some(seq);
+                self.late_run = 0;
+                Order::New
+            }
+            _ if self.late_run + 1 >= RESYNC => {
+                self.late_run = 0;
+                self.last = Some(seq);
                 Order::New
             }
             _ => {
                 self.late += 1;
+                self.late_run += 1;
                 self.lost = self.lost.saturating_sub(1);
                 Order::Late
             }
@@ -220,5 +232,102 @@ impl Inbox {
             }
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ::mavlink::dialects::common::{
+        COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavModeFlag, MavResult,
+        MavState, MavType,
+    };
+
+    fn header(sequence: u8) -> MavHeader {
+        MavHeader { system_id: 1, component_id: 1, sequence }
+    }
+
+    fn heartbeat(mode: Px4Mode) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: mode.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::from_bits_truncate(MODE_FLAG_CUSTOM_MODE_ENABLED | MODE_FLAG_SAFETY_ARMED),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn position(time_boot_ms: u32, x: f32) -> MavMessage {
+        MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA { time_boot_ms, x, ..Default::default() })
+    }
+
+    #[test]
+    fn loss_comes_from_sequence_numbers_across_the_wrap_and_late_frames_are_not_loss() {
+        let mut s = Sequence::default();
+        // 1000 frames sent, every third lost, across three wraps of the 8-bit counter.
+        for k in 0..1000u32 {
+            if k % 3 != 1 {
+                assert_eq!(s.observe(k as u8), Order::New);
+            }
+        }
+        assert!((s.loss() - 333.0 / 999.0).abs() < 1e-3, "loss {}", s.loss());
+        // A duplicate, then a late frame: neither new, and the late one is not lost any more.
+        let lost = s.lost;
+        assert_eq!(s.observe(999u32 as u8), Order::Duplicate);
+        assert_eq!(s.observe(997u32 as u8), Order::Late);
+        assert_eq!(s.lost, lost - 1);
+        // A restarted counter is followed after RESYNC frames.
+        for k in 0..RESYNC {
+            s.observe(100 + k as u8);
+        }
+        assert_eq!(s.observe(100 + RESYNC as u8), Order::New);
+    }
+
+    #[test]
+    fn an_old_heartbeat_or_telemetry_sample_never_overwrites_a_newer_one() {
+        let mut ib = Inbox::new(16);
+        ib.on_message(&header(10), &heartbeat(Px4Mode::OFFBOARD), 1.0);
+        ib.on_message(&header(12), &heartbeat(Px4Mode::HOLD), 2.0);
+        // The OFFBOARD heartbeat again, delayed on the link (sequence 11, behind 12).
+        ib.on_message(&header(11), &heartbeat(Px4Mode::OFFBOARD), 2.1);
+        ib.on_message(&header(12), &heartbeat(Px4Mode::OFFBOARD), 2.2);
+        let a = ib.autopilot.unwrap();
+        assert_eq!((a.mode, a.heartbeat_t), (Px4Mode::HOLD, 2.0));
+        assert_eq!(ib.stale_heartbeats, 2);
+        // Any later frame keeps it alive.
+        ib.on_message(&header(13), &position(3000, 1.0), 3.0);
+        assert_eq!(ib.autopilot.unwrap().seen_t, 3.0);
+        // Position samples: a reordered older one and a duplicate leave the newest in place.
+        ib.on_message(&header(14), &position(2990, 5.0), 3.01);
+        ib.on_message(&header(15), &position(3000, 6.0), 3.02);
+        assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 1.0);
+        assert_eq!(ib.telemetry.out_of_order, 2);
+        ib.on_message(&header(16), &position(3020, 7.0), 3.03);
+        assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 7.0);
+        // An autopilot restart (its clock back to 0) is taken, not refused for ever.
+        ib.on_message(&header(17), &position(10, 8.0), 3.04);
+        assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 8.0);
+    }
+
+    #[test]
+    fn acks_carry_their_target_so_only_ours_count() {
+        let mut ib = Inbox::new(16);
+        let ack = |target_system, target_component| {
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command: MavCmd::MAV_CMD_DO_SET_MODE,
+                result: MavResult::MAV_RESULT_DENIED,
+                target_system,
+                target_component,
+                ..Default::default()
+            })
+        };
+        ib.on_message(&header(1), &ack(255, 190), 1.0);
+        ib.on_message(&header(2), &ack(1, 191), 1.0);
+        let mut out = [Ack::default(); ACK_RING];
+        let (n, _) = ib.acks_since(0, &mut out);
+        assert_eq!(n, 2);
+        assert!(!out[0].is_for((1, 191)), "a ground station's refusal is not ours");
+        assert!(out[1].is_for((1, 191)));
     }
 }

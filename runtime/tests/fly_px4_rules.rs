@@ -1,0 +1,438 @@
+//! `fly`'s control loop ([`Flight::tick`]) against a model of PX4's commander, in lockstep on
+//! an injected clock: the autopilot's frames go straight into the inbox with the receive times
+//! of the simulated link, the loop ticks at the model's period, and what `fly` sends (a real UDP
+//! link to a socket of this test, on a port the OS picks) is read back after each tick and acted
+//! on as PX4 would.
+//!
+//! The commander rules played here, read from PX4's source (facts.md 1.10): every
+//! SET_ATTITUDE_TARGET is offboard proof of life; OFFBOARD is granted with a recent signal;
+//! AUTO.LOITER (Hold) needs a global position, POSCTL needs RC, AUTO.LAND is granted whenever
+//! armed, a refused mode is answered TEMPORARILY_REJECTED; every COMMAND_ACK carries the
+//! requester as target; HEARTBEAT at 1 Hz only (a mode change shows at the next one); in
+//! OFFBOARD with the signal older than `COM_OF_LOSS_T` (1 s), checked at 10 Hz, the
+//! offboard-loss failsafe fires (Land without RC). Frame loss is random, by a seeded generator.
+
+use mavlink::MavHeader;
+use mavlink::dialects::common::{
+    ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
+    MavMessage, MavModeFlag, MavResult, MavState, MavType,
+};
+use std::net::UdpSocket;
+use std::sync::Mutex;
+use std::time::Instant;
+use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::Flight;
+use windmpc_runtime::mavlink::inbox::Inbox;
+use windmpc_runtime::mavlink::link::{Accept, Gate, Link, LinkOptions};
+use windmpc_runtime::mavlink::offboard::{Event, Phase, Why};
+use windmpc_runtime::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
+
+const TS: f64 = mpc_generated::generated::TS;
+const COM_OF_LOSS_T: f64 = 1.0;
+const OWN: (u8, u8) = (1, 191);
+
+/// A small seeded generator (SplitMix64) for the frame loss.
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The vehicle's side: PX4's commander rules and its streams.
+struct Px4 {
+    mode: Px4Mode,
+    armed: bool,
+    global_position: bool,
+    rc: bool,
+    /// Telemetry stops from this time on (the estimator lost its source).
+    telemetry_until: f64,
+    /// A gap in the telemetry: (from, to).
+    telemetry_gap: (f64, f64),
+    /// Probability that a frame to fly is lost.
+    loss: f64,
+    rng: Rng,
+    seq: u8,
+    next_heartbeat: f64,
+    next_telemetry: f64,
+    next_check: f64,
+    last_signal: f64,
+    /// When the offboard-loss failsafe fired.
+    failsafe: Option<f64>,
+    /// (time, mode) of every DO_SET_MODE fly sent.
+    set_modes: Vec<(f64, Px4Mode)>,
+    /// (time, kind) of every setpoint, and the largest gap between two while in OFFBOARD.
+    setpoints: Vec<(f64, u16)>,
+    max_gap_in_offboard: f64,
+    /// (time, mode) of every mode change.
+    changes: Vec<(f64, Px4Mode)>,
+    /// A ground station's DO_SET_MODE refusal, sent to every link (as PX4 does) at these times.
+    gcs_refusals: Vec<f64>,
+}
+
+impl Px4 {
+    fn new(global_position: bool, rc: bool) -> Px4 {
+        Px4 {
+            mode: Px4Mode::POSITION,
+            armed: true,
+            global_position,
+            rc,
+            telemetry_until: f64::INFINITY,
+            telemetry_gap: (f64::INFINITY, f64::INFINITY),
+            loss: 0.0,
+            rng: Rng(7),
+            seq: 0,
+            next_heartbeat: 0.0,
+            next_telemetry: 0.0,
+            next_check: 0.0,
+            last_signal: f64::NEG_INFINITY,
+            failsafe: None,
+            set_modes: Vec::new(),
+            setpoints: Vec::new(),
+            max_gap_in_offboard: 0.0,
+            changes: Vec::new(),
+            gcs_refusals: Vec::new(),
+        }
+    }
+
+    fn set_mode(&mut self, t: f64, mode: Px4Mode) {
+        if mode != self.mode {
+            self.mode = mode;
+            self.changes.push((t, mode));
+        }
+    }
+
+    /// One frame to fly at `t`, unless the link loses it (its sequence number is spent either way).
+    fn emit(&mut self, inbox: &Mutex<Inbox>, t: f64, msg: &MavMessage) {
+        let header = MavHeader { system_id: 1, component_id: 1, sequence: self.seq };
+        self.seq = self.seq.wrapping_add(1);
+        if self.rng.uniform() >= self.loss {
+            inbox.lock().unwrap().on_message(&header, msg, t);
+        }
+    }
+
+    fn heartbeat(&self) -> MavMessage {
+        let mut base = MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            base |= MODE_FLAG_SAFETY_ARMED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: self.mode.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::from_bits_truncate(base),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    /// Everything the vehicle does up to `t` (1 ms steps): streams, the commander's check.
+    fn run_until(&mut self, inbox: &Mutex<Inbox>, t: f64) {
+        loop {
+            let next = self.next_heartbeat.min(self.next_telemetry).min(self.next_check);
+            if next > t {
+                return;
+            }
+            if next == self.next_check {
+                self.next_check += 0.1;
+                if self.mode.is_offboard() && next - self.last_signal > COM_OF_LOSS_T && self.failsafe.is_none() {
+                    self.failsafe = Some(next);
+                    let fallback = if self.rc { Px4Mode::POSITION } else { Px4Mode::LAND };
+                    self.set_mode(next, fallback);
+                }
+                for k in 0..self.gcs_refusals.len() {
+                    if (self.gcs_refusals[k] - next).abs() < 0.05 {
+                        let ack = ack(MavResult::MAV_RESULT_DENIED, (255, 190));
+                        self.emit(inbox, next, &ack);
+                    }
+                }
+            } else if next == self.next_heartbeat {
+                self.next_heartbeat += 1.0;
+                let hb = self.heartbeat();
+                self.emit(inbox, next, &hb);
+            } else {
+                self.next_telemetry += 0.02;
+                let gap = next >= self.telemetry_gap.0 && next < self.telemetry_gap.1;
+                if next < self.telemetry_until && !gap {
+                    let ms = (next * 1e3).round() as u32;
+                    let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                        time_boot_ms: ms,
+                        x: 1.0,
+                        y: -2.0,
+                        z: -2.0,
+                        ..Default::default()
+                    });
+                    let att = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+                        time_boot_ms: ms,
+                        q1: 1.0,
+                        ..Default::default()
+                    });
+                    self.emit(inbox, next + 0.0005, &pos);
+                    self.emit(inbox, next + 0.0005, &att);
+                }
+            }
+        }
+    }
+
+    /// Acts on what fly sent in the tick at `t`.
+    fn receive(&mut self, inbox: &Mutex<Inbox>, t: f64, socket: &UdpSocket) {
+        let mut gate = Gate::new(Accept::Any, None);
+        let mut buf = [0u8; 2048];
+        let mut msgs = Vec::new();
+        while let Ok(n) = socket.recv(&mut buf) {
+            gate.admit_datagram(&buf[..n], |_, _, m| msgs.push(m));
+        }
+        for m in msgs {
+            match m {
+                MavMessage::SET_ATTITUDE_TARGET(sp) => {
+                    if self.mode.is_offboard()
+                        && let Some(&(last, _)) = self.setpoints.last()
+                    {
+                        self.max_gap_in_offboard = self.max_gap_in_offboard.max(t - last);
+                    }
+                    self.setpoints.push((t, u16::from(sp.type_mask.bits())));
+                    self.last_signal = t;
+                }
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                    let mode = Px4Mode::from_set_mode_params(c.param1, c.param2, c.param3).expect("custom mode");
+                    self.set_modes.push((t, mode));
+                    let granted = match mode {
+                        Px4Mode::OFFBOARD => t - self.last_signal < COM_OF_LOSS_T,
+                        Px4Mode::HOLD => self.global_position,
+                        Px4Mode::POSITION => self.rc,
+                        Px4Mode::LAND => self.armed,
+                        _ => false,
+                    };
+                    let result = if granted {
+                        MavResult::MAV_RESULT_ACCEPTED
+                    } else {
+                        MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+                    };
+                    if granted {
+                        self.set_mode(t, mode);
+                    }
+                    self.emit(inbox, t + 0.002, &ack(result, OWN));
+                }
+                _ => {}
+            }
+        }
+    }
+}
+
+fn ack(result: MavResult, target: (u8, u8)) -> MavMessage {
+    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        result,
+        target_system: target.0,
+        target_component: target.1,
+        ..Default::default()
+    })
+}
+
+/// fly's loop, a socket that receives what it sends, and the vehicle.
+struct Bench {
+    flight: Flight,
+    link: Link,
+    socket: UdpSocket,
+    inbox: Mutex<Inbox>,
+    px4: Px4,
+    k: u64,
+    /// (time, phase name, event) of every tick with an event.
+    events: Vec<(f64, &'static str, Event)>,
+    phases: Vec<(f64, &'static str)>,
+}
+
+impl Bench {
+    fn new(px4: Px4) -> Bench {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket.set_nonblocking(true).unwrap();
+        let url = format!("udpout:{}", socket.local_addr().unwrap());
+        let opts = LinkOptions { url, own: OWN, accept: Accept::FirstAutopilot, signing: None };
+        let link = Link::open(&opts, Instant::now(), |_, _, _| {}).unwrap();
+        let mut cfg = FlyConfig::default();
+        cfg.thrust.hover_throttle = Some(0.5);
+        cfg.telemetry.pitot = PitotSource::None;
+        let flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, None, None);
+        Bench {
+            flight,
+            link,
+            socket,
+            inbox: Mutex::new(Inbox::new(64)),
+            px4,
+            k: 0,
+            events: Vec::new(),
+            phases: Vec::new(),
+        }
+    }
+
+    fn now(&self) -> f64 {
+        self.k as f64 * TS
+    }
+
+    /// Ticks until `t_end` (s); `at(bench, t)` runs before each tick.
+    fn run(&mut self, t_end: f64, mut at: impl FnMut(&mut Bench, f64)) {
+        while self.now() < t_end {
+            self.k += 1;
+            let t = self.now();
+            self.px4.run_until(&self.inbox, t);
+            at(self, t);
+            let r = self.flight.tick(t, &self.link, &self.inbox);
+            if let Some(e) = r.event {
+                self.events.push((t, r.phase.name(), e));
+            }
+            self.phases.push((t, r.phase.name()));
+            // The datagrams are in the socket's buffer once send returned (loopback).
+            self.px4.receive(&self.inbox, t, &self.socket);
+        }
+    }
+
+    fn event(&self, f: impl Fn(&Event) -> bool) -> Option<(f64, Event)> {
+        self.events.iter().find(|(_, _, e)| f(e)).map(|&(t, _, e)| (t, e))
+    }
+
+    fn offboard_entered(&self) -> f64 {
+        self.event(|e| matches!(e, Event::OffboardEntered)).expect("offboard entered").0
+    }
+}
+
+/// Indoors (no global position, no RC), the state lost in OFFBOARD: the shifted plan, then the
+/// hand-over: Hold refused, Position refused, Land granted; setpoints never lapse while PX4 is
+/// in OFFBOARD, PX4's offboard-loss failsafe never fires, and fly logs the mode PX4 shows.
+#[test]
+fn indoors_the_lost_state_hands_over_to_land_with_no_setpoint_gap_and_no_failsafe() {
+    let mut px4 = Px4::new(false, false);
+    px4.telemetry_until = 6.0;
+    let mut b = Bench::new(px4);
+    b.run(10.0, |_, _| {});
+    let entered = b.offboard_entered();
+    assert!(entered < 3.0, "offboard entered at {entered} s");
+    let (t_start, start) = b.event(|e| matches!(e, Event::HandoverStarted(..))).expect("hand-over started");
+    assert_eq!(start, Event::HandoverStarted(Why::CannotFly, Some(Px4Mode::HOLD)));
+    let asked: Vec<Px4Mode> = b.px4.set_modes.iter().map(|&(_, m)| m).filter(|m| !m.is_offboard()).collect();
+    assert_eq!(asked, [Px4Mode::HOLD, Px4Mode::POSITION, Px4Mode::LAND], "the chain, one request each");
+    let (t_done, done) = b.event(|e| matches!(e, Event::HandedOver { .. })).expect("handed over");
+    assert_eq!(done, Event::HandedOver { why: Why::CannotFly, granted: Px4Mode::LAND, asked: Some(Px4Mode::LAND) });
+    assert_eq!(b.px4.failsafe, None, "PX4's offboard-loss failsafe fired");
+    assert_eq!(b.px4.mode, Px4Mode::LAND);
+    let gap = b.px4.max_gap_in_offboard;
+    assert!(gap <= 1.5 * TS, "a setpoint gap of {gap} s while PX4 was in OFFBOARD");
+    // After the plan ran out: level attitude + thrust (type_mask 7).
+    let level = b.px4.setpoints.iter().filter(|&&(t, m)| t >= t_start && m == 7).count();
+    assert!(level > 10, "{level} level setpoints during the hand-over");
+    assert!(b.flight.stats.level_setpoints as usize == level);
+    let granted_t = b.px4.changes.iter().find(|c| c.1 == Px4Mode::LAND).unwrap().0;
+    eprintln!(
+        "indoors: state lost at 6.00 s, hand-over began {t_start:.3} s, Land granted {:.3} s after, shown to fly {:.3} s after; max setpoint gap in OFFBOARD {:.1} ms",
+        granted_t - t_start,
+        t_done - t_start,
+        gap * 1e3
+    );
+    assert!(t_done - t_start < 1.0 + 3.0 * TS, "PX4's next heartbeat within a second");
+    // Passive after: nothing more sent.
+    let last_request = b.px4.set_modes.last().unwrap().0;
+    assert!(last_request < t_done && b.px4.setpoints.last().unwrap().0 <= t_done);
+}
+
+/// Outdoors with RC: a deliberate stop is granted Hold; the pilot then switches to Position.
+/// fly must not ask for Hold again (today's machine did, up to four times).
+#[test]
+fn outdoors_after_the_hold_the_pilot_switches_to_position_and_fly_requests_nothing() {
+    let mut b = Bench::new(Px4::new(true, true));
+    let mut stopped = false;
+    b.run(14.0, |b, t| {
+        if t >= 5.0 && !stopped {
+            stopped = true;
+            b.flight.stop(t, &b.link);
+        }
+        if (t - 8.0).abs() < TS / 2.0 {
+            b.px4.set_mode(t, Px4Mode::POSITION);
+        }
+    });
+    let (_, done) = b.event(|e| matches!(e, Event::HandedOver { .. })).expect("handed over");
+    assert_eq!(done, Event::HandedOver { why: Why::Stop, granted: Px4Mode::HOLD, asked: Some(Px4Mode::HOLD) });
+    let after: Vec<_> = b.px4.set_modes.iter().filter(|&&(t, _)| t > 5.0 + TS).collect();
+    assert!(after.is_empty(), "mode requests after the hand-over: {after:?}");
+    assert_eq!(b.px4.mode, Px4Mode::POSITION, "the pilot's mode stands");
+    assert_eq!(b.px4.failsafe, None);
+    assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
+}
+
+/// Random loss of the autopilot's frames: fly stays in control for a minute (alive from any
+/// frame, not three heartbeats in a row) and measures the loss from sequence numbers.
+#[test]
+fn at_10_and_30_percent_frame_loss_fly_stays_in_control_and_measures_the_loss() {
+    for loss in [0.1, 0.3] {
+        let mut px4 = Px4::new(true, true);
+        px4.loss = loss;
+        let mut b = Bench::new(px4);
+        b.run(64.0, |_, _| {});
+        let entered = b.offboard_entered();
+        let lost = b.events.iter().filter(|(_, _, e)| matches!(e, Event::AutopilotLost | Event::HandoverStarted(..)));
+        assert_eq!(lost.count(), 0, "at {loss}: {:?}", b.events);
+        let after: Vec<_> = b.phases.iter().filter(|(t, _)| *t > entered).collect();
+        let in_offboard = after.iter().filter(|(_, p)| *p == "offboard").count();
+        assert_eq!(in_offboard, after.len(), "at {loss}: out of offboard");
+        let measured = b.inbox.lock().unwrap().sequence.loss();
+        assert!((measured - loss).abs() < 0.03, "loss {measured} measured, {loss} applied");
+        let st = b.flight.stats;
+        eprintln!(
+            "loss {:.0} %: measured {:.1} %, in control {} of {} ticks after entry, stale ticks {}, fallback {}, failsafe {:?}",
+            loss * 100.0,
+            measured * 100.0,
+            st.in_control_ticks,
+            after.len(),
+            st.stale_ticks,
+            st.fallback_ticks,
+            b.px4.failsafe
+        );
+        assert_eq!(b.px4.failsafe, None);
+        assert!(st.in_control_ticks as f64 >= 0.99 * after.len() as f64);
+    }
+}
+
+/// A stale state while the OFFBOARD request is pending is covered by the shifted plan, as in
+/// control (one stale tick handed over at once before).
+#[test]
+fn a_short_state_gap_while_requesting_offboard_is_flown_on_the_shifted_plan() {
+    let mut px4 = Px4::new(true, true);
+    // The request goes out at ~1.5 s of streaming; the gap makes about six ticks stale.
+    px4.telemetry_gap = (1.45, 1.75);
+    let mut b = Bench::new(px4);
+    b.run(5.0, |_, _| {});
+    assert!(b.flight.stats.stale_ticks >= 3, "the gap made {} ticks stale", b.flight.stats.stale_ticks);
+    assert!(b.event(|e| matches!(e, Event::HandoverStarted(..))).is_none(), "{:?}", b.events);
+    assert!(matches!(b.flight.phase(), Phase::Active { .. }), "{:?}", b.flight.phase());
+    let stale_requesting = b
+        .phases
+        .iter()
+        .filter(|(t, p)| (1.5..1.8).contains(t) && (*p == "requesting_offboard" || *p == "streaming"))
+        .count();
+    assert!(stale_requesting > 0);
+}
+
+/// A ground station's refused DO_SET_MODE, acked on fly's link too (PX4 sends every ack on
+/// every link, addressed to the requester), is not fly's refusal.
+#[test]
+fn a_ground_stations_refusal_is_not_counted_as_flys() {
+    let mut px4 = Px4::new(true, true);
+    px4.gcs_refusals = vec![1.6, 1.7, 1.8, 2.5, 3.0];
+    let mut b = Bench::new(px4);
+    b.run(4.0, |_, _| {});
+    assert_eq!(b.flight.stats.rejected_acks, 0);
+    assert!(matches!(b.flight.phase(), Phase::Active { .. }));
+    // fly's own refusal counts: Hold refused indoors.
+    let mut b = Bench::new(Px4::new(false, false));
+    let mut stopped = false;
+    b.run(5.0, |b, t| {
+        if t >= 3.0 && !stopped {
+            stopped = true;
+            b.flight.stop(t, &b.link);
+        }
+    });
+    assert_eq!(b.flight.stats.rejected_acks, 2, "Hold and Position refused");
+}
