@@ -400,8 +400,8 @@ fn at_10_and_30_percent_frame_loss_fly_stays_in_control_and_measures_the_loss() 
 #[test]
 fn a_short_state_gap_while_requesting_offboard_is_flown_on_the_shifted_plan() {
     let mut px4 = Px4::new(true, true);
-    // The request goes out at ~1.5 s of streaming; the gap makes about six ticks stale.
-    px4.telemetry_gap = (1.45, 1.75);
+    // The request goes out after 1.5 s of streaming (~1.53 s), PX4 shows OFFBOARD at its 2 s heartbeat; the gap makes about five ticks of that wait stale.
+    px4.telemetry_gap = (1.6, 1.85);
     let mut b = Bench::new(px4);
     b.run(5.0, |_, _| {});
     assert!(b.flight.stats.stale_ticks >= 3, "the gap made {} ticks stale", b.flight.stats.stale_ticks);
@@ -410,7 +410,7 @@ fn a_short_state_gap_while_requesting_offboard_is_flown_on_the_shifted_plan() {
     let stale_requesting = b
         .phases
         .iter()
-        .filter(|(t, p)| (1.5..1.8).contains(t) && (*p == "requesting_offboard" || *p == "streaming"))
+        .filter(|(t, p)| (1.7..1.85).contains(t) && *p == "requesting_offboard")
         .count();
     assert!(stale_requesting > 0);
 }

@@ -8,15 +8,25 @@ with MAV_CMD_SET_MESSAGE_INTERVAL, and PX4's rule for OFFBOARD: DO_SET_MODE with
 flag in param1 and main mode 6 in param2 is accepted only after setpoints have streamed for more
 than a second. The vehicle does not move; after offboard is entered the reported position is
 moved off the reference by 0.5 m north, then east, then down, one at a time, and the setpoints
-sent during each offset are kept. Prints a JSON report on stdout; the Rust test asserts on it.
+sent during each offset are kept. The vehicle faces east (yaw = pi/2), so that a north offset must
+come out as a roll and an east offset as a pitch: a yaw-sign or quaternion-order bug shows as the
+wrong axis. Prints a JSON report on stdout; the Rust test asserts on it.
+
+The parser speaks MAVLink 2 from the start (MAVLINK20 set before pymavlink is imported): pymavlink
+would otherwise replace its parser, and drop its signing setup, on the first MAVLink 2 frame. With
+--key every frame sent is signed and every frame received must carry a valid signature (pymavlink
+rejects the rest); the report counts pymavlink's good and bad signatures.
 """
 import argparse
 import json
 import math
+import os
 import time
 
-from pymavlink import mavutil
-from pymavlink.dialects.v20 import common as mavlink2
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 OFFBOARD = 6
 POSCTL = 3
@@ -36,9 +46,8 @@ def main():
     conn = mavutil.mavlink_connection(
         "udpout:127.0.0.1:%d" % args.port, source_system=1, source_component=1, dialect="common"
     )
-    mav = conn.mav
     if args.key:
-        conn.setup_signing(bytes.fromhex(args.key), sign_outgoing=True)
+        conn.setup_signing(bytes.fromhex(args.key), sign_outgoing=True, allow_unsigned_callback=None, link_id=0)
 
     t0 = time.monotonic()
     now = lambda: time.monotonic() - t0
@@ -47,13 +56,14 @@ def main():
     mode = POSCTL
     armed = True
     p0 = [1.0, -2.0, -2.0]
-    yaw = 0.3
+    yaw = math.pi / 2
     intervals = {32: 0.02, 31: 0.02, 29: 0.01}  # s; PX4-like defaults until asked
     next_send = {k: 0.0 for k in intervals}
     next_hb = 0.0
 
     rep = {
         "bad_frames": 0,
+        "from_fly": 0,
         "setpoints": 0,
         "type_masks": [],
         "thrust_min": None,
@@ -124,6 +134,7 @@ def main():
             continue
         if m.get_srcSystem() != 1 or m.get_srcComponent() != 191:
             continue
+        rep["from_fly"] += 1
         if mt == "HEARTBEAT":
             rep["fly_heartbeats"] += 1
             rep["fly_heartbeat_types"].append(m.type)
@@ -179,7 +190,17 @@ def main():
                     intervals[msg_id] = us * 1e-6
             conn.mav.command_ack_send(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
 
-    rep["bad_frames"] += mav.total_receive_errors
+    # The live parser (conn.mav), not one captured before a protocol switch.
+    rep["bad_frames"] += conn.mav.total_receive_errors
+    rep["wire_protocol"] = conn.WIRE_PROTOCOL_VERSION
+    if args.key:
+        sg = conn.mav.signing
+        rep["signing"] = {
+            "good": sg.goodsig_count,
+            "bad": sg.badsig_count,
+            "unsigned_accepted": sg.unsigned_count,
+            "rejected": sg.reject_count,
+        }
     for name, rows in samples.items():
         if rows:
             rep["windows"][name] = {

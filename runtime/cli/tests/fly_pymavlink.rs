@@ -1,61 +1,72 @@
 //! Interop: `windmpc fly` against a PX4 autopilot played by pymavlink (not our MAVLink code),
-//! over UDP loopback (`tests/interop/px4_autopilot.py`).
+//! over UDP loopback (`tests/interop/px4_autopilot.py`), on ports the OS picks.
 //!
 //! Checked from the autopilot's side: every frame decodes with a valid CRC; fly heartbeats as an
 //! onboard controller; it asks for telemetry with SET_MESSAGE_INTERVAL; setpoints are
 //! SET_ATTITUDE_TARGET with type_mask 128 (rates + thrust), finite rates within the model's
 //! bounds, thrust in [0, 1], addressed to the autopilot; the offboard sequence is PX4's (setpoints
 //! for more than a second, then DO_SET_MODE with param1 = 1, param2 = 6; no arming by default);
-//! and a position offset makes the vehicle command the rates that push it back (north -> nose up,
-//! east -> roll left, down -> more thrust). Skipped, loudly, when python3 or pymavlink is missing
-//! outside CI; in CI (`CI` set) a missing pymavlink fails the test.
+//! and, with the vehicle facing east (yaw = pi/2), a position offset makes fly command the rates
+//! that push it back on the right axis: north -> roll right (not pitch), east -> pitch up (not
+//! roll), down -> more thrust. A yaw-sign or quaternion-order bug, which a vehicle facing north
+//! cannot show, moves the response to the other axis or flips it. A second run signs every frame
+//! (MAVLink 2 signing, key in the config) and pymavlink verifies each signature.
+//!
+//! python3 with pymavlink is required: without it the tests fail (`pip install pymavlink`; CI
+//! installs it), never pass silently.
 use std::process::{Command, Stdio};
 
 // Each test crate uses a part of the shared harness.
 #[allow(dead_code)]
 mod support;
 use support::{Proc, fly, scratch};
+mod ports;
 
-fn pymavlink_available() -> bool {
+fn require_pymavlink() {
     let ok = Command::new("python3")
         .args(["-c", "import pymavlink"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    if !ok {
-        assert!(std::env::var_os("CI").is_none(), "CI must have python3 with pymavlink (.ci/run installs it)");
-        eprintln!(
-            "\n!!!!! SKIPPED: python3 with pymavlink not found; `pip install pymavlink` to run the interop test !!!!!\n"
-        );
-    }
-    ok
+    assert!(ok, "python3 with pymavlink is required for the interop test: `python3 -m pip install pymavlink`");
 }
 
 fn script() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/interop/px4_autopilot.py")
 }
 
-#[test]
-fn fly_speaks_px4_offboard_to_pymavlink() {
-    if !pymavlink_available() {
-        return;
-    }
-    let port = 24541;
-    let dir = scratch("pymavlink");
+/// fly (with `config`) against the script (with `extra` arguments) for 12 s: the script's
+/// report, fly's stderr, and the log path.
+fn run(name: &str, config: Option<&str>, extra: &[&str]) -> (serde_json::Value, String, std::path::PathBuf) {
+    require_pymavlink();
+    let port = ports::free_udp_port();
+    let dir = scratch(name);
     let log = dir.join("flight.csv");
-    let fly = fly(port, 13.0, &log, None);
+    let cfg = config.map(|text| {
+        let f = dir.join("fly.toml");
+        std::fs::write(&f, text).unwrap();
+        f
+    });
+    let fly = fly(port, 13.0, &log, cfg.as_deref());
     let autopilot = Proc::spawn(
         "autopilot script",
-        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "12"]),
+        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "12"]).args(extra),
     );
     let (status, out, err) = autopilot.output();
     assert!(status.success(), "autopilot script failed: {err}");
     let fly_err = fly.finish();
     let rep: serde_json::Value = serde_json::from_str(&out).expect("JSON report");
     eprintln!("report: {rep}");
+    (rep, fly_err, log)
+}
+
+#[test]
+fn fly_speaks_px4_offboard_to_pymavlink() {
+    let (rep, fly_err, log) = run("pymavlink", None, &[]);
 
     assert_eq!(rep["bad_frames"], 0, "frames pymavlink could not decode (CRC)");
+    assert_eq!(rep["wire_protocol"], "2.0");
     assert!(rep["fly_heartbeats"].as_u64().unwrap() >= 10, "about 1 Hz heartbeat over 12 s");
     assert!(rep["fly_heartbeat_types"].as_array().unwrap().iter().all(|t| t == 18), "MAV_TYPE_ONBOARD_CONTROLLER");
     let requested: Vec<u64> =
@@ -87,7 +98,9 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
     assert!(rep["offboard_t"].is_number(), "offboard entered");
     assert_eq!(rep["arm_commands"], 0, "no arming unless configured");
 
-    // Offsets: 0.5 m north -> nose up (positive pitch rate), east -> roll left, down -> more thrust.
+    // Offsets with the nose east: 0.5 m north -> roll right (positive roll rate: body right is
+    // south), east -> nose up (positive pitch rate: body back is west), down -> more thrust; the
+    // other axis stays small.
     let w = &rep["windows"];
     let base = &w["baseline"];
     // The baseline window is 1 s: at least 80 % of the model's setpoints in it (a mean of them).
@@ -95,11 +108,20 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
     assert!(n as f64 >= 0.8 * control_rate, "{n} setpoints in the 1 s baseline window, model {control_rate} Hz");
     assert!((base["thrust"].as_f64().unwrap() - 0.5).abs() < 0.02, "hover throttle at the reference: {base}");
     assert!(base["pitch_rate"].as_f64().unwrap().abs() < 0.05 && base["roll_rate"].as_f64().unwrap().abs() < 0.05);
-    let north = w["north"]["pitch_rate"].as_f64().unwrap();
-    let east = w["east"]["roll_rate"].as_f64().unwrap();
-    let down = w["down"]["thrust"].as_f64().unwrap();
-    assert!(north > 0.1, "north offset -> pitch up to push back south, got {north} rad/s");
-    assert!(east < -0.1, "east offset -> roll left to push back west, got {east} rad/s");
+    let rate = |window: &str, axis: &str| w[window][axis].as_f64().unwrap();
+    let (north_roll, north_pitch) = (rate("north", "roll_rate"), rate("north", "pitch_rate"));
+    let (east_roll, east_pitch) = (rate("east", "roll_rate"), rate("east", "pitch_rate"));
+    let down = rate("down", "thrust");
+    assert!(north_roll > 0.1, "north offset, nose east -> roll right to push back south, got {north_roll} rad/s");
+    assert!(
+        north_pitch.abs() < 0.3 * north_roll,
+        "north offset, nose east: pitch {north_pitch} rad/s against roll {north_roll} (the wrong axis)"
+    );
+    assert!(east_pitch > 0.1, "east offset, nose east -> pitch up to push back west, got {east_pitch} rad/s");
+    assert!(
+        east_roll.abs() < 0.3 * east_pitch,
+        "east offset, nose east: roll {east_roll} rad/s against pitch {east_pitch} (the wrong axis)"
+    );
     assert!(down > base["thrust"].as_f64().unwrap() + 0.02, "down offset -> more thrust, got {down}");
 
     // fly's own log: time first, and it reached offboard.
@@ -107,5 +129,28 @@ fn fly_speaks_px4_offboard_to_pymavlink() {
     assert!(csv.starts_with("t,phase,"));
     assert!(csv.lines().any(|l| l.split(',').nth(1) == Some("offboard")));
     assert!(fly_err.contains("offboard entered"), "{fly_err}");
+    let _ = std::fs::remove_dir_all(log.parent().unwrap());
+}
+
+/// With signing on (the same key in fly's config and the script), pymavlink verifies the
+/// signature of every frame fly sends, rejects unsigned ones, and fly flies as unsigned.
+#[test]
+fn with_signing_pymavlink_verifies_every_frame_fly_sends() {
+    let key = "42".repeat(32);
+    let dir = scratch("pymavlink-signing-key");
+    let key_file = dir.join("mavlink.key");
+    std::fs::write(&key_file, &key).unwrap();
+    let config = format!("[signing]\nkey_file = \"{}\"\nlink_id = 0\n", key_file.display());
+    let (rep, fly_err, log) = run("pymavlink-signing", Some(&config), &["--key", &key]);
+    assert!(fly_err.contains("signing on"), "{fly_err}");
+    let sg = &rep["signing"];
+    let from_fly = rep["from_fly"].as_u64().unwrap();
+    assert!(from_fly > 300, "{from_fly} frames from fly");
+    assert_eq!(sg["bad"], 0, "bad signatures: {sg}");
+    assert_eq!(sg["unsigned_accepted"], 0);
+    assert!(sg["good"].as_u64().unwrap() >= from_fly, "{from_fly} frames, {sg} good signatures");
+    assert!(rep["offboard_t"].is_number(), "offboard entered over the signed link");
+    assert_eq!(rep["bad_frames"], 0);
+    let _ = std::fs::remove_dir_all(log.parent().unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
