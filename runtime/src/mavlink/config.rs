@@ -29,13 +29,13 @@
 //! stream_before_switch = 1.5      # s
 //! retry_interval = 1.0            # s
 //! max_requests = 5
-//! heartbeat_timeout = 3.0         # s
-//! handover_mode = "hold"          # "hold", "position", "land"
-//! handover_timeout = 2.0          # s, a deliberate stop streams until PX4 shows it left OFFBOARD
+//! heartbeat_timeout = 3.0         # s without any admitted frame from the autopilot
+//! handover_mode = "auto"          # "auto" (Hold, else Position, else Land), "hold", "position", "land"
+//! handover_timeout = 3.0          # s, a hand-over streams until PX4 shows it left OFFBOARD
 //!
 //! [thrust]                        # normalized thrust model (see setpoint.rs)
 //! hover_throttle = 0.5            # absent: PX4's MPC_THR_HOVER, read from the autopilot (0.5 if it never answers)
-//! curve = 0.0                     # PX4 THR_MDL_FAC
+//! curve = 0.0                     # 0: PX4 inverts THR_MDL_FAC itself; see setpoint.rs
 //! min = 0.0
 //! max = 1.0
 //!

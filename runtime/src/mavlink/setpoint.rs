@@ -1,12 +1,22 @@
 //! The setpoint PX4 receives: `SET_ATTITUDE_TARGET` with body rates (FRD, rad/s) and a
 //! collective thrust normalized to `[0, 1]`, the attitude ignored (`type_mask` = 128).
 //!
-//! The MPC's thrust is a force (N). PX4 takes a normalized command `s`; the [`ThrustModel`]
-//! relates them as PX4's motor model does (`THR_MDL_FAC`): relative thrust
-//! `f(s) = (1 - k) s + k s^2`, scaled so that the hover throttle `s_h` gives the vehicle's weight:
-//! `T(s) = m g f(s) / f(s_h)`. `k = 0` is PX4's own linear assumption
-//! (`T = m g s / MPC_THR_HOVER`, facts.md 1.5). The inverse is the root of the quadratic,
-//! clamped to `[min, max]`.
+//! The MPC's thrust is a force (N). PX4 takes a normalized command `s` and treats it as
+//! *relative thrust*: its control allocator already inverts the motor curve `THR_MDL_FAC`
+//! (`FunctionMotors::updateValues`) before the outputs, so the command sent is proportional to
+//! thrust, and [`ThrustModel`] is linear by default (`curve` = 0): `T(s) = m g s / s_h`, with
+//! `s_h` the hover throttle (PX4's own assumption, facts.md 1.5). Set `curve` = `k` only if
+//! PX4's `THR_MDL_FAC` is 0 *and* the motors really are nonlinear (a thrust-stand fit of
+//! `f(s) = (1 - k) s + k s^2`); never copy PX4's `THR_MDL_FAC` into it, or the curve is inverted
+//! twice. The model: `T(s) = m g f(s) / f(s_h)`, inverted as the root of the quadratic, clamped
+//! to `[min, max]`.
+//!
+//! The hover throttle: `thrust.hover_throttle` from the config, else PX4's `MPC_THR_HOVER`
+//! read at start. With `MPC_USE_HTE = 1` (PX4's default) PX4's own position modes fly on its
+//! hover-thrust *estimate*, which is not written back to `MPC_THR_HOVER`: the parameter is only
+//! the estimator's initial value, and `fly` then flies on that parameter (the estimator does not
+//! run in offboard rate mode). If the vehicle's log shows a different `hover_thrust_estimate`,
+//! put that figure in `thrust.hover_throttle`.
 
 use mpc_generated::NU;
 
