@@ -407,11 +407,8 @@ fn a_short_state_gap_while_requesting_offboard_is_flown_on_the_shifted_plan() {
     assert!(b.flight.stats.stale_ticks >= 3, "the gap made {} ticks stale", b.flight.stats.stale_ticks);
     assert!(b.event(|e| matches!(e, Event::HandoverStarted(..))).is_none(), "{:?}", b.events);
     assert!(matches!(b.flight.phase(), Phase::Active { .. }), "{:?}", b.flight.phase());
-    let stale_requesting = b
-        .phases
-        .iter()
-        .filter(|(t, p)| (1.7..1.85).contains(t) && *p == "requesting_offboard")
-        .count();
+    let stale_requesting =
+        b.phases.iter().filter(|(t, p)| (1.7..1.85).contains(t) && *p == "requesting_offboard").count();
     assert!(stale_requesting > 0);
 }
 

@@ -14,8 +14,8 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::flight::{self, Flight, SetpointKind, StopCause, TickReport, preview_name};
-use windmpc_runtime::mavlink::flight_log::FlightLog;
+use windmpc_runtime::mavlink::flight::{self, Flight, FlightStats, SetpointKind, StopCause, TickReport, preview_name};
+use windmpc_runtime::mavlink::flight_log::{FlightLog, LogQueue};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
 use windmpc_runtime::mavlink::offboard::{Event, Why};
 use windmpc_runtime::mavlink::px4::Px4Mode;
@@ -155,6 +155,8 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     }
     let log =
         FlightLog::create(&log_path).with_context(|| format!("flight log {}: cannot create", log_path.display()))?;
+    // About 30 s of rows at 30 Hz: a stalled card for that long costs rows (counted), no setpoint.
+    let log = LogQueue::spawn(log, 1024).context("flight log: cannot start its writer thread")?;
     say!(
         "fly: {} ({}), model {}, log {}, signing {}, thrust hover {} curve {:.2}, {} Hz",
         args.connect,
@@ -170,37 +172,37 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, pipeline, Some(log));
     let tty = std::io::stderr().is_terminal();
     let mut next_status = 0.0;
-    let mut ending = None;
     let signal = stop_flag()?;
+    // The status and event lines are formatted and written on a thread of their own (a stalled
+    // terminal or pipe never holds the loop up); a full queue drops the line and counts it.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<StatusMsg>(256);
+    let printer = std::thread::Builder::new()
+        .name("status".into())
+        .spawn(move || print_status(rx, tty))
+        .context("cannot start the status thread")?;
+    let mut status_drops = 0u64;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
-        if let Some(e) = r.event {
-            if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
-                ending = Some(e);
-            }
-            if tty {
-                say!();
-            }
-            say!("fly: t={:.2} event: {}", r.t, event_text(e, r));
-        }
-        if r.t >= next_status {
+        let line = r.t >= next_status;
+        if line {
             next_status = r.t + if tty { 0.2 } else { 1.0 };
-            let line = status_line(r, f, s);
-            if tty {
-                say_partial!("\r\x1b[2K{line}");
-            } else {
-                say!("{line}");
-            }
-            let _ = std::io::stderr().flush();
+        }
+        if (line || r.event.is_some()) && tx.try_send(StatusMsg { report: *r, stats: f.stats, link: *s, line }).is_err()
+        {
+            status_drops += 1;
         }
     });
-    if tty {
-        say!();
-    }
+    drop(tx);
+    let ending = printer.join().unwrap_or(None);
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
     let s = link.stats();
     let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
     let loss = inbox.lock().map_or(0.0, |i| i.sequence.loss());
-    say!("fly: done: {}, autopilot frames lost {:.1} %", summary(&flight, &s, pitot_rejects), 100.0 * loss);
+    say!(
+        "fly: done: {}, autopilot frames lost {:.1} %, log rows dropped {}, status lines dropped {status_drops}",
+        summary(&flight, &s, pitot_rejects),
+        100.0 * loss,
+        flight.stats.log_drops
+    );
     let (why, code) = match cause {
         StopCause::Duration => (format!("--duration {} s reached", args.duration.unwrap_or(0.0)), 0),
         StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => ("SIGINT".to_string(), 130),
@@ -285,8 +287,48 @@ fn event_text(e: Event, r: &TickReport) -> String {
     }
 }
 
+/// One tick's report for the status thread.
+struct StatusMsg {
+    report: TickReport,
+    stats: FlightStats,
+    link: LinkStats,
+    /// Print the status line (else only the event).
+    line: bool,
+}
+
+/// The status thread: event lines and the status line, until the loop closes the queue; the
+/// event that ended the flight, if any.
+fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool) -> Option<Event> {
+    let mut ending = None;
+    while let Ok(m) = rx.recv() {
+        let r = &m.report;
+        if let Some(e) = r.event {
+            if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
+                ending = Some(e);
+            }
+            if tty {
+                say!();
+            }
+            say!("fly: t={:.2} event: {}", r.t, event_text(e, r));
+        }
+        if m.line {
+            let line = status_line(r, &m.stats, &m.link);
+            if tty {
+                say_partial!("\r\x1b[2K{line}");
+            } else {
+                say!("{line}");
+            }
+            let _ = std::io::stderr().flush();
+        }
+    }
+    if tty {
+        say!();
+    }
+    ending
+}
+
 /// The one-line live status.
-pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
+pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
     let pos = r.state.map_or("no state".to_string(), |st| {
         let e = [st.x[0] - r.xref[0], st.x[1] - r.xref[1], st.x[2] - r.xref[2]];
         format!(
@@ -316,9 +358,9 @@ pub fn status_line(r: &TickReport, f: &Flight, s: &LinkStats) -> String {
         r.tau,
         r.solve_us,
         r.prepare_us,
-        f.stats.setpoints_sent,
-        f.stats.deadline_misses,
-        f.stats.fallback_ticks,
+        st.setpoints_sent,
+        st.deadline_misses,
+        st.fallback_ticks,
         100.0 * r.link_loss,
         s.other_system,
         s.unsigned,

@@ -30,7 +30,7 @@
 
 use super::config::{FlyConfig, PitotSource};
 use super::estimate::{NoState, StateEstimate};
-use super::flight_log::{FlightLog, Row};
+use super::flight_log::{LogQueue, Row};
 use super::inbox::{ACK_RING, Ack, Arrivals, Inbox, Sequence};
 use super::link::{Link, LinkStats};
 use super::offboard::{AutopilotView, Decision, Event, Offboard, Phase, Rejected, Request};
@@ -70,6 +70,8 @@ pub struct FlightStats {
     pub rejected_acks: u64,
     /// Level-attitude hover setpoints sent during a hand-over (the MPC's plan used up).
     pub level_setpoints: u64,
+    /// Log rows dropped because the writer thread fell behind (the queue was full).
+    pub log_drops: u64,
 }
 
 /// What one tick sent.
@@ -165,7 +167,7 @@ pub struct Flight {
     next_heartbeat: f64,
     interval_requests: u32,
     next_interval_request: f64,
-    log: Option<FlightLog>,
+    log: Option<LogQueue>,
     pub stats: FlightStats,
 }
 
@@ -192,7 +194,7 @@ pub fn unwrap_heading(psi: f64, reference: f64) -> f64 {
 }
 
 impl Flight {
-    pub fn new(cfg: FlyConfig, params: Params, pipeline: Option<Pipeline>, log: Option<FlightLog>) -> Flight {
+    pub fn new(cfg: FlyConfig, params: Params, pipeline: Option<Pipeline>, log: Option<LogQueue>) -> Flight {
         let offboard = Offboard::new(cfg.offboard);
         let hover = mpc_generated::u_hover(&params);
         Flight {
@@ -536,7 +538,13 @@ impl Flight {
     }
 
     /// Step 9: the log row (flushed on an event).
-    fn write_log(&mut self, report: &TickReport, solver_status: &str, fallback_steps: usize, deadline_miss: bool) {
+    fn write_log(
+        &mut self,
+        report: &TickReport,
+        solver_status: &'static str,
+        fallback_steps: usize,
+        deadline_miss: bool,
+    ) {
         let Some(log) = &mut self.log else {
             return;
         };
@@ -545,7 +553,7 @@ impl Flight {
             None => (f64::NAN, f64::NAN),
         };
         let now = report.t;
-        let _ = log.write(&Row {
+        let row = Row {
             t: now,
             phase: report.phase.name(),
             mode: report.mode.map_or("none", Px4Mode::name),
@@ -568,10 +576,9 @@ impl Flight {
             deadline_miss,
             setpoint: report.setpoint_kind.name(),
             link_loss: report.link_loss,
-        });
-        if report.event.is_some() {
-            let _ = log.flush();
-        }
+        };
+        log.push(row, report.event.is_some());
+        self.stats.log_drops = log.drops();
     }
 
     fn idle_report(&self, now: f64) -> TickReport {
@@ -644,7 +651,8 @@ impl Flight {
         matches!(self.offboard.phase(), Phase::HandingOver { .. })
     }
 
-    /// Flushes, syncs and closes the log (nothing written is lost).
+    /// Closes the log queue: the writer thread writes what is queued, flushes, syncs and closes
+    /// the file (rows dropped while it stalled are counted in `stats.log_drops`).
     pub fn finish(&mut self) -> std::io::Result<()> {
         match self.log.take() {
             Some(log) => log.close(),
