@@ -11,24 +11,46 @@
 //! leaves it unconverged; the minimum of one-way samples converges from the first message, needs
 //! nothing from the autopilot and its bias (the minimum link latency, well under a millisecond
 //! on UDP and about 2 ms for an ODOMETRY frame at 921600 baud) is constant. Clock drift (ppm) is
-//! followed because the minimum is taken over a sliding window (two half-window buckets).
+//! followed because the minimum is taken over a sliding window (two buckets).
+//!
+//! Offset *and rate*: under PX4 SITL lockstep the autopilot's clock is simulation time, running
+//! at the real-time factor (0.5-1.5 is common), not at the wall clock's rate; a constant offset
+//! would then drift by `(1 - RTF)` s per second and mark fresh state stale within a second. The
+//! map is `t_local = rate * t_remote + offset`: each bucket keeps its lowest-latency point (the
+//! smallest `t_rx - rate * t_remote`), and when a bucket closes the rate is the slope between
+//! the lowest points of the last two buckets when they lie at least half a bucket apart
+//! (clamped to [`MIN_RATE`, `MAX_RATE`]). The buckets start short (0.25 s, doubling up to half
+//! the window) so the rate is known within about a second; a real autopilot's ppm drift is
+//! followed the same way.
 //!
 //! An autopilot reboot (its clock jumping back by more than [`RESET_JUMP`]) resets the map.
 //! All methods are allocation-free and total: a non-finite sample is ignored.
 
-/// s, the sliding window of the minimum.
+/// s, the sliding window of the minimum (two buckets of half of it, once grown).
 pub const WINDOW: f64 = 10.0;
 /// s, a backward jump of the remote clock this large means the autopilot restarted.
 pub const RESET_JUMP: f64 = 1.0;
+/// s, the first bucket's length (each next one twice as long, up to `WINDOW / 2`).
+pub const FIRST_BUCKET: f64 = 0.25;
+/// Bounds of the rate estimate (our seconds per autopilot second).
+pub const MIN_RATE: f64 = 0.2;
+pub const MAX_RATE: f64 = 5.0;
+
+/// The lowest-latency sample of a bucket.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Point {
+    remote: f64,
+    rx: f64,
+}
 
 /// Maps autopilot time (s since its boot) into our monotonic clock (s).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ClockMap {
-    /// Minimum of `t_rx - t_remote` in the current half-window bucket.
-    current: f64,
-    /// The same over the previous bucket.
-    previous: f64,
+    current: Option<Point>,
+    previous: Option<Point>,
     bucket_start: f64,
+    bucket_len: f64,
+    rate: f64,
     last_remote: f64,
     samples: u64,
     resets: u64,
@@ -43,13 +65,19 @@ impl Default for ClockMap {
 impl ClockMap {
     pub const fn new() -> ClockMap {
         ClockMap {
-            current: f64::INFINITY,
-            previous: f64::INFINITY,
+            current: None,
+            previous: None,
             bucket_start: f64::NEG_INFINITY,
+            bucket_len: FIRST_BUCKET,
+            rate: 1.0,
             last_remote: f64::NEG_INFINITY,
             samples: 0,
             resets: 0,
         }
+    }
+
+    fn residual(&self, p: Option<Point>) -> f64 {
+        p.map_or(f64::INFINITY, |p| p.rx - self.rate * p.remote)
     }
 
     /// Takes one message stamped `t_remote` by the autopilot and received at `t_rx`; returns the
@@ -63,26 +91,45 @@ impl ClockMap {
             *self = ClockMap::new();
             self.resets = resets;
         }
-        if t_rx - self.bucket_start >= 0.5 * WINDOW {
-            self.previous = self.current;
-            self.current = f64::INFINITY;
+        if self.bucket_start == f64::NEG_INFINITY {
             self.bucket_start = t_rx;
+        } else if t_rx - self.bucket_start >= self.bucket_len {
+            // The slope between two lowest points, if they lie far enough apart that latency
+            // jitter cannot tilt it (half the closing bucket's length).
+            if let (Some(a), Some(b)) = (self.previous, self.current)
+                && b.rx - a.rx >= 0.5 * self.bucket_len
+                && b.remote - a.remote > 1e-3
+            {
+                self.rate = ((b.rx - a.rx) / (b.remote - a.remote)).clamp(MIN_RATE, MAX_RATE);
+            }
+            self.previous = self.current;
+            self.current = None;
+            self.bucket_start = t_rx;
+            self.bucket_len = (2.0 * self.bucket_len).min(0.5 * WINDOW);
         }
-        self.current = self.current.min(t_rx - t_remote);
+        let p = Point { remote: t_remote, rx: t_rx };
+        if t_rx - self.rate * t_remote < self.residual(self.current) {
+            self.current = Some(p);
+        }
         self.last_remote = self.last_remote.max(t_remote);
         self.samples += 1;
         self.to_local(t_remote).min(t_rx)
     }
 
-    /// `offset` such that `t_local = t_remote + offset`; `None` before the first sample.
+    /// `offset` such that `t_local = rate * t_remote + offset`; `None` before the first sample.
     pub fn offset(&self) -> Option<f64> {
-        let o = self.current.min(self.previous);
+        let o = self.residual(self.current).min(self.residual(self.previous));
         o.is_finite().then_some(o)
+    }
+
+    /// Our seconds per autopilot second (1 until two buckets have closed).
+    pub fn rate(&self) -> f64 {
+        self.rate
     }
 
     /// An autopilot time in our clock (NaN before the first sample).
     pub fn to_local(&self, t_remote: f64) -> f64 {
-        self.offset().map_or(f64::NAN, |o| t_remote + o)
+        self.offset().map_or(f64::NAN, |o| self.rate * t_remote + o)
     }
 
     /// Times the autopilot's clock was seen to restart.
@@ -124,7 +171,32 @@ mod tests {
             let t_remote = t_rx * (1.0 - 200e-6);
             c.observe(t_remote, t_rx + 0.0005);
         }
-        let true_offset = 60.0 * 200e-6 + 0.0005;
-        assert!((c.offset().unwrap() - true_offset).abs() < WINDOW * 200e-6 + 1e-6);
+        // The rate is found and the map is exact at the end (it was a window's drift off before).
+        assert!((c.rate() - 1.0 / (1.0 - 200e-6)).abs() < 1e-6, "rate {}", c.rate());
+        let t_remote = 60.0 * (1.0 - 200e-6);
+        assert!((c.to_local(t_remote) - (60.0 + 0.0005)).abs() < 1e-5);
+    }
+
+    /// PX4 SITL in lockstep: its clock runs at the real-time factor. Latency 1..5 ms of jitter
+    /// (1 ms minimum). After the first second the mapped sample time is within 5 ms of the truth
+    /// for a minute (a constant offset would be off by (1 - RTF) s per second).
+    #[test]
+    fn the_map_follows_a_real_time_factor_of_half_and_one_and_a_half() {
+        for rtf in [0.5, 1.5] {
+            let mut c = ClockMap::new();
+            let mut worst: f64 = 0.0;
+            for k in 0..6000 {
+                let t_true = 3.0 + 0.01 * k as f64; // our clock at the sample
+                let t_remote = 40.0 + rtf * (t_true - 3.0);
+                let latency = 0.001 + 0.004 * ((k * 7 % 5) as f64 / 4.0);
+                let t_local = c.observe(t_remote, t_true + latency);
+                if t_true > 4.0 {
+                    worst = worst.max((t_local - (t_true + 0.001)).abs());
+                }
+            }
+            eprintln!("RTF {rtf}: rate {:.6}, worst clock error {:.2} ms", c.rate(), worst * 1e3);
+            assert!((c.rate() - 1.0 / rtf).abs() < 1e-3, "rate {}", c.rate());
+            assert!(worst < 0.005, "RTF {rtf}: clock error up to {worst} s");
+        }
     }
 }
