@@ -56,6 +56,8 @@ struct Px4 {
     telemetry_gap: (f64, f64),
     /// Probability that a frame to fly is lost.
     loss: f64,
+    /// PX4 SITL lockstep: the autopilot's clock runs at this real-time factor.
+    rtf: f64,
     rng: Rng,
     seq: u8,
     next_heartbeat: f64,
@@ -85,6 +87,7 @@ impl Px4 {
             telemetry_until: f64::INFINITY,
             telemetry_gap: (f64::INFINITY, f64::INFINITY),
             loss: 0.0,
+            rtf: 1.0,
             rng: Rng(7),
             seq: 0,
             next_heartbeat: 0.0,
@@ -159,7 +162,7 @@ impl Px4 {
                 self.next_telemetry += 0.02;
                 let gap = next >= self.telemetry_gap.0 && next < self.telemetry_gap.1;
                 if next < self.telemetry_until && !gap {
-                    let ms = (next * 1e3).round() as u32;
+                    let ms = (40_000.0 + self.rtf * next * 1e3).round() as u32;
                     let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                         time_boot_ms: ms,
                         x: 1.0,
@@ -245,6 +248,8 @@ struct Bench {
     /// (time, phase name, event) of every tick with an event.
     events: Vec<(f64, &'static str, Event)>,
     phases: Vec<(f64, &'static str)>,
+    /// Times of the ticks without a fresh state.
+    stale: Vec<f64>,
 }
 
 impl Bench {
@@ -267,6 +272,7 @@ impl Bench {
             k: 0,
             events: Vec::new(),
             phases: Vec::new(),
+            stale: Vec::new(),
         }
     }
 
@@ -286,6 +292,9 @@ impl Bench {
                 self.events.push((t, r.phase.name(), e));
             }
             self.phases.push((t, r.phase.name()));
+            if r.state.is_none() {
+                self.stale.push(t);
+            }
             // The datagrams are in the socket's buffer once send returned (loopback).
             self.px4.receive(&self.inbox, t, &self.socket);
         }
@@ -432,4 +441,33 @@ fn a_ground_stations_refusal_is_not_counted_as_flys() {
         }
     });
     assert_eq!(b.flight.stats.rejected_acks, 2, "Hold and Position refused");
+}
+
+/// PX4 SITL in lockstep stamps its telemetry with simulation time, running at the real-time
+/// factor: at 0.5 and 1.5 the state is never stale and fly stays in control (a constant clock
+/// offset drifted (1 - RTF) s per second and marked fresh state stale within a fraction of one).
+#[test]
+fn under_a_real_time_factor_of_half_and_one_and_a_half_the_state_stays_fresh() {
+    for rtf in [0.5, 1.5] {
+        let mut px4 = Px4::new(true, true);
+        px4.rtf = rtf;
+        let mut b = Bench::new(px4);
+        b.run(30.0, |_, _| {});
+        let st = b.flight.stats;
+        let entered = b.offboard_entered();
+        let after = b.phases.iter().filter(|(t, _)| *t > entered).count();
+        let stale_after = b.stale.iter().filter(|&&t| t > entered).count();
+        let first_second = b.stale.iter().filter(|&&t| t < 1.0).count();
+        eprintln!(
+            "RTF {rtf}: stale ticks {stale_after} after entry ({first_second} in the first second, while the rate is learnt), in control {} of {after}",
+            st.in_control_ticks
+        );
+        assert_eq!(stale_after, 0, "RTF {rtf}: stale after entry at {:?}", b.stale);
+        assert_eq!(
+            st.stale_ticks as usize, first_second,
+            "RTF {rtf}: stale only while the rate is learnt: {:?}",
+            b.stale
+        );
+        assert!(matches!(b.flight.phase(), Phase::Active { .. }), "RTF {rtf}: {:?}", b.events);
+    }
 }
