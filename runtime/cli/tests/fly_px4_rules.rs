@@ -58,6 +58,11 @@ fn run(name: &str, fly_s: f64, ap_s: f64, args: &[&str]) -> Run {
     Run { rep, fly_err, log }
 }
 
+/// The index of a flight-log column.
+fn column(name: &str) -> usize {
+    windmpc_runtime::mavlink::flight_log::HEADER.split(',').position(|c| c == name).unwrap()
+}
+
 fn modes_asked(rep: &serde_json::Value) -> Vec<(f64, String, bool)> {
     rep["set_modes"]
         .as_array()
@@ -98,8 +103,8 @@ fn indoors_the_lost_state_is_handed_over_to_land_without_a_failsafe() {
     assert!(granted - asked[0].0 < 1.0, "Land granted {} s after the first request", granted - asked[0].0);
     // fly's log: handing over, then handed over (passive, nothing sent).
     let first = r.log.iter().position(|row| row[1] == "handed_over").expect("handed_over logged");
-    assert!(r.log[first..].iter().all(|row| row[1] == "handed_over" && row[18] == "0"));
-    let setpoint = |row: &Vec<String>| row[row.len() - 2].clone();
+    assert!(r.log[first..].iter().all(|row| row[1] == "handed_over" && row[column("sent")] == "0"));
+    let setpoint = |row: &Vec<String>| row[column("setpoint")].clone();
     assert!(r.log[..first].iter().any(|row| row[1] == "handing_over" && setpoint(row) == "level"));
 }
 
@@ -150,7 +155,7 @@ fn at_10_and_30_percent_frame_loss_fly_keeps_control() {
         let rows = &r.log[entered..];
         let before_stop = rows.iter().take_while(|row| row[0].parse::<f64>().unwrap() < 28.9);
         let lost_control = before_stop.filter(|row| row[1] != "offboard").count();
-        let loss: f64 = r.log.last().unwrap().last().unwrap().parse().unwrap();
+        let loss: f64 = r.log.last().unwrap()[column("link_loss")].parse().unwrap();
         eprintln!("loss {p}: fly measured {:.1} %, ticks out of offboard before the end: {lost_control}", loss * 100.0);
         assert_eq!(lost_control, 0, "at {p}");
         assert!((loss - p).abs() < 0.05, "fly measured {loss}, {p} dropped");

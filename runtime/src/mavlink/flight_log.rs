@@ -3,10 +3,10 @@
 //! Columns ([`HEADER`]): `t` (s since start), the offboard phase and PX4 mode, the state
 //! estimate and its age, the reference, what was sent (`sent` = 1 when a setpoint went out:
 //! thrust in N, body rates, normalized thrust), the pitot (raw and filtered along-boom wind), the
-//! first preview value, its status and `tau`, the feedback and preparation times, the solver status, the fallback
-//! counter and the deadline flag, then `setpoint` (what went out: `mpc`, `level` = the
-//! hand-over's level attitude at hover thrust, `none`) and `link_loss` (the autopilot's frames
-//! lost so far, from their MAVLink sequence numbers, 0..1).
+//! first preview value, its status and `tau`, the feedback and preparation times, `setpoint`
+//! (what went out: `mpc`, `level` = the hand-over's level attitude at hover thrust, `none`),
+//! `link_loss` (the autopilot's frames lost so far, from their MAVLink sequence numbers, 0..1),
+//! the solver status, the fallback counter and the deadline flag (last, as before).
 
 //!
 //! Nothing here blocks the control thread: [`LogQueue`] hands each row (a `Copy` record of
@@ -23,8 +23,8 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
 pub const HEADER: &str = "t,phase,mode,armed,px,py,pz,vx,vy,vz,phi,theta,psi,state_age,ref_px,ref_py,ref_pz,ref_psi,\
-sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,solver_status,\
-fallback_steps,deadline_miss,setpoint,link_loss";
+sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,setpoint,link_loss,\
+solver_status,fallback_steps,deadline_miss";
 
 /// One row.
 #[derive(Debug, Clone, Copy)]
@@ -112,7 +112,7 @@ impl FlightLog {
         }
         writeln!(
             o,
-            ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{:.1},{},{},{},{},{:.4}",
+            ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{:.1},{},{:.4},{},{},{}",
             r.thrust_norm,
             r.pitot_raw,
             r.pitot_filtered,
@@ -121,11 +121,11 @@ impl FlightLog {
             r.tau,
             r.solve_us,
             r.prepare_us,
+            r.setpoint,
+            r.link_loss,
             r.solver_status,
             r.fallback_steps,
-            u8::from(r.deadline_miss),
-            r.setpoint,
-            r.link_loss
+            u8::from(r.deadline_miss)
         )
     }
 
