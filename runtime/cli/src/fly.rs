@@ -143,6 +143,9 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     });
     let epoch = std::time::Instant::now();
     let (inbox, handler) = flight::inbox_handler(4096);
+    if let Ok(mut ib) = inbox.lock() {
+        ib.pitot_in.configured_offset = cfg.telemetry.pitot_offset_pa;
+    }
     let opts = LinkOptions {
         url: args.connect.clone(),
         own: (cfg.companion.system_id, cfg.companion.component_id),
@@ -169,6 +172,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         (1.0 / mpc_generated::generated::TS).round()
     );
     let handover_timeout = cfg.offboard.handover_timeout;
+    let cfg_pitot_scaled = cfg.telemetry.pitot == PitotSource::ScaledPressure;
     let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, pipeline, Some(log));
     let tty = std::io::stderr().is_terminal();
     let mut next_status = 0.0;
@@ -196,7 +200,15 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
     let s = link.stats();
     let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
-    let loss = inbox.lock().map_or(0.0, |i| i.sequence.loss());
+    let (loss, pitot) = inbox.lock().map_or((0.0, Default::default()), |i| (i.sequence.loss(), i.pitot_in));
+    if cfg_pitot_scaled {
+        let zero = match (pitot.configured_offset, pitot.tare_n) {
+            (Some(o), _) => format!("zero offset {o:.2} Pa (configured)"),
+            (None, 0) => "zero offset 0 Pa (not tared: never seen disarmed; set telemetry.pitot_offset_pa)".to_string(),
+            (None, n) => format!("zero offset {:.2} Pa (tared over {n} readings while disarmed)", pitot.offset()),
+        };
+        say!("fly: pitot from SCALED_PRESSURE: {} readings, {} repeats dropped, {zero}", pitot.readings, pitot.repeats);
+    }
     say!(
         "fly: done: {}, autopilot frames lost {:.1} %, log rows dropped {}, status lines dropped {status_drops}",
         summary(&flight, &s, pitot_rejects),

@@ -23,6 +23,7 @@
 //! pitot_profile = "indoor"        # a [pitot_profiles.NAME] of the model file; absent: its [pitot]
 //! i2c_bus = "/dev/i2c-1"
 //! state_timeout = 0.1             # s, an older state is stale
+//! pitot_offset_pa = 0.0           # Pa subtracted from press_diff; absent: tared while disarmed
 //!
 //! [offboard]
 //! arm = false                     # arm after switching (default: the pilot arms)
@@ -148,6 +149,10 @@ pub struct Telemetry {
     pub pitot_profile: Option<String>,
     pub i2c_bus: PathBuf,
     pub state_timeout: f64,
+    /// Pa, the pitot's zero offset subtracted from `SCALED_PRESSURE.press_diff` (PX4 sends it
+    /// raw: its `SENS_DPRES_OFF` is applied only to its own airspeed). `None`: tared while the
+    /// vehicle is disarmed (the mean of the readings before arming; 0 if it was armed at start).
+    pub pitot_offset_pa: Option<f64>,
 }
 
 impl Default for Telemetry {
@@ -160,6 +165,7 @@ impl Default for Telemetry {
             pitot_profile: None,
             i2c_bus: PathBuf::from("/dev/i2c-1"),
             state_timeout: 0.1,
+            pitot_offset_pa: None,
         }
     }
 }

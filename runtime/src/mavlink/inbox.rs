@@ -55,6 +55,60 @@ pub struct Sequence {
     pub late: u64,
 }
 
+/// `SCALED_PRESSURE.press_diff` as PX4 sends it, made into readings.
+///
+/// PX4 sends `SCALED_PRESSURE` whenever the baro *or* the differential-pressure topic updates,
+/// stamped with the baro's time (`streams/SCALED_PRESSURE.hpp`): the same `press_diff` repeats
+/// under new stamps (each baro update), and two readings can share one stamp. So a value equal to
+/// the last one is a repeat and dropped (a real reading that happens to equal the last one is
+/// lost too: the filter holds the value anyway), and each new reading is stamped with its own
+/// arrival (our clock), the nearest to when the differential-pressure sample really came in; the
+/// message's stamp still feeds the clock map. The effective pitot rate is the lower of the
+/// sensor's update rate in PX4 and the stream's rate (`telemetry.pitot_rate_hz`): `readings`
+/// over the flight time says it. `press_diff` is raw (PX4 subtracts `SENS_DPRES_OFF` only for
+/// its own airspeed): the zero offset is the configured one, or the mean of the readings while
+/// the vehicle is disarmed (tared on the ground), frozen at arming.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PitotIn {
+    last: Option<u32>,
+    /// Pa, the configured zero offset (`telemetry.pitot_offset_pa`).
+    pub configured_offset: Option<f64>,
+    tare_sum: f64,
+    /// Readings averaged into the tare (disarmed).
+    pub tare_n: u64,
+    /// New readings queued.
+    pub readings: u64,
+    /// Messages whose `press_diff` repeated the last one (dropped).
+    pub repeats: u64,
+}
+
+impl PitotIn {
+    /// Pa, the offset in use.
+    pub fn offset(&self) -> f64 {
+        self.configured_offset.unwrap_or(if self.tare_n > 0 { self.tare_sum / self.tare_n as f64 } else { 0.0 })
+    }
+
+    /// One `press_diff` (hPa) received at `t_rx` while the vehicle is `armed` (`None`: not
+    /// known yet); the reading to queue `(t, Pa)`, or `None` for a repeat.
+    pub fn reading(&mut self, press_diff_hpa: f32, t_rx: f64, armed: Option<bool>) -> Option<(f64, f64)> {
+        if !press_diff_hpa.is_finite() {
+            return None;
+        }
+        if self.last == Some(press_diff_hpa.to_bits()) {
+            self.repeats += 1;
+            return None;
+        }
+        self.last = Some(press_diff_hpa.to_bits());
+        let pa = f64::from(press_diff_hpa) * 100.0;
+        if self.configured_offset.is_none() && armed == Some(false) {
+            self.tare_sum += pa;
+            self.tare_n += 1;
+        }
+        self.readings += 1;
+        Some((t_rx, pa - self.offset()))
+    }
+}
+
 /// Late frames in a row after which the counter is taken to have restarted.
 pub const RESYNC: u32 = 8;
 
@@ -129,6 +183,8 @@ pub struct Inbox {
     pub pitot_source_rejects: u64,
     /// The autopilot's sequence numbers (loss, duplicates, late frames).
     pub sequence: Sequence,
+    /// The pitot as PX4 sends it (see [`PitotIn`]).
+    pub pitot_in: PitotIn,
     /// Heartbeats dropped because they were duplicates or arrived after a newer frame (their
     /// mode could be older than the one shown).
     pub stale_heartbeats: u64,
@@ -146,6 +202,7 @@ impl Inbox {
             hover_throttle: None,
             pitot_source_rejects: 0,
             sequence: Sequence::default(),
+            pitot_in: PitotIn::default(),
             stale_heartbeats: 0,
             acks: [Ack::default(); ACK_RING],
             acks_total: 0,
@@ -220,8 +277,12 @@ impl Inbox {
                 self.arrivals.attitude += 1;
             }
             MavMessage::SCALED_PRESSURE(p) => {
-                let t = self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
-                self.pitot.push_press_diff_hpa(t, f64::from(p.press_diff));
+                // The stamp is the baro's: it feeds the clock map, not the reading's time.
+                self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
+                let armed = self.autopilot.map(|a| a.armed);
+                if let Some((t, pa)) = self.pitot_in.reading(p.press_diff, t_rx, armed) {
+                    self.pitot.push_pa(t, pa);
+                }
                 self.arrivals.scaled_pressure += 1;
             }
             MavMessage::PARAM_VALUE(p) => {
@@ -308,6 +369,52 @@ mod tests {
         // An autopilot restart (its clock back to 0) is taken, not refused for ever.
         ib.on_message(&header(17), &position(10, 8.0), 3.04);
         assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 8.0);
+    }
+
+    /// PX4's SCALED_PRESSURE: a new baro stamp with the old press_diff is a repeat; two new
+    /// readings under one stamp are both kept, at their arrival; the zero offset is tared while
+    /// disarmed and frozen at arming.
+    #[test]
+    fn scaled_pressure_is_deduplicated_stamped_at_arrival_and_tared_while_disarmed() {
+        use ::mavlink::dialects::common::SCALED_PRESSURE_DATA;
+        let sp = |time_boot_ms, press_diff| {
+            MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA { time_boot_ms, press_diff, ..Default::default() })
+        };
+        let mut ib = Inbox::new(64);
+        let mut disarmed = heartbeat(Px4Mode::POSITION);
+        if let MavMessage::HEARTBEAT(h) = &mut disarmed {
+            h.base_mode = MavModeFlag::from_bits_truncate(MODE_FLAG_CUSTOM_MODE_ENABLED);
+        }
+        let mut seq = 0u8;
+        let mut feed = |ib: &mut Inbox, m: &MavMessage, t: f64| {
+            seq = seq.wrapping_add(1);
+            ib.on_message(&header(seq), m, t);
+        };
+        feed(&mut ib, &disarmed, 0.0);
+        // On the ground: +0.02 and +0.04 hPa (a 3 Pa mean offset), each repeated under the next
+        // baro stamps.
+        for (k, dp) in [0.02f32, 0.02, 0.02, 0.04, 0.04].into_iter().enumerate() {
+            feed(&mut ib, &sp(1000 + 10 * k as u32, dp), 1.0 + 0.01 * k as f64);
+        }
+        assert_eq!((ib.pitot_in.readings, ib.pitot_in.repeats, ib.pitot_in.tare_n), (2, 3, 2));
+        assert!((ib.pitot_in.offset() - 3.0).abs() < 1e-4);
+        // Armed: the tare is frozen; two readings sharing one baro stamp are both kept.
+        feed(&mut ib, &heartbeat(Px4Mode::POSITION), 2.0);
+        feed(&mut ib, &sp(2000, 0.50), 2.001);
+        feed(&mut ib, &sp(2000, 0.53), 2.006);
+        assert_eq!(ib.pitot_in.tare_n, 2);
+        let mut got = Vec::new();
+        while let Some(Ok(r)) = crate::wind::PressureSource::poll(&mut ib.pitot, 10.0) {
+            got.push((r.t, r.dp_pa));
+        }
+        let last_two = &got[got.len() - 2..];
+        assert_eq!(last_two[0].0, 2.001);
+        assert_eq!(last_two[1].0, 2.006, "stamped at arrival, not the shared baro stamp");
+        assert!((last_two[0].1 - 47.0).abs() < 1e-3 && (last_two[1].1 - 50.0).abs() < 1e-3, "{got:?}");
+        // A configured offset wins over the tare.
+        let mut p = PitotIn { configured_offset: Some(1.0), ..PitotIn::default() };
+        assert_eq!(p.reading(0.02, 0.0, Some(false)).map(|r| r.1.round()), Some(1.0));
+        assert_eq!(p.tare_n, 0);
     }
 
     #[test]
