@@ -8,8 +8,10 @@
 //!   -> handler(header, message, t_rx)            t_rx: our monotonic receive stamp
 //! ```
 //!
-//! Transports: `udpin:HOST:PORT` (bind, reply to the address the accepted peer last sent
-//! from), `udpout:HOST:PORT` (send to it from an ephemeral port) are this module's own UDP, so
+//! Transports: `udpin:HOST:PORT` (bind, reply to the autopilot's address: the one its first
+//! admitted datagram came from; without signing a frame that only claims the autopilot's ids
+//! from elsewhere cannot move it while the autopilot keeps sending, see [`PEER_SILENCE`]),
+//! `udpout:HOST:PORT` (send to it from an ephemeral port) are this module's own UDP, so
 //! that a datagram from a stranger (another port, wrong system id, garbage) can never redirect
 //! our replies; `tcpout:HOST:PORT`, `tcpin:HOST:PORT` and `serial:PATH:BAUD` are byte streams
 //! with one peer each ([`super::stream`]: timeouts, reconnection). Every dropped frame is counted
@@ -26,6 +28,11 @@ use std::time::{Duration, Instant};
 
 use super::signing::SigningKey;
 use super::stream::{Endpoint, Reader, Received, Stream};
+
+/// s: on `udpin` without signing, replies move to another address only after the autopilot's
+/// address has sent no admitted datagram for this long (it restarted on a new port); with
+/// signing every admitted frame is authenticated, and the address follows the last one.
+pub const PEER_SILENCE: f64 = 3.0;
 
 /// Which senders the gate admits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,6 +80,9 @@ pub struct LinkStats {
     pub connections: u64,
     /// Frames sent.
     pub sent: u64,
+    /// `udpin` without signing: admitted datagrams from another address than the autopilot's
+    /// while it kept sending (replies stayed with the autopilot).
+    pub peer_moves_refused: u64,
 }
 
 /// A link that could not be opened.
@@ -104,6 +114,11 @@ impl Gate {
     /// The autopilot's `(system, component)` once known.
     pub fn autopilot(&self) -> Option<(u8, u8)> {
         self.locked
+    }
+
+    /// Frames must be signed.
+    pub fn signing_on(&self) -> bool {
+        self.signing.is_some()
     }
 
     /// Decides on one CRC-valid frame.
@@ -175,7 +190,13 @@ impl Gate {
 }
 
 enum Transport {
-    Udp { socket: UdpSocket, peer: Mutex<Option<SocketAddr>>, learn_peer: bool },
+    /// `peer_seen`: when the peer last sent an admitted datagram (s since the epoch).
+    Udp {
+        socket: UdpSocket,
+        peer: Mutex<Option<SocketAddr>>,
+        learn_peer: bool,
+        peer_seen: Mutex<f64>,
+    },
     Stream(Stream),
 }
 
@@ -218,13 +239,13 @@ impl Link {
             "udpin" | "udp" => {
                 let addr = resolve(url, rest)?;
                 let socket = UdpSocket::bind(addr).map_err(io_err)?;
-                Transport::Udp { socket, peer: Mutex::new(None), learn_peer: true }
+                Transport::Udp { socket, peer: Mutex::new(None), learn_peer: true, peer_seen: Mutex::new(0.0) }
             }
             "udpout" => {
                 let addr = resolve(url, rest)?;
                 let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" }.parse().expect("literal");
                 let socket = UdpSocket::bind(bind).map_err(io_err)?;
-                Transport::Udp { socket, peer: Mutex::new(Some(addr)), learn_peer: false }
+                Transport::Udp { socket, peer: Mutex::new(Some(addr)), learn_peer: false, peer_seen: Mutex::new(0.0) }
             }
             "tcpin" | "tcpout" | "serial" => {
                 let endpoint = match scheme {
@@ -370,7 +391,7 @@ fn receive_loop(
     let mut buf = vec![0u8; 65536];
     while !stop.load(Ordering::Relaxed) {
         match transport {
-            Transport::Udp { socket, peer, learn_peer } => {
+            Transport::Udp { socket, peer, learn_peer, peer_seen } => {
                 let (n, from) = match socket.recv_from(&mut buf) {
                     Ok(r) => r,
                     Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => continue,
@@ -385,12 +406,27 @@ fn receive_loop(
                 let t_rx = epoch.elapsed().as_secs_f64();
                 let Ok(mut g) = gate.lock() else { return };
                 let admitted = g.admit_datagram(&buf[..n], |_, h, m| handler(h, m, t_rx));
-                // Replies go where accepted traffic comes from, never where a stranger sent from.
+                // Replies go to the autopilot's address: the first admitted datagram's; another
+                // address takes over only when signed (authenticated) or after the first one fell
+                // silent for PEER_SILENCE.
+                let signed = g.signing_on();
+                drop(g);
                 if *learn_peer
                     && admitted > 0
-                    && let Ok(mut p) = peer.lock()
+                    && let (Ok(mut p), Ok(mut seen)) = (peer.lock(), peer_seen.lock())
                 {
-                    *p = Some(from);
+                    match *p {
+                        Some(a) if a == from => *seen = t_rx,
+                        Some(_) if !signed && t_rx - *seen < PEER_SILENCE => {
+                            if let Ok(mut g) = gate.lock() {
+                                g.stats.peer_moves_refused += 1;
+                            }
+                        }
+                        _ => {
+                            *p = Some(from);
+                            *seen = t_rx;
+                        }
+                    }
                 }
             }
             Transport::Stream(s) => {
