@@ -20,8 +20,9 @@
 //! smallest `t_rx - rate * t_remote`), and when a bucket closes the rate is the slope between
 //! the lowest points of the last two buckets when they lie at least half a bucket apart
 //! (clamped to [`MIN_RATE`, `MAX_RATE`]). The buckets start short (0.25 s, doubling up to half
-//! the window) so the rate is known within about a second; a real autopilot's ppm drift is
-//! followed the same way.
+//! the window) so the rate is known within about a second. A rate within [`RATE_SNAP`] of 1 is
+//! taken as 1 (a real autopilot, or lockstep near real time): then, as before, the window's
+//! minimum follows the drift.
 //!
 //! An autopilot reboot (its clock jumping back by more than [`RESET_JUMP`]) resets the map.
 //! All methods are allocation-free and total: a non-finite sample is ignored.
@@ -35,6 +36,10 @@ pub const FIRST_BUCKET: f64 = 0.25;
 /// Bounds of the rate estimate (our seconds per autopilot second).
 pub const MIN_RATE: f64 = 0.2;
 pub const MAX_RATE: f64 = 5.0;
+/// A rate within this of 1 is taken as 1. Measured: `sitl` on a loaded machine tilted the
+/// slope by about 1.4 %, which marked fresh state stale within seconds; a lockstep factor
+/// within 3 % of 1 is followed by the window's minimum only (a lag of up to 3 % of the window).
+pub const RATE_SNAP: f64 = 0.03;
 
 /// The lowest-latency sample of a bucket.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,7 +105,10 @@ impl ClockMap {
                 && b.rx - a.rx >= 0.5 * self.bucket_len
                 && b.remote - a.remote > 1e-3
             {
-                self.rate = ((b.rx - a.rx) / (b.remote - a.remote)).clamp(MIN_RATE, MAX_RATE);
+                let r = ((b.rx - a.rx) / (b.remote - a.remote)).clamp(MIN_RATE, MAX_RATE);
+                // Within RATE_SNAP of 1 it is 1: a real autopilot (ppm), whose drift the window's
+                // minimum follows as before; latency stalls of a loaded machine cannot tilt it.
+                self.rate = if (r - 1.0).abs() <= RATE_SNAP { 1.0 } else { r };
             }
             self.previous = self.current;
             self.current = None;
@@ -171,10 +179,10 @@ mod tests {
             let t_remote = t_rx * (1.0 - 200e-6);
             c.observe(t_remote, t_rx + 0.0005);
         }
-        // The rate is found and the map is exact at the end (it was a window's drift off before).
-        assert!((c.rate() - 1.0 / (1.0 - 200e-6)).abs() < 1e-6, "rate {}", c.rate());
-        let t_remote = 60.0 * (1.0 - 200e-6);
-        assert!((c.to_local(t_remote) - (60.0 + 0.0005)).abs() < 1e-5);
+        // Within RATE_SNAP of 1: the rate stays 1 and the window's minimum follows the drift.
+        assert_eq!(c.rate(), 1.0);
+        let true_offset = 60.0 * 200e-6 + 0.0005;
+        assert!((c.offset().unwrap() - true_offset).abs() < WINDOW * 200e-6 + 1e-6);
     }
 
     /// PX4 SITL in lockstep: its clock runs at the real-time factor. Latency 1..5 ms of jitter
@@ -198,5 +206,32 @@ mod tests {
             assert!((c.rate() - 1.0 / rtf).abs() < 1e-3, "rate {}", c.rate());
             assert!(worst < 0.005, "RTF {rtf}: clock error up to {worst} s");
         }
+    }
+
+    /// A loaded machine: latency 1 ms at best, most samples 2..12 ms late, one in seven 40 ms,
+    /// and stalls of 0.4 s every 1.7 s in which every sample is 30 ms later, the autopilot's
+    /// clock at our rate: the rate stays 1 and the mapped time within 45 ms of the truth after
+    /// the first second (a state goes stale at 100 ms).
+    #[test]
+    fn latency_stalls_do_not_tilt_a_real_autopilots_clock() {
+        let mut c = ClockMap::new();
+        let mut worst: f64 = 0.0;
+        for k in 0..3000u64 {
+            let t_true = 0.02 * k as f64;
+            let stall = if t_true % 1.7 < 0.4 { 0.030 } else { 0.0 };
+            let latency = stall
+                + match k % 7 {
+                    0 => 0.040,
+                    3 => 0.001,
+                    j => 0.002 + 0.002 * ((k * 13 + j) % 6) as f64,
+                };
+            let t_local = c.observe(5.0 + t_true, t_true + latency);
+            if t_true > 1.0 {
+                worst = worst.max((t_local - (t_true + 0.001)).abs());
+            }
+        }
+        eprintln!("stalls: rate {:.5}, worst clock error {:.2} ms", c.rate(), worst * 1e3);
+        assert_eq!(c.rate(), 1.0);
+        assert!(worst < 0.045, "clock error up to {worst} s");
     }
 }
