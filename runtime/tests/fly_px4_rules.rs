@@ -58,6 +58,8 @@ struct Px4 {
     loss: f64,
     /// PX4 SITL lockstep: the autopilot's clock runs at this real-time factor.
     rtf: f64,
+    /// An estimator reset: from this time on the reported position is moved by this jump (m).
+    reset: (f64, [f32; 3]),
     rng: Rng,
     seq: u8,
     next_heartbeat: f64,
@@ -88,6 +90,7 @@ impl Px4 {
             telemetry_gap: (f64::INFINITY, f64::INFINITY),
             loss: 0.0,
             rtf: 1.0,
+            reset: (f64::INFINITY, [0.0; 3]),
             rng: Rng(7),
             seq: 0,
             next_heartbeat: 0.0,
@@ -163,11 +166,12 @@ impl Px4 {
                 let gap = next >= self.telemetry_gap.0 && next < self.telemetry_gap.1;
                 if next < self.telemetry_until && !gap {
                     let ms = (40_000.0 + self.rtf * next * 1e3).round() as u32;
+                    let j = if next >= self.reset.0 { self.reset.1 } else { [0.0; 3] };
                     let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                         time_boot_ms: ms,
-                        x: 1.0,
-                        y: -2.0,
-                        z: -2.0,
+                        x: 1.0 + j[0],
+                        y: -2.0 + j[1],
+                        z: -2.0 + j[2],
                         ..Default::default()
                     });
                     let att = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
@@ -250,6 +254,8 @@ struct Bench {
     phases: Vec<(f64, &'static str)>,
     /// Times of the ticks without a fresh state.
     stale: Vec<f64>,
+    /// (time, largest |roll|, |pitch| rate sent, reference position) of every tick.
+    sent: Vec<(f64, f64, [f64; 3])>,
 }
 
 impl Bench {
@@ -273,6 +279,7 @@ impl Bench {
             events: Vec::new(),
             phases: Vec::new(),
             stale: Vec::new(),
+            sent: Vec::new(),
         }
     }
 
@@ -295,6 +302,8 @@ impl Bench {
             if r.state.is_none() {
                 self.stale.push(t);
             }
+            let rate = r.setpoint.map_or(0.0, |sp| sp.rates[0].abs().max(sp.rates[1].abs()));
+            self.sent.push((t, rate, [r.xref[0], r.xref[1], r.xref[2]]));
             // The datagrams are in the socket's buffer once send returned (loopback).
             self.px4.receive(&self.inbox, t, &self.socket);
         }
@@ -470,4 +479,24 @@ fn under_a_real_time_factor_of_half_and_one_and_a_half_the_state_stays_fresh() {
         );
         assert!(matches!(b.flight.phase(), Phase::Active { .. }), "RTF {rtf}: {:?}", b.events);
     }
+}
+
+/// An estimator reset in OFFBOARD (EKF2 after a GPS glitch: the position jumps 4 m north,
+/// 1 m east, the vehicle does not move): the reference moves by the jump, so fly does not fly
+/// the vehicle 4 m back to where the old estimate put it.
+#[test]
+fn an_estimator_reset_moves_the_reference_by_the_jump_instead_of_being_flown() {
+    let mut px4 = Px4::new(true, true);
+    px4.reset = (6.0, [4.0, 1.0, 0.0]);
+    let mut b = Bench::new(px4);
+    b.run(10.0, |_, _| {});
+    let max_rate = b.sent.iter().filter(|s| s.0 > 6.0).map(|s| s.1).fold(0.0, f64::max);
+    let xref = b.sent.last().unwrap().2;
+    let reset = b.event(|e| matches!(e, Event::EstimatorReset(_))).expect("the reset seen");
+    let Event::EstimatorReset(j) = reset.1 else { unreachable!() };
+    assert!((j[0] - 4.0).abs() < 0.05 && (j[1] - 1.0).abs() < 0.05 && j[2].abs() < 0.05, "{j:?}");
+    assert!((xref[0] - 5.0).abs() < 0.05 && (xref[1] + 1.0).abs() < 0.05, "reference {xref:?}");
+    assert_eq!(b.flight.stats.estimator_resets, 1);
+    eprintln!("estimator reset: jump {j:?}, reference {xref:?}, largest roll/pitch rate after it {max_rate:.3} rad/s");
+    assert!(max_rate < 0.05, "fly flew the jump: {max_rate} rad/s");
 }

@@ -153,6 +153,10 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         signing: signing.clone(),
     };
     let link = Link::open(&opts, epoch, handler)?;
+    let exposed = exposed_without_signing(&args.connect, signing.is_some());
+    if let Some(w) = &exposed {
+        say!("fly: WARNING: {w}");
+    }
     if cfg.telemetry.pitot == PitotSource::I2c {
         start_i2c_pitot(&cfg, &model, &inbox, epoch)?;
     }
@@ -237,8 +241,24 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         ),
         _ => format!("not in control ({})", flight.phase().name()),
     };
+    if let Some(w) = &exposed {
+        say!("fly: WARNING (repeated): {w}");
+    }
     say!("fly: stopped: {why}; {outcome}; log {} closed; exit {code}", log_path.display());
     Ok(ExitCode::from(code))
+}
+
+/// A warning when `fly` listens on UDP beyond the loopback without signing: anyone on the
+/// network can then send frames with the autopilot's ids (they are admitted) and read the link.
+pub fn exposed_without_signing(url: &str, signing: bool) -> Option<String> {
+    let rest = url.strip_prefix("udpin:")?;
+    let host = rest.rsplit_once(':').map_or(rest, |(h, _)| h).trim_matches(['[', ']']);
+    let loopback = host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback());
+    (!loopback && !signing).then(|| {
+        format!(
+            "{url} listens beyond the loopback without MAVLink signing: any host on that network can pose as the autopilot; set [signing] key_file, or bind 127.0.0.1"
+        )
+    })
 }
 
 fn event_text(e: Event, r: &TickReport) -> String {
@@ -296,6 +316,10 @@ fn event_text(e: Event, r: &TickReport) -> String {
             format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
         }
         Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
+        Event::EstimatorReset(j) => format!(
+            "estimator reset: position jumped ({:.2}, {:.2}, {:.2}) m; the reference moved with it",
+            j[0], j[1], j[2]
+        ),
     }
 }
 
@@ -434,4 +458,18 @@ fn start_i2c_pitot(
     _epoch: std::time::Instant,
 ) -> anyhow::Result<()> {
     anyhow::bail!("`telemetry.pitot` = \"i2c\": this build has no I2C support (build with --features i2c)")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn listening_beyond_the_loopback_without_signing_is_warned_about() {
+        use super::exposed_without_signing as w;
+        assert!(w("udpin:0.0.0.0:14540", false).is_some());
+        assert!(w("udpin:192.168.1.5:14540", false).is_some());
+        assert!(w("udpin:0.0.0.0:14540", true).is_none());
+        assert!(w("udpin:127.0.0.1:14540", false).is_none());
+        assert!(w("udpin:[::1]:14540", false).is_none());
+        assert!(w("udpout:10.0.0.2:14540", false).is_none());
+    }
 }

@@ -140,6 +140,9 @@ fn with_signing_pymavlink_verifies_every_frame_fly_sends() {
     let dir = scratch("pymavlink-signing-key");
     let key_file = dir.join("mavlink.key");
     std::fs::write(&key_file, &key).unwrap();
+    // A key readable by others is refused (as ssh refuses one).
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&key_file, std::fs::Permissions::from_mode(0o600)).unwrap();
     let config = format!("[signing]\nkey_file = \"{}\"\nlink_id = 0\n", key_file.display());
     let (rep, fly_err, log) = run("pymavlink-signing", Some(&config), &["--key", &key]);
     assert!(fly_err.contains("signing on"), "{fly_err}");

@@ -80,6 +80,8 @@ enum Stream {
 pub struct Telemetry {
     pub clock: ClockMap,
     pub odometry: Option<(Stamped<PosVel>, Stamped<AttitudeRates>)>,
+    /// The last `ODOMETRY.reset_counter`.
+    pub odometry_resets: u8,
     pub local_position: Option<Stamped<PosVel>>,
     pub attitude: Option<Stamped<AttitudeRates>>,
     pub rejected: u64,
@@ -98,6 +100,8 @@ pub struct StateEstimate {
     /// s, the oldest part's sample time (our clock).
     pub t: f64,
     pub from_odometry: bool,
+    /// `ODOMETRY.reset_counter` (the estimator's resets; `None` from the pair).
+    pub reset_counter: Option<u8>,
 }
 
 /// Why there is no usable state.
@@ -121,6 +125,7 @@ impl Telemetry {
         q: [f32; 4],
         v: [f32; 3],
         rates: [f32; 3],
+        reset_counter: u8,
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
         let remote = time_usec as f64 * 1e-6;
@@ -146,6 +151,7 @@ impl Telemetry {
         })();
         let r = r.map(|o| {
             self.odometry = Some(o);
+            self.odometry_resets = reset_counter;
             self.last_remote[Stream::Odometry as usize] = Some(remote);
         });
         self.store(r)
@@ -212,7 +218,11 @@ impl Telemetry {
     /// The state at `now` from `source`, if its parts are at most `max_age` old.
     pub fn estimate(&self, source: StateSource, now: f64, max_age: f64) -> Result<StateEstimate, NoState> {
         let fresh = |t: f64| now - t <= max_age;
-        let from_odometry = |(pv, att): (Stamped<PosVel>, Stamped<AttitudeRates>)| compose(pv, att, true);
+        let resets = self.odometry_resets;
+        let from_odometry = |(pv, att): (Stamped<PosVel>, Stamped<AttitudeRates>)| StateEstimate {
+            reset_counter: Some(resets),
+            ..compose(pv, att, true)
+        };
         let pair = match (self.local_position, self.attitude) {
             (Some(pv), Some(att)) => Some(compose(pv, att, false)),
             _ => None,
@@ -242,6 +252,7 @@ fn compose(pv: Stamped<PosVel>, att: Stamped<AttitudeRates>, from_odometry: bool
         rates: att.value.rates,
         t: pv.t.min(att.t),
         from_odometry,
+        reset_counter: None,
     }
 }
 
@@ -317,6 +328,7 @@ mod tests {
             yaw90,
             [1.0, 0.0, 0.0],
             [0.0; 3],
+            0,
             5.0,
         )
         .unwrap();
@@ -346,7 +358,7 @@ mod tests {
         assert_eq!(t.on_local_position(1, [f32::NAN, 0.0, 0.0], [0.0; 3], 1.0), Err(TelemetryReject::NonFinite));
         assert_eq!(t.on_attitude_quaternion(1, [0.0; 4], [0.0; 3], 1.0), Err(TelemetryReject::BadQuaternion));
         assert_eq!(
-            t.on_odometry(1, 0, FRAME_LOCAL_NED, [0.0; 3], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3], 1.0),
+            t.on_odometry(1, 0, FRAME_LOCAL_NED, [0.0; 3], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3], 0, 1.0),
             Err(TelemetryReject::UnsupportedFrame)
         );
         assert_eq!(t.rejected, 3);

@@ -72,6 +72,8 @@ pub struct FlightStats {
     pub level_setpoints: u64,
     /// Log rows dropped because the writer thread fell behind (the queue was full).
     pub log_drops: u64,
+    /// Estimator resets followed by moving the reference.
+    pub estimator_resets: u64,
 }
 
 /// What one tick sent.
@@ -95,6 +97,12 @@ impl SetpointKind {
 }
 
 const NO_PREVIEW: PreviewStatus = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
+
+/// m, a position jump beyond what the velocity explains, between two fresh states, that is an
+/// estimator reset.
+pub const RESET_JUMP_M: f64 = 0.5;
+/// s, states further apart than this are not compared (a gap, not a jump).
+pub const RESET_WINDOW_S: f64 = 0.5;
 
 /// The inbox as one tick sees it.
 struct Snapshot {
@@ -161,6 +169,10 @@ pub struct Flight {
     xref: [f64; NX],
     /// rad, the last estimated heading (the level setpoint's).
     heading: f64,
+    /// The last fresh state (for estimator resets).
+    last_state: Option<StateEstimate>,
+    /// An event of a step before the offboard decision, reported with this tick's.
+    pending_event: Option<Event>,
     preview: [f64; N + 1],
     acks_seen: u64,
     acks: [Ack; ACK_RING],
@@ -213,6 +225,8 @@ impl Flight {
             offboard,
             xref: [0.0; NX],
             heading: 0.0,
+            last_state: None,
+            pending_event: None,
             preview: [0.0; N + 1],
             acks_seen: 0,
             acks: [Ack::default(); ACK_RING],
@@ -332,7 +346,7 @@ impl Flight {
             tau,
             solve_us: fb.solve_us,
             prepare_us,
-            event: d.event.or(hover_event),
+            event: d.event.or(hover_event).or(self.pending_event.take()),
             link_loss: snap.sequence.loss(),
         };
         self.write_log(&report, fb.solver_status, fb.fallback_steps, deadline_miss);
@@ -437,7 +451,10 @@ impl Flight {
             Ok(s) => {
                 if !holds_reference {
                     self.set_reference(s);
+                } else {
+                    self.follow_estimator_reset(s);
                 }
+                self.last_state = Some(*s);
                 let mut x = s.x;
                 x[8] = unwrap_heading(x[8], self.xref[8]);
                 Some(x)
@@ -599,6 +616,35 @@ impl Flight {
             prepare_us: f64::NAN,
             event: None,
             link_loss: 0.0,
+        }
+    }
+
+    /// An estimator reset (EKF2 after a GPS glitch, a vision re-localisation): the
+    /// `ODOMETRY.reset_counter` moved, or the position jumped by more than [`RESET_JUMP_M`]
+    /// beyond what the velocity explains. The reference moves by the same jump, so the vehicle
+    /// is not flown across it. The heading is not re-anchored (a yaw reset shows in the attitude,
+    /// which the MPC flies on its own).
+    fn follow_estimator_reset(&mut self, s: &StateEstimate) {
+        let Some(last) = self.last_state else {
+            return;
+        };
+        let dt = s.t - last.t;
+        if !(0.0..=RESET_WINDOW_S).contains(&dt) {
+            return;
+        }
+        let jump: [f64; 3] = std::array::from_fn(|i| s.x[i] - last.x[i] - last.x[3 + i] * dt);
+        let size = (jump[0] * jump[0] + jump[1] * jump[1] + jump[2] * jump[2]).sqrt();
+        let counted = matches!((s.reset_counter, last.reset_counter), (Some(a), Some(b)) if a != b);
+        if counted || size > RESET_JUMP_M {
+            for (i, j) in jump.iter().enumerate() {
+                self.xref[i] += j;
+            }
+            self.controller.set_reference(self.xref);
+            // The preparation made last period holds the old reference: made again (one extra
+            // preparation, on this tick only).
+            let _ = self.controller.prepare(&self.preview);
+            self.stats.estimator_resets += 1;
+            self.pending_event = Some(Event::EstimatorReset(jump));
         }
     }
 

@@ -259,6 +259,7 @@ impl Inbox {
                     o.q,
                     [o.vx, o.vy, o.vz],
                     [o.rollspeed, o.pitchspeed, o.yawspeed],
+                    o.reset_counter,
                     t_rx,
                 );
                 self.arrivals.odometry += 1;

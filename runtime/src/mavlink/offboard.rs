@@ -249,6 +249,8 @@ pub enum Event {
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
+    /// The estimator reset its position by this jump (m, NED): the reference moved with it.
+    EstimatorReset([f64; 3]),
 }
 
 /// The decision of one tick (`Default`: nothing sent, nothing requested, no event).

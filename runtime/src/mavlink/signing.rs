@@ -4,6 +4,9 @@
 //! is ignored) or as exactly 32 raw bytes. The signature arithmetic is the `mavlink` crate's
 //! ([`mavlink::SigningData`]): SHA-256 over key, header, payload, CRC, link id and timestamp, a
 //! per-stream timestamp that must increase (replays are rejected).
+//!
+//! Refused, as ssh refuses a private key: a key file readable or writable by group or others
+//! (Unix mode bits `0o077`; `chmod 600 FILE`), and an all-zero secret (an unset key).
 
 use std::path::{Path, PathBuf};
 
@@ -32,6 +35,18 @@ impl SigningKey {
     /// Reads a key file (64 hex digits or 32 raw bytes).
     pub fn load(path: &Path, link_id: u8) -> Result<SigningKey, KeyFileError> {
         let err = |reason: String| KeyFileError { path: path.to_path_buf(), reason };
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let meta = std::fs::metadata(path).map_err(|e| err(format!("cannot read: {e}")))?;
+            let mode = meta.permissions().mode() & 0o777;
+            if mode & 0o077 != 0 {
+                return Err(err(format!(
+                    "readable or writable by group or others (mode {mode:o}): `chmod 600 {}`",
+                    path.display()
+                )));
+            }
+        }
         let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
         SigningKey::parse(&bytes, link_id).map_err(err)
     }
@@ -48,6 +63,9 @@ impl SigningKey {
                 return Err(format!("expected 64 hexadecimal digits or 32 raw bytes, found {} bytes", bytes.len()));
             }
         };
+        if secret == [0u8; 32] {
+            return Err("the secret is all zero (an unset key): generate one, e.g. `openssl rand -hex 32`".into());
+        }
         Ok(SigningKey { secret, link_id })
     }
 
@@ -69,5 +87,21 @@ mod tests {
         assert_eq!(k.secret[31], 0xff);
         assert_eq!(SigningKey::parse(&[7u8; 32], 0).unwrap().secret, [7u8; 32]);
         assert!(SigningKey::parse(b"short", 0).unwrap_err().contains("5 bytes"));
+        assert!(SigningKey::parse(&[0u8; 32], 0).unwrap_err().contains("all zero"));
+        assert!(SigningKey::parse("0".repeat(64).as_bytes(), 0).unwrap_err().contains("all zero"));
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_key_file_readable_by_others_is_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let f = std::env::temp_dir().join(format!("windmpc-key-mode-{}", std::process::id()));
+        std::fs::write(&f, "42".repeat(32)).unwrap();
+        std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let e = SigningKey::load(&f, 0).unwrap_err().to_string();
+        assert!(e.contains("mode 644") && e.contains("chmod 600"), "{e}");
+        std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600)).unwrap();
+        assert_eq!(SigningKey::load(&f, 0).unwrap().secret, [0x42; 32]);
+        let _ = std::fs::remove_file(&f);
     }
 }
