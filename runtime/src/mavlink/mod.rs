@@ -30,11 +30,14 @@
 //!
 //! - Only frames from the autopilot's system/component id (configured, or the first autopilot
 //!   heard) reach the inbox; with signing on, only validly signed MAVLink 2 frames. Every other
-//!   frame is dropped and counted ([`link::LinkStats`]). On `udpin`, replies go to the address
-//!   admitted traffic came from, so strangers cannot redirect our setpoints.
+//!   frame is dropped and counted ([`link::LinkStats`]). On `udpin`, replies go to the
+//!   autopilot's address (its first admitted datagram's), so strangers cannot redirect our
+//!   setpoints.
 //! - Setpoints flow only while the [`offboard::Offboard`] machine says so: never before the
 //!   autopilot is heard, never after the pilot leaves OFFBOARD (stopped on the first tick that
-//!   sees the heartbeat) or after a hand-over.
+//!   sees the heartbeat) or after a hand-over; during a hand-over they never lapse while PX4
+//!   shows OFFBOARD (the MPC's, its shifted plan, then level attitude at hover thrust), up to
+//!   `handover_timeout`. No mode request after PX4 or the pilot shows a mode of its own.
 //! - The thrust sent is in `[thrust.min, thrust.max]` within `[0, 1]`; rates are finite.
 //! - No tick allocates; no input on the link can make a tick panic.
 //!
@@ -50,8 +53,11 @@
 //! | state older than `telemetry.state_timeout` | stale: shifted previous solution, then hand-over |
 //! | solver failure | shifted previous solution for `max_fallback_steps`, then hand-over |
 //! | degraded preview | zero preview (the wind-unaware MPC) |
-//! | no heartbeat for `heartbeat_timeout` | setpoints stop; the sequence restarts when it is back |
-//! | DO_SET_MODE / ARM rejected | retried every `retry_interval`, at most `max_requests`, then passive |
+//! | no admitted frame for `heartbeat_timeout` | setpoints stop; the sequence restarts when it is back |
+//! | DO_SET_MODE / ARM rejected (ack addressed to us) | retried every `retry_interval`, at most `max_requests`, then passive |
+//! | hand-over mode refused | the next of Hold, Position, Land (`handover_mode = "auto"`) |
+//! | reordered or duplicated telemetry / heartbeat | dropped (per-stream sample time, sequence number) |
+//! | estimator reset (reset counter, position jump) | the reference moves by the jump |
 
 pub mod clock;
 pub mod config;
