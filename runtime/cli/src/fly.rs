@@ -129,7 +129,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let signing = match &cfg.signing {
-        Some(s) => Some(SigningKey::load(&s.key_file, s.link_id)?),
+        Some(s) => Some(SigningKey::load(&s.key_file, s.link_id)?.accepting_link_ids(&s.accept_link_ids)),
         None => None,
     };
     let accept = match (cfg.autopilot.system_id, cfg.autopilot.component_id) {

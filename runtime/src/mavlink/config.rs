@@ -14,6 +14,7 @@
 //! [signing]                       # absent: no signing
 //! key_file = "/etc/windmpc/mavlink.key"   # 64 hex digits or 32 raw bytes
 //! link_id = 0
+//! accept_link_ids = [0]           # incoming signatures only on these links (absent or []: any)
 //!
 //! [telemetry]
 //! state_source = "auto"           # "auto", "odometry", "local_position"
@@ -124,6 +125,9 @@ pub struct SigningSection {
     pub key_file: PathBuf,
     #[serde(default)]
     pub link_id: u8,
+    /// Incoming signatures accepted only with these link ids (empty: any).
+    #[serde(default)]
+    pub accept_link_ids: Vec<u8>,
 }
 
 /// Where the pitot readings come from.

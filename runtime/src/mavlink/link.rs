@@ -80,6 +80,8 @@ pub struct LinkStats {
     pub connections: u64,
     /// Frames sent.
     pub sent: u64,
+    /// Signing on: a signature with a link id not in `signing.accept_link_ids`.
+    pub other_link_id: u64,
     /// `udpin` without signing: admitted datagrams from another address than the autopilot's
     /// while it kept sending (replies stayed with the autopilot).
     pub peer_moves_refused: u64,
@@ -99,6 +101,8 @@ pub struct Gate {
     accept: Accept,
     locked: Option<(u8, u8)>,
     signing: Option<::mavlink::SigningData>,
+    /// The accepted incoming link ids (a 256-bit set).
+    link_ids: [u64; 4],
     pub stats: LinkStats,
 }
 
@@ -108,7 +112,13 @@ impl Gate {
             Accept::Only { system, component: Some(c) } => Some((system, c)),
             _ => None,
         };
-        Gate { accept, locked, signing: signing.map(SigningKey::signing_data), stats: LinkStats::default() }
+        Gate {
+            accept,
+            locked,
+            signing: signing.map(SigningKey::signing_data),
+            link_ids: signing.map_or(super::signing::ANY_LINK_ID, |k| k.accepted_link_ids),
+            stats: LinkStats::default(),
+        }
     }
 
     /// The autopilot's `(system, component)` once known.
@@ -133,6 +143,11 @@ impl Gate {
                 MAVLinkMessageRaw::V2(m) => {
                     if m.incompatibility_flags() & ::mavlink::consts::v2::IFLAG_SIGNED == 0 {
                         self.stats.unsigned += 1;
+                        return None;
+                    }
+                    let id = m.signature_link_id();
+                    if self.link_ids[usize::from(id / 64)] & (1 << (id % 64)) == 0 {
+                        self.stats.other_link_id += 1;
                         return None;
                     }
                     if !signing.verify_signature(m) {
@@ -508,9 +523,10 @@ mod tests {
 
     #[test]
     fn with_signing_unsigned_and_wrongly_signed_frames_are_dropped_and_counted() {
-        let key = SigningKey { secret: [9; 32], link_id: 0 };
+        let any = super::super::signing::ANY_LINK_ID;
+        let key = SigningKey { secret: [9; 32], link_id: 0, accepted_link_ids: any };
         let signer = key.signing_data();
-        let wrong = SigningKey { secret: [8; 32], link_id: 0 }.signing_data();
+        let wrong = SigningKey { secret: [8; 32], link_id: 0, accepted_link_ids: any }.signing_data();
         let mut g = Gate::new(Accept::FirstAutopilot, Some(&key));
         let hb = heartbeat(MavAutopilot::MAV_AUTOPILOT_PX4);
         assert_eq!(count(&mut g, &frame(1, 1, &hb, None)), 0);
@@ -522,6 +538,15 @@ mod tests {
         assert_eq!(count(&mut g, &signed), 1);
         assert_eq!(count(&mut g, &signed), 0);
         assert_eq!(g.stats.bad_signature, 2);
+        // Restricted to link ids 0 and 200: a valid signature on link 7 is a stranger's stream.
+        let key = key.accepting_link_ids(&[0, 200]);
+        let mut g = Gate::new(Accept::FirstAutopilot, Some(&key));
+        let on7 = SigningKey { link_id: 7, ..key.clone() }.signing_data();
+        let on200 = SigningKey { link_id: 200, ..key.clone() }.signing_data();
+        assert_eq!(count(&mut g, &frame(1, 1, &hb, Some(&on7))), 0);
+        assert_eq!(g.stats.other_link_id, 1);
+        assert_eq!(count(&mut g, &frame(1, 1, &hb, Some(&on200))), 1);
+        assert!(key.accepts_link_id(0) && !key.accepts_link_id(1));
     }
 
     #[test]

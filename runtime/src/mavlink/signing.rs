@@ -10,12 +10,17 @@
 
 use std::path::{Path, PathBuf};
 
-/// A signing secret and the link id our signatures carry.
+/// A signing secret, the link id our signatures carry, and the link ids accepted on incoming
+/// frames (a 256-bit set; all by default).
 #[derive(Clone, PartialEq, Eq)]
 pub struct SigningKey {
     pub secret: [u8; 32],
     pub link_id: u8,
+    pub accepted_link_ids: [u64; 4],
 }
+
+/// Every link id accepted.
+pub const ANY_LINK_ID: [u64; 4] = [u64::MAX; 4];
 
 impl std::fmt::Debug for SigningKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -66,7 +71,25 @@ impl SigningKey {
         if secret == [0u8; 32] {
             return Err("the secret is all zero (an unset key): generate one, e.g. `openssl rand -hex 32`".into());
         }
-        Ok(SigningKey { secret, link_id })
+        Ok(SigningKey { secret, link_id, accepted_link_ids: ANY_LINK_ID })
+    }
+
+    /// Restricts incoming frames to signatures with these link ids (the configured links; the
+    /// MAVLink signing spec lets a receiver keep one timestamp per link, so an unknown link id
+    /// is a stranger's stream). An empty list accepts every link id.
+    pub fn accepting_link_ids(mut self, ids: &[u8]) -> SigningKey {
+        if !ids.is_empty() {
+            self.accepted_link_ids = [0; 4];
+            for &id in ids {
+                self.accepted_link_ids[usize::from(id / 64)] |= 1 << (id % 64);
+            }
+        }
+        self
+    }
+
+    /// Whether an incoming signature's link id is accepted.
+    pub fn accepts_link_id(&self, id: u8) -> bool {
+        self.accepted_link_ids[usize::from(id / 64)] & (1 << (id % 64)) != 0
     }
 
     /// The crate's signing state: sign what we send, accept only valid signatures.
