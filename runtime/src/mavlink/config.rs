@@ -14,6 +14,7 @@
 //! [signing]                       # absent: no signing
 //! key_file = "/etc/windmpc/mavlink.key"   # 64 hex digits or 32 raw bytes
 //! link_id = 0
+//! accept_link_ids = [0]           # incoming signatures only on these links (absent or []: any)
 //!
 //! [telemetry]
 //! state_source = "auto"           # "auto", "odometry", "local_position"
@@ -23,19 +24,20 @@
 //! pitot_profile = "indoor"        # a [pitot_profiles.NAME] of the model file; absent: its [pitot]
 //! i2c_bus = "/dev/i2c-1"
 //! state_timeout = 0.1             # s, an older state is stale
+//! pitot_offset_pa = 0.0           # Pa subtracted from press_diff; absent: tared while disarmed
 //!
 //! [offboard]
 //! arm = false                     # arm after switching (default: the pilot arms)
 //! stream_before_switch = 1.5      # s
 //! retry_interval = 1.0            # s
 //! max_requests = 5
-//! heartbeat_timeout = 3.0         # s
-//! handover_mode = "hold"          # "hold", "position", "land"
-//! handover_timeout = 2.0          # s, a deliberate stop streams until PX4 shows it left OFFBOARD
+//! heartbeat_timeout = 3.0         # s without any admitted frame from the autopilot
+//! handover_mode = "auto"          # "auto" (Hold, else Position, else Land), "hold", "position", "land"
+//! handover_timeout = 3.0          # s, a hand-over streams until PX4 shows it left OFFBOARD
 //!
 //! [thrust]                        # normalized thrust model (see setpoint.rs)
 //! hover_throttle = 0.5            # absent: PX4's MPC_THR_HOVER, read from the autopilot (0.5 if it never answers)
-//! curve = 0.0                     # PX4 THR_MDL_FAC
+//! curve = 0.0                     # 0: PX4 inverts THR_MDL_FAC itself; see setpoint.rs
 //! min = 0.0
 //! max = 1.0
 //!
@@ -123,6 +125,9 @@ pub struct SigningSection {
     pub key_file: PathBuf,
     #[serde(default)]
     pub link_id: u8,
+    /// Incoming signatures accepted only with these link ids (empty: any).
+    #[serde(default)]
+    pub accept_link_ids: Vec<u8>,
 }
 
 /// Where the pitot readings come from.
@@ -148,6 +153,10 @@ pub struct Telemetry {
     pub pitot_profile: Option<String>,
     pub i2c_bus: PathBuf,
     pub state_timeout: f64,
+    /// Pa, the pitot's zero offset subtracted from `SCALED_PRESSURE.press_diff` (PX4 sends it
+    /// raw: its `SENS_DPRES_OFF` is applied only to its own airspeed). `None`: tared while the
+    /// vehicle is disarmed (the mean of the readings before arming; 0 if it was armed at start).
+    pub pitot_offset_pa: Option<f64>,
 }
 
 impl Default for Telemetry {
@@ -160,6 +169,7 @@ impl Default for Telemetry {
             pitot_profile: None,
             i2c_bus: PathBuf::from("/dev/i2c-1"),
             state_timeout: 0.1,
+            pitot_offset_pa: None,
         }
     }
 }

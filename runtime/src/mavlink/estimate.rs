@@ -62,6 +62,17 @@ pub enum TelemetryReject {
     NonFinite,
     BadQuaternion,
     UnsupportedFrame,
+    /// Not newer than the stream's last sample (a duplicate, or reordered on the link): the
+    /// newer sample is kept.
+    OutOfOrder,
+}
+
+/// The streams whose sample times must increase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stream {
+    Odometry = 0,
+    LocalPosition = 1,
+    Attitude = 2,
 }
 
 /// The latest usable telemetry, as the link thread stores it.
@@ -69,9 +80,15 @@ pub enum TelemetryReject {
 pub struct Telemetry {
     pub clock: ClockMap,
     pub odometry: Option<(Stamped<PosVel>, Stamped<AttitudeRates>)>,
+    /// The last `ODOMETRY.reset_counter`.
+    pub odometry_resets: u8,
     pub local_position: Option<Stamped<PosVel>>,
     pub attitude: Option<Stamped<AttitudeRates>>,
     pub rejected: u64,
+    /// Samples dropped as duplicates or reordered ([`TelemetryReject::OutOfOrder`]).
+    pub out_of_order: u64,
+    /// The autopilot time (s) of each stream's last sample.
+    last_remote: [Option<f64>; 3],
 }
 
 /// A state estimate ready for the controller.
@@ -83,6 +100,8 @@ pub struct StateEstimate {
     /// s, the oldest part's sample time (our clock).
     pub t: f64,
     pub from_odometry: bool,
+    /// `ODOMETRY.reset_counter` (the estimator's resets; `None` from the pair).
+    pub reset_counter: Option<u8>,
 }
 
 /// Why there is no usable state.
@@ -106,9 +125,12 @@ impl Telemetry {
         q: [f32; 4],
         v: [f32; 3],
         rates: [f32; 3],
+        reset_counter: u8,
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
+        let remote = time_usec as f64 * 1e-6;
         let r = (|| {
+            self.in_order(Stream::Odometry, remote)?;
             if !(frame_id == FRAME_LOCAL_NED || frame_id == FRAME_LOCAL_FRD) {
                 return Err(TelemetryReject::UnsupportedFrame);
             }
@@ -121,13 +143,17 @@ impl Telemetry {
                 FRAME_BODY_FRD => rotate(&q, v),
                 _ => return Err(TelemetryReject::UnsupportedFrame),
             };
-            let t = self.clock.observe(time_usec as f64 * 1e-6, t_rx);
+            let t = self.clock.observe(remote, t_rx);
             Ok((
                 Stamped { value: PosVel { p, v }, t },
                 Stamped { value: AttitudeRates { euler: euler_zyx(&q), rates }, t },
             ))
         })();
-        let r = r.map(|o| self.odometry = Some(o));
+        let r = r.map(|o| {
+            self.odometry = Some(o);
+            self.odometry_resets = reset_counter;
+            self.last_remote[Stream::Odometry as usize] = Some(remote);
+        });
         self.store(r)
     }
 
@@ -139,10 +165,13 @@ impl Telemetry {
         v: [f32; 3],
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
-        let r = finite3(p).and_then(|p| Ok((p, finite3(v)?)));
+        let remote = f64::from(time_boot_ms) * 1e-3;
+        let r = self.in_order(Stream::LocalPosition, remote);
+        let r = r.and_then(|()| finite3(p)).and_then(|p| Ok((p, finite3(v)?)));
         let r = r.map(|(p, v)| {
-            let t = self.clock.observe(f64::from(time_boot_ms) * 1e-3, t_rx);
+            let t = self.clock.observe(remote, t_rx);
             self.local_position = Some(Stamped { value: PosVel { p, v }, t });
+            self.last_remote[Stream::LocalPosition as usize] = Some(remote);
         });
         self.store(r)
     }
@@ -155,17 +184,33 @@ impl Telemetry {
         rates: [f32; 3],
         t_rx: f64,
     ) -> Result<(), TelemetryReject> {
-        let r = unit_quaternion(q).and_then(|q| Ok((q, finite3(rates)?)));
+        let remote = f64::from(time_boot_ms) * 1e-3;
+        let r = self.in_order(Stream::Attitude, remote);
+        let r = r.and_then(|()| unit_quaternion(q)).and_then(|q| Ok((q, finite3(rates)?)));
         let r = r.map(|(q, rates)| {
-            let t = self.clock.observe(f64::from(time_boot_ms) * 1e-3, t_rx);
+            let t = self.clock.observe(remote, t_rx);
             self.attitude = Some(Stamped { value: AttitudeRates { euler: euler_zyx(&q), rates }, t });
+            self.last_remote[Stream::Attitude as usize] = Some(remote);
         });
         self.store(r)
     }
 
+    /// A sample at autopilot time `remote` is newer than the stream's last one, or the
+    /// autopilot's clock went back by more than [`super::clock::RESET_JUMP`] (it restarted).
+    fn in_order(&self, stream: Stream, remote: f64) -> Result<(), TelemetryReject> {
+        match self.last_remote[stream as usize] {
+            Some(last) if remote <= last && remote >= last - super::clock::RESET_JUMP => {
+                Err(TelemetryReject::OutOfOrder)
+            }
+            _ => Ok(()),
+        }
+    }
+
     fn store(&mut self, r: Result<(), TelemetryReject>) -> Result<(), TelemetryReject> {
-        if r.is_err() {
-            self.rejected += 1;
+        match r {
+            Err(TelemetryReject::OutOfOrder) => self.out_of_order += 1,
+            Err(_) => self.rejected += 1,
+            Ok(()) => {}
         }
         r
     }
@@ -173,7 +218,11 @@ impl Telemetry {
     /// The state at `now` from `source`, if its parts are at most `max_age` old.
     pub fn estimate(&self, source: StateSource, now: f64, max_age: f64) -> Result<StateEstimate, NoState> {
         let fresh = |t: f64| now - t <= max_age;
-        let from_odometry = |(pv, att): (Stamped<PosVel>, Stamped<AttitudeRates>)| compose(pv, att, true);
+        let resets = self.odometry_resets;
+        let from_odometry = |(pv, att): (Stamped<PosVel>, Stamped<AttitudeRates>)| StateEstimate {
+            reset_counter: Some(resets),
+            ..compose(pv, att, true)
+        };
         let pair = match (self.local_position, self.attitude) {
             (Some(pv), Some(att)) => Some(compose(pv, att, false)),
             _ => None,
@@ -203,6 +252,7 @@ fn compose(pv: Stamped<PosVel>, att: Stamped<AttitudeRates>, from_odometry: bool
         rates: att.value.rates,
         t: pv.t.min(att.t),
         from_odometry,
+        reset_counter: None,
     }
 }
 
@@ -278,6 +328,7 @@ mod tests {
             yaw90,
             [1.0, 0.0, 0.0],
             [0.0; 3],
+            0,
             5.0,
         )
         .unwrap();
@@ -307,7 +358,7 @@ mod tests {
         assert_eq!(t.on_local_position(1, [f32::NAN, 0.0, 0.0], [0.0; 3], 1.0), Err(TelemetryReject::NonFinite));
         assert_eq!(t.on_attitude_quaternion(1, [0.0; 4], [0.0; 3], 1.0), Err(TelemetryReject::BadQuaternion));
         assert_eq!(
-            t.on_odometry(1, 0, FRAME_LOCAL_NED, [0.0; 3], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3], 1.0),
+            t.on_odometry(1, 0, FRAME_LOCAL_NED, [0.0; 3], [1.0, 0.0, 0.0, 0.0], [0.0; 3], [0.0; 3], 0, 1.0),
             Err(TelemetryReject::UnsupportedFrame)
         );
         assert_eq!(t.rejected, 3);

@@ -24,6 +24,140 @@ pub struct Ack {
     pub command: u32,
     /// `MAV_RESULT`.
     pub result: u8,
+    /// Whom it answers (`target_system`, `target_component`; MAVLink 2 extensions, 0 when the
+    /// frame had none). PX4 sends every ack on every link with these set to the requester.
+    pub target: (u8, u8),
+}
+
+impl Ack {
+    /// The ack answers a request of `own` (system, component): addressed to it, or to nobody in
+    /// particular (a MAVLink 1 ack or an autopilot that leaves the target empty).
+    pub fn is_for(&self, own: (u8, u8)) -> bool {
+        self.target == own || self.target == (0, 0)
+    }
+}
+
+/// The autopilot's frame sequence numbers: loss, duplicates and reordering, from the MAVLink
+/// header's `sequence` (one counter per sending link; PX4 increments it for every frame).
+///
+/// A frame `d = seq - last` (mod 256) ahead, `1 <= d <= 128`, is new and `d - 1` frames were lost;
+/// `d = 0` is a duplicate; a frame behind (`d > 128`) arrived late, after a newer one: it is not
+/// new, and the loss counted for it is taken back. A gap of more than 128 frames in a row, or a
+/// counter that restarted (the autopilot rebooted, a new connection), reads as late frames:
+/// after [`RESYNC`] of them in a row the counter is followed from there.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Sequence {
+    last: Option<u8>,
+    late_run: u32,
+    pub received: u64,
+    pub lost: u64,
+    pub duplicates: u64,
+    pub late: u64,
+}
+
+/// `SCALED_PRESSURE.press_diff` as PX4 sends it, made into readings.
+///
+/// PX4 sends `SCALED_PRESSURE` whenever the baro *or* the differential-pressure topic updates,
+/// stamped with the baro's time (`streams/SCALED_PRESSURE.hpp`): the same `press_diff` repeats
+/// under new stamps (each baro update), and two readings can share one stamp. So a value equal to
+/// the last one is a repeat and dropped (a real reading that happens to equal the last one is
+/// lost too: the filter holds the value anyway), and each new reading is stamped with its own
+/// arrival (our clock), the nearest to when the differential-pressure sample really came in; the
+/// message's stamp still feeds the clock map. The effective pitot rate is the lower of the
+/// sensor's update rate in PX4 and the stream's rate (`telemetry.pitot_rate_hz`): `readings`
+/// over the flight time says it. `press_diff` is raw (PX4 subtracts `SENS_DPRES_OFF` only for
+/// its own airspeed): the zero offset is the configured one, or the mean of the readings while
+/// the vehicle is disarmed (tared on the ground), frozen at arming.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PitotIn {
+    last: Option<u32>,
+    /// Pa, the configured zero offset (`telemetry.pitot_offset_pa`).
+    pub configured_offset: Option<f64>,
+    tare_sum: f64,
+    /// Readings averaged into the tare (disarmed).
+    pub tare_n: u64,
+    /// New readings queued.
+    pub readings: u64,
+    /// Messages whose `press_diff` repeated the last one (dropped).
+    pub repeats: u64,
+}
+
+impl PitotIn {
+    /// Pa, the offset in use.
+    pub fn offset(&self) -> f64 {
+        self.configured_offset.unwrap_or(if self.tare_n > 0 { self.tare_sum / self.tare_n as f64 } else { 0.0 })
+    }
+
+    /// One `press_diff` (hPa) received at `t_rx` while the vehicle is `armed` (`None`: not
+    /// known yet); the reading to queue `(t, Pa)`, or `None` for a repeat.
+    pub fn reading(&mut self, press_diff_hpa: f32, t_rx: f64, armed: Option<bool>) -> Option<(f64, f64)> {
+        if !press_diff_hpa.is_finite() {
+            return None;
+        }
+        if self.last == Some(press_diff_hpa.to_bits()) {
+            self.repeats += 1;
+            return None;
+        }
+        self.last = Some(press_diff_hpa.to_bits());
+        let pa = f64::from(press_diff_hpa) * 100.0;
+        if self.configured_offset.is_none() && armed == Some(false) {
+            self.tare_sum += pa;
+            self.tare_n += 1;
+        }
+        self.readings += 1;
+        Some((t_rx, pa - self.offset()))
+    }
+}
+
+/// Late frames in a row after which the counter is taken to have restarted.
+pub const RESYNC: u32 = 8;
+
+/// How a frame relates to the ones before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    New,
+    Duplicate,
+    Late,
+}
+
+impl Sequence {
+    pub fn observe(&mut self, seq: u8) -> Order {
+        self.received += 1;
+        let Some(last) = self.last else {
+            self.last = Some(seq);
+            return Order::New;
+        };
+        match seq.wrapping_sub(last) {
+            0 => {
+                self.duplicates += 1;
+                Order::Duplicate
+            }
+            d @ 1..=128 => {
+                self.lost += u64::from(d - 1);
+                self.last = Some(seq);
+                self.late_run = 0;
+                Order::New
+            }
+            _ if self.late_run + 1 >= RESYNC => {
+                self.late_run = 0;
+                self.last = Some(seq);
+                Order::New
+            }
+            _ => {
+                self.late += 1;
+                self.late_run += 1;
+                self.lost = self.lost.saturating_sub(1);
+                Order::Late
+            }
+        }
+    }
+
+    /// Lost frames over those sent (received and lost), 0 before any frame.
+    pub fn loss(&self) -> f64 {
+        let new = self.received - self.duplicates;
+        let sent = new + self.lost;
+        if sent == 0 { 0.0 } else { self.lost as f64 / sent as f64 }
+    }
 }
 
 /// Telemetry messages whose arrival the loop tracks (for the interval requests).
@@ -47,6 +181,13 @@ pub struct Inbox {
     /// Readings a pitot source on the companion (the DLVR on I2C) rejected: stale, fault or
     /// out-of-range frames, failed bus reads ([`super::flight::spawn_pitot_reader`]).
     pub pitot_source_rejects: u64,
+    /// The autopilot's sequence numbers (loss, duplicates, late frames).
+    pub sequence: Sequence,
+    /// The pitot as PX4 sends it (see [`PitotIn`]).
+    pub pitot_in: PitotIn,
+    /// Heartbeats dropped because they were duplicates or arrived after a newer frame (their
+    /// mode could be older than the one shown).
+    pub stale_heartbeats: u64,
     acks: [Ack; ACK_RING],
     acks_total: u64,
 }
@@ -60,6 +201,9 @@ impl Inbox {
             arrivals: Arrivals::default(),
             hover_throttle: None,
             pitot_source_rejects: 0,
+            sequence: Sequence::default(),
+            pitot_in: PitotIn::default(),
+            stale_heartbeats: 0,
             acks: [Ack::default(); ACK_RING],
             acks_total: 0,
         }
@@ -76,8 +220,14 @@ impl Inbox {
     }
 
     /// One admitted message received at `t_rx`.
-    pub fn on_message(&mut self, _header: &MavHeader, msg: &MavMessage, t_rx: f64) {
+    pub fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, t_rx: f64) {
+        let order = self.sequence.observe(header.sequence);
+        if let Some(a) = &mut self.autopilot {
+            // Any admitted frame proves the autopilot alive, not the 1 Hz heartbeat alone.
+            a.seen_t = a.seen_t.max(t_rx);
+        }
         match msg {
+            MavMessage::HEARTBEAT(_) if order != Order::New => self.stale_heartbeats += 1,
             MavMessage::HEARTBEAT(h) => {
                 let base = h.base_mode.bits();
                 let mode = if base & MODE_FLAG_CUSTOM_MODE_ENABLED != 0 {
@@ -85,12 +235,19 @@ impl Inbox {
                 } else {
                     Px4Mode { main: 0, sub: 0 }
                 };
-                self.autopilot =
-                    Some(AutopilotView { mode, armed: base & MODE_FLAG_SAFETY_ARMED != 0, heartbeat_t: t_rx });
+                self.autopilot = Some(AutopilotView {
+                    mode,
+                    armed: base & MODE_FLAG_SAFETY_ARMED != 0,
+                    heartbeat_t: t_rx,
+                    seen_t: t_rx,
+                });
             }
             MavMessage::COMMAND_ACK(a) => {
-                self.acks[(self.acks_total % ACK_RING as u64) as usize] =
-                    Ack { command: a.command as u32, result: a.result as u8 };
+                self.acks[(self.acks_total % ACK_RING as u64) as usize] = Ack {
+                    command: a.command as u32,
+                    result: a.result as u8,
+                    target: (a.target_system, a.target_component),
+                };
                 self.acks_total += 1;
             }
             MavMessage::ODOMETRY(o) => {
@@ -102,6 +259,7 @@ impl Inbox {
                     o.q,
                     [o.vx, o.vy, o.vz],
                     [o.rollspeed, o.pitchspeed, o.yawspeed],
+                    o.reset_counter,
                     t_rx,
                 );
                 self.arrivals.odometry += 1;
@@ -120,8 +278,12 @@ impl Inbox {
                 self.arrivals.attitude += 1;
             }
             MavMessage::SCALED_PRESSURE(p) => {
-                let t = self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
-                self.pitot.push_press_diff_hpa(t, f64::from(p.press_diff));
+                // The stamp is the baro's: it feeds the clock map, not the reading's time.
+                self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
+                let armed = self.autopilot.map(|a| a.armed);
+                if let Some((t, pa)) = self.pitot_in.reading(p.press_diff, t_rx, armed) {
+                    self.pitot.push_pa(t, pa);
+                }
                 self.arrivals.scaled_pressure += 1;
             }
             MavMessage::PARAM_VALUE(p) => {
@@ -132,5 +294,148 @@ impl Inbox {
             }
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ::mavlink::dialects::common::{
+        COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavModeFlag, MavResult,
+        MavState, MavType,
+    };
+
+    fn header(sequence: u8) -> MavHeader {
+        MavHeader { system_id: 1, component_id: 1, sequence }
+    }
+
+    fn heartbeat(mode: Px4Mode) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: mode.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::from_bits_truncate(MODE_FLAG_CUSTOM_MODE_ENABLED | MODE_FLAG_SAFETY_ARMED),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn position(time_boot_ms: u32, x: f32) -> MavMessage {
+        MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA { time_boot_ms, x, ..Default::default() })
+    }
+
+    #[test]
+    fn loss_comes_from_sequence_numbers_across_the_wrap_and_late_frames_are_not_loss() {
+        let mut s = Sequence::default();
+        // 1000 frames sent, every third lost, across three wraps of the 8-bit counter.
+        for k in 0..1000u32 {
+            if k % 3 != 1 {
+                assert_eq!(s.observe(k as u8), Order::New);
+            }
+        }
+        assert!((s.loss() - 333.0 / 999.0).abs() < 1e-3, "loss {}", s.loss());
+        // A duplicate, then a late frame: neither new, and the late one is not lost any more.
+        let lost = s.lost;
+        assert_eq!(s.observe(999u32 as u8), Order::Duplicate);
+        assert_eq!(s.observe(997u32 as u8), Order::Late);
+        assert_eq!(s.lost, lost - 1);
+        // A restarted counter is followed after RESYNC frames.
+        for k in 0..RESYNC {
+            s.observe(100 + k as u8);
+        }
+        assert_eq!(s.observe(100 + RESYNC as u8), Order::New);
+    }
+
+    #[test]
+    fn an_old_heartbeat_or_telemetry_sample_never_overwrites_a_newer_one() {
+        let mut ib = Inbox::new(16);
+        ib.on_message(&header(10), &heartbeat(Px4Mode::OFFBOARD), 1.0);
+        ib.on_message(&header(12), &heartbeat(Px4Mode::HOLD), 2.0);
+        // The OFFBOARD heartbeat again, delayed on the link (sequence 11, behind 12).
+        ib.on_message(&header(11), &heartbeat(Px4Mode::OFFBOARD), 2.1);
+        ib.on_message(&header(12), &heartbeat(Px4Mode::OFFBOARD), 2.2);
+        let a = ib.autopilot.unwrap();
+        assert_eq!((a.mode, a.heartbeat_t), (Px4Mode::HOLD, 2.0));
+        assert_eq!(ib.stale_heartbeats, 2);
+        // Any later frame keeps it alive.
+        ib.on_message(&header(13), &position(3000, 1.0), 3.0);
+        assert_eq!(ib.autopilot.unwrap().seen_t, 3.0);
+        // Position samples: a reordered older one and a duplicate leave the newest in place.
+        ib.on_message(&header(14), &position(2990, 5.0), 3.01);
+        ib.on_message(&header(15), &position(3000, 6.0), 3.02);
+        assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 1.0);
+        assert_eq!(ib.telemetry.out_of_order, 2);
+        ib.on_message(&header(16), &position(3020, 7.0), 3.03);
+        assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 7.0);
+        // An autopilot restart (its clock back to 0) is taken, not refused for ever.
+        ib.on_message(&header(17), &position(10, 8.0), 3.04);
+        assert_eq!(ib.telemetry.local_position.unwrap().value.p[0], 8.0);
+    }
+
+    /// PX4's SCALED_PRESSURE: a new baro stamp with the old press_diff is a repeat; two new
+    /// readings under one stamp are both kept, at their arrival; the zero offset is tared while
+    /// disarmed and frozen at arming.
+    #[test]
+    fn scaled_pressure_is_deduplicated_stamped_at_arrival_and_tared_while_disarmed() {
+        use ::mavlink::dialects::common::SCALED_PRESSURE_DATA;
+        let sp = |time_boot_ms, press_diff| {
+            MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA { time_boot_ms, press_diff, ..Default::default() })
+        };
+        let mut ib = Inbox::new(64);
+        let mut disarmed = heartbeat(Px4Mode::POSITION);
+        if let MavMessage::HEARTBEAT(h) = &mut disarmed {
+            h.base_mode = MavModeFlag::from_bits_truncate(MODE_FLAG_CUSTOM_MODE_ENABLED);
+        }
+        let mut seq = 0u8;
+        let mut feed = |ib: &mut Inbox, m: &MavMessage, t: f64| {
+            seq = seq.wrapping_add(1);
+            ib.on_message(&header(seq), m, t);
+        };
+        feed(&mut ib, &disarmed, 0.0);
+        // On the ground: +0.02 and +0.04 hPa (a 3 Pa mean offset), each repeated under the next
+        // baro stamps.
+        for (k, dp) in [0.02f32, 0.02, 0.02, 0.04, 0.04].into_iter().enumerate() {
+            feed(&mut ib, &sp(1000 + 10 * k as u32, dp), 1.0 + 0.01 * k as f64);
+        }
+        assert_eq!((ib.pitot_in.readings, ib.pitot_in.repeats, ib.pitot_in.tare_n), (2, 3, 2));
+        assert!((ib.pitot_in.offset() - 3.0).abs() < 1e-4);
+        // Armed: the tare is frozen; two readings sharing one baro stamp are both kept.
+        feed(&mut ib, &heartbeat(Px4Mode::POSITION), 2.0);
+        feed(&mut ib, &sp(2000, 0.50), 2.001);
+        feed(&mut ib, &sp(2000, 0.53), 2.006);
+        assert_eq!(ib.pitot_in.tare_n, 2);
+        let mut got = Vec::new();
+        while let Some(Ok(r)) = crate::wind::PressureSource::poll(&mut ib.pitot, 10.0) {
+            got.push((r.t, r.dp_pa));
+        }
+        let last_two = &got[got.len() - 2..];
+        assert_eq!(last_two[0].0, 2.001);
+        assert_eq!(last_two[1].0, 2.006, "stamped at arrival, not the shared baro stamp");
+        assert!((last_two[0].1 - 47.0).abs() < 1e-3 && (last_two[1].1 - 50.0).abs() < 1e-3, "{got:?}");
+        // A configured offset wins over the tare.
+        let mut p = PitotIn { configured_offset: Some(1.0), ..PitotIn::default() };
+        assert_eq!(p.reading(0.02, 0.0, Some(false)).map(|r| r.1.round()), Some(1.0));
+        assert_eq!(p.tare_n, 0);
+    }
+
+    #[test]
+    fn acks_carry_their_target_so_only_ours_count() {
+        let mut ib = Inbox::new(16);
+        let ack = |target_system, target_component| {
+            MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command: MavCmd::MAV_CMD_DO_SET_MODE,
+                result: MavResult::MAV_RESULT_DENIED,
+                target_system,
+                target_component,
+                ..Default::default()
+            })
+        };
+        ib.on_message(&header(1), &ack(255, 190), 1.0);
+        ib.on_message(&header(2), &ack(1, 191), 1.0);
+        let mut out = [Ack::default(); ACK_RING];
+        let (n, _) = ib.acks_since(0, &mut out);
+        assert_eq!(n, 2);
+        assert!(!out[0].is_for((1, 191)), "a ground station's refusal is not ours");
+        assert!(out[1].is_for((1, 191)));
     }
 }

@@ -1,12 +1,22 @@
 //! The setpoint PX4 receives: `SET_ATTITUDE_TARGET` with body rates (FRD, rad/s) and a
 //! collective thrust normalized to `[0, 1]`, the attitude ignored (`type_mask` = 128).
 //!
-//! The MPC's thrust is a force (N). PX4 takes a normalized command `s`; the [`ThrustModel`]
-//! relates them as PX4's motor model does (`THR_MDL_FAC`): relative thrust
-//! `f(s) = (1 - k) s + k s^2`, scaled so that the hover throttle `s_h` gives the vehicle's weight:
-//! `T(s) = m g f(s) / f(s_h)`. `k = 0` is PX4's own linear assumption
-//! (`T = m g s / MPC_THR_HOVER`, facts.md 1.5). The inverse is the root of the quadratic,
-//! clamped to `[min, max]`.
+//! The MPC's thrust is a force (N). PX4 takes a normalized command `s` and treats it as
+//! *relative thrust*: its control allocator already inverts the motor curve `THR_MDL_FAC`
+//! (`FunctionMotors::updateValues`) before the outputs, so the command sent is proportional to
+//! thrust, and [`ThrustModel`] is linear by default (`curve` = 0): `T(s) = m g s / s_h`, with
+//! `s_h` the hover throttle (PX4's own assumption, facts.md 1.5). Set `curve` = `k` only if
+//! PX4's `THR_MDL_FAC` is 0 *and* the motors really are nonlinear (a thrust-stand fit of
+//! `f(s) = (1 - k) s + k s^2`); never copy PX4's `THR_MDL_FAC` into it, or the curve is inverted
+//! twice. The model: `T(s) = m g f(s) / f(s_h)`, inverted as the root of the quadratic, clamped
+//! to `[min, max]`.
+//!
+//! The hover throttle: `thrust.hover_throttle` from the config, else PX4's `MPC_THR_HOVER`
+//! read at start. With `MPC_USE_HTE = 1` (PX4's default) PX4's own position modes fly on its
+//! hover-thrust *estimate*, which is not written back to `MPC_THR_HOVER`: the parameter is only
+//! the estimator's initial value, and `fly` then flies on that parameter (the estimator does not
+//! run in offboard rate mode). If the vehicle's log shows a different `hover_thrust_estimate`,
+//! put that figure in `thrust.hover_throttle`.
 
 use mpc_generated::NU;
 
@@ -110,6 +120,35 @@ impl RateSetpoint {
     }
 }
 
+/// `ATTITUDE_TARGET_TYPEMASK` for attitude + thrust, the body rates ignored (1 | 2 | 4).
+pub const TYPE_MASK_ATTITUDE_THRUST: u8 = 7;
+
+/// The safe setpoint of a hand-over once the MPC's plan is used up: level attitude at heading
+/// `yaw` (rad) with the normalized thrust `thrust`, as `SET_ATTITUDE_TARGET` with attitude +
+/// thrust (`type_mask` 7, one of the two combinations PX4 flies in offboard on a multicopter).
+pub fn level_message(
+    yaw: f64,
+    thrust: f64,
+    time_boot_ms: u32,
+    target: (u8, u8),
+) -> ::mavlink::dialects::common::MavMessage {
+    use ::mavlink::dialects::common::{AttitudeTargetTypemask, MavMessage, SET_ATTITUDE_TARGET_DATA};
+    let yaw = if yaw.is_finite() { yaw } else { 0.0 };
+    let q = super::estimate::quaternion_zyx(&[0.0, 0.0, yaw]);
+    MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
+        time_boot_ms,
+        q: q.map(|v| v as f32),
+        body_roll_rate: 0.0,
+        body_pitch_rate: 0.0,
+        body_yaw_rate: 0.0,
+        thrust: thrust as f32,
+        target_system: target.0,
+        target_component: target.1,
+        type_mask: AttitudeTargetTypemask::from_bits_truncate(TYPE_MASK_ATTITUDE_THRUST),
+        thrust_body: [0.0; 3],
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,5 +179,17 @@ mod tests {
         };
         assert_eq!(m.type_mask.bits(), 128);
         assert_eq!((m.thrust, m.body_roll_rate, m.target_system), (0.5, 0.1, 1));
+    }
+
+    #[test]
+    fn the_level_setpoint_is_attitude_and_thrust_at_the_heading() {
+        let ::mavlink::dialects::common::MavMessage::SET_ATTITUDE_TARGET(m) = level_message(1.0, 0.45, 7, (1, 1))
+        else {
+            panic!("not SET_ATTITUDE_TARGET")
+        };
+        assert_eq!(m.type_mask.bits(), 7);
+        let q = m.q.map(f64::from);
+        assert!((q[0] - 0.5f64.cos()).abs() < 1e-6 && q[1] == 0.0 && q[2] == 0.0 && (q[3] - 0.5f64.sin()).abs() < 1e-6);
+        assert_eq!(m.thrust, 0.45);
     }
 }
