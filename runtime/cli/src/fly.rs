@@ -40,7 +40,7 @@ pub struct FlyArgs {
     /// re-established (once a second).
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
     pub connect: String,
-    /// TOML config file (every field optional; see the module doc of windmpc::mavlink::config).
+    /// TOML config file (every field optional; see the module doc of windmpc_runtime::mavlink::config).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// CSV flight log (default: `windmpc-flight-<unix seconds>.csv` in the current folder).
