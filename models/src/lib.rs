@@ -231,8 +231,76 @@ pub struct Simulator {
     pub downwash_decay_length: f64,
     pub rate_control: RateControl,
     pub position_control: PositionControl,
+    /// The plant's aerodynamics and motors beyond eq. (2) (issue 16): what the MPC does not model.
+    pub aero: Aero,
+    /// The inner loop's gyro filtering, the estimate's and link's timing jitter, the run-to-run
+    /// spread of the vehicle.
+    pub sensing: Sensing,
     pub estimate_indoor: EstimateNoise,
     pub estimate_outdoor: EstimateNoise,
+}
+
+/// Rotor aerodynamics, motors, body and boom drag and the rotor's flow at the probe: the
+/// physics of the plant that the MPC's eq. (2) leaves out. Every number names its source in the
+/// model file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Aero {
+    /// N/(rad/s)^2, static thrust `k_f omega^2` of one rotor.
+    pub thrust_coefficient: f64,
+    /// rad/s, rotor speed at full command.
+    pub rotor_speed_max: f64,
+    /// rad/s, rotor speed at zero command (armed idle).
+    pub rotor_speed_min: f64,
+    /// s, rotor-speed time constant when spinning up.
+    pub time_constant_up: f64,
+    /// s, ... when spinning down.
+    pub time_constant_down: f64,
+    /// -, PX4's `THR_MDL_FAC`: the command's thrust model `c = (1 - f) u + f u^2`.
+    pub thrust_model_factor: f64,
+    /// N/((rad/s)(m/s)), in-plane rotor drag (H-force) per rotor speed and in-plane airspeed.
+    pub rotor_drag_coefficient: f64,
+    /// N/((rad/s)(m/s)), thrust change per rotor speed and axial airspeed (induced inflow).
+    pub inflow_coefficient: f64,
+    /// N/(m/s)^2, thrust gain per in-plane airspeed squared (translational lift).
+    pub translational_lift_coefficient: f64,
+    /// N m/((rad/s)(m/s)), blade-flapping hub moment per rotor speed and in-plane airspeed.
+    pub flapping_coefficient: f64,
+    /// m, height of the rotor plane above the centre of mass.
+    pub hub_height: f64,
+    /// m^2, body drag area `Cd A` along body x, y, z.
+    pub body_drag_area: [f64; 3],
+    /// m, outer diameter of the boom tube.
+    pub boom_diameter: f64,
+    /// -, drag coefficient of the boom in cross-flow.
+    pub boom_drag_coefficient: f64,
+    /// Blades per rotor (blade-passage frequency at the probe).
+    pub blades: f64,
+    /// -, rms pressure pulsation at the probe's ports over the disk loading `T / A`, at one rotor
+    /// radius from the tip path.
+    pub blade_passage_pressure: f64,
+}
+
+/// Gyro filtering, timing jitter and the spread of the vehicle between runs.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensing {
+    /// Hz, PX4 `IMU_GYRO_CUTOFF`: second-order low-pass on the gyro the rate loop reads.
+    pub gyro_cutoff: f64,
+    /// Hz, PX4 `IMU_GYRO_NF0_FRQ` (0: off).
+    pub gyro_notch_frequency: f64,
+    /// Hz, PX4 `IMU_GYRO_NF0_BW`.
+    pub gyro_notch_bandwidth: f64,
+    /// s, one-sigma jitter of the estimate's latency.
+    pub estimate_jitter: f64,
+    /// s, one-sigma jitter of the offboard link (MPC command to the rate loop).
+    pub link_jitter: f64,
+    /// Relative one-sigma spread between runs of mass, drag areas, rotor coefficients (thrust,
+    /// drag), hover thrust (through the thrust coefficient) and motor time constants.
+    pub spread_mass: f64,
+    pub spread_drag: f64,
+    pub spread_thrust: f64,
+    pub spread_motor_time: f64,
 }
 
 /// PX4's body-rate PID (mc_rate_control) and the quad-X mixer.
@@ -506,6 +574,57 @@ impl Model {
             ("estimate_outdoor.drift_time", s.estimate_outdoor.drift_time),
         ] {
             positive(&format!("simulator.{name}"), v)?;
+        }
+        let a = &s.aero;
+        for (name, v) in [
+            ("thrust_coefficient", a.thrust_coefficient),
+            ("rotor_speed_max", a.rotor_speed_max),
+            ("time_constant_up", a.time_constant_up),
+            ("time_constant_down", a.time_constant_down),
+            ("boom_diameter", a.boom_diameter),
+            ("blades", a.blades),
+        ] {
+            positive(&format!("simulator.aero.{name}"), v)?;
+        }
+        for (name, v) in [
+            ("rotor_speed_min", a.rotor_speed_min),
+            ("thrust_model_factor", a.thrust_model_factor),
+            ("rotor_drag_coefficient", a.rotor_drag_coefficient),
+            ("inflow_coefficient", a.inflow_coefficient),
+            ("translational_lift_coefficient", a.translational_lift_coefficient),
+            ("flapping_coefficient", a.flapping_coefficient),
+            ("hub_height", a.hub_height),
+            ("body_drag_area[0]", a.body_drag_area[0]),
+            ("body_drag_area[1]", a.body_drag_area[1]),
+            ("body_drag_area[2]", a.body_drag_area[2]),
+            ("boom_drag_coefficient", a.boom_drag_coefficient),
+            ("blade_passage_pressure", a.blade_passage_pressure),
+        ] {
+            non_negative(&format!("simulator.aero.{name}"), v)?;
+        }
+        if a.rotor_speed_min >= a.rotor_speed_max {
+            return Err(err(
+                "simulator.aero.rotor_speed_min",
+                fmt_f64(a.rotor_speed_min),
+                "must be below rotor_speed_max",
+            ));
+        }
+        if a.thrust_model_factor > 1.0 {
+            return Err(err("simulator.aero.thrust_model_factor", fmt_f64(a.thrust_model_factor), "must be in [0, 1]"));
+        }
+        let g = &s.sensing;
+        positive("simulator.sensing.gyro_cutoff", g.gyro_cutoff)?;
+        for (name, v) in [
+            ("gyro_notch_frequency", g.gyro_notch_frequency),
+            ("gyro_notch_bandwidth", g.gyro_notch_bandwidth),
+            ("estimate_jitter", g.estimate_jitter),
+            ("link_jitter", g.link_jitter),
+            ("spread_mass", g.spread_mass),
+            ("spread_drag", g.spread_drag),
+            ("spread_thrust", g.spread_thrust),
+            ("spread_motor_time", g.spread_motor_time),
+        ] {
+            non_negative(&format!("simulator.sensing.{name}"), v)?;
         }
         for (name, v) in [
             ("motor_torque_coefficient", s.motor_torque_coefficient),

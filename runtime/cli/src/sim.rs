@@ -2,6 +2,7 @@
 use std::path::PathBuf;
 use windmpc_sim::closed_loop::ControllerKind;
 use windmpc_sim::experiments::{self, Common};
+use windmpc_sim::plant::Physics;
 use windmpc_sim::wind_field::{Coherence, FanSetting};
 
 /// The experiments (paper Section V).
@@ -76,12 +77,47 @@ pub struct SimArgs {
     /// Leave the boom's centre-of-mass shift unbalanced (default: counterweighted, as the paper's simulation).
     #[arg(long)]
     pub com_shift: bool,
+    /// The plant's physics: `full` (every effect beyond eq. (2): rotor aerodynamics, motors,
+    /// body and boom drag, the rotor's flow at the probe, the physical fan jet, gyro filtering,
+    /// jitter, the vehicle's spread) or `paper` (none: eq. (2) and first-order thrust, the plant
+    /// being the MPC's own model).
+    #[arg(long, value_enum, default_value_t = PhysicsLevel::Full)]
+    pub physics: PhysicsLevel,
+    /// Effects to switch off, comma-separated (rotor-drag, inflow, lift, flapping, hub-offset,
+    /// body-drag, boom-drag, motors, probe-flow, fan-jet, gyro-filter, jitter, spread).
+    #[arg(long, value_delimiter = ',')]
+    pub without: Option<Vec<String>>,
+    /// Effects to switch on over `--physics paper` (same names): `--only rotor-drag` shows one alone.
+    #[arg(long, value_delimiter = ',', conflicts_with = "without")]
+    pub only: Option<Vec<String>>,
     /// Model file [default: the one the solver was generated from].
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `--physics`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PhysicsLevel {
+    Paper,
+    Full,
+}
+
+/// The plant's effects of `--physics`, `--without` and `--only`.
+pub fn physics(args: &SimArgs) -> anyhow::Result<Physics> {
+    let mut p = match (args.physics, &args.only) {
+        (_, Some(_)) | (PhysicsLevel::Paper, None) => Physics::paper(),
+        (PhysicsLevel::Full, None) => Physics::full(),
+    };
+    for name in args.only.iter().flatten() {
+        p = p.set(name, true)?;
+    }
+    for name in args.without.iter().flatten() {
+        p = p.set(name, false)?;
+    }
+    Ok(p)
 }
 
 /// A fan setting on the command line.
@@ -127,6 +163,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         coherence: args.coherence.clone(),
         com_shift: args.com_shift,
         quiet: args.quiet,
+        physics: physics(args)?,
     };
     let list = |flag: &str, v: &Option<String>| -> anyhow::Result<Option<Vec<f64>>> {
         v.as_deref().map(experiments::parse_range).transpose().map_err(|e| anyhow::anyhow!("--{flag} {e}"))

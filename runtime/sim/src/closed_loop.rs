@@ -140,6 +140,8 @@ pub struct RunConfig {
     pub body_rate_limit: Option<f64>,
     /// Keep a trace row per control period.
     pub trace: bool,
+    /// The plant's effects beyond eq. (2) (all on by default).
+    pub physics: crate::plant::Physics,
 }
 
 impl RunConfig {
@@ -154,6 +156,7 @@ impl RunConfig {
             pitot_profile: None,
             body_rate_limit: None,
             trace: false,
+            physics: crate::plant::Physics::full(),
         }
     }
 }
@@ -336,7 +339,7 @@ fn loss(s: &crate::plant::RigidBodyState, t: f64) -> Option<Loss> {
 
 /// Runs one closed loop. Errors only for a configuration the pipeline refuses.
 pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Result<RunResult> {
-    let mut rig = SimRig::new(model, &cfg.boom, cfg.site, cfg.seed, None);
+    let mut rig = SimRig::with_physics(model, &cfg.boom, cfg.site, cfg.seed, None, cfg.physics);
     let dt = rig.dt();
     let latency_steps = (model.simulator.command_latency / dt).round() as u64;
     let settle_steps = (cfg.settle / dt).round() as u64;
@@ -347,6 +350,14 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
     let mut px4 = rig.position_control(model);
 
     let mut pending: VecDeque<(u64, RateSetpoint)> = VecDeque::new();
+    // The offboard link's jitter (Physics::jitter): each command's latency `command_latency +
+    // sigma N` (N clipped to +-3, never before the previous command: the link keeps order).
+    let link_jitter = if cfg.physics.jitter { model.simulator.sensing.link_jitter } else { 0.0 };
+    let mut link_rng = {
+        use rand::SeedableRng;
+        rand::rngs::StdRng::seed_from_u64(cfg.seed.wrapping_mul(13) ^ 0x11_4c)
+    };
+    let mut last_due = 0u64;
     let mut last_est: Option<StateEstimate> = None;
     let mut preview = [0.0; N + 1];
     let mut last_sample = None;
@@ -375,7 +386,16 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
             }
             let out = mpc.step(&est.mpc_state(), &preview);
             let thrust = rig.vehicle().thrust_command(out.u[0]);
-            pending.push_back((k + latency_steps, RateSetpoint { body_rates: [out.u[1], out.u[2], out.u[3]], thrust }));
+            let mut due = k + latency_steps;
+            if link_jitter > 0.0 {
+                use rand_distr::Distribution;
+                let n: f64 = rand_distr::StandardNormal.sample(&mut link_rng);
+                let extra = (link_jitter * n.clamp(-3.0, 3.0) / dt).round() as i64;
+                due = (due as i64 + extra).max(k as i64) as u64;
+            }
+            due = due.max(last_due);
+            last_due = due;
+            pending.push_back((due, RateSetpoint { body_rates: [out.u[1], out.u[2], out.u[3]], thrust }));
         }
         if cfg.controller == ControllerKind::Px4 && rig.position_due() {
             let est = rig.estimate();

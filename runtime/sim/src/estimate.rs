@@ -8,6 +8,11 @@
 //! The estimator records the true state every physics step ([`StateEstimator::record`]) and
 //! draws its noise from its own seeded generator, so every controller of a run sees the same
 //! error sequence when queried at the same times (common random numbers).
+//!
+//! With a latency jitter `sigma_j` (the model file's `sensing.estimate_jitter`, on with
+//! [`crate::plant::Physics::jitter`]) each estimate is `latency + sigma_j N` old (N standard
+//! normal clipped to +-3, never negative), drawn from a generator of its own so that the noise
+//! sequence is the same with and without it.
 use super::plant::{RigidBodyState, euler_from_quaternion, quaternion_from_euler};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -48,12 +53,19 @@ pub struct StateEstimator {
     drift: [f64; 3],
     drift_rng: StdRng,
     rng: StdRng,
+    jitter: f64,
+    jitter_rng: StdRng,
 }
 
 impl StateEstimator {
     /// An estimator for a plant stepped every `dt` seconds, errors seeded by `seed`.
     pub fn new(noise: &EstimateNoise, dt: f64, seed: u64) -> StateEstimator {
-        let delay_steps = (noise.latency / dt).round() as usize;
+        StateEstimator::with_jitter(noise, dt, seed, 0.0)
+    }
+
+    /// As [`StateEstimator::new`] with a latency jitter of `jitter` s (one sigma).
+    pub fn with_jitter(noise: &EstimateNoise, dt: f64, seed: u64, jitter: f64) -> StateEstimator {
+        let delay_steps = ((noise.latency + 3.0 * jitter) / dt).round() as usize;
         StateEstimator {
             noise: noise.clone(),
             dt,
@@ -62,6 +74,8 @@ impl StateEstimator {
             drift: [0.0; 3],
             drift_rng: StdRng::seed_from_u64(seed ^ 0x5eed_d81f),
             rng: StdRng::seed_from_u64(seed),
+            jitter,
+            jitter_rng: StdRng::seed_from_u64(seed ^ 0x0717_7e12),
         }
     }
 
@@ -84,7 +98,14 @@ impl StateEstimator {
     /// The estimate now (the oldest recorded state within the latency, with errors); `None`
     /// before the first record.
     pub fn estimate(&mut self) -> Option<StateEstimate> {
-        let (t, s) = *self.history.front()?;
+        let (t, s) = if self.jitter > 0.0 {
+            let n: f64 = StandardNormal.sample(&mut self.jitter_rng);
+            let age = (self.noise.latency + self.jitter * n.clamp(-3.0, 3.0)).max(0.0);
+            let back = ((age / self.dt).round() as usize).min(self.history.len().checked_sub(1)?);
+            *self.history.get(self.history.len() - 1 - back)?
+        } else {
+            *self.history.front()?
+        };
         let mut n3 = |sigma: f64| -> [f64; 3] {
             std::array::from_fn(|_| {
                 let n: f64 = StandardNormal.sample(&mut self.rng);

@@ -12,7 +12,12 @@
 //! v.set_rate_setpoint(RateSetpoint { body_rates: [0.0; 3], thrust: v.hover_command() });
 //! loop { v.step(&wind_field); let s = v.state(); ... }      // one physics step per call
 //! ```
-use super::plant::{Plant, RigidBodyState};
+//!
+//! With [`Physics::gyro_filter`] the rate controller reads the gyro through PX4's filters: a
+//! second-order Butterworth low-pass at `IMU_GYRO_CUTOFF` (PX4's `LowPassFilter2p`, run at the
+//! physics rate as PX4 runs it at the gyro's rate) and, when `IMU_GYRO_NF0_FRQ` > 0, a notch
+//! (`NotchFilter`, bandwidth `IMU_GYRO_NF0_BW`); without it the gyro is exact.
+use super::plant::{Physics, Plant, RigidBodyState, VehicleSpread};
 use super::rate_control::{RateController, RateSetpoint};
 use super::vehicle::BoomConfig;
 use super::wind_field::WindField;
@@ -28,14 +33,92 @@ pub struct SimVehicle {
     dt: f64,
     rate_every: u64,
     step: u64,
+    gyro: Option<GyroFilter>,
+}
+
+/// A biquad (direct form II) per axis.
+#[derive(Debug, Clone)]
+struct Biquad {
+    b: [f64; 3],
+    a: [f64; 2],
+    z: [[f64; 2]; 3],
+    primed: bool,
+}
+
+impl Biquad {
+    /// PX4's `LowPassFilter2p`: second-order Butterworth at `cutoff` Hz sampled at `rate` Hz.
+    fn low_pass(rate: f64, cutoff: f64) -> Biquad {
+        let fr = rate / cutoff;
+        let ohm = (std::f64::consts::PI / fr).tan();
+        let c = 1.0 + 2.0 * (std::f64::consts::PI / 4.0).cos() * ohm + ohm * ohm;
+        let b0 = ohm * ohm / c;
+        Biquad {
+            b: [b0, 2.0 * b0, b0],
+            a: [2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * (std::f64::consts::PI / 4.0).cos() * ohm + ohm * ohm) / c],
+            z: [[0.0; 2]; 3],
+            primed: false,
+        }
+    }
+
+    /// PX4's `NotchFilter` at `freq` Hz with bandwidth `bw` Hz, sampled at `rate` Hz.
+    fn notch(rate: f64, freq: f64, bw: f64) -> Biquad {
+        let alpha = (std::f64::consts::PI * bw / rate).tan();
+        let beta = -(2.0 * std::f64::consts::PI * freq / rate).cos();
+        let a0 = alpha + 1.0;
+        Biquad {
+            b: [1.0 / a0, 2.0 * beta / a0, 1.0 / a0],
+            a: [2.0 * beta / a0, (1.0 - alpha) / a0],
+            z: [[0.0; 2]; 3],
+            primed: false,
+        }
+    }
+
+    fn apply(&mut self, x: &[f64; 3]) -> [f64; 3] {
+        if !self.primed {
+            // Start in steady state at the first sample (PX4 resets to the first value); both
+            // filters have unit gain at DC.
+            for i in 0..3 {
+                let d = x[i] / (1.0 + self.a[0] + self.a[1]);
+                self.z[i] = [d, d];
+            }
+            self.primed = true;
+        }
+        std::array::from_fn(|i| {
+            let [z1, z2] = self.z[i];
+            let d = x[i] - self.a[0] * z1 - self.a[1] * z2;
+            let y = self.b[0] * d + self.b[1] * z1 + self.b[2] * z2;
+            self.z[i] = [d, z1];
+            y
+        })
+    }
+}
+
+/// The gyro's filter chain (low-pass, then notch if any).
+#[derive(Debug, Clone)]
+struct GyroFilter {
+    low_pass: Biquad,
+    notch: Option<Biquad>,
+    out: [f64; 3],
 }
 
 impl SimVehicle {
     /// The model file's vehicle with `boom`, at rest in hover trim at the origin, the setpoint
     /// at hover.
     pub fn new(model: &Model, boom: &BoomConfig) -> SimVehicle {
-        let plant = Plant::new(model, boom);
+        SimVehicle::with_physics(model, boom, Physics::full(), VehicleSpread::default())
+    }
+
+    /// As [`SimVehicle::new`] with the plant's effects `physics` and the vehicle's `spread`.
+    pub fn with_physics(model: &Model, boom: &BoomConfig, physics: Physics, spread: VehicleSpread) -> SimVehicle {
+        let plant = Plant::with_physics(model, boom, physics, spread);
         let s = &model.simulator;
+        let g = &s.sensing;
+        let gyro = physics.gyro_filter.then(|| GyroFilter {
+            low_pass: Biquad::low_pass(s.physics_rate, g.gyro_cutoff),
+            notch: (g.gyro_notch_frequency > 0.0)
+                .then(|| Biquad::notch(s.physics_rate, g.gyro_notch_frequency, g.gyro_notch_bandwidth)),
+            out: [0.0; 3],
+        });
         let rate_every = (s.physics_rate / s.rate_control.loop_rate).round().max(1.0) as u64;
         let hover = plant.hover_command();
         SimVehicle {
@@ -45,6 +128,7 @@ impl SimVehicle {
             dt: 1.0 / s.physics_rate,
             rate_every,
             step: 0,
+            gyro,
             plant,
         }
     }
@@ -81,10 +165,18 @@ impl SimVehicle {
         self.plant.hover_command()
     }
 
-    /// Normalized collective command for a total thrust in newtons (thrust is linear in the
-    /// command, PX4's `THR_MDL_FAC = 0`).
+    /// Normalized collective command for a total thrust in newtons, as PX4 and the companion
+    /// normalize it: linear, scaled by the hover command (`T / (m g) * c_hover`, PX4's
+    /// `a = g c / c_hover`, facts.md 1.5), with the model file's mass `m` (what the MPC assumes)
+    /// and the vehicle's true hover command (what PX4's hover-thrust estimate converges to).
+    /// Under the paper's plant this is `T / (4 T_max)` exactly; under the rotor-speed motors the
+    /// true thrust is not linear in the command, and the difference is model mismatch.
     pub fn thrust_command(&self, thrust_n: f64) -> f64 {
-        thrust_n / (4.0 * self.plant.motor_thrust_max())
+        if self.plant.physics().motors {
+            thrust_n / (self.plant.nominal_mass() * self.plant.gravity()) * self.hover_command()
+        } else {
+            thrust_n / (4.0 * self.plant.motor_thrust_max())
+        }
     }
 
     pub fn setpoint(&self) -> &RateSetpoint {
@@ -103,8 +195,19 @@ impl SimVehicle {
 
     /// One physics step in `field`.
     pub fn step(&mut self, field: &dyn WindField) {
+        let measured = self.plant.state().body_rates;
+        let rates = match &mut self.gyro {
+            Some(g) => {
+                let y = g.low_pass.apply(&measured);
+                g.out = match &mut g.notch {
+                    Some(n) => n.apply(&y),
+                    None => y,
+                };
+                g.out
+            }
+            None => measured,
+        };
         if self.step.is_multiple_of(self.rate_every) {
-            let rates = self.plant.state().body_rates;
             let torque = self.rate.update(&self.setpoint.body_rates, &rates, self.dt * self.rate_every as f64);
             self.commands = self.rate.mix(self.setpoint.thrust, &torque);
         }

@@ -14,6 +14,26 @@
 //! The vehicle's own motion enters the reading as on the real boom; the downwash (an
 //! assumption in its profile and its 30 % fluctuation) tilts the flow into the probe and
 //! corrupts booms shorter than about 0.4 m, where the paper found the readings unusable.
+//!
+//! # The rotor's flow field ([`crate::plant::Physics::probe_flow`], issue 16)
+//!
+//! With the probe flow on, the assumed downwash profile above is replaced by each rotor's flow
+//! at the tip, from momentum theory and the vortex-cylinder picture of an actuator disk
+//! (Branlard, *Wind Turbine Aerodynamics and Vorticity-Based Methods*, 2017, ch. 17; Leishman,
+//! *Principles of Helicopter Aerodynamics*, 2006, ch. 2):
+//!
+//! ```text
+//! v_i   = v_h^2 / sqrt(V^2 + v_i^2),  v_h = sqrt(T / (2 rho A))     Glauert's induced velocity at in-plane airspeed V
+//! d     = r_tip - r_hub (body),  wake centre shifted downstream by d_z V_xy / v_i (the wake's skew, tan chi = V / v_i)
+//! wake  (below the disk, within R of the skewed centre):  u = v_i (1 + d_z / sqrt(d_z^2 + R^2)) e_z (1 + 0.3 n)   the cylinder's axial velocity
+//! else  (outside the wake):  u = -A v_i / (4 pi |d|^2) d / |d|       the far field of the vortex cylinder: a sink drawing air toward the disk
+//! ports: p = sqrt 2 c_bp (T / A) min(1, (R / s)^3) sin(B Omega t + phase_i),  s the distance to the tip path   blade passage
+//! ```
+//!
+//! The sink's flow runs along the boom into the probe, so a short boom reads high by physics
+//! (about 0.1 m/s at 1 m, 0.4 m/s at 0.5 m, over 1 m/s at 0.3 m in hover, summed over the four
+//! rotors), and the blade-passage pulsation (at about 250 Hz, aliased by the 100 Hz sampling)
+//! grows as the tip nears the tip path.
 use super::plant::{RigidBodyState, add, mat_vec, sub};
 use super::vehicle::MassProperties;
 use super::wind_field::WindField;
@@ -51,13 +71,39 @@ pub struct SimPitot {
     decay: f64,
     rho: f64,
     rng: StdRng,
+    /// The rotor's flow field (module doc) instead of the assumed downwash profile.
+    flow: Option<RotorFlow>,
+}
+
+/// What the rotor flow at the probe needs.
+#[derive(Debug, Clone)]
+struct RotorFlow {
+    /// Hub positions about the centre of mass (body FRD), the rotor plane at the hub height.
+    hubs: [[f64; 3]; 4],
+    radius: f64,
+    k_f: f64,
+    blades: f64,
+    blade_passage: f64,
 }
 
 impl SimPitot {
     /// The probe of `props` (boom length, lever arm) on the model file's vehicle, noise seeded
     /// by `seed`.
     pub fn new(model: &Model, props: &MassProperties, seed: u64) -> SimPitot {
+        SimPitot::with_flow(model, props, seed, false)
+    }
+
+    /// As [`SimPitot::new`]; with `rotor_flow` the rotor's flow field of the module doc.
+    pub fn with_flow(model: &Model, props: &MassProperties, seed: u64, rotor_flow: bool) -> SimPitot {
         let s = &model.simulator;
+        let a = &s.aero;
+        let flow = rotor_flow.then(|| RotorFlow {
+            hubs: props.motor_positions.map(|r| [r[0], r[1], r[2] - a.hub_height]),
+            radius: s.rotor_radius,
+            k_f: a.thrust_coefficient,
+            blades: a.blades,
+            blade_passage: a.blade_passage_pressure,
+        });
         let mut sensor = DlvrSensorModel::from_model(model, s.pitot_noise_pa);
         sensor.tip_position_body = props.probe_position;
         SimPitot {
@@ -69,7 +115,57 @@ impl SimPitot {
             decay: s.downwash_decay_length,
             rho: model.environment.air_density,
             rng: StdRng::seed_from_u64(seed),
+            flow,
         }
+    }
+
+    /// The rotors' induced flow at the tip (m/s, body FRD) and the blade-passage pressure at the
+    /// ports (Pa) at time `t`, the vehicle in `state` with the air moving at `air_body` (m/s,
+    /// body) relative to it; `n` a standard normal draw for the wake's fluctuation.
+    fn rotor_flow(
+        &self,
+        flow: &RotorFlow,
+        t: f64,
+        state: &RigidBodyState,
+        air_body: [f64; 3],
+        n: f64,
+    ) -> ([f64; 3], f64) {
+        let area = std::f64::consts::PI * flow.radius * flow.radius;
+        let v_xy = (air_body[0] * air_body[0] + air_body[1] * air_body[1]).sqrt();
+        let mut u = [0.0; 3];
+        let mut p = 0.0;
+        for (k, hub) in flow.hubs.iter().enumerate() {
+            let thrust = state.motor_thrust[k].max(0.0);
+            let v_h = (thrust / (2.0 * self.rho * area)).sqrt();
+            if v_h <= 0.0 {
+                continue;
+            }
+            let mut v_i = v_h;
+            for _ in 0..4 {
+                v_i = v_h * v_h / (v_xy * v_xy + v_i * v_i).sqrt();
+            }
+            let d = sub(self.probe, *hub);
+            let (ex, ey) = (d[0] - d[2] * air_body[0] / v_i, d[1] - d[2] * air_body[1] / v_i);
+            if d[2] > 0.0 && (ex * ex + ey * ey).sqrt() < flow.radius {
+                u[2] += v_i
+                    * (1.0 + d[2] / (d[2] * d[2] + flow.radius * flow.radius).sqrt())
+                    * (1.0 + DOWNWASH_FLUCTUATION * n);
+            } else {
+                let r2 = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).max(flow.radius * flow.radius);
+                let r = r2.sqrt();
+                let sink = area * v_i / (4.0 * std::f64::consts::PI * r2);
+                for j in 0..3 {
+                    u[j] -= sink * d[j] / r;
+                }
+            }
+            let radial = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            let s = ((radial - flow.radius).powi(2) + d[2] * d[2]).sqrt().max(1e-3);
+            let omega = (thrust / flow.k_f).sqrt();
+            let amp =
+                std::f64::consts::SQRT_2 * flow.blade_passage * thrust / area * (flow.radius / s).powi(3).min(1.0);
+            p += amp * (flow.blades * omega * t + 1.3 * k as f64).sin();
+        }
+        (u, p)
     }
 
     /// The mean downwash velocity (m/s) at the tip for a mean motor thrust (N).
@@ -87,10 +183,23 @@ impl SimPitot {
         let mean_thrust = state.motor_thrust.iter().sum::<f64>() / 4.0;
         let n_dw: f64 = StandardNormal.sample(&mut self.rng);
         let n_p: f64 = StandardNormal.sample(&mut self.rng);
-        let dw = self.downwash(mean_thrust) * (1.0 + DOWNWASH_FLUCTUATION * n_dw);
-        let air = sub(add(wind, mat_vec(&rot, [0.0, 0.0, dw])), v_tip);
         let axis = [rot[0][0], rot[1][0], rot[2][0]];
         let true_headwind = -(wind[0] * axis[0] + wind[1] * axis[1] + wind[2] * axis[2]);
+        if let Some(flow) = &self.flow {
+            let rel = sub(wind, state.velocity);
+            let air_body: [f64; 3] =
+                std::array::from_fn(|j| rot[0][j] * rel[0] + rot[1][j] * rel[1] + rot[2][j] * rel[2]);
+            let (u, p) = self.rotor_flow(flow, t, state, air_body, n_dw);
+            let air = sub(add(wind, mat_vec(&rot, u)), v_tip);
+            return PitotSample {
+                t,
+                frame: self.sensor.frame_for_flow_with(air, &rot, n_p, p),
+                true_headwind,
+                downwash: u[2],
+            };
+        }
+        let dw = self.downwash(mean_thrust) * (1.0 + DOWNWASH_FLUCTUATION * n_dw);
+        let air = sub(add(wind, mat_vec(&rot, [0.0, 0.0, dw])), v_tip);
         PitotSample { t, frame: self.sensor.frame_for_flow(air, &rot, n_p), true_headwind, downwash: dw }
     }
 }

@@ -11,13 +11,19 @@
 //!   step: SimVehicle::step (rate loop inside), the ground if any, estimator.record(t + dt)
 //! ```
 //!
-//! Seeds: the estimate's noise is drawn from `seed * 3 ^ 0xe571` and the probe's from
-//! `seed * 7 ^ 0x9170`, here and nowhere else.
+//! Seeds: the estimate's noise is drawn from `seed * 3 ^ 0xe571`, the probe's from
+//! `seed * 7 ^ 0x9170` and the vehicle's spread ([`Physics::spread`]) from `seed * 11 ^ 0x5b4e`,
+//! here and nowhere else.
+//!
+//! The spread: mass, drag areas, rotor coefficients and motor time constants each multiplied by
+//! `1 + sigma N` (N standard normal, clipped to +-2), the sigmas the model file's
+//! `[simulator.sensing]` `spread_*`. It is drawn per seed, so every controller of a run flies the
+//! same vehicle, and the MPC keeps the nominal one.
 use crate::closed_loop::Site;
 use crate::estimate::{StateEstimate, StateEstimator};
 use crate::inner_loop::SimVehicle;
 use crate::pitot::{PitotSample, SimPitot};
-use crate::plant::RigidBodyState;
+use crate::plant::{Physics, RigidBodyState, VehicleSpread};
 use crate::position_control::Px4PositionControl;
 use crate::vehicle::BoomConfig;
 use crate::wind_field::WindField;
@@ -40,7 +46,41 @@ impl SimRig {
     /// The model's vehicle with `boom`, at `start` (`None`: hovering at the hover point), its
     /// estimate with `site`'s noise; every noise stream drawn from `seed`.
     pub fn new(model: &Model, boom: &BoomConfig, site: Site, seed: u64, start: Option<RigidBodyState>) -> SimRig {
-        let mut vehicle = SimVehicle::new(model, boom);
+        SimRig::with_physics(model, boom, site, seed, start, Physics::full())
+    }
+
+    /// The spread of the vehicle of `seed` (no spread when `physics.spread` is off).
+    pub fn spread(model: &Model, seed: u64, physics: &Physics) -> VehicleSpread {
+        if !physics.spread {
+            return VehicleSpread::default();
+        }
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed.wrapping_mul(11) ^ 0x5b4e);
+        let g = &model.simulator.sensing;
+        let mut draw = |sigma: f64| {
+            let n: f64 = StandardNormal.sample(&mut rng);
+            1.0 + sigma * n.clamp(-2.0, 2.0)
+        };
+        VehicleSpread {
+            mass: draw(g.spread_mass),
+            drag: draw(g.spread_drag),
+            thrust: draw(g.spread_thrust),
+            motor_time: draw(g.spread_motor_time),
+        }
+    }
+
+    /// As [`SimRig::new`] with the plant's effects `physics`.
+    pub fn with_physics(
+        model: &Model,
+        boom: &BoomConfig,
+        site: Site,
+        seed: u64,
+        start: Option<RigidBodyState>,
+        physics: Physics,
+    ) -> SimRig {
+        let spread = SimRig::spread(model, seed, &physics);
+        let mut vehicle = SimVehicle::with_physics(model, boom, physics, spread);
         if let Some(state) = start {
             vehicle.plant_mut().set_state(state);
         }
@@ -48,10 +88,12 @@ impl SimRig {
         let props = vehicle.plant().mass_properties().clone();
         let physics_rate = model.simulator.physics_rate;
         let every = |rate: f64| ((physics_rate / rate).round() as u64).max(1);
-        let mut estimator = StateEstimator::new(&site.estimate_noise(model), dt, seed.wrapping_mul(3) ^ 0xe571);
+        let jitter = if physics.jitter { model.simulator.sensing.estimate_jitter } else { 0.0 };
+        let mut estimator =
+            StateEstimator::with_jitter(&site.estimate_noise(model), dt, seed.wrapping_mul(3) ^ 0xe571, jitter);
         estimator.record(0.0, vehicle.state());
         SimRig {
-            pitot: SimPitot::new(model, &props, seed.wrapping_mul(7) ^ 0x9170),
+            pitot: SimPitot::with_flow(model, &props, seed.wrapping_mul(7) ^ 0x9170, physics.probe_flow),
             estimator,
             k: 0,
             pitot_every: every(model.pitot.sample_rate),

@@ -102,8 +102,23 @@ impl DlvrSensorModel {
     /// The frame for the air moving at `relative_air_ned` relative to the tip (see
     /// [`DlvrSensorModel::flow_angle`]).
     pub fn frame_for_flow(&self, relative_air_ned: [f64; 3], body_to_ned: &[[f64; 3]; 3], normal: f64) -> [u8; 4] {
+        self.frame_for_flow_with(relative_air_ned, body_to_ned, normal, 0.0)
+    }
+
+    /// As [`DlvrSensorModel::frame_for_flow`] with `extra_pa` added to the differential pressure
+    /// (the rotors' blade-passage pulsation at the ports).
+    pub fn frame_for_flow_with(
+        &self,
+        relative_air_ned: [f64; 3],
+        body_to_ned: &[[f64; 3]; 3],
+        normal: f64,
+        extra_pa: f64,
+    ) -> [u8; 4] {
         let (alpha, speed) = Self::flow_angle(relative_air_ned, body_to_ned);
-        let dp = 0.5 * self.air_density * self.true_cp(alpha) * speed * speed + self.offset_pa + self.noise_pa * normal;
+        let dp = 0.5 * self.air_density * self.true_cp(alpha) * speed * speed
+            + self.offset_pa
+            + self.noise_pa * normal
+            + extra_pa;
         self.encode(dp)
     }
 

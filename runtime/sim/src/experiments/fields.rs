@@ -18,8 +18,10 @@ pub fn fan_name(setting: FanSetting) -> &'static str {
 pub enum FieldSpec {
     /// IEC 61400-1 class A normal turbulence at `mean` m/s, covering `duration` s.
     Iec { mean: f64, coherence: Coherence, seed: u64, duration: f64 },
-    /// The indoor fan gust, covering `duration` s.
+    /// The indoor fan gust (the physical jet), covering `duration` s.
     FanSetting { fan: FanSetting, seed: u64, duration: f64 },
+    /// The gust before issue 16 ([`FanGustConfig::step`]: `Physics::fan_jet` off).
+    FanStep { fan: FanSetting, seed: u64, duration: f64 },
 }
 
 /// A built field and, for the fan, its gust onset at the vehicle (s).
@@ -38,6 +40,11 @@ pub fn build(spec: &FieldSpec) -> anyhow::Result<BuiltField> {
         }
         FieldSpec::FanSetting { fan, seed, duration } => {
             let gust = FanGust::new(&FanGustConfig { setting: fan, seed, duration, ..FanGustConfig::default() })?;
+            let onset = gust.onset_at(0.0);
+            Ok(BuiltField { field: Box::new(gust), onset: Some(onset) })
+        }
+        FieldSpec::FanStep { fan, seed, duration } => {
+            let gust = FanGust::new(&FanGustConfig { setting: fan, seed, duration, ..FanGustConfig::step() })?;
             let onset = gust.onset_at(0.0);
             Ok(BuiltField { field: Box::new(gust), onset: Some(onset) })
         }

@@ -41,10 +41,11 @@ pub fn fan_runs(
     let mut specs = Vec::new();
     for &fan in fans {
         for r in 0..runs {
-            specs.push(FieldSpec::FanSetting {
-                fan,
-                seed: common.run_seed(r),
-                duration: 8.0 + duration + BEFORE_ONSET,
+            let (seed, duration) = (common.run_seed(r), 8.0 + duration + BEFORE_ONSET);
+            specs.push(if common.physics.fan_jet {
+                FieldSpec::FanSetting { fan, seed, duration }
+            } else {
+                FieldSpec::FanStep { fan, seed, duration }
             });
         }
     }
@@ -59,6 +60,7 @@ pub fn fan_runs(
                     let field = fi * runs + r;
                     let onset = fields[field].onset.unwrap_or(3.0);
                     let mut cfg = RunConfig::new(c, common.boom(boom), duration, common.run_seed(r), Site::Indoor);
+                    cfg.physics = common.physics;
                     cfg.settle = (onset - BEFORE_ONSET).max(0.0);
                     cfg.trace = true;
                     jobs.push(Job { field, cfg });

@@ -55,6 +55,8 @@ pub struct Common {
     pub com_shift: bool,
     /// Hide the progress bar.
     pub quiet: bool,
+    /// The plant's effects beyond eq. (2) (`--physics`, `--without`, `--only`).
+    pub physics: crate::plant::Physics,
 }
 
 impl Common {
@@ -141,6 +143,7 @@ pub fn run_iec_hover(
     for r in 0..h.runs {
         for &c in controllers {
             let mut cfg = RunConfig::new(c, common.boom(h.boom), h.duration, common.run_seed(r), h.site);
+            cfg.physics = common.physics;
             cfg.settle = h.settle;
             cfg.trace = true;
             jobs.push(Job { field: r, cfg });

@@ -80,6 +80,7 @@ pub fn grid(
                             let mut cfg =
                                 RunConfig::new(c, common.boom(boom), duration, common.run_seed(r), Site::Simulation);
                             cfg.settle = settle;
+                            cfg.physics = common.physics;
                             cfg.body_rate_limit = limit.map(f64::to_radians);
                             jobs.push(Job { field: (ci * winds.len() + wi) * runs + r, cfg });
                         }

@@ -493,8 +493,8 @@ fn offboard_rates(sp: &SET_ATTITUDE_TARGET_DATA) -> Option<RateSetpoint> {
         return None;
     }
     let thrust = if sp.thrust.is_finite() { f64::from(sp.thrust).clamp(0.0, 1.0) } else { 0.0 };
-    let body_rates =
-        [sp.body_roll_rate, sp.body_pitch_rate, sp.body_yaw_rate].map(|v| if v.is_finite() { f64::from(v) } else { 0.0 });
+    let body_rates = [sp.body_roll_rate, sp.body_pitch_rate, sp.body_yaw_rate]
+        .map(|v| if v.is_finite() { f64::from(v) } else { 0.0 });
     Some(RateSetpoint { body_rates, thrust })
 }
 
@@ -521,7 +521,9 @@ fn open_link(
             MavMessage::COMMAND_LONG(c) if ours(c.target_system, c.target_component) && ib.commands.len() < 256 => {
                 ib.commands.push((i, from, c));
             }
-            MavMessage::PARAM_REQUEST_READ(p) if ours(p.target_system, p.target_component) && ib.param_requests.len() < 256 => {
+            MavMessage::PARAM_REQUEST_READ(p)
+                if ours(p.target_system, p.target_component) && ib.param_requests.len() < 256 =>
+            {
                 let id = p.param_id.to_str().unwrap_or("").to_string();
                 ib.param_requests.push((i, from, id));
             }

@@ -43,6 +43,18 @@
 //! | turbulence integral scale | 0.5 m, all components | about half the fan diameter |
 //! | turbulence record period | `duration` = 30 s | longer than a gust run; the record repeats after it |
 
+//!
+//! # The physical jet (issue 16; the default, [`FanGustConfig::default`])
+//!
+//! [`FanGustConfig::step`] is the gust above: a front at the flow's own speed, no decay, frozen
+//! 5 % turbulence, no end. The default is a physical fan jet instead:
+//!
+//! | effect | model | numbers |
+//! | --- | --- | --- |
+//! | centreline decay | round free jet beyond its core, `U(s) = U_0 s_c / s` at distance `s` from the fan (the self-similar far field, Hussein, Capp and George, J. Fluid Mech. 258, 1994) | `s_c` = 1.06 m: a 13 000 CFM fan (6.1 m^3/s) of 0.9 m (36 inch, the usual size of that rating: assumption) blows 9.4 m/s at its face, and the paper's ~4 m/s at 2.5 m then puts the end of the core at 4 x 2.5 / 9.4 = 1.06 m |
+//! | starting-jet front | the head of a starting jet advances at about half the centreline speed behind it (Witze, AIAA J. 18, 1980; Sangras, Kwon and Faeth, 2002) | `k_front` = 0.5: the front takes twice the `D / U` the preview assumes |
+//! | evolving turbulence | [`Coherence::Kristensen`] between planes 0.25 m apart (eddies decay as they travel) | intensity 10 % (assumption: an axial fan's swirl and blade wakes, about twice a nozzle jet's centreline 5 %) |
+//! | a gust that ends | the sheet is closed `gust_duration` after it opened; the tail travels at the local flow speed | 6 s (assumption: the gust runs through the paper's Fig. 8 window and ends before its 12 s) |
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -102,6 +114,30 @@ pub struct FanGustConfig {
     pub duration: f64,
     /// Sample interval of the turbulence record (s).
     pub dt: f64,
+    /// Distance from the fan where the jet's core ends and its centreline speed starts to fall
+    /// as `1 / s` (m, > 0; infinite: no decay).
+    pub core_length: f64,
+    /// Time from the sheet opening to its closing (s, > 0; infinite: the gust never ends).
+    pub gust_duration: f64,
+    /// Wind evolution of the jet's turbulence between planes `turbulence_dx` apart.
+    pub coherence: Coherence,
+    /// Spacing of the turbulence planes (m).
+    pub turbulence_dx: f64,
+}
+
+impl FanGustConfig {
+    /// The gust before issue 16: a front at the flow's speed, no decay, frozen turbulence, no end.
+    pub fn step() -> FanGustConfig {
+        FanGustConfig {
+            front_speed_ratio: 1.0,
+            turbulence_intensity: 0.05,
+            core_length: f64::INFINITY,
+            gust_duration: f64::INFINITY,
+            coherence: Coherence::Taylor,
+            turbulence_dx: 2.5,
+            ..FanGustConfig::default()
+        }
+    }
 }
 
 impl Default for FanGustConfig {
@@ -113,14 +149,18 @@ impl Default for FanGustConfig {
             open_time: 3.0,
             open_jitter: 0.5,
             rise_time: 0.5,
-            front_speed_ratio: 1.0,
+            front_speed_ratio: 0.5,
             speed_spread: 0.05,
             jet_radius: 0.6,
             axis_spread: 0.1,
-            turbulence_intensity: 0.05,
+            turbulence_intensity: 0.10,
             turbulence_length: 0.5,
             duration: 30.0,
             dt: 0.01,
+            core_length: 1.06,
+            gust_duration: 6.0,
+            coherence: Coherence::Kristensen,
+            turbulence_dx: 0.25,
         }
     }
 }
@@ -151,6 +191,12 @@ impl FanGust {
         check_positive("turbulence_length", config.turbulence_length)?;
         check_positive("duration", config.duration)?;
         check_range("dt", config.dt, 1e-4, 0.1)?;
+        for (field, value) in [("core_length", config.core_length), ("gust_duration", config.gust_duration)] {
+            if value.is_nan() || value <= 0.0 {
+                return Err(WindFieldError { field, value, expected: "> 0 (infinite allowed)".to_string() });
+            }
+        }
+        check_range("turbulence_dx", config.turbulence_dx, 0.05, 10.0)?;
 
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(config.seed);
         let jitter = config.open_jitter * (2.0 * rng.random::<f64>() - 1.0);
@@ -164,11 +210,11 @@ impl FanGust {
         let grid = LineGrid {
             x_min: 0.0,
             x_max: config.fan_distance,
-            dx: config.fan_distance,
+            dx: config.turbulence_dx.min(config.fan_distance),
             dt: config.dt,
             min_period: config.duration + config.fan_distance / plateau,
         };
-        let turbulence = LineTurbulence::synthesize(&spectra, Coherence::Taylor, &grid, turbulence_seed);
+        let turbulence = LineTurbulence::synthesize(&spectra, config.coherence, &grid, turbulence_seed);
         Ok(FanGust {
             config: *config,
             open_time: config.open_time + jitter,
@@ -208,19 +254,58 @@ impl FanGust {
     /// starts there (the ramp ends [`FanGustConfig::rise_time`] later). Align runs on
     /// `onset_at(0.0)` (the vehicle) or `onset_at(L)` (the probe).
     pub fn onset_at(&self, x: f64) -> f64 {
-        self.open_time + (self.config.fan_distance - x.min(self.config.fan_distance)) / self.front_speed
+        self.open_time + self.travel_time(x, self.config.front_speed_ratio)
+    }
+
+    /// The centreline speed over the plateau (its value at the hover point) at upstream
+    /// distance `x` (m): 1 within the core, falling as `1 / s` beyond it (module doc).
+    pub fn decay(&self, x: f64) -> f64 {
+        let c = &self.config;
+        if c.core_length.is_infinite() {
+            return 1.0;
+        }
+        let s = (c.fan_distance - x.min(c.fan_distance)).max(0.0);
+        c.fan_distance.max(c.core_length) / s.max(c.core_length)
+    }
+
+    /// Time for something moving at `ratio` times the local centreline speed to travel from the
+    /// fan to `x` (s).
+    fn travel_time(&self, x: f64, ratio: f64) -> f64 {
+        let c = &self.config;
+        let s = (c.fan_distance - x.min(c.fan_distance)).max(0.0);
+        if c.core_length.is_infinite() {
+            return s / (ratio * self.plateau);
+        }
+        // Speed U_0 in the core, U_0 s_c / s beyond it.
+        let u0 = self.plateau * c.fan_distance.max(c.core_length) / c.core_length;
+        let core = s.min(c.core_length) / (ratio * u0);
+        let beyond = (s * s - c.core_length * c.core_length).max(0.0) / (2.0 * ratio * u0 * c.core_length);
+        core + beyond
+    }
+
+    /// The time the gust's tail (the sheet closed again) reaches `x` (s; infinite if it never ends).
+    pub fn end_at(&self, x: f64) -> f64 {
+        self.open_time + self.config.gust_duration + self.travel_time(x, 1.0)
     }
 
     /// The gust's envelope `r g` in `[0, 1]` at `p` and `t`: ramp times jet profile.
     pub fn envelope(&self, p: [f64; 3], t: f64) -> f64 {
-        let s = (t - self.onset_at(p[0])) / self.config.rise_time;
-        let ramp = if s <= 0.0 {
-            0.0
-        } else if s >= 1.0 {
-            1.0
-        } else {
-            0.5 * (1.0 - (std::f64::consts::PI * s).cos())
+        let ramp = |s: f64| {
+            if s <= 0.0 {
+                0.0
+            } else if s >= 1.0 {
+                1.0
+            } else {
+                0.5 * (1.0 - (std::f64::consts::PI * s).cos())
+            }
         };
+        let mut ramp = ramp((t - self.onset_at(p[0])) / self.config.rise_time);
+        if self.config.gust_duration.is_finite() {
+            let s = (t - self.end_at(p[0])) / self.config.rise_time;
+            if s > 0.0 {
+                ramp *= 1.0 - if s >= 1.0 { 1.0 } else { 0.5 * (1.0 - (std::f64::consts::PI * s).cos()) };
+            }
+        }
         let dy = p[1] - self.axis[0];
         let dz = p[2] - self.axis[1];
         ramp * (-(dy * dy + dz * dz) / (self.config.jet_radius * self.config.jet_radius)).exp()
@@ -235,6 +320,7 @@ impl WindField for FanGust {
         }
         let x = p[0].min(self.config.fan_distance);
         let [u, v, w] = self.turbulence.fluctuation(x, t);
-        [-e * (self.plateau + u), e * v, -e * w]
+        let k = self.decay(x);
+        [-e * k * (self.plateau + u), e * k * v, -e * k * w]
     }
 }
