@@ -20,6 +20,8 @@ pub enum Scenario {
     Rates,
     /// Mean 4 m/s with gusts to ~7.5 m/s, GPS-like estimate: x and y RMSE (paper Fig. 10).
     Outdoor,
+    /// Each of the plant's effects beyond eq. (2) alone, on hover and gust x RMSE (issue 16).
+    Ablation,
 }
 
 /// Arguments of `windmpc sim`.
@@ -67,8 +69,8 @@ pub struct SimArgs {
     /// MPC roll/pitch rate limits, deg/s (rates) [default: 30,60,90,120,180].
     #[arg(long)]
     pub rate_limits: Option<String>,
-    /// Longitudinal coherence of the IEC field, comma-separated: taylor (frozen), simley-pao
-    /// (the default), kristensen [default: sweep taylor,simley-pao; others simley-pao].
+    /// Longitudinal coherence of the IEC field, comma-separated: taylor (frozen), simley-pao,
+    /// kristensen (eddy lifetime, the default) [default: sweep taylor,kristensen; others kristensen].
     #[arg(long, value_delimiter = ',')]
     pub coherence: Option<Vec<Coherence>>,
     /// Fan settings for gust and booms, comma-separated [default: high,low].
@@ -182,6 +184,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         Scenario::Sweep => experiments::sweep::run(&common, winds, booms)?,
         Scenario::Rates => experiments::rates::run(&common, booms, rate_limits)?,
         Scenario::Outdoor => experiments::outdoor::run(&common)?,
+        Scenario::Ablation => experiments::ablation::run(&common)?,
     };
     print!("{table}");
     println!(

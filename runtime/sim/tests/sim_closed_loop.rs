@@ -6,7 +6,7 @@ use windmpc_model::Model;
 use windmpc_sim::closed_loop::{ControllerKind, RunConfig, RunResult, Site, run};
 use windmpc_sim::experiments::fields::{BuiltField, FieldSpec, build};
 use windmpc_sim::vehicle::BoomConfig;
-use windmpc_sim::wind_field::FanSetting;
+use windmpc_sim::wind_field::{FanGust, FanGustConfig, FanSetting};
 
 const BOOM: f64 = 1.0;
 
@@ -38,14 +38,25 @@ fn the_gust_reaches_the_probe_first_and_the_aware_mpc_leans_into_it_earlier() {
     let aware = gust_run(&m, &field, ControllerKind::Aware, 3);
     let unaware = gust_run(&m, &field, ControllerKind::Unaware, 3);
     assert!(aware.lost.is_none() && unaware.lost.is_none());
-    let half = 0.5 * FanSetting::High.nominal_speed();
-    let at_probe = first_above(&aware, half, |r| r.wind_probe);
+    // The same gust as `fan(3)` (the physical jet, issue 16): its front, its decay.
+    let gust =
+        FanGust::new(&FanGustConfig { setting: FanSetting::High, seed: 3, duration: 20.0, ..Default::default() })
+            .unwrap();
+    let half = 0.5 * gust.plateau_speed();
+    let at_probe = first_above(&aware, half * gust.decay(BOOM), |r| r.wind_probe);
     let at_vehicle = first_above(&aware, half, |r| r.wind_vehicle);
     let lead = at_vehicle - at_probe;
-    // Taylor: the front travels the boom in L / U = 0.25 s (the trace is sampled at 30 Hz,
-    // the probe at 100 Hz: allow two control periods either way).
-    println!("front at the probe {at_probe:.3} s, at the vehicle {at_vehicle:.3} s, lead {lead:.3} s");
-    assert!((lead - BOOM / FanSetting::High.nominal_speed()).abs() < 0.07, "lead {lead}");
+    // The starting jet's front travels at half the local centreline speed, which falls beyond
+    // the core: it crosses the boom in onset_at(0) - onset_at(L) = 0.40 s, not the L / U =
+    // 0.25 s the preview assumes (the trace is sampled at 30 Hz, the probe at 100 Hz: allow two
+    // control periods either way; each location's half-plateau is reached at the same point
+    // of its ramp).
+    let expected = gust.onset_at(0.0) - gust.onset_at(BOOM);
+    println!(
+        "front at the probe {at_probe:.3} s, at the vehicle {at_vehicle:.3} s, lead {lead:.3} s (front: {expected:.3} s)"
+    );
+    assert!((lead - expected).abs() < 0.07, "lead {lead} vs {expected}");
+    assert!(expected > 1.2 * BOOM / FanSetting::High.nominal_speed(), "the front is slower than the flow: {expected}");
     // Leaning into a headwind is pitching nose-down. Measured: the aware MPC starts 0.07-0.1 s
     // before the unaware one (the 0.25 s preview minus the EMA's 0.19 s group delay at 100 Hz,
     // plus what the rolling max wins back on a rising edge); require one control period.

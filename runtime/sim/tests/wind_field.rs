@@ -280,7 +280,7 @@ fn fan_gust_front_reaches_the_probe_before_the_vehicle() {
     // front speed (within 2.5 ms: two 1 ms scans), and `onset_at` says when (within one step).
     for setting in [FanSetting::Low, FanSetting::High] {
         for seed in 0..5 {
-            let gust = FanGust::new(&FanGustConfig { setting, seed, ..FanGustConfig::default() }).unwrap();
+            let gust = FanGust::new(&FanGustConfig { setting, seed, ..FanGustConfig::step() }).unwrap();
             let first_motion = |x: f64| {
                 (0..20_000).map(|i| i as f64 * 1e-3).find(|&t| gust.velocity([x, 0.0, 0.0], t) != [0.0; 3]).unwrap()
             };
@@ -381,5 +381,88 @@ fn one_seed_shares_its_large_eddies_across_coherence_models() {
         let rho = dot(&a, &b) / (dot(&a, &a) * dot(&b, &b)).sqrt();
         println!("seed {seed}: taylor vs simley-pao at the vehicle, rho {rho:.3}");
         assert!(rho > 0.65, "seed {seed}: {rho}");
+    }
+}
+
+/// Issue 18 row 12: the IEC field's length scales and spectra against IEC 61400-1 Ed. 3's closed
+/// forms, written out here from the standard (not from `iec.rs`): `Lambda_1 = 0.7 z` below 60 m
+/// and 42 m above, `L_u, L_v, L_w = 8.1, 2.7, 0.66 Lambda_1`, `sigma_1 = I_ref (0.75 V + 5.6)`,
+/// `sigma_2, sigma_3 = 0.8, 0.5 sigma_1`, and the Kaimal spectrum at a few frequencies.
+#[test]
+fn iec_length_scales_and_spectra_match_the_standards_closed_form() {
+    use windmpc_sim::wind_field::IecClass;
+    use windmpc_sim::wind_field::iec::iec_kaimal;
+    // (height m, Lambda_1 m): the hover heights and one above the 60 m knee.
+    for (z, lambda) in [(1.0, 0.7), (2.0, 1.4), (10.0, 7.0), (59.0, 41.3), (90.0, 42.0)] {
+        let k = iec_kaimal(4.0, IecClass::A, z);
+        for (i, factor) in [8.1, 2.7, 0.66].into_iter().enumerate() {
+            let expected: f64 = factor * lambda;
+            assert!((k.length[i] - expected).abs() < 1e-12 * expected, "z {z}: L[{i}] {} vs {expected}", k.length[i]);
+        }
+    }
+    // Class A (I_ref = 0.16) at 4 m/s: sigma_1 = 0.16 x 8.6 = 1.376 m/s.
+    let k = iec_kaimal(4.0, IecClass::A, 2.0);
+    for (i, s) in [1.376, 1.1008, 0.688].into_iter().enumerate() {
+        assert!((k.sigma[i] - s).abs() < 1e-12, "sigma[{i}] {} vs {s}", k.sigma[i]);
+    }
+    // The Kaimal spectrum S(f) = 4 sigma^2 (L / V) / (1 + 6 f L / V)^(5/3), and its integral is sigma^2.
+    for f in [0.01, 0.1, 0.5, 1.0, 5.0] {
+        for (i, (s, l)) in [(1.376, 11.34), (1.1008, 3.78), (0.688, 0.924)].into_iter().enumerate() {
+            let tl: f64 = l / 4.0;
+            let expected = 4.0 * s * s * tl / (1.0 + 6.0 * f * tl).powf(5.0 / 3.0);
+            let got = k.psd(i, f);
+            assert!((got - expected).abs() < 1e-9 * expected, "S[{i}]({f}) {got} vs {expected}");
+        }
+    }
+    // Integral over f in (0, inf): substitute x = 6 f L / V, int_0^inf (1 + x)^(-5/3) dx = 3/2,
+    // so int S = 4 sigma^2 / 6 * 3/2 = sigma^2. Checked numerically on a log grid.
+    let (mut integral, mut f) = (0.0, 1e-5);
+    while f < 1e4 {
+        let df = f * 0.001;
+        integral += k.psd(0, f + 0.5 * df) * df;
+        f += df;
+    }
+    let tail = 4.0 * 1.376f64.powi(2) / 6.0 * 1.5 * (1.0 + 6.0 * 1e4 * 11.34 / 4.0f64).powf(-2.0 / 3.0);
+    assert!(((integral + tail) / (1.376 * 1.376) - 1.0).abs() < 2e-3, "int S_u = {integral} + {tail}");
+}
+
+/// The physical fan jet (issue 16, the default): the starting-jet front at half the local
+/// centreline speed, the centreline falling as `1 / s` beyond the core, and the gust's end.
+#[test]
+fn the_physical_fan_jet_front_decay_and_end() {
+    for seed in 0..3 {
+        let gust = FanGust::new(&FanGustConfig { seed, ..FanGustConfig::default() }).unwrap();
+        let c = *gust.config();
+        let first_motion = |x: f64| {
+            (0..20_000).map(|i| i as f64 * 1e-3).find(|&t| gust.velocity([x, 0.0, 0.0], t) != [0.0; 3]).unwrap()
+        };
+        // Speed U_0 = U_p s_h / s_c in the core, U_0 s_c / s beyond: at half of it the front
+        // needs s / (k U_0) in the core and (s^2 - s_c^2) / (2 k U_0 s_c) beyond.
+        let u0 = gust.plateau_speed() * c.fan_distance / c.core_length;
+        let k = c.front_speed_ratio;
+        let arrival = |x: f64| {
+            let s: f64 = c.fan_distance - x;
+            c.core_length / (k * u0) + (s * s - c.core_length * c.core_length) / (2.0 * k * u0 * c.core_length)
+        };
+        for boom in [0.5, 1.0] {
+            let lead = first_motion(0.0) - first_motion(boom);
+            let expected = arrival(0.0) - arrival(boom);
+            assert!((lead - expected).abs() < 2.5e-3, "seed {seed} L {boom}: lead {lead} vs {expected}");
+            assert!(lead > 1.5 * boom / gust.plateau_speed(), "the front is slower than the preview's D / U");
+        }
+        // Decay: the mean headwind on the axis at the probe of a 1 m boom is s_h / s = 2.5 / 1.5
+        // times the plateau (averaged over 2 s of the 10 % turbulence, within 15 %).
+        let t0 = gust.onset_at(0.0) + c.rise_time + 0.5;
+        let axis = gust.axis_offset();
+        let mean = |x: f64| {
+            (0..200).map(|i| -gust.velocity([x, axis[0], axis[1]], t0 + 0.01 * i as f64)[0]).sum::<f64>() / 200.0
+        };
+        let ratio = mean(1.0) / mean(0.0);
+        assert!((ratio - 2.5 / 1.5).abs() < 0.15 * 2.5 / 1.5, "seed {seed}: probe / vehicle {ratio}");
+        assert!((gust.decay(1.0) - 2.5 / 1.5).abs() < 1e-12 && gust.decay(2.0) == c.fan_distance / c.core_length);
+        // The gust ends: still air at the vehicle once the tail and the ramp have passed.
+        let after = gust.end_at(0.0) + c.rise_time + 1e-3;
+        assert_eq!(gust.velocity([0.0, axis[0], axis[1]], after), [0.0; 3]);
+        assert!(gust.end_at(0.0) - gust.onset_at(0.0) < c.gust_duration, "the tail outruns the front");
     }
 }

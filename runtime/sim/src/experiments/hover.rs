@@ -16,7 +16,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     let runs = common.runs_or(2);
     let duration = common.duration_or(60.0);
     let controllers = common.controllers_or(&ControllerKind::ALL);
-    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::Kristensen])[0];
     let settle = 5.0;
     let setup = IecHover { mean: MEAN_WIND, coherence, boom: BOOM, runs, duration, settle, site: Site::Simulation };
     let results = run_iec_hover(common, &setup, &controllers, "hover")?;

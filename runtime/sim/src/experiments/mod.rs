@@ -19,6 +19,7 @@
 //! list: `controller`, `wind`, `boom`, `rate_limit_deg_s` where it applies, `std_x`, `rmse_x`,
 //! `runs`, `lost`, ...). A figure over zero surviving runs is `null`. Nothing in it depends on
 //! the wall clock or the thread count: the same seed gives a byte-identical file.
+pub mod ablation;
 pub mod booms;
 pub mod fields;
 pub mod gust;

@@ -16,7 +16,7 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
     let runs = common.runs_or(3);
     let duration = common.duration_or(70.0);
     let controllers = common.controllers_or(&[ControllerKind::Aware]);
-    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::Kristensen])[0];
     let booms = booms.unwrap_or_else(|| (0..=8).map(|i| i as f64 * 0.25).collect());
     let limits = limits.unwrap_or_else(|| vec![30.0, 60.0, 90.0, 120.0, 180.0]);
     let lim: Vec<Option<f64>> = limits.iter().map(|&l| Some(l)).collect();

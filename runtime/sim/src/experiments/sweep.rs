@@ -116,7 +116,7 @@ pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) ->
     let runs = common.runs_or(10);
     let duration = common.duration_or(70.0);
     let controllers = common.controllers_or(&[ControllerKind::Aware]);
-    let coherences = common.coherence_or(&[Coherence::Taylor, Coherence::SimleyPao]);
+    let coherences = common.coherence_or(&[Coherence::Taylor, Coherence::Kristensen]);
     let winds = winds.unwrap_or_else(|| vec![2.0, 4.0, 7.0, 10.0]);
     let booms = booms.unwrap_or_else(|| (0..=10).map(|i| i as f64 * 0.25).collect());
     let cells = grid(common, &coherences, &winds, &[None], &booms, &controllers, runs, duration, "sweep")?;

@@ -9,11 +9,11 @@
 //!
 //! The models, by the name `--coherence` takes:
 //! - `taylor`: `gamma^2 = 1`. Taylor (1938), frozen turbulence: no evolution.
-//! - `simley-pao` (the default): `gamma^2 = exp(-a sqrt((f d / U)^2 + (b d)^2))` with
+//! - `simley-pao`: `gamma^2 = exp(-a sqrt((f d / U)^2 + (b d)^2))` with
 //!   `a = 8.4 sigma_total / U + 0.05` and `b = 0.25 L_u^-1.24` (1/m). Simley and Pao (2015),
 //!   "A longitudinal spatial coherence model for wind evolution based on large-eddy
 //!   simulation", ACC, doi 10.1109/ACC.2015.7171906, eqs. 4 and 7; evoTurb's `Exp-Simley`.
-//! - `kristensen`: `gamma^2 = exp(-2 alpha G(xi)) (1 - exp(-1 / (2 alpha^m xi^2)))^2` with
+//! - `kristensen` (the default): `gamma^2 = exp(-2 alpha G(xi)) (1 - exp(-1 / (2 alpha^m xi^2)))^2` with
 //!   `xi = f L_u / U`, `alpha = (sigma_total / U)(d / L_u)`, `m = 2` if `alpha <= 1` else 1,
 //!   `G(xi) = 33^(-2/3) (33 xi)^2 (33 xi + 3/11)^(1/2) / (33 xi + 1)^(11/6)`. Kristensen
 //!   (1979), "On longitudinal spectral coherence", Boundary-Layer Meteorology 16, 145-153,
@@ -30,6 +30,15 @@
 //! under `kristensen` (`tests/wind_field.rs`). This is why the choice is named and the sweep
 //! reports it. Both are written for the longitudinal component `u`; the field applies the same
 //! coherence to `v` and `w`.
+//!
+//! The default is `kristensen` (issue 16), on the evidence of each model's limit at boom scale:
+//! an eddy of scale `L` lives about `L / sigma`, so over `d / U` it has aged `alpha = (sigma / U)
+//! (d / L)` of its life, and Kristensen's coherence goes to 1 as `alpha` goes to 0 (0.02-0.2 for
+//! a 0.25-2.5 m boom in these fields, frequency by frequency as `xi` says); this is Taylor's
+//! hypothesis holding for `d << L`, as it does in measurements at such separations. Simley and
+//! Pao's `b d` term decorrelates even the slowest eddies at 1 m (`gamma^2 = exp(-a b d)` at
+//! `f = 0`), a fit to 10-100 m separations that does not have that limit, and it alone moved the
+//! Fig. 6 optimum to 0 m. `simley-pao` and `taylor` stay available by name.
 
 use std::fmt;
 use std::str::FromStr;
@@ -39,10 +48,10 @@ use std::str::FromStr;
 pub enum Coherence {
     /// Frozen turbulence: the flow at a downstream point is the upstream flow, delayed.
     Taylor,
-    /// The exponential fit of Simley and Pao (2015) to large-eddy simulations (the default).
-    #[default]
+    /// The exponential fit of Simley and Pao (2015) to large-eddy simulations.
     SimleyPao,
-    /// Kristensen's (1979) model from the decay of eddies along the mean wind.
+    /// Kristensen's (1979) model from the decay of eddies along the mean wind (the default).
+    #[default]
     Kristensen,
 }
 
@@ -134,7 +143,7 @@ mod tests {
             assert_eq!(c.name().parse::<Coherence>(), Ok(c));
         }
         assert!("frozen".parse::<Coherence>().is_err());
-        assert_eq!(Coherence::default(), Coherence::SimleyPao);
+        assert_eq!(Coherence::default(), Coherence::Kristensen);
     }
 
     #[test]

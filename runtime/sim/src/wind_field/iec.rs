@@ -66,7 +66,7 @@ impl IecClass {
 }
 
 /// How to build an [`IecTurbulence`] field. `Default` is the paper's hover case: class A,
-/// 4 m/s, 2 m height, Simley-Pao evolution, 70 s, seed 0.
+/// 4 m/s, 2 m height, Kristensen evolution, 70 s, seed 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IecConfig {
     /// Mean (hub) wind speed `V_hub` (m/s, 0.5 to 50).
@@ -97,7 +97,7 @@ impl Default for IecConfig {
             mean_speed: 4.0,
             class: IecClass::A,
             height: 2.0,
-            coherence: Coherence::SimleyPao,
+            coherence: Coherence::Kristensen,
             duration: 70.0,
             seed: 0,
             x_min: -1.0,
