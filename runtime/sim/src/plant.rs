@@ -260,7 +260,7 @@ impl Physics {
     }
 
     /// Any rotor-aerodynamic or airframe-drag effect (the plant's wrench differs from eq. (2)).
-    fn any_wrench(&self) -> bool {
+    pub fn any_wrench(&self) -> bool {
         self.rotor_drag
             || self.inflow
             || self.lift

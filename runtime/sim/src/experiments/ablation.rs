@@ -94,7 +94,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
         &json!({
             "scenario": "ablation",
             "inputs": {
-                "model": common.model_path.display().to_string(), "seed": common.seed,
+                "model": common.model_path.display().to_string(), "seed": common.seed, "com_shift": common.com_shift,
                 "hover_runs": hover_runs, "gust_runs": gust_runs, "hover_duration_s": hover_duration,
                 "gust_duration_s": gust_duration, "coherence": coherence.name(), "boom_m": 1.0,
                 "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),

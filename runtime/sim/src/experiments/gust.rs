@@ -232,7 +232,7 @@ pub fn run(common: &Common, fans: &[FanSetting]) -> anyhow::Result<String> {
         "inputs": {
             "model": common.model_path.display().to_string(), "runs": runs, "seed": common.seed,
             "window_s": duration, "window_start_before_onset_s": BEFORE_ONSET, "boom_m": 1.0,
-            "fans": fans.iter().map(|&f| fan_name(f)).collect::<Vec<_>>(), "com_shift": common.com_shift,
+            "fans": fans.iter().map(|&f| fan_name(f)).collect::<Vec<_>>(), "com_shift": common.com_shift, "physics": common.physics.on(),
             "site": "indoor (motion capture, pitot profile `indoor`: T_MA = 0.1 s)",
             "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
         },
@@ -243,7 +243,17 @@ pub fn run(common: &Common, fans: &[FanSetting]) -> anyhow::Result<String> {
     let m = &common.model;
     let force = 0.5 * m.environment.air_density * m.drag_area() * FanSetting::High.nominal_speed().powi(2);
     let lean_deg = (force / (m.mpc_mass() * m.environment.gravity)).atan().to_degrees();
-    let text = report(&table, &per_fan_stats, runs, duration, (m.drag_area(), force, lean_deg));
+    let s_aero = &m.simulator.aero;
+    let hover_omega = (m.mpc_mass() * m.environment.gravity / (4.0 * s_aero.thrust_coefficient)).sqrt();
+    let rotor_drag_per_ms = if common.physics.rotor_drag { hover_omega * s_aero.rotor_drag_coefficient } else { 0.0 };
+    let text = report(
+        &table,
+        &per_fan_stats,
+        runs,
+        duration,
+        (m.drag_area(), force, lean_deg),
+        (&common.physics, rotor_drag_per_ms),
+    );
     write_report(&common.out, &common.model, &text)?;
     Ok(table)
 }
@@ -255,8 +265,10 @@ fn report(
     runs: usize,
     duration: f64,
     drag: (f64, f64, f64),
+    plant: (&crate::plant::Physics, f64),
 ) -> String {
     let (drag_area, force, lean_deg) = drag;
+    let (physics, rotor_drag_per_ms) = plant;
     let mut s = format!("# gust\n\n```\n{table}```\n\n");
     s += &format!(
         "How measured: {runs} runs per fan setting, each its own fan realization (opening time, plateau speed, jet axis, \
@@ -278,30 +290,50 @@ fn report(
             .and_then(|(_, st)| st.iter().find(|(k, _)| *k == c))
             .and_then(|(_, s)| s.rmse_x)
     };
-    if let (Some(px4), Some(aware)) = (ours(ControllerKind::Px4), ours(ControllerKind::Aware)) {
-        s += &format!(
-            "\n## Where ours differ, and why\n\n\
-             - Every error is smaller than on the hardware: px4 by {:.1}x, aware by {:.1}x. The plant's only aerodynamic \
-             force is eq. (2), the MPC's own drag model: {force:.2} N at 4 m/s for Cd A = {drag_area} m^2, a {lean_deg:.1} deg lean. A real \
-             quadrotor in a 4 m/s stream also feels rotor drag (blade flapping and induced drag, proportional to the \
-             airspeed), which on a 10-inch S500 is of the same order as eq. (2)'s force or larger, and a fan jet that is \
-             unsteady near the fan; neither is in our plant. The displacements of px4 and unaware scale with that \
-             force, so a total force {:.1}x eq. (2)'s would bring them to the paper's; we did not add one to match.\n\
-             - The aware MPC gains far more here than on hardware: with the plant equal to its model, its preview \
-             feeds forward the exact force (only the sensor, the filters and the timing are imperfect). On hardware \
-             the unmodelled force above is a residual that no preview removes and the MPC (no integral action) does \
-             not reject, which is where the paper's 0.048 m comes from, we believe.\n\
-             - The preview buys little time at 1 m and 4 m/s: the EMA's group delay (0.19 s at 100 Hz) eats most of \
-             the 0.25 s (see the assumptions); the gain of aware over unaware is mostly that it knows the wind's \
-             magnitude at all (compare `hold`, which knows only the wind now at the vehicle). `aware+comp` takes \
-             the EMA delay and the boom's motion out of the preview.\n\
-             - The unaware MPC has no integral action and the fan keeps blowing after the front (the modelled gust is \
-             a step): it settles at an offset from the hover point instead of returning, where the paper's Fig. 8 \
-             shows it return.\n",
-            0.144 / px4,
-            0.048 / aware,
-            0.144 / px4
-        );
+    let (px4, unaware, aware, oracle) = (
+        ours(ControllerKind::Px4),
+        ours(ControllerKind::Unaware),
+        ours(ControllerKind::Aware),
+        ours(ControllerKind::Oracle),
+    );
+    if let (Some(px4), Some(aware)) = (px4, aware) {
+        if !physics.any_wrench() {
+            s += &format!(
+                "\n## Where ours differ, and why (`--physics paper`)\n\n\
+                 - Every error is smaller than on the hardware: px4 by {:.1}x, aware by {:.1}x. The plant's only aerodynamic \
+                 force is eq. (2), the MPC's own drag model: {force:.2} N at 4 m/s for Cd A = {drag_area} m^2, a {lean_deg:.1} deg lean, \
+                 so the aware MPC's preview feeds forward the exact force. `--physics full` (the default) adds what a real \
+                 vehicle and fan have.\n",
+                0.144 / px4,
+                0.048 / aware,
+            );
+        } else {
+            let rotor = 4.0 * rotor_drag_per_ms;
+            s += &format!(
+                "\n## Where ours differ, and why\n\n\
+                 - The plant is not the MPC's model (`--physics full`): at hover in a 4 m/s stream the four rotors' H-force \
+                 alone is {:.2} N ({rotor:.3} N per m/s), against eq. (2)'s {force:.2} N for Cd A = {drag_area} m^2 (a {lean_deg:.1} deg lean), \
+                 and the fan's jet (`sim::wind_field::fan`) has a front at half the flow's speed, a centreline that falls \
+                 as 1/s beyond 1.06 m from the fan (the probe of a 1 m boom, 1.5 m from the fan, sees 1.67x the speed \
+                 at the vehicle), 10 % evolving turbulence and an end. Nothing was tuned to the paper's numbers.\n\
+                 - Ours against the paper: px4 {:.3} m (paper 0.144), unaware {} (0.120), aware {:.3} m (0.048). The paper's \
+                 ordering holds, unaware ahead of px4 included. What remains different is in the plant's assumptions \
+                 (listed below), not measured on the S500: above all the fan (its size, core length and front speed \
+                 are inferred from the 13 000 CFM rating and the paper's ~4 m/s) and the rotor coefficients (Gazebo's x500).\n\
+                 - `oracle` (the true future wind at the vehicle) scores {} here, worse than `aware`: it feeds forward \
+                 eq. (2)'s force for the wind at the vehicle, about a third of the true force with rotor drag. \
+                 `aware` reads the wind 1.5 m from the fan, where the jet is faster, so its feed-forward is larger, \
+                 which here happens to offset part of the missing rotor drag: a coincidence of this geometry, not a \
+                 property of preview. The ablation (`windmpc sim ablation`) shows each effect alone.\n\
+                 - The unaware MPC has no integral action: an unmodelled steady force leaves an offset inside its RMSE \
+                 that PX4's velocity integrator removes.\n",
+                rotor * 4.0,
+                px4,
+                fmt_m(unaware),
+                aware,
+                fmt_m(oracle),
+            );
+        }
     }
     s
 }

@@ -67,22 +67,20 @@ pub fn assumptions(model: &windmpc_model::Model) -> String {
         "\n## Assumptions (not from the paper)\n\n\
          Every number below is read from the model file (`[simulator]`, `[pitot]`) or named in code; none is set per \
          scenario, boom or controller.\n\n\
-         - Plant: the S500's inertia without boom {:?} kg m^2, arm {} m, motor lag {} s, {} N per motor at full \
-           command (hover at about 0.58), yaw torque {} m per newton; RK4 at {} Hz. Aerodynamics are eq. (2) alone, \
-           the MPC's own drag model (Cd A = {} m^2 at the centre of mass): no rotor drag, blade flapping, inflow \
-           change or ground effect, no drag on the boom. The counterweight that removes the boom's centre-of-mass \
-           shift is massless (`--com-shift` leaves the shift in).\n\
-         - PX4: the default rate PID (P {:?}, I {:?}, D {:?}) at {} Hz with an exact gyro, a {} Hz low-pass on the \
+         - Plant (`--physics paper`): the S500's inertia without boom {:?} kg m^2, arm {} m, motor lag {} s, {} N per            motor at full command (hover at about 0.58), yaw torque {} m per newton; RK4 at {} Hz; aerodynamics eq. (2)            alone, the MPC's own drag model (Cd A = {} m^2 at the centre of mass). The counterweight that removes the            boom's centre-of-mass shift is massless (`--com-shift` leaves the shift in).\n\
+         - Plant (`--physics full`, the default; issue 16, `sim::plant` and `[simulator.aero]`): per rotor its H-force            ({} N per rad/s per m/s, Gazebo's x500), induced inflow ({}) and translational lift ({} N/(m/s)^2, RotorPy's            Hummingbird scaled by R^3 and R^2), flap-back hub moment ({}), the rotor plane {} m above the centre of mass;            body drag Cd A {:?} m^2 along body x, y, z; cross-flow drag on a {} m boom tube (Cd {}); rotor-speed motors            (k_f {} N/(rad/s)^2, {}-{} rad/s, spin-up {} s, spin-down {} s, PX4's gz_x500 command map, THR_MDL_FAC {});            the rotors' flow at the probe (a vortex-cylinder sink drawing air along the boom, the skewed wake,            blade-passage pulsation); the physical fan jet (`sim::wind_field::fan`); PX4's gyro low-pass at {} Hz;            estimate and link jitter ({} s, {} s); a spread of mass, drag, rotor coefficients and motor time constants            ({}, {}, {}, {} one sigma) drawn per seed. The MPC keeps eq. (2) throughout.\n\
+         - PX4: the default rate PID (P {:?}, I {:?}, D {:?}) at {} Hz (exact gyro at `paper`), a {} Hz low-pass on the \
            D term, a quad-X mixer with roll/pitch kept before collective thrust; the position-mode baseline's \
            hover thrust is the true one (its estimator converged); the MPC's command reaches the rate loop {} s late.\n\
          - Pitot: read at {} Hz (so the EMA with alpha = {} delays the signal by {:.2} s: at 4 m/s that is {:.0} % \
            of a 1 m boom's 0.25 s preview), {} Pa rms of noise, 14-bit DLVR counts; the true probe's Cp beyond \
-           40 deg falls linearly to 0 at 90 deg (`wind::sensor_model::TRUE_CP`); rotor downwash at the tip by \
-           momentum theory, fading over {} m beyond the rotor disks' front edge, +-30 % fluctuation.\n\
+           40 deg falls linearly to 0 at 90 deg (`wind::sensor_model::TRUE_CP`); at `paper` the rotor downwash at the tip \
+           by momentum theory, fading over {} m beyond the rotor disks' front edge, +-30 % fluctuation.\n\
          - Estimates: indoor (motion capture) {} m / {} m/s / {} rad rms, {} s late; outdoor (GPS + EKF2) {} m white \
            plus a {} m wander of {} s, {} m/s, {} rad, {} s late.\n\
          - Wind: IEC 61400-1 class A at 2 m height as the hub height (`sim::wind_field::iec`), uniform across y and \
-           z; the fan gust's ramp, jet and spread are `FanGustConfig`'s documented defaults.\n\
+           z, Kristensen's eddy-lifetime evolution by default; the fan gust's ramp, jet and spread are \
+           `FanGustConfig`'s documented defaults (`FanGustConfig::step` at `paper`).\n\
          - A run is lost when the vehicle leaves a box of +-3 m about the reference on any axis or tilts beyond \
            60 deg; lost runs are counted and excluded from the means.\n",
         s.inertia_drone,
@@ -92,6 +90,27 @@ pub fn assumptions(model: &windmpc_model::Model) -> String {
         s.motor_torque_coefficient,
         s.physics_rate,
         model.drag_area(),
+        s.aero.rotor_drag_coefficient,
+        s.aero.inflow_coefficient,
+        s.aero.translational_lift_coefficient,
+        s.aero.flapping_coefficient,
+        s.aero.hub_height,
+        s.aero.body_drag_area,
+        s.aero.boom_diameter,
+        s.aero.boom_drag_coefficient,
+        s.aero.thrust_coefficient,
+        s.aero.rotor_speed_min,
+        s.aero.rotor_speed_max,
+        s.aero.time_constant_up,
+        s.aero.time_constant_down,
+        s.aero.thrust_model_factor,
+        s.sensing.gyro_cutoff,
+        s.sensing.estimate_jitter,
+        s.sensing.link_jitter,
+        s.sensing.spread_mass,
+        s.sensing.spread_drag,
+        s.sensing.spread_thrust,
+        s.sensing.spread_motor_time,
         s.rate_control.p,
         s.rate_control.i,
         s.rate_control.d,

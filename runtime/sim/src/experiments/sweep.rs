@@ -1,7 +1,7 @@
 //! `sweep`: booms 0 to 2.5 m x mean winds 2, 4, 7, 10 m/s x 10 seeds x 70 s in IEC class A
 //! turbulence, hovering as the paper's simulation (Fig. 6): the mean over seeds of the standard
 //! deviation of the x error per cell, lost runs counted, the optimum boom per wind, under each
-//! coherence model asked for (`taylor` and the default `simley-pao` unless `--coherence` says).
+//! coherence model asked for (`taylor` and the default `kristensen` unless `--coherence` says).
 use super::fields::FieldSpec;
 use super::output::{ensure_dir, write_columns, write_report, write_summary};
 use super::plot::{Line, Panel, draw};
@@ -195,7 +195,7 @@ pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) ->
         "inputs": {
             "model": common.model_path.display().to_string(), "runs": runs, "seed": common.seed,
             "duration_s": duration, "settle_s": 5.0, "winds_m_s": winds, "booms_m": booms,
-            "coherence": coherences.iter().map(|c| c.name()).collect::<Vec<_>>(), "com_shift": common.com_shift,
+            "coherence": coherences.iter().map(|c| c.name()).collect::<Vec<_>>(), "com_shift": common.com_shift, "physics": common.physics.on(),
             "turbulence": "IEC 61400-1 class A (NTM, Kaimal), hover height 2 m",
             "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
         },
@@ -259,10 +259,18 @@ fn optimum_of(optima: &[serde_json::Value], coherence: &str, wind: f64) -> Optio
 /// Simley-Pao coherence that explains it (`gamma^2(f, d) = exp(-a sqrt((f d / U)^2 + (b d)^2))`,
 /// `a = 8.4 sigma_total / U + 0.05`, class A, `sigma_total = 1.37 sigma_1`), at 0.5 Hz over 1 m.
 fn how_the_optimum_moves(optima: &[serde_json::Value]) -> String {
-    let mut s = String::from(
-        "\n## How the optimum moves with the coherence model\n\n\
-         | wind | optimum, taylor | optimum, simley-pao | Simley-Pao gamma^2 at 0.5 Hz over 1 m |\n| --- | --- | --- | --- |\n",
-    );
+    let mut names: Vec<String> = optima.iter().filter_map(|o| o["coherence"].as_str().map(str::to_string)).collect();
+    names.sort();
+    names.dedup();
+    let mut s = String::from("\n## How the optimum moves with the coherence model\n\n| wind |");
+    for n in &names {
+        s += &format!(" optimum, {n} |");
+    }
+    s += " Simley-Pao gamma^2 at 0.5 Hz over 1 m |\n| --- |";
+    for _ in &names {
+        s += " --- |";
+    }
+    s += " --- |\n";
     let mut winds: Vec<f64> = optima.iter().filter_map(|o| o["wind"].as_f64()).collect();
     winds.sort_by(f64::total_cmp);
     winds.dedup();
@@ -271,11 +279,11 @@ fn how_the_optimum_moves(optima: &[serde_json::Value]) -> String {
         let sigma1 = 0.16 * (0.75 * u + 5.6);
         let a = 8.4 * sigma1 * (1.0f64 + 0.64 + 0.25).sqrt() / u + 0.05;
         let gamma2 = (-a * (0.5 * 1.0 / u)).exp();
-        s += &format!(
-            "| {u} m/s | {} | {} | {gamma2:.2} |\n",
-            fmt(optimum_of(optima, "taylor", u)),
-            fmt(optimum_of(optima, "simley-pao", u))
-        );
+        s += &format!("| {u} m/s |");
+        for n in &names {
+            s += &format!(" {} |", fmt(optimum_of(optima, n, u)));
+        }
+        s += &format!(" {gamma2:.2} |\n");
     }
     s += "\nUnder Taylor's frozen turbulence the wind at the probe arrives at the vehicle unchanged and the \
           optimum comes only from the trade between preview time and boom inertia. Under the Simley-Pao evolution \
@@ -285,7 +293,9 @@ fn how_the_optimum_moves(optima: &[serde_json::Value]) -> String {
           optimum moves to shorter booms, and further the lower the wind. The Simley-Pao fit comes from \
           separations of tens of metres in large-eddy simulations of turbine-scale flow; at 0.25-2.5 m it is an \
           extrapolation, and whether a boom helps at all depends on which model is right. The paper's optimum of \
-          1.25 m at 4 and 7 m/s (evoTurb fields) is what frozen turbulence gives here.\n";
+          1.25 m at 4 and 7 m/s (evoTurb fields) is what frozen turbulence gives here. Kristensen's eddy-lifetime \
+          model (the default since issue 16) tends to frozen turbulence as the boom shrinks against the eddies \
+          (`alpha = sigma d / (U L)` of 0.02-0.2 here), which is why it is the default at boom scale.\n";
     s
 }
 
