@@ -106,11 +106,15 @@ pub fn run(common: &Common, fans: &[FanSetting], booms: Option<Vec<f64>>) -> any
             "# booms\n\n```\n{table}```\n\nHow measured: as `gust` (each run its own fan realization, the same for every \
              boom), the x RMSE per run over the window, mean and sd over {runs} runs. The paper's column is its Table II \
              (hardware, 10 runs).\n\n\
-             Where ours differ: the trend with boom length is the paper's (longer is better at the high setting, flat at \
-             the low one), the magnitudes are not: every RMSE is about ten times below the hardware's, for the reasons \
-             the `gust` report gives (the plant's only wind force is the MPC's own drag model, so the preview's \
-             feed-forward has the right size and no unmodelled residual is left; the fan jet is modelled, not measured). \
-             The paper's 1.5 m boom was not flown for safety; our rate loop holds to about 1.5 m (see `sweep`).\n"
+             Where ours differ: at `--physics paper` (the plant is the MPC's own model) the trend with boom length is \
+             the paper's and every RMSE is about ten times below the hardware's, for the reasons the `gust` report \
+             gives. With the full plant (the default) the magnitudes are the hardware's order and the trend holds to \
+             1 m at the high setting and to 1.25 m at the low one; at the high setting and 1.25 m the probe is 1.25 m \
+             from the fan, where the modelled jet (its centreline falling as 1/s beyond 1.06 m) blows about twice the \
+             speed at the vehicle, and the preview's feed-forward overshoots. The fan's size and core length are \
+             inferred from its 13 000 CFM rating and the paper's ~4 m/s, not measured: this is the scenario's largest \
+             uncertainty. The paper's 1.5 m boom was not flown for safety; our rate loop holds to about 1.5 m (see \
+             `sweep`).\n"
         ),
     )?;
     Ok(table)

@@ -67,8 +67,19 @@ pub fn assumptions(model: &windmpc_model::Model) -> String {
         "\n## Assumptions (not from the paper)\n\n\
          Every number below is read from the model file (`[simulator]`, `[pitot]`) or named in code; none is set per \
          scenario, boom or controller.\n\n\
-         - Plant (`--physics paper`): the S500's inertia without boom {:?} kg m^2, arm {} m, motor lag {} s, {} N per            motor at full command (hover at about 0.58), yaw torque {} m per newton; RK4 at {} Hz; aerodynamics eq. (2)            alone, the MPC's own drag model (Cd A = {} m^2 at the centre of mass). The counterweight that removes the            boom's centre-of-mass shift is massless (`--com-shift` leaves the shift in).\n\
-         - Plant (`--physics full`, the default; issue 16, `sim::plant` and `[simulator.aero]`): per rotor its H-force            ({} N per rad/s per m/s, Gazebo's x500), induced inflow ({}) and translational lift ({} N/(m/s)^2, RotorPy's            Hummingbird scaled by R^3 and R^2), flap-back hub moment ({}), the rotor plane {} m above the centre of mass;            body drag Cd A {:?} m^2 along body x, y, z; cross-flow drag on a {} m boom tube (Cd {}); rotor-speed motors            (k_f {} N/(rad/s)^2, {}-{} rad/s, spin-up {} s, spin-down {} s, PX4's gz_x500 command map, THR_MDL_FAC {});            the rotors' flow at the probe (a vortex-cylinder sink drawing air along the boom, the skewed wake,            blade-passage pulsation); the physical fan jet (`sim::wind_field::fan`); PX4's gyro low-pass at {} Hz;            estimate and link jitter ({} s, {} s); a spread of mass, drag, rotor coefficients and motor time constants            ({}, {}, {}, {} one sigma) drawn per seed. The MPC keeps eq. (2) throughout.\n\
+         - Plant (`--physics paper`): the S500's inertia without boom {:?} kg m^2, arm {} m, motor lag {} s, {} N per \
+           motor at full command (hover at about 0.58), yaw torque {} m per newton; RK4 at {} Hz; aerodynamics eq. (2) \
+           alone, the MPC's own drag model (Cd A = {} m^2 at the centre of mass). The counterweight that removes the \
+           boom's centre-of-mass shift is massless (`--com-shift` leaves the shift in).\n\
+         - Plant (`--physics full`, the default; issue 16, `sim::plant` and `[simulator.aero]`): per rotor its H-force \
+           ({} N per rad/s per m/s, Gazebo's x500), induced inflow ({}) and translational lift ({} N/(m/s)^2, RotorPy's \
+           Hummingbird scaled by R^3 and R^2), flap-back hub moment ({}), the rotor plane {} m above the centre of mass; \
+           body drag Cd A {:?} m^2 along body x, y, z; cross-flow drag on a {} m boom tube (Cd {}); rotor-speed motors \
+           (k_f {} N/(rad/s)^2, {}-{} rad/s, spin-up {} s, spin-down {} s, PX4's gz_x500 command map, THR_MDL_FAC {}); \
+           the rotors' flow at the probe (a vortex-cylinder sink drawing air along the boom, the skewed wake, \
+           blade-passage pulsation); the physical fan jet (`sim::wind_field::fan`); PX4's gyro low-pass at {} Hz; \
+           estimate and link jitter ({} s, {} s); a spread of mass, drag, rotor coefficients and motor time constants \
+           ({}, {}, {}, {} one sigma) drawn per seed. The MPC keeps eq. (2) throughout.\n\
          - PX4: the default rate PID (P {:?}, I {:?}, D {:?}) at {} Hz (exact gyro at `paper`), a {} Hz low-pass on the \
            D term, a quad-X mixer with roll/pitch kept before collective thrust; the position-mode baseline's \
            hover thrust is the true one (its estimator converged); the MPC's command reaches the rate loop {} s late.\n\
