@@ -223,3 +223,21 @@ fn integration_error_is_fourth_order_and_below_a_nanometre() {
     let moved = reference.position.iter().map(|v| v * v).sum::<f64>().sqrt();
     assert!(moved > 0.1, "the manoeuvre must move the vehicle ({moved} m)");
 }
+
+/// The second model file (models/hexa.toml) loads with its `[simulator.aero]` table and its full
+/// plant holds its hover trim, a command inside (0, 1).
+#[test]
+fn the_hexa_model_file_hovers_in_trim_under_the_full_plant() {
+    let m = Model::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/hexa.toml")).unwrap();
+    let mut plant = Plant::new(&m, &boom(m.boom.length));
+    let c = plant.hover_command();
+    assert!(c > 0.3 && c < 0.9, "hover command {c}");
+    let tmax = plant.motor_thrust_max();
+    assert!((tmax - m.simulator.motor_thrust_max).abs() < 0.05 * tmax, "k_f omega_max^2 {tmax} vs the file's T_max");
+    let dt = 1.0 / m.simulator.physics_rate;
+    for _ in 0..(2.0 / dt) as usize {
+        plant.step_in_wind(dt, &[c; 4], [0.0; 3]);
+    }
+    let s = plant.state();
+    assert!(s.position.iter().chain(&s.velocity).all(|v| v.abs() < 1e-9), "{s:?}");
+}

@@ -84,11 +84,16 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
         );
     }
     let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.0} %"));
+    let way = |v: Option<f64>| match v {
+        Some(x) if x < 0.0 => format!("{:.0} % higher", -x),
+        Some(x) => format!("{x:.0} % lower"),
+        None => "-".into(),
+    };
     table += &format!(
-        "aware vs px4, on the estimate (the paper's measure): x RMSE {} lower, y {} lower (paper: 54 %, about the same); on the true position: x {} lower\n",
-        f(x_gain),
-        f(y_gain),
-        f(x_gain_true)
+        "aware vs px4, on the estimate (the paper's measure): x RMSE {}, y {} (paper: 54 % lower, about the same); on the true position: x {}\n",
+        way(x_gain),
+        way(y_gain),
+        way(x_gain_true)
     );
     let panels: Vec<Panel> = [0usize, 1]
         .iter()
@@ -120,10 +125,12 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
              | px4: x RMSE above y RMSE | 47 % | {} |\n\n\
              Why the true-position gain is smaller: the GPS-like estimate wanders (a Gauss-Markov error, see the \
              assumptions) and every controller holds the estimate, not the truth, so that wander is in every true error \
-             alike and no preview removes it. Why the gain on the estimate is below the paper's: our plant's only wind \
-             force is the MPC's own drag model, so the px4 baseline is displaced less than on the real vehicle (see the \
-             `gust` report), and the lateral wind (0.8 of the longitudinal sigma, not measured by a single probe) is \
-             the same for both.\n",
+             alike and no preview removes it. Why the gain on the estimate is below the paper's: with `--physics paper` \
+             the plant's only wind force is the MPC's own drag model, so the px4 baseline is displaced less than on the \
+             real vehicle (see the `gust` report); with the full plant (the default) the mean wind's unmodelled rotor \
+             drag (about as large as eq. (2)'s) leaves the MPC, which has no integral action, a steady offset (`mean_x` \
+             in `summary.json`) that PX4's velocity integrator removes, and that offset is in its RMSE. The lateral \
+             wind (0.8 of the longitudinal sigma, not measured by a single probe) is the same for both.\n",
             f(x_gain),
             f(x_gain_true),
             f(y_gain),

@@ -79,7 +79,9 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
         format!(
             "At booms {:?} m every limit gave the same figure to the last digit: the MPC never asked for more than the \
              tightest bound there, so the bound was never active. The tilt needed to reject the turbulence here is \
-             set by eq. (2)'s drag alone (about 1.4 deg per 4 m/s of wind), and reaching it takes less than 30 deg/s. \
+             the MPC's eq. (2) drag (about 1.4 deg per 4 m/s of wind; the plant's rotor drag, which the MPC does not \
+             know, adds about as much again, but the MPC only plans what it models), and reaching it takes less than \
+             30 deg/s. \
              Where the boom's inertia makes the inner loop slow (longer booms), the bound matters the other way: \
              {} runs were lost at {lo:.0} deg/s against {} at {hi:.0} deg/s (a tight bound keeps the MPC from exciting \
              the slow loop). So the paper's trend (slower platforms gain more from preview) does not appear: in our \
