@@ -92,6 +92,11 @@ pub struct SimArgs {
     /// Effects to switch on over `--physics paper` (same names): `--only rotor-drag` shows one alone.
     #[arg(long, value_delimiter = ',', conflicts_with = "without")]
     pub only: Option<Vec<String>>,
+    /// Height (m) the IEC field takes as its hub height: its length scales follow it (IEC
+    /// 61400-1: Lambda_1 = 0.7 z below 60 m). The paper's TurbSim hub height is not given; 2 m is
+    /// its hover height.
+    #[arg(long, default_value_t = 2.0)]
+    pub height: f64,
     /// Model file [default: the one the solver was generated from].
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -166,6 +171,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         com_shift: args.com_shift,
         quiet: args.quiet,
         physics: physics(args)?,
+        height: args.height,
     };
     let list = |flag: &str, v: &Option<String>| -> anyhow::Result<Option<Vec<f64>>> {
         v.as_deref().map(experiments::parse_range).transpose().map_err(|e| anyhow::anyhow!("--{flag} {e}"))

@@ -58,6 +58,9 @@ pub struct Common {
     pub quiet: bool,
     /// The plant's effects beyond eq. (2) (`--physics`, `--without`, `--only`).
     pub physics: crate::plant::Physics,
+    /// m, the height the IEC field takes as its hub height (`--height`; the paper's 2 m hover:
+    /// its TurbSim hub height is not given).
+    pub height: f64,
 }
 
 impl Common {
@@ -137,6 +140,7 @@ pub fn run_iec_hover(
             coherence: h.coherence,
             seed: common.run_seed(r),
             duration: h.settle + h.duration + 2.0,
+            height: common.height,
         })
         .collect();
     let built = build_fields(common, &specs)?;
