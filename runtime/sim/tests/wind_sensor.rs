@@ -151,3 +151,69 @@ fn the_sensor_does_not_follow_the_pipelines_table() {
     assert!((v - expected).abs() < 0.015 * u, "{v} vs {expected}");
     assert!(v < 0.95 * u);
 }
+
+/// The rotor's flow at the probe (issue 16, `Physics::probe_flow`): the disks draw air along the
+/// boom into the probe, so in a steady 3 m/s headwind at hover a 0.5 m boom reads high by more
+/// than a 1.0 m one, and the 1.0 m boom reads within 0.25 m/s of the wind (mean of 2000 noisy
+/// samples: the 1.5 Pa noise averages to 0.03 Pa).
+#[test]
+fn the_rotor_flow_makes_a_short_boom_read_high() {
+    use windmpc_sim::pitot::SimPitot;
+    use windmpc_sim::plant::{Physics, Plant, VehicleSpread};
+    use windmpc_sim::vehicle::BoomConfig;
+    use windmpc_sim::wind_field::Steady;
+    let m = model();
+    let field = Steady::headwind(3.0);
+    let reading = |length: f64, flow: bool| {
+        let plant = Plant::with_physics(
+            &m,
+            &BoomConfig { length, counterweighted: true },
+            Physics::full(),
+            VehicleSpread::default(),
+        );
+        let mut pitot = SimPitot::with_flow(&m, plant.mass_properties(), 5, flow);
+        let dlvr = windmpc_runtime::wind::dlvr::Dlvr::new(m.pitot.full_scale);
+        let n = 2000;
+        let dp: f64 = (0..n)
+            .map(|k| dlvr.decode(&pitot.sample(k as f64 * 0.01, plant.state(), &field).frame).unwrap().dp_pa)
+            .sum::<f64>()
+            / n as f64;
+        windmpc_runtime::wind::airspeed::airspeed_from_dp(dp, m.environment.air_density)
+    };
+    let (short, long) = (reading(0.5, true), reading(1.0, true));
+    let (short_before, long_before) = (reading(0.5, false), reading(1.0, false));
+    println!(
+        "3 m/s headwind at hover: 0.5 m boom reads {short:.3} m/s, 1.0 m {long:.3} m/s with the rotor flow; \
+         {short_before:.3} and {long_before:.3} m/s with the downwash profile of before"
+    );
+    assert!(short > long + 0.2, "0.5 m {short} vs 1.0 m {long}");
+    assert!((long - 3.0).abs() < 0.25, "1.0 m reads {long}");
+    assert!(long > 3.0, "the inflow runs into the probe: {long}");
+}
+
+/// The boom's cross-flow drag (`Physics::boom_drag`) against its closed form: a level vehicle
+/// sliding sideways at V in still air feels `-1/2 rho Cd d L V^2` on the boom along y, and a yaw
+/// moment `-1/2 rho Cd d V^2 L^2 / 2` (the load is uniform; three Gauss points are exact).
+#[test]
+fn the_boom_drag_matches_its_closed_form() {
+    use windmpc_sim::plant::{Physics, Plant, RigidBodyState, VehicleSpread};
+    use windmpc_sim::vehicle::BoomConfig;
+    let m = model();
+    let a = &m.simulator.aero;
+    for (l, v) in [(0.5, 2.0), (1.0, 4.0), (2.0, -3.0)] {
+        let mut plant = Plant::with_physics(
+            &m,
+            &BoomConfig { length: l, counterweighted: true },
+            Physics::only("boom-drag").unwrap(),
+            VehicleSpread::default(),
+        );
+        let mut s = RigidBodyState::at_rest([0.0; 3], 0.0);
+        s.velocity = [0.0, v, 0.0];
+        plant.set_state(s);
+        let (f, mo) = plant.body_wrench([0.0; 3]);
+        let q = 0.5 * m.environment.air_density * a.boom_drag_coefficient * a.boom_diameter;
+        let (fy, mz) = (-q * v * v.abs() * l, -q * v * v.abs() * l * l / 2.0);
+        assert!((f[1] - fy).abs() < 1e-12 && f[0].abs() < 1e-15 && f[2].abs() < 1e-15, "L {l}: {f:?} vs {fy}");
+        assert!((mo[2] - mz).abs() < 1e-12, "L {l}: {mo:?} vs {mz}");
+    }
+}
