@@ -2,6 +2,7 @@
 use std::path::PathBuf;
 use windmpc_sim::closed_loop::ControllerKind;
 use windmpc_sim::experiments::{self, Common};
+use windmpc_sim::plant::Physics;
 use windmpc_sim::wind_field::{Coherence, FanSetting};
 
 /// The experiments (paper Section V).
@@ -19,6 +20,8 @@ pub enum Scenario {
     Rates,
     /// Mean 4 m/s with gusts to ~7.5 m/s, GPS-like estimate: x and y RMSE (paper Fig. 10).
     Outdoor,
+    /// Each of the plant's effects beyond eq. (2) alone, on hover and gust x RMSE (issue 16).
+    Ablation,
 }
 
 /// Arguments of `windmpc sim`.
@@ -66,8 +69,8 @@ pub struct SimArgs {
     /// MPC roll/pitch rate limits, deg/s (rates) [default: 30,60,90,120,180].
     #[arg(long)]
     pub rate_limits: Option<String>,
-    /// Longitudinal coherence of the IEC field, comma-separated: taylor (frozen), simley-pao
-    /// (the default), kristensen [default: sweep taylor,simley-pao; others simley-pao].
+    /// Longitudinal coherence of the IEC field, comma-separated: taylor (frozen), simley-pao,
+    /// kristensen (eddy lifetime, the default) [default: sweep taylor,kristensen; others kristensen].
     #[arg(long, value_delimiter = ',')]
     pub coherence: Option<Vec<Coherence>>,
     /// Fan settings for gust and booms, comma-separated [default: high,low].
@@ -76,12 +79,52 @@ pub struct SimArgs {
     /// Leave the boom's centre-of-mass shift unbalanced (default: counterweighted, as the paper's simulation).
     #[arg(long)]
     pub com_shift: bool,
+    /// The plant's physics: `full` (every effect beyond eq. (2): rotor aerodynamics, motors,
+    /// body and boom drag, the rotor's flow at the probe, the physical fan jet, gyro filtering,
+    /// jitter, the vehicle's spread) or `paper` (none: eq. (2) and first-order thrust, the plant
+    /// being the MPC's own model).
+    #[arg(long, value_enum, default_value_t = PhysicsLevel::Full)]
+    pub physics: PhysicsLevel,
+    /// Effects to switch off, comma-separated (rotor-drag, inflow, lift, flapping, hub-offset,
+    /// body-drag, boom-drag, motors, probe-flow, fan-jet, gyro-filter, jitter, spread).
+    #[arg(long, value_delimiter = ',')]
+    pub without: Option<Vec<String>>,
+    /// Effects to switch on over `--physics paper` (same names): `--only rotor-drag` shows one alone.
+    #[arg(long, value_delimiter = ',', conflicts_with = "without")]
+    pub only: Option<Vec<String>>,
+    /// Height (m) the IEC field takes as its hub height: its length scales follow it (IEC
+    /// 61400-1: Lambda_1 = 0.7 z below 60 m). The paper's TurbSim hub height is not given; 2 m is
+    /// its hover height.
+    #[arg(long, default_value_t = 2.0)]
+    pub height: f64,
     /// Model file [default: the one the solver was generated from].
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `--physics`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PhysicsLevel {
+    Paper,
+    Full,
+}
+
+/// The plant's effects of `--physics`, `--without` and `--only`.
+pub fn physics(args: &SimArgs) -> anyhow::Result<Physics> {
+    let mut p = match (args.physics, &args.only) {
+        (_, Some(_)) | (PhysicsLevel::Paper, None) => Physics::paper(),
+        (PhysicsLevel::Full, None) => Physics::full(),
+    };
+    for name in args.only.iter().flatten() {
+        p = p.set(name, true)?;
+    }
+    for name in args.without.iter().flatten() {
+        p = p.set(name, false)?;
+    }
+    Ok(p)
 }
 
 /// A fan setting on the command line.
@@ -127,6 +170,8 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         coherence: args.coherence.clone(),
         com_shift: args.com_shift,
         quiet: args.quiet,
+        physics: physics(args)?,
+        height: args.height,
     };
     let list = |flag: &str, v: &Option<String>| -> anyhow::Result<Option<Vec<f64>>> {
         v.as_deref().map(experiments::parse_range).transpose().map_err(|e| anyhow::anyhow!("--{flag} {e}"))
@@ -145,6 +190,7 @@ pub fn run(args: &SimArgs) -> anyhow::Result<()> {
         Scenario::Sweep => experiments::sweep::run(&common, winds, booms)?,
         Scenario::Rates => experiments::rates::run(&common, booms, rate_limits)?,
         Scenario::Outdoor => experiments::outdoor::run(&common)?,
+        Scenario::Ablation => experiments::ablation::run(&common)?,
     };
     print!("{table}");
     println!(

@@ -16,7 +16,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
     let runs = common.runs_or(2);
     let duration = common.duration_or(60.0);
     let controllers = common.controllers_or(&ControllerKind::ALL);
-    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::Kristensen])[0];
     let settle = 5.0;
     let setup = IecHover { mean: MEAN_WIND, coherence, boom: BOOM, runs, duration, settle, site: Site::Simulation };
     let results = run_iec_hover(common, &setup, &controllers, "hover")?;
@@ -34,7 +34,7 @@ pub fn run(common: &Common) -> anyhow::Result<String> {
             "model": common.model_path.display().to_string(),
             "runs": runs, "seed": common.seed, "duration_s": duration, "settle_s": settle,
             "mean_wind_m_s": MEAN_WIND, "turbulence": "IEC 61400-1 class A (NTM, Kaimal)",
-            "coherence": coherence.name(), "boom_m": BOOM, "com_shift": common.com_shift,
+            "coherence": coherence.name(), "boom_m": BOOM, "com_shift": common.com_shift, "physics": common.physics.on(), "iec_height_m": common.height,
             "site": "simulation (clean estimate, T_MA as written)",
             "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
         },

@@ -19,6 +19,7 @@
 //! list: `controller`, `wind`, `boom`, `rate_limit_deg_s` where it applies, `std_x`, `rmse_x`,
 //! `runs`, `lost`, ...). A figure over zero surviving runs is `null`. Nothing in it depends on
 //! the wall clock or the thread count: the same seed gives a byte-identical file.
+pub mod ablation;
 pub mod booms;
 pub mod fields;
 pub mod gust;
@@ -55,6 +56,11 @@ pub struct Common {
     pub com_shift: bool,
     /// Hide the progress bar.
     pub quiet: bool,
+    /// The plant's effects beyond eq. (2) (`--physics`, `--without`, `--only`).
+    pub physics: crate::plant::Physics,
+    /// m, the height the IEC field takes as its hub height (`--height`; the paper's 2 m hover:
+    /// its TurbSim hub height is not given).
+    pub height: f64,
 }
 
 impl Common {
@@ -134,6 +140,7 @@ pub fn run_iec_hover(
             coherence: h.coherence,
             seed: common.run_seed(r),
             duration: h.settle + h.duration + 2.0,
+            height: common.height,
         })
         .collect();
     let built = build_fields(common, &specs)?;
@@ -141,6 +148,7 @@ pub fn run_iec_hover(
     for r in 0..h.runs {
         for &c in controllers {
             let mut cfg = RunConfig::new(c, common.boom(h.boom), h.duration, common.run_seed(r), h.site);
+            cfg.physics = common.physics;
             cfg.settle = h.settle;
             cfg.trace = true;
             jobs.push(Job { field: r, cfg });

@@ -16,7 +16,7 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
     let runs = common.runs_or(3);
     let duration = common.duration_or(70.0);
     let controllers = common.controllers_or(&[ControllerKind::Aware]);
-    let coherence = common.coherence_or(&[Coherence::SimleyPao])[0];
+    let coherence = common.coherence_or(&[Coherence::Kristensen])[0];
     let booms = booms.unwrap_or_else(|| (0..=8).map(|i| i as f64 * 0.25).collect());
     let limits = limits.unwrap_or_else(|| vec![30.0, 60.0, 90.0, 120.0, 180.0]);
     let lim: Vec<Option<f64>> = limits.iter().map(|&l| Some(l)).collect();
@@ -79,7 +79,9 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
         format!(
             "At booms {:?} m every limit gave the same figure to the last digit: the MPC never asked for more than the \
              tightest bound there, so the bound was never active. The tilt needed to reject the turbulence here is \
-             set by eq. (2)'s drag alone (about 1.4 deg per 4 m/s of wind), and reaching it takes less than 30 deg/s. \
+             the MPC's eq. (2) drag (about 1.4 deg per 4 m/s of wind; the plant's rotor drag, which the MPC does not \
+             know, adds about as much again, but the MPC only plans what it models), and reaching it takes less than \
+             30 deg/s. \
              Where the boom's inertia makes the inner loop slow (longer booms), the bound matters the other way: \
              {} runs were lost at {lo:.0} deg/s against {} at {hi:.0} deg/s (a tight bound keeps the MPC from exciting \
              the slow loop). So the paper's trend (slower platforms gain more from preview) does not appear: in our \
@@ -95,7 +97,7 @@ pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -
         "inputs": {
             "model": common.model_path.display().to_string(), "runs": runs, "seed": common.seed,
             "duration_s": duration, "wind_m_s": WIND, "booms_m": booms, "rate_limits_deg_s": limits,
-            "coherence": coherence.name(), "com_shift": common.com_shift,
+            "coherence": coherence.name(), "com_shift": common.com_shift, "physics": common.physics.on(), "iec_height_m": common.height,
             "controllers": controllers.iter().map(|c| c.name()).collect::<Vec<_>>(),
         },
         "cells": cell_json,
