@@ -5,6 +5,21 @@ use windmpc_runtime::mavlink::signing::SigningKey;
 use windmpc_sim::sitl::commander::CommanderConfig;
 use windmpc_sim::sitl::{SitlOptions, WindChoice};
 
+fn parse_home(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> =
+        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("`{s}`: {e}"))?;
+    match v.as_slice() {
+        [lat, lon, alt] if lat.abs() <= 90.0 && lon.abs() <= 180.0 && alt.is_finite() => Ok([*lat, *lon, *alt]),
+        _ => Err(format!("`{s}`: expected LAT,LON,ALT")),
+    }
+}
+
+fn parse_param(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected NAME=VALUE"))?;
+    let v = value.trim().parse::<f64>().map_err(|e| format!("`{s}`: {e}"))?;
+    Ok((name.trim().to_string(), v))
+}
+
 /// Arguments of `windmpc sitl`.
 #[derive(Debug, clap::Args)]
 pub struct SitlArgs {
@@ -15,9 +30,37 @@ pub struct SitlArgs {
     /// A second link for a ground station (the pilot's mode switches), e.g. udpin:127.0.0.1:14550.
     #[arg(long)]
     pub gcs: Option<String>,
-    /// Start on the ground, disarmed (default: armed, hovering at 2 m in position mode).
+    /// Start on the ground, disarmed (default: armed, hovering at 2 m: in POSCTL with --rc,
+    /// in Hold (AUTO.LOITER) without).
     #[arg(long)]
     pub landed: bool,
+    /// An RC transmitter is configured (the pilot's sticks and mode switch); PX4 SITL has none,
+    /// so POSCTL and ALTCTL are refused while armed and failsafes fall back without them.
+    #[arg(long, overrides_with = "no_rc")]
+    pub rc: bool,
+    /// No RC (the default).
+    #[arg(long)]
+    pub no_rc: bool,
+    /// The RC is lost this many seconds (sim time) after boot: PX4's RC-loss failsafe (NAV_RCL_ACT).
+    #[arg(long)]
+    pub rc_loss_at: Option<f64>,
+    /// An indoor vehicle: local position only (no GPS, no global position, no home).
+    #[arg(long)]
+    pub no_gps: bool,
+    /// Home as LAT,LON,ALT (deg, deg, m AMSL; default PX4 SITL's 47.397742,8.545594,488).
+    #[arg(long, value_parser = parse_home)]
+    pub home: Option<[f64; 3]>,
+    /// Pa, the differential-pressure sensor's zero offset (SCALED_PRESSURE.press_diff carries it,
+    /// as PX4 sends the raw reading).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub dp_offset: f64,
+    /// Run the vehicle this many times faster than real time (its timestamps are sim time, as
+    /// PX4 SITL's in lockstep).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Set a parameter at boot, NAME=VALUE (e.g. COM_OBL_RC_ACT=5); repeatable.
+    #[arg(long = "param", value_parser = parse_param)]
+    pub params: Vec<(String, f64)>,
     /// Wind: calm, steady:SPEED (m/s headwind), fan, fan:high, fan:low (the indoor fan gust,
     /// its clock starting when OFFBOARD is first entered).
     #[arg(long, default_value = "calm")]
@@ -28,7 +71,7 @@ pub struct SitlArgs {
     /// Stop after this many seconds (default: run until killed).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// PX4 COM_OF_LOSS_T: offboard setpoints missing this long trigger the hold failsafe (s).
+    /// PX4 COM_OF_LOSS_T: offboard setpoints missing this long trigger the failsafe (s).
     #[arg(long, default_value_t = 1.0)]
     pub offboard_loss_timeout: f64,
     /// MAVLink 2 signing key file (64 hex digits or 32 bytes): sign, and accept only signed.
@@ -63,18 +106,40 @@ pub fn run(args: &SitlArgs) -> anyhow::Result<()> {
         Some(p) => Some(SigningKey::load(p, 0)?),
         None => None,
     };
-    let opts = SitlOptions {
-        mavlink: args.mavlink.clone(),
-        gcs: args.gcs.clone(),
-        landed: args.landed,
-        wind: args.wind,
-        seed: args.seed,
-        duration: args.duration,
-        signing,
-        commander: CommanderConfig { offboard_loss_timeout: args.offboard_loss_timeout, ..CommanderConfig::default() },
-        eval: (args.eval_from, args.eval_for),
-        report: args.report.clone(),
-    };
+    anyhow::ensure!(args.speed.is_finite() && args.speed > 0.0, "--speed must be > 0, got {}", args.speed);
+    let rc = args.rc && !args.no_rc;
+    anyhow::ensure!(
+        rc || !args.no_gps || args.landed,
+        "--no-gps without --rc: PX4 has no mode to hover in (Hold needs a global position, POSCTL an RC); add --rc or --landed"
+    );
+    let params = args
+        .params
+        .iter()
+        .map(|(name, v)| {
+            // Integers travel bytewise, as PARAM_SET carries them.
+            let int = windmpc_sim::sitl::params::px4_defaults(0.5, rc, 1.0).get(name).map(|p| p.is_int());
+            anyhow::ensure!(int.is_some(), "--param {name}: no such parameter");
+            Ok((name.clone(), if int == Some(true) { f32::from_bits(*v as i32 as u32) } else { *v as f32 }))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut opts = SitlOptions::new(&args.mavlink);
+    opts.gcs = args.gcs.clone();
+    opts.landed = args.landed;
+    opts.wind = args.wind;
+    opts.seed = args.seed;
+    opts.duration = args.duration;
+    opts.signing = signing;
+    opts.commander =
+        CommanderConfig { offboard_loss_timeout: args.offboard_loss_timeout, ..CommanderConfig::default() };
+    opts.eval = (args.eval_from, args.eval_for);
+    opts.report = args.report.clone();
+    opts.rc = rc;
+    opts.rc_loss_at = args.rc_loss_at;
+    opts.gps = !args.no_gps;
+    opts.home = args.home.unwrap_or(windmpc_sim::sitl::PX4_SITL_HOME);
+    opts.dp_offset = args.dp_offset;
+    opts.speed = args.speed;
+    opts.params = params;
     windmpc_sim::sitl::run(&model, &opts)?;
     Ok(())
 }

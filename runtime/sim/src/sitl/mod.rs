@@ -36,6 +36,7 @@
 //! one), which makes the offboard controller's reaction measurable to one period.
 
 pub mod commander;
+pub mod params;
 pub mod streams;
 pub mod vehicle;
 
@@ -50,8 +51,9 @@ use windmpc_runtime::mavlink::signing::SigningKey;
 
 /// m, the hover altitude above the ground at start.
 pub const HOVER_ALTITUDE: f64 = 2.0;
-/// m/s, AUTO.LAND descent rate.
-pub const LAND_SPEED: f64 = 0.7;
+
+/// PX4 SITL's default home (`PX4_HOME_LAT`, `PX4_HOME_LON`, `PX4_HOME_ALT`): deg, deg, m AMSL.
+pub const PX4_SITL_HOME: [f64; 3] = [47.397742, 8.545594, 488.0];
 
 /// The wind the vehicle flies in.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,16 +97,57 @@ pub struct SitlOptions {
     pub eval: (f64, f64),
     /// Where to write the JSON report at the end.
     pub report: Option<std::path::PathBuf>,
+    /// An RC is configured (`--rc`; PX4 SITL has none).
+    pub rc: bool,
+    /// The RC is lost at this sim time (s).
+    pub rc_loss_at: Option<f64>,
+    /// A GPS (global position, home); without one the vehicle has a local position only.
+    pub gps: bool,
+    /// Home: deg, deg, m AMSL.
+    pub home: [f64; 3],
+    /// Pa, the differential-pressure sensor's zero offset in SCALED_PRESSURE.
+    pub dp_offset: f64,
+    /// Sim time runs this many times the wall clock.
+    pub speed: f64,
+    /// Parameters set at boot (name, value as PARAM_SET carries it).
+    pub params: Vec<(String, f32)>,
+}
+
+impl SitlOptions {
+    /// The defaults of `windmpc sitl` sending to `mavlink`.
+    pub fn new(mavlink: &str) -> SitlOptions {
+        SitlOptions {
+            mavlink: mavlink.to_string(),
+            gcs: None,
+            landed: false,
+            wind: WindChoice::Calm,
+            seed: 1,
+            duration: None,
+            signing: None,
+            commander: CommanderConfig::default(),
+            eval: (0.0, 1e9),
+            report: None,
+            rc: false,
+            rc_loss_at: None,
+            gps: true,
+            home: PX4_SITL_HOME,
+            dp_offset: 0.0,
+            speed: 1.0,
+            params: Vec::new(),
+        }
+    }
 }
 
 /// One line of the event log and the JSON report.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ModeEvent {
+    /// s of sim time.
     pub t: f64,
     pub from: &'static str,
     pub to: &'static str,
     pub reason: &'static str,
-    /// Setpoints received after leaving OFFBOARD (filled while the next mode lasts).
+    /// Setpoints received after the first heartbeat that showed the vehicle out of OFFBOARD
+    /// (filled while the next mode lasts).
     pub setpoints_after: u64,
 }
 
@@ -112,17 +155,23 @@ pub struct ModeEvent {
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct SitlReport {
     pub wall_s: f64,
+    /// s of sim time run.
+    pub sim_s: f64,
     pub offboard_entries: u32,
     pub failsafes: u32,
     pub mode_events: Vec<ModeEvent>,
     pub setpoints_received: u64,
-    /// Setpoints per second while in OFFBOARD.
+    /// Setpoints received while in OFFBOARD.
+    pub offboard_setpoints: u64,
+    /// Setpoints per second of sim time while in OFFBOARD.
     pub offboard_setpoint_rate_hz: f64,
+    /// Frames missing in the senders' MAVLink sequence numbers (lost on the way).
+    pub sequence_gaps: u64,
     /// m, RMSE of the true position about the OFFBOARD entry point over the eval window.
     pub rmse: [f64; 3],
     pub eval_samples: u64,
     pub eval_window: (f64, f64),
-    /// The scenario's first OFFBOARD entry, s of wall time.
+    /// The scenario's first OFFBOARD entry, s of sim time.
     pub scenario_start: Option<f64>,
     pub hover_command: f64,
     pub lost: bool,
@@ -137,8 +186,9 @@ pub fn wind_field(choice: WindChoice, seed: u64, duration: f64) -> anyhow::Resul
     })
 }
 
-/// Runs the vehicle in real time until `opts.duration` (or for ever); prints status and event
-/// lines to stdout, writes the report to `opts.report`.
+/// Runs the vehicle until `opts.duration` s of wall time (or for ever), its sim time `speed`
+/// times the wall clock; prints status and event lines to stdout, writes the report to
+/// `opts.report`.
 pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
     let epoch = Instant::now();
     let mut vehicle = SitlVehicle::new(model, opts, epoch)?;
@@ -148,7 +198,7 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
         if opts.duration.is_some_and(|d| wall >= d) {
             break;
         }
-        if !vehicle.pass(wall) {
+        if !vehicle.pass(wall * opts.speed, wall) {
             break;
         }
         std::thread::sleep(Duration::from_micros(500));

@@ -1,48 +1,95 @@
-//! Telemetry streams at the intervals an offboard controller asks for with
-//! `MAV_CMD_SET_MESSAGE_INTERVAL` (param1 message id, param2 interval in us: -1 off, 0 default).
+//! The messages PX4 streams on its onboard link (`mavlink start -m onboard`, the SITL API port
+//! 14540), at the default rates of `mavlink_main.cpp`'s `MAVLINK_MODE_ONBOARD` table, each
+//! settable with `MAV_CMD_SET_MESSAGE_INTERVAL` (param1 message id, param2 interval in us: -1
+//! off, 0 default) and sent once on `MAV_CMD_REQUEST_MESSAGE` (param1 message id).
 //!
-//! Defaults (what this vehicle sends before anyone asks, a PX4-onboard-like set):
-//! LOCAL_POSITION_NED 30 Hz, ATTITUDE_QUATERNION 50 Hz, SCALED_PRESSURE 10 Hz, ODOMETRY off.
+//! ```text
+//! HEARTBEAT 1 Hz             SYS_STATUS 5 Hz          EXTENDED_SYS_STATE 5 Hz
+//! ATTITUDE 100 Hz            ATTITUDE_QUATERNION 50   LOCAL_POSITION_NED 30    ODOMETRY 30
+//! GLOBAL_POSITION_INT 50     GPS_RAW_INT 10 (the GPS rate)                     ALTITUDE 10
+//! HOME_POSITION 0.5          BATTERY_STATUS 0.5
+//! SCALED_PRESSURE, AUTOPILOT_VERSION: off until asked (not in PX4's onboard set)
+//! ```
+//!
+//! A message id the sitl does not send: SET_MESSAGE_INTERVAL is FAILED (PX4's
+//! `set_message_interval` finds no stream of that name), REQUEST_MESSAGE is DENIED (PX4's
+//! `handle_request_message_command`).
 
 use super::commander::CommandResult;
 
-pub const LOCAL_POSITION_NED: u32 = 32;
-pub const ATTITUDE_QUATERNION: u32 = 31;
+pub const HEARTBEAT: u32 = 0;
+pub const SYS_STATUS: u32 = 1;
+pub const GPS_RAW_INT: u32 = 24;
 pub const SCALED_PRESSURE: u32 = 29;
+pub const ATTITUDE: u32 = 30;
+pub const ATTITUDE_QUATERNION: u32 = 31;
+pub const LOCAL_POSITION_NED: u32 = 32;
+pub const GLOBAL_POSITION_INT: u32 = 33;
+pub const ALTITUDE: u32 = 141;
+pub const BATTERY_STATUS: u32 = 147;
+pub const AUTOPILOT_VERSION: u32 = 148;
+pub const HOME_POSITION: u32 = 242;
+pub const EXTENDED_SYS_STATE: u32 = 245;
 pub const ODOMETRY: u32 = 331;
 
-/// One stream: its id, default and current interval (s; `None` off) and next due time.
+/// The default rates (Hz; 0 off).
+pub const PX4_ONBOARD: [(u32, f64); 14] = [
+    (HEARTBEAT, 1.0),
+    (SYS_STATUS, 5.0),
+    (GPS_RAW_INT, 10.0),
+    (SCALED_PRESSURE, 0.0),
+    (ATTITUDE, 100.0),
+    (ATTITUDE_QUATERNION, 50.0),
+    (LOCAL_POSITION_NED, 30.0),
+    (GLOBAL_POSITION_INT, 50.0),
+    (ALTITUDE, 10.0),
+    (BATTERY_STATUS, 0.5),
+    (AUTOPILOT_VERSION, 0.0),
+    (HOME_POSITION, 0.5),
+    (EXTENDED_SYS_STATE, 5.0),
+    (ODOMETRY, 30.0),
+];
+
+/// One stream: its id, default and current interval (s; `None` off), next due time and
+/// whether a one-off send was requested.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Stream {
     id: u32,
     default: Option<f64>,
     interval: Option<f64>,
     next: f64,
+    once: bool,
 }
 
 /// The streams.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Streams {
-    streams: [Stream; 4],
+    streams: Vec<Stream>,
 }
 
 impl Streams {
     pub fn px4_onboard_defaults() -> Streams {
-        let s = |id, default: Option<f64>| Stream { id, default, interval: default, next: 0.0 };
-        Streams {
-            streams: [
-                s(LOCAL_POSITION_NED, Some(1.0 / 30.0)),
-                s(ATTITUDE_QUATERNION, Some(1.0 / 50.0)),
-                s(SCALED_PRESSURE, Some(0.1)),
-                s(ODOMETRY, None),
-            ],
+        let streams = PX4_ONBOARD
+            .iter()
+            .map(|&(id, hz)| {
+                let default = (hz > 0.0).then(|| 1.0 / hz);
+                Stream { id, default, interval: default, next: 0.0, once: false }
+            })
+            .collect();
+        Streams { streams }
+    }
+
+    fn find(&mut self, id: f32) -> Option<&mut Stream> {
+        if !(id.is_finite() && id >= 0.0) {
+            return None;
         }
+        self.streams.iter_mut().find(|s| s.id == id.round() as u32)
     }
 
     /// `MAV_CMD_SET_MESSAGE_INTERVAL`.
     pub fn set_interval(&mut self, id: f32, interval_us: f32) -> CommandResult {
-        let Some(s) = self.streams.iter_mut().find(|s| s.id as f32 == id) else {
-            return CommandResult::Unsupported;
+        let Some(s) = self.find(id) else {
+            return CommandResult::Failed;
         };
         s.interval = if interval_us == -1.0 {
             None
@@ -56,22 +103,40 @@ impl Streams {
         CommandResult::Accepted
     }
 
-    /// Whether any state stream is due at `t`.
-    pub fn due_state(&self, t: f64) -> bool {
-        self.streams.iter().any(|s| s.id != SCALED_PRESSURE && s.interval.is_some() && t >= s.next)
+    /// `MAV_CMD_GET_MESSAGE_INTERVAL`: the interval in us (-1 off), `None` for an id not sent.
+    pub fn interval_us(&mut self, id: f32) -> Option<i32> {
+        self.find(id).map(|s| s.interval.map_or(-1, |iv| (iv * 1e6).round() as i32))
     }
 
-    /// Whether stream `id` is due at `t`; if so it is scheduled for its next interval.
+    /// `MAV_CMD_REQUEST_MESSAGE`: sends `id` once at the next chance.
+    pub fn request_once(&mut self, id: f32) -> CommandResult {
+        match self.find(id) {
+            Some(s) => {
+                s.once = true;
+                CommandResult::Accepted
+            }
+            None => CommandResult::Denied,
+        }
+    }
+
+    /// Whether stream `id` is due at `t` (its interval, or a one-off request); if so it is
+    /// scheduled for its next interval.
     pub fn take(&mut self, id: u32, t: f64) -> bool {
         let Some(s) = self.streams.iter_mut().find(|s| s.id == id) else { return false };
+        let once = std::mem::take(&mut s.once);
         match s.interval {
             Some(iv) if t >= s.next => {
                 // Keep the phase; after a stall, restart from now instead of bursting.
                 s.next = if t - s.next > iv { t + iv } else { s.next + iv };
                 true
             }
-            _ => false,
+            _ => once,
         }
+    }
+
+    /// Whether any of `ids` is due at `t` (without taking it).
+    pub fn any_due(&self, ids: &[u32], t: f64) -> bool {
+        self.streams.iter().any(|s| ids.contains(&s.id) && (s.once || s.interval.is_some_and(|_| t >= s.next)))
     }
 }
 
@@ -80,16 +145,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn intervals_are_set_disabled_and_reset_to_default() {
+    fn intervals_are_set_disabled_reset_and_requested_once() {
         let mut s = Streams::px4_onboard_defaults();
-        assert!(!s.take(ODOMETRY, 0.0));
-        assert_eq!(s.set_interval(331.0, 20000.0), CommandResult::Accepted);
+        // PX4's onboard defaults: ODOMETRY at 30 Hz, SCALED_PRESSURE off.
         let n = (0..1000).filter(|k| s.take(ODOMETRY, *k as f64 * 0.001)).count();
+        assert_eq!(n, 30);
+        assert!(!s.take(SCALED_PRESSURE, 0.0));
+        assert_eq!(s.set_interval(331.0, 20000.0), CommandResult::Accepted);
+        let n = (1000..2000).filter(|k| s.take(ODOMETRY, *k as f64 * 0.001)).count();
         assert_eq!(n, 50);
+        assert_eq!(s.interval_us(331.0), Some(20000));
         assert_eq!(s.set_interval(331.0, -1.0), CommandResult::Accepted);
         assert!(!s.take(ODOMETRY, 5.0));
-        assert_eq!(s.set_interval(999.0, 1000.0), CommandResult::Unsupported);
+        assert_eq!(s.interval_us(331.0), Some(-1));
+        assert_eq!(s.set_interval(999.0, 1000.0), CommandResult::Failed);
+        assert_eq!(s.set_interval(32.0, -7.0), CommandResult::Denied);
         assert_eq!(s.set_interval(32.0, 0.0), CommandResult::Accepted);
         assert!(s.take(LOCAL_POSITION_NED, 0.0));
+        // REQUEST_MESSAGE: once, even for a stream that is off.
+        assert_eq!(s.request_once(148.0), CommandResult::Accepted);
+        assert!(s.any_due(&[AUTOPILOT_VERSION], 0.0));
+        assert!(s.take(AUTOPILOT_VERSION, 0.0));
+        assert!(!s.take(AUTOPILOT_VERSION, 0.1));
+        assert_eq!(s.request_once(12345.0), CommandResult::Denied);
+        // HEARTBEAT: 1 Hz, nothing extra.
+        let n = (0..10_000).filter(|k| s.take(HEARTBEAT, *k as f64 * 0.001)).count();
+        assert_eq!(n, 10);
     }
 }
