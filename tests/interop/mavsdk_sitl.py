@@ -120,14 +120,22 @@ async def run(port, grpc_port):
     av = await first(drone.telemetry.attitude_angular_velocity_body(), what="angular velocity")
     assert av.yaw_rad_s > math.radians(15), av
     ok("offboard.set_attitude_rate", f"yaw rate {math.degrees(av.yaw_rad_s):.1f} deg/s for 30 asked")
-    # offboard_attitude.py: roll 10 deg.
-    await drone.offboard.set_attitude(Attitude(10.0, 0.0, 0.0, hover))
+    # offboard_attitude.py, at yaw 90 deg: a yaw-sign or quaternion-order bug (in the sitl's
+    # decoding of MAVSDK's quaternion or in its ATTITUDE_QUATERNION) shows here.
+    await drone.offboard.set_attitude(Attitude(0.0, 0.0, 90.0, hover))
+    await asyncio.sleep(2.0)
+    att = await first(drone.telemetry.attitude_euler(), what="attitude")
+    assert 80.0 < att.yaw_deg < 100.0 and abs(att.roll_deg) < 4, att
+    q = await first(drone.telemetry.attitude_quaternion(), what="attitude_quaternion")
+    assert abs(q.w - 0.7071) < 0.1 and abs(q.z - 0.7071) < 0.1 and abs(q.x) < 0.05 and abs(q.y) < 0.05, q
+    ok("offboard.set_attitude.yaw", f"yaw {att.yaw_deg:.1f} deg for 90 asked, q w {q.w:.3f} z {q.z:.3f}")
+    await drone.offboard.set_attitude(Attitude(10.0, 0.0, 90.0, hover))
     await asyncio.sleep(1.0)
     att = await first(drone.telemetry.attitude_euler(), what="attitude")
-    assert 6.0 < att.roll_deg < 14.0, att
-    ok("offboard.set_attitude", f"roll {att.roll_deg:.1f} deg for 10 asked")
-    await drone.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, hover))
-    await asyncio.sleep(1.0)
+    assert 6.0 < att.roll_deg < 14.0 and 80.0 < att.yaw_deg < 100.0, att
+    ok("offboard.set_attitude", f"roll {att.roll_deg:.1f} deg at yaw {att.yaw_deg:.1f} for 10 at 90 asked")
+    await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    await asyncio.sleep(3.0)
     # offboard_velocity_ned.py: 1 m/s north.
     await drone.offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))
     await asyncio.sleep(3.0)

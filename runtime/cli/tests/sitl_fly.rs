@@ -1,11 +1,24 @@
 //! End to end over UDP loopback: `windmpc sitl` (the simulator's vehicle as a PX4-like MAVLink
 //! vehicle) and `windmpc fly`, as two processes, in real time.
 //!
+//! What these tests cannot see: the vehicle is built on the same `Link`, `Px4Mode`,
+//! `quaternion_zyx` and `SigningKey` as `fly`, so a convention bug shared by both (a custom-mode
+//! packing, a quaternion order or yaw sign, a signing detail) cancels out here. Each of those
+//! encodings is checked once against code that is not ours: MAVSDK-Python's `mavsdk_server`
+//! decodes the sitl's HEARTBEAT modes, ATTITUDE/quaternion, positions and parameters and encodes
+//! its own setpoints and DO_SET_MODE (`sitl_interop.rs`, `tests/interop/mavsdk_sitl.py`), and
+//! pymavlink plays the autopilot to `fly` (`fly_pymavlink.rs`, signing included).
+//!
 //! - the fan-gust hover: >= 20 s in OFFBOARD, x RMSE within 25 % of the in-process closed loop
-//!   (`sim::closed_loop::run`, `aware`, the same seed and field);
-//! - offboard loss: killing `fly` makes the vehicle fail safe to hold; a new `fly` resumes;
-//! - pilot takeover: a ground station switches the vehicle to POSCTL; `fly` stops (at most the
-//!   setpoints of one period in flight reach the vehicle after the switch) and logs it;
+//!   (`sim::closed_loop::run`, `aware`, the same seed and field); every setpoint fly logged as
+//!   sent reached the vehicle (no gap in fly's MAVLink sequence numbers), one per control
+//!   period of fly's own log;
+//! - offboard loss: killing `fly` makes the vehicle fail safe (no RC: Hold, PX4's fallback for
+//!   `COM_OBL_RC_ACT` 0); a new `fly` resumes; each step waits on the event before it (fly's
+//!   log, the vehicle's heartbeat), not on a fixed sleep;
+//! - pilot takeover (`--rc`): a ground station switches the vehicle to POSCTL; `fly` stops (after
+//!   the 1 Hz heartbeat that shows POSCTL, at most the setpoints of one period in flight reach
+//!   the vehicle) and logs it;
 //! - Ctrl-C: SIGINT to `fly` in offboard makes it request hold (no failsafe), stream until the
 //!   vehicle shows it, close a complete log and exit 130 (SIGTERM: 0); against an autopilot that
 //!   never answers the request, a second SIGINT stops the setpoints at once;
@@ -15,8 +28,9 @@
 //!   sent to `fly`'s port change nothing; with signing on, unsigned frames that claim to be the
 //!   autopilot are dropped and counted.
 //!
-//! Every test uses its own ports, so they run in parallel. Figures are counts and positions,
-//! never wall-clock timings.
+//! Every test takes free ports from the OS, so tests and test runs run in parallel. Figures are
+//! counts (fly's log rows, MAVLink sequence numbers, the vehicle's sim-time samples) and
+//! positions, never wall-clock timings.
 #![cfg(feature = "simulator")]
 
 use mavlink::dialects::common::{
@@ -31,9 +45,10 @@ use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+use windmpc_runtime::mavlink::px4::Px4Mode;
 
 mod support;
-use support::{BIN, Proc, fly, fly_on, scratch};
+use support::{BIN, Proc, fly, fly_on, free_tcp_port, free_udp_port, scratch};
 
 /// `windmpc sitl` sending to fly's UDP `port`, writing its JSON report into `dir`.
 struct Sitl {
@@ -124,7 +139,7 @@ fn gcs_command(gcs: u16, command: MavCmd, param1: f32, param2: f32) {
 /// no failsafe, no takeover.
 fn assert_offboard_by_command_then_hold_by_command(r: &serde_json::Value, context: &str) {
     let expected: Vec<(String, String, String)> = vec![
-        ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+        ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()),
         ("OFFBOARD".into(), "AUTO.LOITER".into(), "command".into()),
     ];
     assert_eq!(mode_events(r), expected, "{context}");
@@ -149,12 +164,112 @@ fn mode_events(r: &serde_json::Value) -> Vec<(String, String, String)> {
         .collect()
 }
 
+/// Waits (at most ~20 s) until fly's log shows the offboard phase; the log is flushed on every
+/// event.
+fn wait_for_offboard(log: &Path, what: &str) {
+    let entered = (0..400).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::fs::read_to_string(log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
+    });
+    assert!(entered, "{what}: fly did not reach offboard");
+}
+
+/// Every setpoint fly's log says it sent reached the vehicle: the vehicle's count equals the
+/// log's (one may be in flight when fly's log closes), and fly's MAVLink sequence numbers show
+/// no frame lost on the way.
+fn assert_every_setpoint_arrived(log: &Path, r: &serde_json::Value) {
+    let sent = log_rows(log).iter().filter(|(_, sent)| *sent).count() as u64;
+    let received = r["setpoints_received"].as_u64().unwrap();
+    assert!(received <= sent && received + 1 >= sent, "fly logged {sent} setpoints sent, the vehicle got {received}");
+    assert_eq!(r["sequence_gaps"], 0, "frames lost between fly and the vehicle");
+}
+
+/// In fly's own log, one setpoint per control period while in offboard: every offboard row sent,
+/// and the median step of its clock between them is `TS` (a median: a loaded machine's stalls
+/// do not move it).
+fn assert_one_setpoint_per_period(log: &Path) {
+    let text = std::fs::read_to_string(log).unwrap();
+    let rows: Vec<(f64, bool)> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[1] == "offboard").then(|| (c[0].parse::<f64>().unwrap(), c[18] == "1"))
+        })
+        .collect();
+    assert!(rows.len() > 100, "{} offboard rows", rows.len());
+    assert!(rows.iter().all(|(_, sent)| *sent), "an offboard period without a setpoint");
+    let mut dt: Vec<f64> = rows.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    dt.sort_by(f64::total_cmp);
+    let median = dt[dt.len() / 2];
+    assert!((median / TS - 1.0).abs() < 0.1, "median period {median} s, TS {TS} s");
+}
+
+/// Listens where the sitl sends its ground-station link (`--gcs udpout:...`): the PX4 modes its
+/// heartbeats showed, in order, each once.
+struct Observer {
+    port: u16,
+    modes: Arc<std::sync::Mutex<Vec<u32>>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Observer {
+    fn start() -> Observer {
+        let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+        let port = sock.local_addr().unwrap().port();
+        let (modes, stop) = (Arc::new(std::sync::Mutex::new(Vec::new())), Arc::new(AtomicBool::new(false)));
+        let (m, st) = (modes.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 2048];
+            while !st.load(Ordering::Relaxed) {
+                let Ok(n) = sock.recv(&mut buf) else { continue };
+                let mut rd = mavlink::MavlinkReader::new(&buf[..n]);
+                while let Ok((_, msg)) = rd.read_any_message::<MavMessage>() {
+                    if let MavMessage::HEARTBEAT(hb) = msg {
+                        let mut v = m.lock().unwrap();
+                        if v.last() != Some(&hb.custom_mode) {
+                            v.push(hb.custom_mode);
+                        }
+                    }
+                }
+            }
+        });
+        Observer { port, modes, stop }
+    }
+
+    fn url(&self) -> String {
+        format!("udpout:127.0.0.1:{}", self.port)
+    }
+
+    /// Waits (at most `timeout` s) until the heartbeats have shown `modes` in this order.
+    fn wait_for(&self, modes: &[Px4Mode], timeout: f64) {
+        let start = Instant::now();
+        while start.elapsed().as_secs_f64() < timeout {
+            let seen = self.modes.lock().unwrap().clone();
+            let mut it = seen.iter();
+            if modes.iter().all(|m| it.any(|c| *c == m.custom_mode())) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let seen: Vec<&str> = self.modes.lock().unwrap().iter().map(|c| Px4Mode::from_custom_mode(*c).name()).collect();
+        panic!("the vehicle's heartbeats did not show {modes:?} within {timeout} s: {seen:?}");
+    }
+}
+
+impl Drop for Observer {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
 #[test]
 fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
     use windmpc_sim::closed_loop::{ControllerKind, RunConfig, Site, run};
     use windmpc_sim::experiments::fields::{FieldSpec, build};
     use windmpc_sim::wind_field::FanSetting;
-    let (port, seed) = (24610u16, 3u64);
+    let (port, seed) = (free_udp_port(), 3u64);
     let dir = scratch("fan");
     let (log, cfg) = (dir.join("fly.csv"), dir.join("fly.toml"));
     // The in-process experiments fly the indoor pitot profile.
@@ -167,8 +282,9 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
             "fan:high",
             "--seed",
             &seed.to_string(),
+            // Outlives fly (26 s and its hand-over, which waits for PX4's 1 Hz heartbeat).
             "--duration",
-            "27",
+            "30",
             "--eval-from",
             "2",
             "--eval-for",
@@ -181,12 +297,14 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
     let (sitl_out, r) = s.finish();
     eprintln!("{sitl_out}\n{}", fly_out.lines().last().unwrap_or(""));
 
-    assert_eq!(mode_events(&r)[0], ("POSCTL".into(), "OFFBOARD".into(), "command".into()), "{sitl_out}");
+    assert_eq!(mode_events(&r)[0], ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()), "{sitl_out}");
     assert_eq!(r["failsafes"], 0);
     assert_eq!(r["lost"], false);
-    // >= 20 s of hover evaluated, one sample per control period.
+    // 20 s of hover evaluated on the vehicle's sim clock, one sample per control period.
     let samples = r["eval_samples"].as_u64().unwrap();
-    assert!(samples as f64 >= 0.98 * window / TS, "{samples} samples");
+    assert!((samples as f64 - window / TS).abs() <= 1.0, "{samples} samples, {} expected", window / TS);
+    assert_every_setpoint_arrived(&log, &r);
+    assert_one_setpoint_per_period(&log);
 
     let model = windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
     let field = build(&FieldSpec::FanSetting { fan: FanSetting::High, seed, duration: 100.0 }).unwrap();
@@ -198,29 +316,30 @@ fn fan_gust_hover_over_mavlink_matches_the_in_process_simulation() {
     eprintln!("x RMSE: over MAVLink {e2e_x:.4} m, in process {sim_x:.4} m (ratio {:.3})", e2e_x / sim_x);
     assert!(in_process.lost.is_none());
     assert!((e2e_x / sim_x - 1.0).abs() <= 0.25, "x RMSE over MAVLink {e2e_x} m vs in process {sim_x} m");
-    // Setpoints stream at the model's rate while in offboard (a count over the run).
-    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
-    assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz, model {} Hz", 1.0 / TS);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
-    let port = 24620u16;
+    let port = free_udp_port();
     let dir = scratch("loss");
     let (log1, log2) = (dir.join("fly1.csv"), dir.join("fly2.csv"));
-    let s = Sitl::start(port, &["--duration", "19"], &dir);
+    let obs = Observer::start();
+    // The sitl outlives the steps below with room to spare; each step waits on the event before.
+    let s = Sitl::start(port, &["--duration", "26", "--gcs", &obs.url()], &dir);
     let f1 = fly(port, 60.0, &log1, None);
-    std::thread::sleep(Duration::from_secs(6));
+    wait_for_offboard(&log1, "the first fly");
+    obs.wait_for(&[Px4Mode::OFFBOARD], 10.0);
     f1.kill();
-    std::thread::sleep(Duration::from_secs(3));
+    // COM_OF_LOSS_T (1 s) later the vehicle fails safe; its next heartbeat shows it.
+    obs.wait_for(&[Px4Mode::OFFBOARD, Px4Mode::HOLD], 10.0);
     let f2 = fly(port, 8.0, &log2, None);
     let fly2 = f2.finish();
     let (sitl_out, r) = s.finish();
     assert_eq!(
         mode_events(&r),
         vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()),
             ("OFFBOARD".into(), "AUTO.LOITER".into(), "failsafe: offboard setpoints lost".into()),
             ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()),
             // The second fly ran out of --duration and handed over politely.
@@ -240,12 +359,14 @@ fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
 
 #[test]
 fn pilot_takeover_stops_the_setpoints_within_one_period() {
-    let (port, gcs) = (24630u16, 24631u16);
+    let (port, gcs) = (free_udp_port(), free_udp_port());
     let dir = scratch("takeover");
     let log = dir.join("fly.csv");
-    let s = Sitl::start(port, &["--duration", "10", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
-    let f = fly(port, 9.0, &log, None);
-    std::thread::sleep(Duration::from_secs(6));
+    // A pilot: an RC (POSCTL needs one), the vehicle starts in POSCTL.
+    let s = Sitl::start(port, &["--duration", "12", "--rc", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
+    let f = fly(port, 10.0, &log, None);
+    wait_for_offboard(&log, "takeover");
+    std::thread::sleep(Duration::from_secs(2));
     // The pilot's ground station: DO_SET_MODE POSCTL (param1 custom flag, param2 main mode 3).
     gcs_command(gcs, MavCmd::MAV_CMD_DO_SET_MODE, 1.0, 3.0);
     let fly_out = f.finish();
@@ -253,7 +374,8 @@ fn pilot_takeover_stops_the_setpoints_within_one_period() {
     let events = r["mode_events"].as_array().unwrap();
     assert_eq!(events.len(), 2, "{sitl_out}");
     assert_eq!((events[1]["from"].as_str(), events[1]["to"].as_str()), (Some("OFFBOARD"), Some("POSCTL")));
-    // After the heartbeat that announced POSCTL, at most what one period had in flight arrives.
+    // After the heartbeat that announced POSCTL (PX4's 1 Hz one), at most what one period had in
+    // flight arrives.
     let after = events[1]["setpoints_after"].as_u64().unwrap();
     assert!(after <= 2, "{after} setpoints after the takeover");
     assert!(fly_out.contains("pilot took over (mode POSCTL)"), "{fly_out}");
@@ -316,7 +438,7 @@ fn summary_count(fly_out: &str, key: &str) -> u64 {
 
 #[test]
 fn strangers_and_garbage_change_nothing() {
-    let port = 24640u16;
+    let port = free_udp_port();
     let dir = scratch("strangers");
     let log = dir.join("fly.csv");
     // The sitl outlives fly by 4 s: fly's start, its 11 s and the hand-over at its end must fit
@@ -335,14 +457,15 @@ fn strangers_and_garbage_change_nothing() {
     assert!(!fly_out.contains("pilot took over"), "{fly_out}");
     // In offboard until the end, then the deliberate stop: hold requested, then seen.
     assert_log_ends_in_a_deliberate_stop(&log);
-    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
-    assert!((rate * TS - 1.0).abs() < 0.1, "setpoints kept flowing to the vehicle: {rate} Hz");
+    // Setpoints kept flowing to the vehicle: all of them arrived, one per period.
+    assert_every_setpoint_arrived(&log, &r);
+    assert_one_setpoint_per_period(&log);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
-    let port = 24650u16;
+    let port = free_udp_port();
     let dir = scratch("signing");
     let (log, key, cfg) = (dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
     std::fs::write(&key, "8f2b9c6d0e1a4b3c5d7e9f0a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e\n").unwrap();
@@ -367,7 +490,7 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
 
 #[test]
 fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
-    let (port, gcs) = (24660u16, 24661u16);
+    let (port, gcs) = (free_udp_port(), free_udp_port());
     let dir = scratch("stale");
     let log = dir.join("fly.csv");
     let s = Sitl::start(port, &["--duration", "11", "--gcs", &format!("udpin:127.0.0.1:{gcs}")], &dir);
@@ -399,7 +522,7 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
 #[test]
 fn over_tcp_fly_connects_to_the_vehicle_flies_offboard_and_stops_in_hold() {
     // PX4 (here the sitl) listens on TCP, as mavlink-router and PX4's TCP port do; fly connects.
-    let url = format!("127.0.0.1:{}", 24690u16);
+    let url = format!("127.0.0.1:{}", free_tcp_port());
     let dir = scratch("tcp");
     let log = dir.join("fly.csv");
     let s = Sitl::start_on(&format!("tcpin:{url}"), &["--duration", "13"], &dir);
@@ -407,20 +530,20 @@ fn over_tcp_fly_connects_to_the_vehicle_flies_offboard_and_stops_in_hold() {
     let (sitl_out, r) = s.finish();
     assert_offboard_by_command_then_hold_by_command(&r, &format!("{sitl_out}\n{fly_out}"));
     assert_eq!((summary_count(&fly_out, "connections"), summary_count(&fly_out, "io_errors")), (1, 0), "{fly_out}");
-    let rate = r["offboard_setpoint_rate_hz"].as_f64().unwrap();
-    assert!((rate * TS - 1.0).abs() < 0.1, "setpoint rate {rate} Hz over TCP, model {} Hz", 1.0 / TS);
+    assert_every_setpoint_arrived(&log, &r);
+    assert_one_setpoint_per_period(&log);
     assert_log_ends_in_a_deliberate_stop(&log);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
-    deliberate_stop(24670, libc::SIGINT, "SIGINT", 130);
+    deliberate_stop(free_udp_port(), libc::SIGINT, "SIGINT", 130);
 }
 
 #[test]
 fn sigterm_stops_the_same_way_and_exits_0() {
-    deliberate_stop(24680, libc::SIGTERM, "SIGTERM", 0);
+    deliberate_stop(free_udp_port(), libc::SIGTERM, "SIGTERM", 0);
 }
 
 /// Sends `signal` to a fly in offboard: it requests hold, streams setpoints until PX4 shows it,
@@ -497,7 +620,7 @@ fn deaf_autopilot(port: u16, stop: Arc<AtomicBool>, set_mode: Arc<AtomicU64>) ->
 
 #[test]
 fn a_second_sigint_cuts_a_stop_the_autopilot_never_answers_short() {
-    let port = 24700u16;
+    let port = free_udp_port();
     let dir = scratch("second-sigint");
     let (log, cfg) = (dir.join("fly.csv"), dir.join("fly.toml"));
     // Without the second signal this stop would stream for a minute.
@@ -606,7 +729,7 @@ impl Drop for Relay {
 
 #[test]
 fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in_hold() {
-    let (vehicle, relay_port) = (24710u16, 24711u16);
+    let (vehicle, relay_port) = (free_tcp_port(), free_tcp_port());
     let dir = scratch("outage");
     let log = dir.join("fly.csv");
     let s = Sitl::start_on(&format!("tcpin:127.0.0.1:{vehicle}"), &["--duration", "16"], &dir);
@@ -631,7 +754,7 @@ fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in
     assert_eq!(
         mode_events(&r),
         vec![
-            ("POSCTL".into(), "OFFBOARD".into(), "command".into()),
+            ("AUTO.LOITER".into(), "OFFBOARD".into(), "command".into()),
             ("OFFBOARD".into(), "AUTO.LOITER".into(), "failsafe: offboard setpoints lost".into()),
         ],
         "{sitl_out}\n{fly_out}"

@@ -125,3 +125,14 @@ pub fn fly_on(url: &str, duration: f64, log: &Path, config: Option<&Path>) -> Pr
     }
     Proc::spawn("fly", &mut c)
 }
+
+/// A UDP port on 127.0.0.1 the OS has just handed out (free when this returns), so that test
+/// runs at once do not collide on fixed ports.
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// The same for TCP.
+pub fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}

@@ -1,0 +1,103 @@
+//! `windmpc sitl` against clients that are not ours: MAVSDK-Python (PX4's client library, its C++
+//! `mavsdk_server` bundled in the wheel) flies it in the order of MAVSDK's own examples
+//! (`tests/interop/mavsdk_sitl.py`), and a pymavlink ground station loads its whole parameter
+//! list and checks PX4's encodings (`tests/interop/gcs_params.py`).
+//!
+//! A missing tool fails the test with how to install it (`.ci/run` installs both); it never
+//! passes silently. Ports are free ports from the OS.
+#![cfg(feature = "simulator")]
+
+use std::path::Path;
+use std::process::Command;
+
+mod support;
+use support::{BIN, Proc, free_tcp_port, free_udp_port, scratch};
+
+/// Fails the test unless `python3` can import `module` (installed by `pip_name`).
+fn require(module: &str, pip_name: &str) {
+    let ok = Command::new("python3")
+        .args(["-W", "ignore", "-c", &format!("import {module}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        ok,
+        "python3 cannot import {module}: install it with `python3 -m pip install '{pip_name}'` (as .ci/run does)"
+    );
+}
+
+fn script(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/interop").join(name).to_string_lossy().into_owned()
+}
+
+/// The `ok STEP` lines of a script's output.
+fn steps(out: &str) -> Vec<String> {
+    out.lines().filter_map(|l| l.strip_prefix("ok ")).map(|l| l.split(' ').next().unwrap_or("").to_string()).collect()
+}
+
+#[test]
+fn mavsdk_python_flies_its_examples_against_the_sitl() {
+    require("mavsdk.offboard", "mavsdk<4");
+    let (port, grpc) = (free_udp_port(), free_tcp_port());
+    let dir = scratch("mavsdk");
+    let report = dir.join("sitl.json");
+    let mut c = Command::new(BIN);
+    c.args(["sitl", "--landed", "--mavlink", &format!("udpout:127.0.0.1:{port}"), "--duration", "120"]);
+    c.arg("--report").arg(&report);
+    let sitl = Proc::spawn("sitl", &mut c);
+    let mut py = Command::new("python3");
+    py.args(["-W", "ignore", &script("mavsdk_sitl.py"), "--port", &port.to_string(), "--grpc-port", &grpc.to_string()]);
+    let (status, out, err) = Proc::spawn("mavsdk_sitl.py", &mut py).output();
+    drop(sitl);
+    assert!(status.success(), "MAVSDK-Python against the sitl failed:\n{out}\n{err}");
+    let done = steps(&out);
+    for step in [
+        "discovery",
+        "health",
+        "telemetry.position",
+        "telemetry.attitude_euler",
+        "telemetry.in_air",
+        "telemetry.flight_mode",
+        "telemetry.battery",
+        "param.get_param_float",
+        "param.set_param",
+        "param.get_all_params",
+        "action.arm",
+        "action.takeoff",
+        "action.hold",
+        "offboard.start",
+        "offboard.set_attitude_rate",
+        "offboard.set_attitude",
+        "offboard.set_attitude.yaw",
+        "offboard.set_velocity_ned",
+        "offboard.stop",
+        "action.land",
+        "action.disarm",
+        "action.reboot",
+    ] {
+        assert!(done.iter().any(|d| d == step), "MAVSDK step {step} not done:\n{out}");
+    }
+    eprintln!("{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_pymavlink_ground_station_loads_the_whole_parameter_list() {
+    require("pymavlink.mavutil", "pymavlink");
+    let (port, gcs) = (free_udp_port(), free_udp_port());
+    let dir = scratch("gcs");
+    let mut c = Command::new(BIN);
+    c.args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}"), "--duration", "40"]);
+    c.args(["--gcs", &format!("udpout:127.0.0.1:{gcs}")]);
+    let sitl = Proc::spawn("sitl", &mut c);
+    let mut py = Command::new("python3");
+    py.args(["-W", "ignore", &script("gcs_params.py"), "--port", &gcs.to_string()]);
+    let (status, out, err) = Proc::spawn("gcs_params.py", &mut py).output();
+    drop(sitl);
+    assert!(status.success(), "the ground station against the sitl failed:\n{out}\n{err}");
+    let done = steps(&out);
+    for step in ["heartbeat", "param", "attitude", "unsupported", "mode"] {
+        assert!(done.iter().any(|d| d == step), "ground-station step {step} not done:\n{out}");
+    }
+    eprintln!("{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
