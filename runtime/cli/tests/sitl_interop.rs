@@ -10,6 +10,7 @@
 use std::path::Path;
 use std::process::Command;
 
+#[allow(dead_code)]
 mod support;
 use support::{BIN, Proc, free_tcp_port, free_udp_port, scratch};
 
