@@ -58,6 +58,19 @@ pub struct SitlArgs {
     /// PX4 SITL's in lockstep).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// Link faults on --mavlink (UDP only): drop each datagram with this probability, both ways.
+    #[arg(long, default_value_t = 0.0)]
+    pub loss: f64,
+    /// ... delay each datagram this many milliseconds, both ways.
+    #[arg(long, default_value_t = 0.0)]
+    pub latency: f64,
+    /// ... hold a datagram back behind the next one with this probability, both ways.
+    #[arg(long, default_value_t = 0.0)]
+    pub reorder: f64,
+    /// Restart the autopilot this many seconds (sim time) after boot: its clock and its links'
+    /// sequence numbers restart from zero, disarmed (in the air the vehicle falls).
+    #[arg(long)]
+    pub reboot_at: Option<f64>,
     /// Set a parameter at boot, NAME=VALUE (e.g. COM_OBL_RC_ACT=5); repeatable.
     #[arg(long = "param", value_parser = parse_param)]
     pub params: Vec<(String, f64)>,
@@ -140,6 +153,13 @@ pub fn run(args: &SitlArgs) -> anyhow::Result<()> {
     opts.dp_offset = args.dp_offset;
     opts.speed = args.speed;
     opts.params = params;
+    for (name, p) in [("--loss", args.loss), ("--reorder", args.reorder)] {
+        anyhow::ensure!((0.0..=1.0).contains(&p), "{name} must be in [0, 1], got {p}");
+    }
+    anyhow::ensure!(args.latency.is_finite() && args.latency >= 0.0, "--latency must be >= 0 ms");
+    opts.faults =
+        windmpc_sim::sitl::relay::Faults { loss: args.loss, latency: args.latency * 1e-3, reorder: args.reorder };
+    opts.reboot_at = args.reboot_at;
     windmpc_sim::sitl::run(&model, &opts)?;
     Ok(())
 }

@@ -5,6 +5,9 @@
 //!   lands, and `COM_DISARM_LAND` after touching down it disarms;
 //! - offboard loss with an RC: `COM_OBL_RC_ACT` 0 (PX4's default) falls back to POSCTL; 4 (set
 //!   with `--param`) lands;
+//! - link faults (`--loss`, `--reorder`): gaps and frames out of order in the vehicle's MAVLink
+//!   sequence numbers at the rates asked; `--reboot-at`: the sequence numbers and `time_boot_ms`
+//!   restart from zero, the vehicle comes back disarmed;
 //! - `--speed 4`: the vehicle's clock (every `time_boot_ms`, the commander's `COM_OF_LOSS_T`)
 //!   runs four times the wall clock.
 //!
@@ -36,8 +39,12 @@ struct Heard {
     /// Each mode the heartbeats showed, once, with the armed flag.
     modes: Vec<(u32, bool)>,
     acks: Vec<(MavCmd, MavResult)>,
-    /// The largest ATTITUDE/LOCAL_POSITION_NED `time_boot_ms` seen.
+    /// The largest ATTITUDE `time_boot_ms` seen.
     time_boot_ms: u32,
+    /// Every ATTITUDE `time_boot_ms`, in arrival order.
+    attitude_ms: Vec<u32>,
+    /// The MAVLink sequence number of every frame from the vehicle, in arrival order.
+    seqs: Vec<u8>,
 }
 
 /// A ground-station-like client where the sitl sends (`--mavlink udpout:127.0.0.1:PORT`).
@@ -60,7 +67,8 @@ impl Client {
                 let mut rd = mavlink::MavlinkReader::new(&buf[..n]);
                 let mut h = h.lock().unwrap();
                 h.from = Some(from);
-                while let Ok((_, msg)) = rd.read_any_message::<MavMessage>() {
+                while let Ok((hdr, msg)) = rd.read_any_message::<MavMessage>() {
+                    h.seqs.push(hdr.sequence);
                     match msg {
                         MavMessage::HEARTBEAT(hb) => {
                             let armed = hb.base_mode.bits() & 128 != 0;
@@ -69,7 +77,10 @@ impl Client {
                             }
                         }
                         MavMessage::COMMAND_ACK(a) => h.acks.push((a.command, a.result)),
-                        MavMessage::ATTITUDE(a) => h.time_boot_ms = h.time_boot_ms.max(a.time_boot_ms),
+                        MavMessage::ATTITUDE(a) => {
+                            h.time_boot_ms = h.time_boot_ms.max(a.time_boot_ms);
+                            h.attitude_ms.push(a.time_boot_ms);
+                        }
                         _ => {}
                     }
                 }
@@ -226,4 +237,65 @@ fn offboard_loss_with_an_rc_falls_back_to_position_mode_or_lands_as_configured()
             ("OFFBOARD->AUTO.LAND".into(), "failsafe: offboard setpoints lost".into()),
         ]
     );
+}
+
+/// (frames, lost, out of order) in a sequence-number series: the numbers unwrapped (each step
+/// read as -128..127), lost = the span minus the distinct numbers seen, out of order = frames
+/// behind the highest number seen before them.
+fn sequence_faults(seqs: &[u8]) -> (usize, i64, i64) {
+    let mut u = 0i64;
+    let (mut seen, mut high, mut late) = (std::collections::BTreeSet::new(), 0i64, 0i64);
+    for (k, s) in seqs.iter().enumerate() {
+        if k > 0 {
+            u += i64::from(s.wrapping_sub(seqs[k - 1]) as i8);
+        }
+        if k > 0 && u < high {
+            late += 1;
+        }
+        high = high.max(u);
+        seen.insert(u);
+    }
+    let span = seen.last().unwrap_or(&0) - seen.first().unwrap_or(&0) + 1;
+    (seqs.len(), span - seen.len() as i64, late)
+}
+
+#[test]
+fn link_faults_show_in_the_sequence_numbers_at_the_rates_asked() {
+    let port = free_udp_port();
+    let dir = scratch("faults");
+    let client = Client::start(port);
+    let (p, path) = sitl(port, &["--loss", "0.2", "--reorder", "0.1", "--latency", "30", "--duration", "4"], &dir);
+    let _ = report(p, &path);
+    let (frames, lost, late) = sequence_faults(&client.heard.lock().unwrap().seqs);
+    let sent = frames as f64 + lost as f64;
+    eprintln!("{frames} frames received, {lost} lost, {late} out of order");
+    assert!(frames > 500, "{frames} frames");
+    // Binomial over > 600 datagrams: 0.2 +- 0.05, and 0.1 / 1.1 of the passed ones held back.
+    assert!((lost as f64 / sent - 0.2).abs() < 0.05, "{lost} lost of {sent}");
+    assert!((late as f64 / frames as f64 - 0.09).abs() < 0.04, "{late} out of order of {frames}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_reboot_restarts_the_clock_and_the_sequence_and_comes_back_disarmed() {
+    let port = free_udp_port();
+    let dir = scratch("reboot");
+    let client = Client::start(port);
+    let (p, path) = sitl(port, &["--reboot-at", "3", "--speed", "2", "--duration", "3"], &dir);
+    let r = report(p, &path);
+    let h = client.heard.lock().unwrap();
+    // Before: armed in Hold, stamps up to 3 s; after: disarmed, stamps from 0 again.
+    let hold = Px4Mode::HOLD.custom_mode();
+    assert_eq!(h.modes, vec![(hold, true), (hold, false)], "heartbeats");
+    let drop = h.attitude_ms.windows(2).position(|w| w[1] < w[0]).expect("time_boot_ms restarted");
+    assert!(
+        (2900..=3000).contains(&h.attitude_ms[drop]) && h.attitude_ms[drop + 1] < 100,
+        "{:?}",
+        &h.attitude_ms[drop..drop + 2]
+    );
+    assert_eq!(h.attitude_ms.windows(2).filter(|w| w[1] < w[0]).count(), 1, "one restart, stamps monotonic otherwise");
+    // The sequence restarted at 0 (a backward jump to a small number).
+    assert!(h.seqs.windows(2).any(|w| w[1] < w[0] && w[1] < 8 && w[0].wrapping_sub(w[1]) > 8), "no sequence restart");
+    assert_eq!(r["reboots"], 1);
+    let _ = std::fs::remove_dir_all(&dir);
 }

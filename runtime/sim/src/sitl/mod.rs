@@ -37,6 +37,7 @@
 
 pub mod commander;
 pub mod params;
+pub mod relay;
 pub mod streams;
 pub mod vehicle;
 
@@ -111,6 +112,10 @@ pub struct SitlOptions {
     pub speed: f64,
     /// Parameters set at boot (name, value as PARAM_SET carries it).
     pub params: Vec<(String, f32)>,
+    /// Faults on the `--mavlink` link (a UDP relay in front of it).
+    pub faults: relay::Faults,
+    /// The autopilot restarts at this sim time (s).
+    pub reboot_at: Option<f64>,
 }
 
 impl SitlOptions {
@@ -134,6 +139,8 @@ impl SitlOptions {
             dp_offset: 0.0,
             speed: 1.0,
             params: Vec::new(),
+            faults: relay::Faults::default(),
+            reboot_at: None,
         }
     }
 }
@@ -159,6 +166,7 @@ pub struct SitlReport {
     pub sim_s: f64,
     pub offboard_entries: u32,
     pub failsafes: u32,
+    pub reboots: u32,
     pub mode_events: Vec<ModeEvent>,
     pub setpoints_received: u64,
     /// Setpoints received while in OFFBOARD.

@@ -134,6 +134,13 @@ impl Streams {
         }
     }
 
+    /// Every stream due from `t` on (after a reboot at `t`).
+    pub fn rebase(&mut self, t: f64) {
+        for s in &mut self.streams {
+            s.next = t;
+        }
+    }
+
     /// Whether any of `ids` is due at `t` (without taking it).
     pub fn any_due(&self, ids: &[u32], t: f64) -> bool {
         self.streams.iter().any(|s| ids.contains(&s.id) && (s.once || s.interval.is_some_and(|_| t >= s.next)))

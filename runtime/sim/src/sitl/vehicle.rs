@@ -124,6 +124,12 @@ pub struct SitlVehicle<'m> {
     params: Params,
     streams: Streams,
     links: Vec<Link>,
+    /// The fault relay in front of the `--mavlink` link (`--loss`, `--latency`, `--reorder`).
+    relay: Option<super::relay::Relay>,
+    /// The wall-clock origin of the links' receive stamps.
+    epoch: Instant,
+    /// s of sim time of the last (re)boot: every stamp is time since it.
+    boot: f64,
     inbox: Arc<Mutex<SitlInbox>>,
     setpoint: Option<Offboard>,
     /// The rate setpoint of the last attitude-control update (quaternion setpoints).
@@ -199,11 +205,12 @@ impl<'m> SitlVehicle<'m> {
         let rig = SimRig::new(model, &BoomConfig::from_model(model), Site::Indoor, opts.seed, start);
         let field = wind_field(opts.wind, opts.seed, opts.duration.unwrap_or(600.0) * opts.speed + 60.0)?;
         let inbox = Arc::new(Mutex::new(SitlInbox::default()));
-        let links = std::iter::once(&opts.mavlink)
-            .chain(opts.gcs.as_ref())
-            .enumerate()
-            .map(|(i, url)| open_link(i, url, opts, &inbox, epoch))
-            .collect::<anyhow::Result<Vec<Link>>>()?;
+        let relay = if opts.faults.any() {
+            Some(super::relay::Relay::start(&opts.mavlink, opts.faults, opts.seed)?)
+        } else {
+            None
+        };
+        let links = open_links(opts, relay.as_ref(), &inbox, epoch)?;
         let hover_command = rig.vehicle().hover_command();
         let mut params = params::px4_defaults(hover_command, opts.rc, opts.commander.offboard_loss_timeout);
         for (name, value) in &opts.params {
@@ -232,6 +239,9 @@ impl<'m> SitlVehicle<'m> {
             params,
             streams: Streams::px4_onboard_defaults(),
             links,
+            relay,
+            epoch,
+            boot: 0.0,
             inbox,
             setpoint: None,
             attitude_rates: None,
@@ -274,6 +284,9 @@ impl<'m> SitlVehicle<'m> {
     /// thread panicked while holding it).
     pub fn pass(&mut self, t: f64, wall: f64) -> bool {
         self.now = t;
+        if self.opts.reboot_at.is_some_and(|r| t >= r && self.boot < r) {
+            self.reboot(t);
+        }
         let Some(requests) = self.drain_inbox(t) else { return false };
         let mut changes = self.answer_commands(t, requests);
         let tick = self.commander.tick(t);
@@ -288,6 +301,47 @@ impl<'m> SitlVehicle<'m> {
         self.print_status(t);
         self.report.wall_s = wall;
         true
+    }
+
+    /// The autopilot restarts at `t`: its clock (every stamp) and its links' sequence numbers
+    /// from zero, disarmed in its boot mode, the default streams; the parameters kept (PX4 saves
+    /// them). A vehicle in the air falls: the motors stop with the autopilot.
+    fn reboot(&mut self, t: f64) {
+        println!("sitl: t={t:.3} rebooting the autopilot");
+        self.boot = t;
+        self.links.clear();
+        let mut reopened = None;
+        // A listening link's old socket closes with its receive thread (within its 100 ms read
+        // timeout): retry the bind for a while.
+        for _ in 0..40 {
+            match open_links(self.opts, self.relay.as_ref(), &self.inbox, self.epoch) {
+                Ok(l) => {
+                    reopened = Some(l);
+                    break;
+                }
+                Err(_) => std::thread::sleep(std::time::Duration::from_millis(50)),
+            }
+        }
+        self.links = reopened.unwrap_or_default();
+        if let Ok(mut ib) = self.inbox.lock() {
+            *ib = SitlInbox::default();
+        }
+        let from = self.commander.mode();
+        let have = self.commander.availability();
+        let mode = if self.opts.rc || !self.opts.gps { Px4Mode::POSITION } else { Px4Mode::HOLD };
+        self.commander = Commander::new(commander_config(&self.params), mode, false, have);
+        self.commander.set_rc_lost(self.opts.rc_loss_at);
+        self.streams = Streams::px4_onboard_defaults();
+        self.streams.rebase(t);
+        self.setpoint = None;
+        self.report.reboots += 1;
+        self.report.mode_events.push(ModeEvent {
+            t,
+            from: from.name(),
+            to: mode.name(),
+            reason: "reboot",
+            setpoints_after: 0,
+        });
     }
 
     /// The report at the end of the run.
@@ -734,7 +788,7 @@ impl<'m> SitlVehicle<'m> {
     /// The streams due at sim time `t`, from the simulated estimate (motion-capture-like noise
     /// and latency), the pitot from its last new reading.
     fn send_telemetry(&mut self, t: f64) {
-        let us = (t * 1e6) as u64;
+        let us = ((t - self.boot) * 1e6) as u64;
         if self.streams.take(streams::HEARTBEAT, t) {
             self.send_all(&self.heartbeat());
             // The exit from OFFBOARD is visible from now: count the setpoints after it.
@@ -829,7 +883,8 @@ impl<'m> SitlVehicle<'m> {
     fn send_state(&mut self, e: &StateEstimate, t: f64) {
         let p = to_local(e.position);
         let q = quaternion_zyx(&e.euler).map(|v| v as f32);
-        let ms = (e.t * 1e3) as u32;
+        let ms = ((e.t - self.boot).max(0.0) * 1e3) as u32;
+        let e_us = ((e.t - self.boot).max(0.0) * 1e6) as u64;
         if self.streams.take(streams::LOCAL_POSITION_NED, t) {
             self.send_all(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                 time_boot_ms: ms,
@@ -872,7 +927,7 @@ impl<'m> SitlVehicle<'m> {
             let mut cov = [0.0f32; 21];
             cov[0] = f32::NAN;
             self.send_all(&MavMessage::ODOMETRY(ODOMETRY_DATA {
-                time_usec: (e.t * 1e6) as u64,
+                time_usec: e_us,
                 x: p[0] as f32,
                 y: p[1] as f32,
                 z: p[2] as f32,
@@ -894,7 +949,7 @@ impl<'m> SitlVehicle<'m> {
         if self.streams.take(streams::ALTITUDE, t) {
             let rel = -p[2] as f32;
             self.send_all(&MavMessage::ALTITUDE(ALTITUDE_DATA {
-                time_usec: (e.t * 1e6) as u64,
+                time_usec: e_us,
                 altitude_monotonic: alt as f32,
                 altitude_amsl: alt as f32,
                 altitude_local: rel,
@@ -924,7 +979,7 @@ impl<'m> SitlVehicle<'m> {
             let ground_speed = e.velocity[0].hypot(e.velocity[1]);
             let cog = e.velocity[1].atan2(e.velocity[0]).to_degrees().rem_euclid(360.0);
             self.send_all(&MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-                time_usec: (e.t * 1e6) as u64,
+                time_usec: e_us,
                 lat,
                 lon,
                 alt: (alt * 1e3) as i32,
@@ -957,7 +1012,7 @@ impl<'m> SitlVehicle<'m> {
             // The standard atmosphere's pressure at the vehicle's altitude, hPa.
             let press_abs = 1013.25 * (1.0 - 2.25577e-5 * alt).powf(5.25588);
             self.send_all(&MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA {
-                time_boot_ms: (baro_t * 1e3) as u32,
+                time_boot_ms: ((baro_t - self.boot).max(0.0) * 1e3) as u32,
                 press_abs: press_abs as f32,
                 press_diff: ((dp + self.opts.dp_offset) / 100.0) as f32,
                 temperature: 2000,
@@ -981,10 +1036,25 @@ impl<'m> SitlVehicle<'m> {
             p[1],
             p[2],
             self.tally.setpoints_this_second,
-            self.links[0].stats().accepted
+            self.links.first().map_or(0, |l| l.stats().accepted)
         );
         self.tally.setpoints_this_second = 0;
     }
+}
+
+/// Opens the `--mavlink` link (through the fault relay if there is one) and the `--gcs` link.
+fn open_links(
+    opts: &SitlOptions,
+    relay: Option<&super::relay::Relay>,
+    inbox: &Arc<Mutex<SitlInbox>>,
+    epoch: Instant,
+) -> anyhow::Result<Vec<Link>> {
+    let main = relay.map_or(opts.mavlink.as_str(), |r| r.vehicle_url.as_str());
+    std::iter::once(main)
+        .chain(opts.gcs.as_deref())
+        .enumerate()
+        .map(|(i, url)| open_link(i, url, opts, inbox, epoch))
+        .collect()
 }
 
 /// Opens link `i` (`url`): what it receives for this vehicle goes to `inbox`.
