@@ -87,18 +87,29 @@ fn a_pymavlink_ground_station_loads_the_whole_parameter_list() {
     let (port, gcs) = (free_udp_port(), free_udp_port());
     let dir = scratch("gcs");
     let mut c = Command::new(BIN);
-    c.args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}"), "--duration", "40"]);
-    c.args(["--gcs", &format!("udpout:127.0.0.1:{gcs}")]);
+    // The sitl outlives the ground station by more than COM_DL_LOSS_T (10 s).
+    c.args(["sitl", "--mavlink", &format!("udpout:127.0.0.1:{port}"), "--duration", "18"]);
+    c.args(["--gcs", &format!("udpout:127.0.0.1:{gcs}")]).arg("--report").arg(dir.join("sitl.json"));
     let sitl = Proc::spawn("sitl", &mut c);
     let mut py = Command::new("python3");
     py.args(["-W", "ignore", &script("gcs_params.py"), "--port", &gcs.to_string()]);
     let (status, out, err) = Proc::spawn("gcs_params.py", &mut py).output();
-    drop(sitl);
     assert!(status.success(), "the ground station against the sitl failed:\n{out}\n{err}");
     let done = steps(&out);
     for step in ["heartbeat", "param", "attitude", "unsupported", "mode"] {
         assert!(done.iter().any(|d| d == step), "ground-station step {step} not done:\n{out}");
     }
+    // The station set NAV_DLL_ACT 3 and left: COM_DL_LOSS_T after its last heartbeat, the
+    // data-link failsafe lands the vehicle.
+    let sitl_out = sitl.finish();
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("sitl.json")).unwrap()).unwrap();
+    let events = r["mode_events"].as_array().unwrap();
+    assert_eq!(events.len(), 1, "{sitl_out}");
+    assert_eq!(
+        (events[0]["from"].as_str(), events[0]["to"].as_str(), events[0]["reason"].as_str()),
+        (Some("AUTO.LOITER"), Some("AUTO.LAND"), Some("failsafe: data link lost")),
+        "{sitl_out}"
+    );
     eprintln!("{out}");
     let _ = std::fs::remove_dir_all(&dir);
 }

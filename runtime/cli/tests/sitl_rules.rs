@@ -45,6 +45,7 @@ struct Heard {
     attitude_ms: Vec<u32>,
     /// The MAVLink sequence number of every frame from the vehicle, in arrival order.
     seqs: Vec<u8>,
+    heartbeats: u64,
 }
 
 /// A ground-station-like client where the sitl sends (`--mavlink udpout:127.0.0.1:PORT`).
@@ -71,6 +72,7 @@ impl Client {
                     h.seqs.push(hdr.sequence);
                     match msg {
                         MavMessage::HEARTBEAT(hb) => {
+                            h.heartbeats += 1;
                             let armed = hb.base_mode.bits() & 128 != 0;
                             if h.modes.last() != Some(&(hb.custom_mode, armed)) {
                                 h.modes.push((hb.custom_mode, armed));
@@ -98,6 +100,19 @@ impl Client {
 
     fn command(&self, command: MavCmd, p: [f32; 3]) {
         self.send(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            command,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }));
+    }
+
+    /// The same as COMMAND_INT.
+    fn command_int(&self, command: MavCmd, p: [f32; 3]) {
+        self.send(&MavMessage::COMMAND_INT(mavlink::dialects::common::COMMAND_INT_DATA {
             param1: p[0],
             param2: p[1],
             param3: p[2],
@@ -199,11 +214,16 @@ fn rc_loss_returns_lands_and_disarms_at_four_times_real_time() {
     assert!((sim / wall - 4.0).abs() < 0.01, "sim {sim} s over wall {wall} s");
     let stamp = f64::from(client.heard.lock().unwrap().time_boot_ms) / 1e3;
     assert!(stamp > 0.9 * sim && stamp <= sim, "last time_boot_ms {stamp} s, sim {sim} s");
+    // HEARTBEAT at 1 Hz of the vehicle's clock, nothing extra for the mode changes.
+    let beats = client.heard.lock().unwrap().heartbeats as f64;
+    // One at t = 0, 1, 2, ... s: floor(sim) + 1, or floor(sim) if the run ended just before one.
+    assert!(beats >= sim.floor() && beats <= sim.floor() + 1.0, "{beats} heartbeats in {sim} s of sim time");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Enters OFFBOARD with one setpoint (as PX4 allows), stops streaming: the failsafe's mode.
-fn offboard_loss(extra: &[&str], name: &str) -> Vec<(String, String)> {
+/// Enters OFFBOARD with one setpoint (as PX4 allows; DO_SET_MODE as COMMAND_LONG, or as
+/// COMMAND_INT with `int`), stops streaming: the failsafe's mode.
+fn offboard_loss(extra: &[&str], name: &str, int: bool) -> Vec<(String, String)> {
     let port = free_udp_port();
     let dir = scratch(name);
     let client = Client::start(port);
@@ -212,7 +232,11 @@ fn offboard_loss(extra: &[&str], name: &str) -> Vec<(String, String)> {
     let (p, path) = sitl(port, &args, &dir);
     client.wait("first heartbeat", 5.0, |h| h.from.is_some());
     client.hold_velocity();
-    client.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0]);
+    if int {
+        client.command_int(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0]);
+    } else {
+        client.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0]);
+    }
     client.wait("OFFBOARD after one setpoint", 5.0, client.saw_mode(Px4Mode::OFFBOARD));
     let acks = client.heard.lock().unwrap().acks.clone();
     assert!(acks.contains(&(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED)), "{acks:?}");
@@ -224,14 +248,14 @@ fn offboard_loss(extra: &[&str], name: &str) -> Vec<(String, String)> {
 #[test]
 fn offboard_loss_with_an_rc_falls_back_to_position_mode_or_lands_as_configured() {
     assert_eq!(
-        offboard_loss(&[], "obl-default"),
+        offboard_loss(&[], "obl-default", false),
         vec![
             ("POSCTL->OFFBOARD".into(), "command".into()),
             ("OFFBOARD->POSCTL".into(), "failsafe: offboard setpoints lost".into()),
         ]
     );
     assert_eq!(
-        offboard_loss(&["--param", "COM_OBL_RC_ACT=4"], "obl-land"),
+        offboard_loss(&["--param", "COM_OBL_RC_ACT=4"], "obl-land", true),
         vec![
             ("POSCTL->OFFBOARD".into(), "command".into()),
             ("OFFBOARD->AUTO.LAND".into(), "failsafe: offboard setpoints lost".into()),

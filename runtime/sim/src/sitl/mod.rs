@@ -1,39 +1,45 @@
 //! `windmpc sitl`: the simulator's vehicle ([`crate::SimVehicle`]: 6-DOF plant under PX4's
-//! rate loop) as a MAVLink vehicle that behaves like PX4 SITL on the offboard-relevant points.
+//! rate loop) as a MAVLink vehicle that behaves like PX4 SITL to any PX4 client (`windmpc fly`,
+//! MAVSDK, a ground station): the README's "windmpc sitl" section lists what it models of PX4
+//! and what not.
 //!
 //! # What this module owns
 //!
-//! - [`commander`]: modes, arming, the OFFBOARD proof-of-life rule, the offboard-loss failsafe;
-//! - [`streams`]: telemetry at the intervals asked with `MAV_CMD_SET_MESSAGE_INTERVAL`;
+//! - [`commander`]: modes and their requirements, arming, the offboard signal, the failsafes
+//!   (offboard, RC and data-link loss with PX4's fallback chain), as a pure state machine;
+//! - [`streams`]: the messages PX4 streams on its onboard link, at its default rates, settable
+//!   with `SET_MESSAGE_INTERVAL` and sent once on `REQUEST_MESSAGE`;
+//! - [`params`]: the parameter table and protocol (list, read, set; integers bytewise);
+//! - [`relay`]: link faults (`--loss`, `--latency`, `--reorder`) as a UDP relay;
 //! - [`vehicle`]: [`SitlVehicle`], the simulated rig ([`crate::SimRig`], the one the in-process
-//!   closed loop flies) with the PX4-like position controller, the commander, the streams and
-//!   the links, one named step each;
-//! - here: the options, the report, and [`run`], the real-time loop over those steps.
+//!   closed loop flies) with the PX4-like position and attitude control, the commander, the
+//!   streams and the links, one named step each;
+//! - here: the options, the report, and [`run`], the loop over those steps.
 //!
 //! # Behaviour
 //!
 //! ```text
-//! real time, physics at simulator.physics_rate (1200 Hz), caught up every ~1 ms:
-//!   OFFBOARD:           the last SET_ATTITUDE_TARGET (rates + normalized thrust) -> rate loop
-//!   POSCTL, AUTO.LOITER: PX4 position cascade (100 Hz) holding where the mode was entered
-//!   AUTO.LAND:          the cascade descending at 0.7 m/s, disarm on the ground
-//!   disarmed:           motors off; the ground (local z = 0) holds the vehicle
-//! links (--mavlink, and --gcs for a pilot's ground station): every COMMAND_LONG gets a
-//!   COMMAND_ACK; HEARTBEAT at 1 Hz and at once on a mode change (PX4 packs the mode as
-//!   main << 16 | sub << 24); PARAM_VALUE for MPC_THR_HOVER (the plant's hover command);
-//!   LOCAL_POSITION_NED, ATTITUDE_QUATERNION, ODOMETRY from the simulated estimate
-//!   (motion-capture-like noise and latency), SCALED_PRESSURE.press_diff from the simulated
-//!   DLVR (decoded frame, hPa), each at its requested interval
+//! sim time = speed x wall time; physics at simulator.physics_rate (1200 Hz), caught up every ~1 ms:
+//!   OFFBOARD:   the last SET_ATTITUDE_TARGET (rates, or a quaternion through PX4's attitude
+//!               control) or SET_POSITION_TARGET_LOCAL_NED (position / velocity / acceleration
+//!               through the position cascade)
+//!   POSCTL, ALTCTL, AUTO.LOITER: the PX4 position cascade (100 Hz) holding where the mode was entered
+//!   AUTO.TAKEOFF: climb to MIS_TAKEOFF_ALT, then Hold; AUTO.RTL: home at the altitude it is at,
+//!               then Land; AUTO.LAND: descend at MPC_LAND_SPEED, disarm COM_DISARM_LAND later
+//!   disarmed:   motors off; the ground (local z = 0) holds the vehicle
+//! links (--mavlink, and --gcs for a ground station): COMMAND_LONG and COMMAND_INT acked with
+//!   PX4's results; HEARTBEAT at 1 Hz only (PX4 packs the mode as main << 16 | sub << 24);
+//!   the telemetry from the simulated estimate (motion-capture-like noise and latency), stamped
+//!   with the vehicle's sim time since boot
 //! ```
 //!
 //! Frames: the simulation's frame has its origin at the hover point (so the wind fields see the
 //! vehicle where the in-process experiments fly it); the MAVLink local frame is that shifted
-//! by `HOVER_ALTITUDE` up, with the ground at local z = 0. The scenario clock of the wind field
-//! starts when OFFBOARD is first entered (the paper enters offboard from a hover, then the gust
-//! comes). Defaults like PX4 SITL: system 1, component 1, sends to 127.0.0.1:14540; starts
-//! armed, hovering at 2 m in position mode; `--landed` starts on the ground, disarmed.
-//! Deviation from PX4: the extra heartbeat on every mode change (PX4 waits for the next 1 Hz
-//! one), which makes the offboard controller's reaction measurable to one period.
+//! by `HOVER_ALTITUDE` up, with the ground at local z = 0, its origin home. The scenario clock of
+//! the wind field starts when OFFBOARD is first entered (the paper enters offboard from a hover,
+//! then the gust comes). Defaults like PX4 SITL: system 1, component 1, sends to
+//! 127.0.0.1:14540, no RC; starts armed, hovering at 2 m in Hold (POSCTL with `--rc`);
+//! `--landed` starts on the ground, disarmed.
 
 pub mod commander;
 pub mod params;

@@ -700,6 +700,7 @@ impl<'m> SitlVehicle<'m> {
             self.tally.after_exit = None;
             self.tally.exit_pending = ch.from.is_offboard().then_some(self.report.mode_events.len() - 1);
             println!("sitl: t={:.3} mode {} -> {} ({})", ch.t, ch.from.name(), ch.to.name(), ch.reason.name());
+            self.send_all(&statustext(MavSeverity::MAV_SEVERITY_INFO, &format!("Mode: {}", ch.to.name())));
         }
     }
 
