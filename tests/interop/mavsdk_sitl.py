@@ -21,6 +21,7 @@ import argparse
 import asyncio
 import json
 import math
+import os
 import sys
 import time
 
@@ -171,15 +172,14 @@ def main():
     a = ap.parse_args()
     start = time.time()
     try:
-        asyncio.run(asyncio.wait_for(run(a.port, a.grpc_port), 150))
+        asyncio.run(asyncio.wait_for(run(a.port, a.grpc_port), 100))
     except Exception as e:  # noqa: BLE001 (every failure is reported, with the steps done)
         print(json.dumps({"ok": False, "error": f"{type(e).__name__}: {e}", "done": RESULTS}), flush=True)
-        sys.exit(1)
+        # mavsdk_server's gRPC threads would keep the interpreter alive: exit at once.
+        os._exit(1)
     print(json.dumps({"ok": True, "seconds": round(time.time() - start, 1), "done": RESULTS}), flush=True)
     # mavsdk_server runs in a child process; exit without waiting for its gRPC streams.
     sys.stdout.flush()
-    import os
-
     os._exit(0)
 
 
