@@ -126,13 +126,51 @@ pub fn fly_on(url: &str, duration: f64, log: &Path, config: Option<&Path>) -> Pr
     Proc::spawn("fly", &mut c)
 }
 
-/// A UDP port on 127.0.0.1 the OS has just handed out (free when this returns), so that test
-/// runs at once do not collide on fixed ports.
-pub fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+/// A port on 127.0.0.1 free for both UDP and TCP, for a child process to bind: checked free with
+/// the OS, drawn at random (so test runs at once do not collide, as fixed ports did) from below
+/// the kernel's ephemeral range (`ip_local_port_range`), so that no socket the OS numbers itself
+/// (a client's connect, a `udpout` bind) can take it between this check and the child's bind,
+/// or while a test holds it closed on purpose.
+pub fn free_port() -> u16 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static DRAWS: AtomicU64 = AtomicU64::new(0);
+    // Ports handed out by this test process: never twice.
+    static GIVEN: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
+    let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|t| t.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()))
+        .unwrap_or(32768);
+    let (from, span) = if low > 12000 { (low - 11000, 10000) } else { (0, 0) };
+    let seed = u64::from(std::process::id()) << 20
+        ^ std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+    for _ in 0..1000 {
+        let port = if span == 0 {
+            std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+        } else {
+            let mut x = seed ^ DRAWS.fetch_add(1, Ordering::Relaxed).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+            x ^= x >> 29;
+            x = x.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            x ^= x >> 32;
+            (from + x % span) as u16
+        };
+        let mut given = GIVEN.lock().unwrap();
+        let free = !given.contains(&port)
+            && std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok()
+            && std::net::TcpListener::bind(("127.0.0.1", port)).is_ok();
+        if free {
+            given.push(port);
+            return port;
+        }
+    }
+    panic!("no free port found");
 }
 
-/// The same for TCP.
+/// A free port for a UDP link ([`free_port`]).
+pub fn free_udp_port() -> u16 {
+    free_port()
+}
+
+/// A free port for a TCP link ([`free_port`]).
 pub fn free_tcp_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    free_port()
 }
