@@ -558,11 +558,7 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     // Longer than the sitl runs: only the signal ends this fly.
     let f = fly(port, 60.0, &log, None);
     // The log is flushed on every event, so offboard entry shows in the file.
-    let entered = (0..200).any(|_| {
-        std::thread::sleep(Duration::from_millis(50));
-        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
-    });
-    assert!(entered, "fly did not reach offboard");
+    wait_for_offboard(&log, "deliberate stop");
     std::thread::sleep(Duration::from_secs(2));
     f.signal(signal);
     let (status, _, fly_err) = f.output();
@@ -631,11 +627,7 @@ fn a_second_sigint_cuts_a_stop_the_autopilot_never_answers_short() {
     let (stop, requests) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
     let px4 = deaf_autopilot(port, stop.clone(), requests.clone());
     let f = fly(port, 120.0, &log, Some(&cfg));
-    let entered = (0..200).any(|_| {
-        std::thread::sleep(Duration::from_millis(50));
-        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
-    });
-    assert!(entered, "fly did not take the vehicle already in offboard");
+    wait_for_offboard(&log, "the vehicle already in offboard");
     std::thread::sleep(Duration::from_secs(1));
     f.signal(libc::SIGINT);
     // The second signal once the autopilot got the hold request (fly is stopping).
@@ -738,11 +730,7 @@ fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in
     let s = Sitl::start_on(&format!("tcpin:127.0.0.1:{vehicle}"), &["--duration", "16"], &dir);
     let relay = Relay::start(relay_port, vehicle);
     let f = fly_on(&format!("tcpout:127.0.0.1:{relay_port}"), 13.0, &log, None);
-    let entered = (0..200).any(|_| {
-        std::thread::sleep(Duration::from_millis(50));
-        std::fs::read_to_string(&log).is_ok_and(|t| t.lines().any(|l| l.split(',').nth(1) == Some("offboard")))
-    });
-    assert!(entered, "fly did not reach offboard over the relay");
+    wait_for_offboard(&log, "over the relay");
     std::thread::sleep(Duration::from_secs(2));
     // The link is down for 4.5 s: longer than fly's state timeout (0.1 s) and fallback, than
     // PX4's offboard-loss timeout (1 s) and than fly's heartbeat timeout (3 s).
