@@ -1,41 +1,49 @@
 //! `windmpc sitl`: the simulator's vehicle ([`crate::SimVehicle`]: 6-DOF plant under PX4's
-//! rate loop) as a MAVLink vehicle that behaves like PX4 SITL on the offboard-relevant points.
+//! rate loop) as a MAVLink vehicle that behaves like PX4 SITL to any PX4 client (`windmpc fly`,
+//! MAVSDK, a ground station): the README's "windmpc sitl" section lists what it models of PX4
+//! and what not.
 //!
 //! # What this module owns
 //!
-//! - [`commander`]: modes, arming, the OFFBOARD proof-of-life rule, the offboard-loss failsafe;
-//! - [`streams`]: telemetry at the intervals asked with `MAV_CMD_SET_MESSAGE_INTERVAL`;
+//! - [`commander`]: modes and their requirements, arming, the offboard signal, the failsafes
+//!   (offboard, RC and data-link loss with PX4's fallback chain), as a pure state machine;
+//! - [`streams`]: the messages PX4 streams on its onboard link, at its default rates, settable
+//!   with `SET_MESSAGE_INTERVAL` and sent once on `REQUEST_MESSAGE`;
+//! - [`params`]: the parameter table and protocol (list, read, set; integers bytewise);
+//! - [`relay`]: link faults (`--loss`, `--latency`, `--reorder`) as a UDP relay;
 //! - [`vehicle`]: [`SitlVehicle`], the simulated rig ([`crate::SimRig`], the one the in-process
-//!   closed loop flies) with the PX4-like position controller, the commander, the streams and
-//!   the links, one named step each;
-//! - here: the options, the report, and [`run`], the real-time loop over those steps.
+//!   closed loop flies) with the PX4-like position and attitude control, the commander, the
+//!   streams and the links, one named step each;
+//! - here: the options, the report, and [`run`], the loop over those steps.
 //!
 //! # Behaviour
 //!
 //! ```text
-//! real time, physics at simulator.physics_rate (1200 Hz), caught up every ~1 ms:
-//!   OFFBOARD:           the last SET_ATTITUDE_TARGET (rates + normalized thrust) -> rate loop
-//!   POSCTL, AUTO.LOITER: PX4 position cascade (100 Hz) holding where the mode was entered
-//!   AUTO.LAND:          the cascade descending at 0.7 m/s, disarm on the ground
-//!   disarmed:           motors off; the ground (local z = 0) holds the vehicle
-//! links (--mavlink, and --gcs for a pilot's ground station): every COMMAND_LONG gets a
-//!   COMMAND_ACK; HEARTBEAT at 1 Hz and at once on a mode change (PX4 packs the mode as
-//!   main << 16 | sub << 24); PARAM_VALUE for MPC_THR_HOVER (the plant's hover command);
-//!   LOCAL_POSITION_NED, ATTITUDE_QUATERNION, ODOMETRY from the simulated estimate
-//!   (motion-capture-like noise and latency), SCALED_PRESSURE.press_diff from the simulated
-//!   DLVR (decoded frame, hPa), each at its requested interval
+//! sim time = speed x wall time; physics at simulator.physics_rate (1200 Hz), caught up every ~1 ms:
+//!   OFFBOARD:   the last SET_ATTITUDE_TARGET (rates, or a quaternion through PX4's attitude
+//!               control) or SET_POSITION_TARGET_LOCAL_NED (position / velocity / acceleration
+//!               through the position cascade)
+//!   POSCTL, ALTCTL, AUTO.LOITER: the PX4 position cascade (100 Hz) holding where the mode was entered
+//!   AUTO.TAKEOFF: climb to MIS_TAKEOFF_ALT, then Hold; AUTO.RTL: home at the altitude it is at,
+//!               then Land; AUTO.LAND: descend at MPC_LAND_SPEED, disarm COM_DISARM_LAND later
+//!   disarmed:   motors off; the ground (local z = 0) holds the vehicle
+//! links (--mavlink, and --gcs for a ground station): COMMAND_LONG and COMMAND_INT acked with
+//!   PX4's results; HEARTBEAT at 1 Hz only (PX4 packs the mode as main << 16 | sub << 24);
+//!   the telemetry from the simulated estimate (motion-capture-like noise and latency), stamped
+//!   with the vehicle's sim time since boot
 //! ```
 //!
 //! Frames: the simulation's frame has its origin at the hover point (so the wind fields see the
 //! vehicle where the in-process experiments fly it); the MAVLink local frame is that shifted
-//! by `HOVER_ALTITUDE` up, with the ground at local z = 0. The scenario clock of the wind field
-//! starts when OFFBOARD is first entered (the paper enters offboard from a hover, then the gust
-//! comes). Defaults like PX4 SITL: system 1, component 1, sends to 127.0.0.1:14540; starts
-//! armed, hovering at 2 m in position mode; `--landed` starts on the ground, disarmed.
-//! Deviation from PX4: the extra heartbeat on every mode change (PX4 waits for the next 1 Hz
-//! one), which makes the offboard controller's reaction measurable to one period.
+//! by `HOVER_ALTITUDE` up, with the ground at local z = 0, its origin home. The scenario clock of
+//! the wind field starts when OFFBOARD is first entered (the paper enters offboard from a hover,
+//! then the gust comes). Defaults like PX4 SITL: system 1, component 1, sends to
+//! 127.0.0.1:14540, no RC; starts armed, hovering at 2 m in Hold (POSCTL with `--rc`);
+//! `--landed` starts on the ground, disarmed.
 
 pub mod commander;
+pub mod params;
+pub mod relay;
 pub mod streams;
 pub mod vehicle;
 
@@ -50,8 +58,9 @@ use windmpc_runtime::mavlink::signing::SigningKey;
 
 /// m, the hover altitude above the ground at start.
 pub const HOVER_ALTITUDE: f64 = 2.0;
-/// m/s, AUTO.LAND descent rate.
-pub const LAND_SPEED: f64 = 0.7;
+
+/// PX4 SITL's default home (`PX4_HOME_LAT`, `PX4_HOME_LON`, `PX4_HOME_ALT`): deg, deg, m AMSL.
+pub const PX4_SITL_HOME: [f64; 3] = [47.397742, 8.545594, 488.0];
 
 /// The wind the vehicle flies in.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -95,16 +104,63 @@ pub struct SitlOptions {
     pub eval: (f64, f64),
     /// Where to write the JSON report at the end.
     pub report: Option<std::path::PathBuf>,
+    /// An RC is configured (`--rc`; PX4 SITL has none).
+    pub rc: bool,
+    /// The RC is lost at this sim time (s).
+    pub rc_loss_at: Option<f64>,
+    /// A GPS (global position, home); without one the vehicle has a local position only.
+    pub gps: bool,
+    /// Home: deg, deg, m AMSL.
+    pub home: [f64; 3],
+    /// Pa, the differential-pressure sensor's zero offset in SCALED_PRESSURE.
+    pub dp_offset: f64,
+    /// Sim time runs this many times the wall clock.
+    pub speed: f64,
+    /// Parameters set at boot (name, value as PARAM_SET carries it).
+    pub params: Vec<(String, f32)>,
+    /// Faults on the `--mavlink` link (a UDP relay in front of it).
+    pub faults: relay::Faults,
+    /// The autopilot restarts at this sim time (s).
+    pub reboot_at: Option<f64>,
+}
+
+impl SitlOptions {
+    /// The defaults of `windmpc sitl` sending to `mavlink`.
+    pub fn new(mavlink: &str) -> SitlOptions {
+        SitlOptions {
+            mavlink: mavlink.to_string(),
+            gcs: None,
+            landed: false,
+            wind: WindChoice::Calm,
+            seed: 1,
+            duration: None,
+            signing: None,
+            commander: CommanderConfig::default(),
+            eval: (0.0, 1e9),
+            report: None,
+            rc: false,
+            rc_loss_at: None,
+            gps: true,
+            home: PX4_SITL_HOME,
+            dp_offset: 0.0,
+            speed: 1.0,
+            params: Vec::new(),
+            faults: relay::Faults::default(),
+            reboot_at: None,
+        }
+    }
 }
 
 /// One line of the event log and the JSON report.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ModeEvent {
+    /// s of sim time.
     pub t: f64,
     pub from: &'static str,
     pub to: &'static str,
     pub reason: &'static str,
-    /// Setpoints received after leaving OFFBOARD (filled while the next mode lasts).
+    /// Setpoints received after the first heartbeat that showed the vehicle out of OFFBOARD
+    /// (filled while the next mode lasts).
     pub setpoints_after: u64,
 }
 
@@ -112,17 +168,24 @@ pub struct ModeEvent {
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct SitlReport {
     pub wall_s: f64,
+    /// s of sim time run.
+    pub sim_s: f64,
     pub offboard_entries: u32,
     pub failsafes: u32,
+    pub reboots: u32,
     pub mode_events: Vec<ModeEvent>,
     pub setpoints_received: u64,
-    /// Setpoints per second while in OFFBOARD.
+    /// Setpoints received while in OFFBOARD.
+    pub offboard_setpoints: u64,
+    /// Setpoints per second of sim time while in OFFBOARD.
     pub offboard_setpoint_rate_hz: f64,
+    /// Frames missing in the senders' MAVLink sequence numbers (lost on the way).
+    pub sequence_gaps: u64,
     /// m, RMSE of the true position about the OFFBOARD entry point over the eval window.
     pub rmse: [f64; 3],
     pub eval_samples: u64,
     pub eval_window: (f64, f64),
-    /// The scenario's first OFFBOARD entry, s of wall time.
+    /// The scenario's first OFFBOARD entry, s of sim time.
     pub scenario_start: Option<f64>,
     pub hover_command: f64,
     pub lost: bool,
@@ -137,8 +200,9 @@ pub fn wind_field(choice: WindChoice, seed: u64, duration: f64) -> anyhow::Resul
     })
 }
 
-/// Runs the vehicle in real time until `opts.duration` (or for ever); prints status and event
-/// lines to stdout, writes the report to `opts.report`.
+/// Runs the vehicle until `opts.duration` s of wall time (or for ever), its sim time `speed`
+/// times the wall clock; prints status and event lines to stdout, writes the report to
+/// `opts.report`.
 pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
     let epoch = Instant::now();
     let mut vehicle = SitlVehicle::new(model, opts, epoch)?;
@@ -148,7 +212,7 @@ pub fn run(model: &Model, opts: &SitlOptions) -> anyhow::Result<SitlReport> {
         if opts.duration.is_some_and(|d| wall >= d) {
             break;
         }
-        if !vehicle.pass(wall) {
+        if !vehicle.pass(wall * opts.speed, wall) {
             break;
         }
         std::thread::sleep(Duration::from_micros(500));
