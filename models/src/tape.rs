@@ -13,6 +13,10 @@
 //! are work slots. Each instruction reads one or two slots and writes one; an instruction may
 //! write a slot it reads (it reads before it writes). The outputs are slots.
 
+// (The tests link std, whose inherent methods win: the import is for the no_std build alone.)
+#[cfg(not(any(feature = "std", test)))]
+use crate::float::Float;
+
 /// One operation of the virtual machine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Op {
@@ -76,6 +80,8 @@ pub struct Tape<'a> {
 impl Tape<'_> {
     /// Evaluates the tape at `inputs` into a fresh slot array and returns the outputs: the
     /// reference evaluation for tests and tools (the runtime's machine reuses one slot array).
+    /// Allocates, so it needs `std`.
+    #[cfg(feature = "std")]
     pub fn eval(&self, inputs: &[f64]) -> Vec<f64> {
         assert_eq!(inputs.len(), self.inputs, "one value per input");
         let mut w = vec![0.0; self.slots];
@@ -88,7 +94,7 @@ impl Tape<'_> {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "std"))]
 mod tests {
     use super::*;
 

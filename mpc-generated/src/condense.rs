@@ -21,6 +21,8 @@ use crate::generated::{
     jac_x_t_mul, jac_x_t_mul_vec,
 };
 use crate::{N, NB, NC, NU, NV, NX, SolverBounds};
+#[cfg(not(feature = "std"))]
+use windmpc_model::float::Float;
 
 /// `A_j` of every interval.
 pub(crate) type StateJacobians = [[[f64; NX]; NX]; N];
@@ -130,7 +132,7 @@ pub(crate) fn riccati_factor(
             break;
         }
         // S' = A' (B' P)' = A' P B, then K = D^-1 S by forward substitution.
-        let pb: [[f64; NU]; NX] = std::array::from_fn(|i| std::array::from_fn(|r| bt_p[r][i]));
+        let pb: [[f64; NU]; NX] = core::array::from_fn(|i| core::array::from_fn(|r| bt_p[r][i]));
         let mut st = [[0.0; NU]; NX];
         jac_x_t_mul::<NU>(a, &pb, &mut st);
         let mut kt = [[0.0; NX]; NU];
@@ -159,7 +161,7 @@ pub(crate) fn riccati_factor(
         // P_k = Q + A' P A - K' K.
         let mut at_p = [[0.0; NX]; NX];
         jac_x_t_mul::<NX>(a, &p, &mut at_p);
-        let pa: [[f64; NX]; NX] = std::array::from_fn(|i| std::array::from_fn(|j| at_p[j][i]));
+        let pa: [[f64; NX]; NX] = core::array::from_fn(|i| core::array::from_fn(|j| at_p[j][i]));
         let mut at_p_a = [[0.0; NX]; NX];
         jac_x_t_mul::<NX>(a, &pa, &mut at_p_a);
         for i in 0..NX {
@@ -259,7 +261,7 @@ pub(crate) fn expand(
     let mut step_norm = 0.0f64;
     let mut dxs = *dx0;
     for s in 0..N {
-        let du_s: [f64; NU] = std::array::from_fn(|r| du.get(qp_index(s, r)).copied().unwrap_or(f64::NAN));
+        let du_s: [f64; NU] = core::array::from_fn(|r| du.get(qp_index(s, r)).copied().unwrap_or(f64::NAN));
         for i in 0..NX {
             xbar[s][i] += dxs[i];
             step_norm = step_norm.max(dxs[i].abs());

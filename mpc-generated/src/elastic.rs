@@ -27,8 +27,11 @@
 //! problem; the dual iteration then releases the slacks whose rows cannot hold.
 
 use crate::generated::{SLACK_L1, SLACK_L2};
+use crate::held::{self, Held};
 use crate::qp::{DenseQp, QpOutcome};
 use crate::{CondensedQp, NC, NV};
+#[cfg(not(feature = "std"))]
+use windmpc_model::float::Float;
 
 /// Variables of the elastic QP: the slacks, then the condensed QP's.
 pub(crate) const NVE: usize = NC + NV;
@@ -50,9 +53,9 @@ pub(crate) struct ElasticQp {
 }
 
 impl ElasticQp {
-    /// On the heap, with the constant parts written.
-    pub(crate) fn new_boxed() -> Box<ElasticQp> {
-        let mut e: Box<ElasticQp> = bytemuck::zeroed_box();
+    /// With the constant parts written (on the heap with `std`, see [`crate::held`]).
+    pub(crate) fn new_held() -> Held<ElasticQp> {
+        let mut e: Held<ElasticQp> = held::zeroed();
         let root = SLACK_L2.sqrt();
         // (An iterator rather than a `for` over `0..NC`: a model without state bounds has
         // NC = 0, and the elastic QP is then never built.)

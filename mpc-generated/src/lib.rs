@@ -54,10 +54,22 @@
 //! beyond the bound that the rate bounds cannot bring back within one interval), it solves the
 //! elastic QP instead, with a slack per state row (`elastic.rs`); both give the same step
 //! whenever the hard QP is feasible, and the hard one is cheaper.
+//!
+//! # Without the standard library
+//!
+//! `default-features = false` (no feature `std`) builds the crate `#![no_std]` with no
+//! allocator, for a flight controller (CI builds it for `thumbv7em-none-eabihf`, an STM32H7-class
+//! Cortex-M7): the workspace and the QPs are held inside the [`Solver`] value instead of on the
+//! heap (`held.rs`), the maths comes from `libm` (`windmpc_model::float`), and the QP takes its
+//! portable path. The allocating helpers (`Solver::hessian`, `DenseQp::new_boxed`) need `std`.
+//! The tests need `std`. The build script still runs on the host, as before.
+#![cfg_attr(not(feature = "std"), no_std)]
 
 /// The generated code (`$OUT_DIR/solver_generated.rs`; `cargo run -p mpc-codegen --features cli`
 /// writes the same file for reading). Linted like hand-written code.
 pub mod generated {
+    #[cfg(not(feature = "std"))]
+    use windmpc_model::float::Float;
     include!(concat!(env!("OUT_DIR"), "/solver_generated.rs"));
 
     /// Absolute path of the model file this solver was generated from (`WINDMPC_MODEL`, default
@@ -75,6 +87,7 @@ pub mod tape {
 mod condense;
 mod elastic;
 pub mod flops;
+mod held;
 pub mod qp;
 mod solver;
 

@@ -272,6 +272,7 @@ pub struct DenseQp<const NV: usize, const NC: usize> {
 
 impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// A solver without matrices, on the heap (its only allocation), never on the stack.
+    #[cfg(feature = "std")]
     pub fn new_boxed() -> Box<Self> {
         bytemuck::zeroed_box()
     }
@@ -366,7 +367,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// become its members, factorized at the next solve (like members after new matrices; a
     /// member whose bound is then absent leaves, and step 3 of "Warm start" drops those with a
     /// multiplier of the wrong sign). Does nothing when the working set is not empty.
-    pub fn seed_lower_bounds(&mut self, indices: std::ops::Range<usize>) {
+    pub fn seed_lower_bounds(&mut self, indices: core::ops::Range<usize>) {
         if self.working_set.len() > 0 {
             return;
         }
@@ -461,7 +462,8 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     /// time): the same operations in the same order (no fused multiply-add), so the same
     /// result to the bit, on vectors twice as wide as the SSE2 baseline's.
     fn run(&mut self, g: &[f64; NV], bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> QpStatus {
-        #[cfg(target_arch = "x86_64")]
+        // Run-time detection needs `std`; a `no_std` build takes the portable path.
+        #[cfg(all(target_arch = "x86_64", feature = "std"))]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2 (checked just above).
             return unsafe { self.run_avx2(g, bounds, budget) };
@@ -470,7 +472,7 @@ impl<const NV: usize, const NC: usize> DenseQp<NV, NC> {
     }
 
     /// [`Self::run_portable`] with AVX2 enabled (its kernels are inlined into it).
-    #[cfg(target_arch = "x86_64")]
+    #[cfg(all(target_arch = "x86_64", feature = "std"))]
     #[target_feature(enable = "avx2")]
     fn run_avx2(&mut self, g: &[f64; NV], bounds: &QpBounds<NV, NC>, budget: &mut Budget) -> QpStatus {
         self.run_portable(g, bounds, budget)

@@ -13,8 +13,11 @@ use crate::generated::{
     BODY_RATE_MAX, BOUNDED_STATES, P_DIAG, Q_DIAG, R_DIAG, SLACK_L1, SLACK_L2, STATE_LOWER, STATE_UPPER,
     THRUST_OVER_WEIGHT, dynamics, dynamics_jac,
 };
+use crate::held::{self, Held};
 use crate::qp::{DenseQp, QpStatus, all_finite};
 use crate::{N, NB, NC, NU, NV, NX, Params};
+#[cfg(not(feature = "std"))]
+use windmpc_model::float::Float;
 
 /// Whether the model has state bounds (QP rows): only then can the hard QP be infeasible and
 /// the elastic QP is needed. `!=` rather than `>`, which reads as always false when NC = 0.
@@ -162,6 +165,7 @@ pub struct CondensedQp<'a> {
 
 impl CondensedQp<'_> {
     /// `H = L L'` (allocates; for tests and benchmarks, not the control step).
+    #[cfg(feature = "std")]
     pub fn hessian(&self) -> Box<[[f64; NV]; NV]> {
         let mut h: Box<[[f64; NV]; NV]> = bytemuck::zeroed_box();
         for i in 0..NV {
@@ -222,11 +226,14 @@ impl Workspace {
 }
 
 /// The generated SQP-RTI solver. Create once; every later call is allocation-free.
+///
+/// With `std` (the default) its workspace and QPs are on the heap; without it they are inside
+/// the `Solver` value ([`Solver::memory_bytes`] in all), which then belongs in a `static`.
 pub struct Solver {
-    ws: Box<Workspace>,
-    qp: Box<DenseQp<NV, NC>>,
+    ws: Held<Workspace>,
+    qp: Held<DenseQp<NV, NC>>,
     /// The softened QP, when the model has state bounds.
-    elastic: Option<Box<ElasticQp>>,
+    elastic: Option<Held<ElasticQp>>,
     params: Params,
     bounds: SolverBounds,
     max_qp_iterations: usize,
@@ -242,9 +249,9 @@ impl Solver {
     /// A solver for `params` with the model file's bounds.
     pub fn new(params: Params) -> Solver {
         Solver {
-            ws: bytemuck::zeroed_box(),
-            qp: DenseQp::new_boxed(),
-            elastic: HAS_STATE_BOUNDS.then(ElasticQp::new_boxed),
+            ws: held::zeroed(),
+            qp: held::zeroed(),
+            elastic: HAS_STATE_BOUNDS.then(ElasticQp::new_held),
             params,
             bounds: SolverBounds::from_model(&params),
             max_qp_iterations: SqpOptions::default().max_qp_iterations,
@@ -252,12 +259,19 @@ impl Solver {
     }
 
     /// Bytes the solver holds (workspace and QPs), all allocated by [`Solver::new`].
+    #[cfg(feature = "std")]
     pub const fn memory_bytes() -> usize {
-        let elastic = if HAS_STATE_BOUNDS { std::mem::size_of::<ElasticQp>() } else { 0 };
-        std::mem::size_of::<Workspace>()
-            + std::mem::size_of::<DenseQp<NV, NC>>()
+        let elastic = if HAS_STATE_BOUNDS { core::mem::size_of::<ElasticQp>() } else { 0 };
+        core::mem::size_of::<Workspace>()
+            + core::mem::size_of::<DenseQp<NV, NC>>()
             + elastic
-            + std::mem::size_of::<Solver>()
+            + core::mem::size_of::<Solver>()
+    }
+
+    /// Bytes the solver holds: without `std`, all of it is the `Solver` value.
+    #[cfg(not(feature = "std"))]
+    pub const fn memory_bytes() -> usize {
+        core::mem::size_of::<Solver>()
     }
 
     pub fn params(&self) -> &Params {
@@ -676,7 +690,7 @@ mod tests {
             let hard_du = *solver.qp.solution();
             let ws = &*solver.ws;
             let hard = ws.condensed_qp();
-            let mut elastic = ElasticQp::new_boxed();
+            let mut elastic = ElasticQp::new_held();
             let outcome = elastic.solve(&hard, 1000);
             assert_eq!(outcome.status, QpStatus::Optimal);
             let difference = hard_du.iter().zip(elastic.du()).fold(0.0, |m: f64, (a, b)| m.max((a - b).abs()));

@@ -8,6 +8,8 @@
 //! ([`Factor::set_cholesky`]), so the RTI step runs only the quadratic solves.
 
 use bytemuck::Zeroable;
+#[cfg(not(feature = "std"))]
+use windmpc_model::float::Float;
 
 use super::QpStatus;
 
@@ -92,7 +94,7 @@ impl<const NV: usize> Factor<NV> {
     /// vector costs what its nonzero range costs. Cost at most `(NV - first)^2 / 2`.
     #[inline(always)]
     pub(super) fn forward_substitute(&self, x: &mut [f64; NV], first: usize) {
-        self.forward_substitute_columns(std::slice::from_mut(x), first);
+        self.forward_substitute_columns(core::slice::from_mut(x), first);
     }
 
     /// [`Self::forward_substitute`] of several vectors at once, each zero before `first`: every
@@ -177,7 +179,11 @@ const BLOCK: usize = 4;
 /// `rows[j][range]^T x[range]` for the four rows at once: four independent sums, each over
 /// four lanes, in one pass over `x`.
 #[inline(always)]
-fn dot_block<const NV: usize>(rows: [&[f64; NV]; BLOCK], range: std::ops::Range<usize>, x: &[f64; NV]) -> [f64; BLOCK] {
+fn dot_block<const NV: usize>(
+    rows: [&[f64; NV]; BLOCK],
+    range: core::ops::Range<usize>,
+    x: &[f64; NV],
+) -> [f64; BLOCK] {
     let (Some(x), Some(r0), Some(r1), Some(r2), Some(r3)) = (
         x.get(range.clone()),
         rows[0].get(range.clone()),
@@ -238,7 +244,7 @@ fn cholesky<const NV: usize>(h: &[[f64; NV]; NV], u: &mut [[f64; NV]; NV]) -> Re
         let Some(w) = second.first_mut() else {
             break;
         };
-        subtract_outer_product(v, std::slice::from_mut(w), k + 1);
+        subtract_outer_product(v, core::slice::from_mut(w), k + 1);
         finish_row(w, k + 1, min_pivot)?;
         subtract_two_outer_products(v, w, trailing, k + 2);
     }

@@ -22,6 +22,8 @@
 //! cost.
 
 use bytemuck::Zeroable;
+#[cfg(not(feature = "std"))]
+use windmpc_model::float::Float;
 
 use super::factor::{Factor, dot};
 use super::rows::{Constraint, RowKind};
@@ -61,7 +63,7 @@ impl Rotation {
 
 /// The index range outside which `x` is zero (empty when `x` is).
 #[inline(always)]
-fn support(x: &[f64]) -> std::ops::Range<usize> {
+fn support(x: &[f64]) -> core::ops::Range<usize> {
     let start = x.iter().position(|v| *v != 0.0).unwrap_or(x.len());
     let end = x.iter().rposition(|v| *v != 0.0).map_or(start, |i| i + 1);
     start..end
