@@ -25,6 +25,12 @@ pub struct BenchArgs {
     /// Only the generated solver (no baselines, no QP timings): for the scaling table.
     #[arg(long)]
     pub generated_only: bool,
+    /// Count instead of timing: floating-point operations and (where the CPU's counters can be
+    /// read: perf_event_open, as on the Pi 4) instructions and cycles per RTI step of the
+    /// generated solver on the acados-comparable loop, with the estimated Cortex-A72 step time
+    /// (see windmpc_baselines::bench::counts). `--duration` sets the loop's length.
+    #[arg(long)]
+    pub counts: bool,
     /// Model file the generic reference reads (must be the one the solver was generated from).
     #[arg(long, default_value = "models/s500.toml")]
     pub model: PathBuf,
@@ -85,6 +91,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         args.model.display()
     );
     let spec = OcpSpec::from_model(&model);
+    if args.counts {
+        return counts(args, &spec);
+    }
     let config = BenchConfig {
         duration: args.duration,
         repetitions: args.repetitions,
@@ -206,6 +215,60 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
         println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `bench --counts`: the counted cost of a step, and the Cortex-A72 step time it means.
+fn counts(args: &BenchArgs, spec: &OcpSpec) -> anyhow::Result<()> {
+    use bench::counts::{A72_IPC, PAPER_PI4_STEP_MS, PI4_CLOCKS_GHZ, a72_estimate};
+    let r = bench::counts::run(mpc_generated::DEFAULT_PARAMS, spec, args.duration);
+    println!(
+        "RTI step of the generated solver, {} loop, {} steps ({} with active constraints)",
+        r.scenario, r.steps, r.constrained_steps
+    );
+    println!(
+        "floating-point operations per step (unconstrained; a floor with active constraints): {} ({} prepare + {} feedback)",
+        r.ops_prepare + r.ops_feedback,
+        r.ops_prepare,
+        r.ops_feedback
+    );
+    match (&r.instructions, &r.cycles, r.ipc) {
+        (Some(i), Some(c), Some(ipc)) => {
+            println!(
+                "instructions per step (perf_event_open, user space): median {:.0} p99 {:.0} max {:.0} mean {:.0}; {:.2} per operation",
+                i.median,
+                i.p99,
+                i.max,
+                i.mean,
+                r.instructions_per_op.unwrap_or(f64::NAN)
+            );
+            println!(
+                "cycles per step: median {:.0} p99 {:.0} max {:.0}; measured IPC {ipc:.2}",
+                c.median, c.p99, c.max
+            );
+            for ghz in PI4_CLOCKS_GHZ {
+                let at = |ipc: f64| a72_estimate(i.median, ipc, ghz);
+                println!(
+                    "at {ghz} GHz: {:.0} us per step at the measured IPC; assumed A72 IPC {} / {} / {}: {:.0} / {:.0} / {:.0} us (the paper's Python + acados: ~{PAPER_PI4_STEP_MS} ms on the Pi 4)",
+                    i.median / (ipc * ghz * 1e3),
+                    A72_IPC[0],
+                    A72_IPC[1],
+                    A72_IPC[2],
+                    at(A72_IPC[0]),
+                    at(A72_IPC[1]),
+                    at(A72_IPC[2])
+                );
+            }
+        }
+        _ => println!(
+            "instructions: not counted here ({}); runtime/deploy/count-a72.sh counts them for aarch64 under qemu-user",
+            r.counters_unavailable.as_deref().unwrap_or("no counts")
+        ),
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&r)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }

@@ -30,6 +30,7 @@
 //! of each per round, [`loops::interleaved`]), every repetition's steps pooled (medians of one
 //! pooled sample, never the best of several); the two clarabel routes run once. The QP alone is timed on one condensed QP of the constrained loop
 //! (`bench/qp.rs`).
+pub mod counts;
 mod cpu_clock;
 pub mod loops;
 mod qp;
