@@ -27,7 +27,7 @@ b=$(count "$long")
 python3 - "$short" "$long" "$a" "$b" "$ops" <<'PY'
 import sys
 short, long, a, b, ops = float(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
-ts = 1 / 30
+ts = 1 / 30  # the S500's sample time: the script counts the default model's solver
 steps = round(long / ts) - round(short / ts)
 per_step = (b - a) / steps
 print(f"aarch64 instructions per RTI step (qemu-user, mean of steps {round(short / ts)}..{round(long / ts)} "

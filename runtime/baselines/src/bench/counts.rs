@@ -287,7 +287,8 @@ mod tests {
         let model = windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH).unwrap();
         let spec = OcpSpec::from_model(&model);
         let r = run(mpc_generated::DEFAULT_PARAMS, &spec, 0.5);
-        assert_eq!(r.steps, 15);
+        // 15 steps at the S500's 30 Hz, 10 at the hexacopter's 20 Hz.
+        assert_eq!(r.steps, (0.5 / mpc_generated::generated::TS).round() as usize);
         assert_eq!(r.ops_prepare + r.ops_feedback, flops::rti_step().total());
         match (&r.counters_unavailable, &r.instructions) {
             (None, Some(i)) => assert!(i.median > r.ops_feedback as f64, "{i:?}"),
