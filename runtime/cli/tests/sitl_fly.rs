@@ -472,6 +472,8 @@ fn with_signing_unsigned_frames_posing_as_the_autopilot_are_dropped() {
     let dir = scratch("signing");
     let (log, key, cfg) = (dir.join("fly.csv"), dir.join("key"), dir.join("fly.toml"));
     std::fs::write(&key, "8f2b9c6d0e1a4b3c5d7e9f0a1b2c3d4e5f60718293a4b5c6d7e8f90a1b2c3d4e\n").unwrap();
+    // A key only its owner may read, as fly and the sitl require (ssh's rule).
+    std::fs::set_permissions(&key, std::os::unix::fs::PermissionsExt::from_mode(0o600)).unwrap();
     std::fs::write(&cfg, format!("[signing]\nkey_file = \"{}\"\n", key.display())).unwrap();
     let s = Sitl::start(port, &["--duration", "15", "--signing-key", key.to_str().unwrap()], &dir);
     let f = fly(port, 11.0, &log, Some(&cfg));
@@ -507,18 +509,24 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     let (sitl_out, r) = s.finish();
     // fly handed over by command before PX4's offboard-loss timeout (no failsafe).
     assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
-    assert!(fly_out.contains("handed over to PX4 AUTO.LOITER"), "{fly_out}");
+    assert!(fly_out.contains("handed over to PX4 AUTO.LOITER (its heartbeat)"), "{fly_out}");
     assert!(!fly_out.contains("stopping: handed over"), "{fly_out}");
     let text = std::fs::read_to_string(&log).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let (sent, setpoint, status) = (col("sent"), col("setpoint"), col("solver_status"));
     let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
-    fn status<'a>(r: &[&'a str]) -> &'a str {
-        r[r.len() - 3]
-    }
-    // Stale ticks flew the shifted solution (sent, fallback counter rising) before the hand-over.
-    let stale_sent = rows.iter().filter(|r| status(r) == "stale_state" && r[18] == "1").count();
-    assert!((5..=10).contains(&stale_sent), "{stale_sent} shifted setpoints sent on a stale state");
+    // Stale ticks flew the shifted solution (sent, fallback counter rising) ...
+    let stale = |r: &&Vec<&str>| r[status] == "stale_state" && r[sent] == "1";
+    let shifted = rows.iter().filter(stale).filter(|r| r[setpoint] == "mpc").count();
+    assert!((5..=10).contains(&shifted), "{shifted} shifted setpoints sent on a stale state");
+    // ... then level attitude with hover thrust until PX4's heartbeat showed the hold (PX4 keeps
+    // flying the last setpoint in OFFBOARD, so they never lapse; at most its 1 Hz heartbeat's
+    // worth, a wide margin for a loaded machine).
+    let level = rows.iter().filter(stale).filter(|r| r[setpoint] == "level").count();
+    assert!((1..=90).contains(&level), "{level} level setpoints while PX4 was still in OFFBOARD");
     let first = rows.iter().position(|r| r[1] == "handed_over").expect("hand-over logged");
-    assert!(rows[first..].iter().all(|r| r[18] == "0"));
+    assert!(rows[first..].iter().all(|r| r[sent] == "0"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -752,7 +760,15 @@ fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in
     );
     assert_eq!(r["offboard_entries"], 1, "{sitl_out}");
     // fly's state went stale: the shifted solution, then the hand-over (passive from then on).
-    assert!(fly_out.contains("the MPC cannot fly (solver failures or stale state): handed over"), "{fly_out}");
+    // Its hold request could not reach PX4 over the dead link: fly says PX4 did not leave OFFBOARD
+    // (never that it handed over), its setpoints stop after offboard.handover_timeout, and PX4's
+    // offboard-loss failsafe decides (the hold above).
+    assert!(
+        fly_out.contains("the MPC cannot fly (solver failures or stale state): requested PX4 AUTO.LOITER"),
+        "{fly_out}"
+    );
+    assert!(fly_out.contains("PX4 did not leave OFFBOARD (asked for AUTO.LOITER)"), "{fly_out}");
+    assert!(!fly_out.contains("handed over to PX4"), "{fly_out}");
     assert_eq!(fly_out.matches("offboard entered").count(), 1, "{fly_out}");
     // The link saw the loss and connected again.
     assert!(summary_count(&fly_out, "connections") >= 2, "{fly_out}");
