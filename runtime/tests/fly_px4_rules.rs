@@ -18,10 +18,11 @@ use mavlink::dialects::common::{
     MavMessage, MavModeFlag, MavResult, MavState, MavType,
 };
 use std::net::UdpSocket;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::flight::Flight;
+use windmpc_runtime::mavlink::flight::{Flight, WorkClock};
 use windmpc_runtime::mavlink::inbox::Inbox;
 use windmpc_runtime::mavlink::link::{Accept, Gate, Link, LinkOptions};
 use windmpc_runtime::mavlink::offboard::{Event, Phase, Why};
@@ -258,8 +259,27 @@ struct Bench {
     sent: Vec<(f64, f64, [f64; 3])>,
 }
 
+/// The deadline monitor's clock in lockstep: every reading advances it by `step` s (0: the
+/// work takes no time), so a step of more than the deadline makes every tick look slow, with
+/// no wall clock involved.
+struct SteppedClock {
+    t: f64,
+    step: Arc<AtomicU64>,
+}
+
+impl WorkClock for SteppedClock {
+    fn now(&mut self) -> f64 {
+        self.t += f64::from_bits(self.step.load(Ordering::Relaxed));
+        self.t
+    }
+}
+
 impl Bench {
     fn new(px4: Px4) -> Bench {
+        Bench::with_config(px4, |_| {})
+    }
+
+    fn with_config(px4: Px4, edit: impl FnOnce(&mut FlyConfig)) -> Bench {
         let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
         socket.set_nonblocking(true).unwrap();
         let url = format!("udpout:{}", socket.local_addr().unwrap());
@@ -268,6 +288,7 @@ impl Bench {
         let mut cfg = FlyConfig::default();
         cfg.thrust.hover_throttle = Some(0.5);
         cfg.telemetry.pitot = PitotSource::None;
+        edit(&mut cfg);
         let flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, None, None);
         Bench {
             flight,
@@ -499,4 +520,61 @@ fn an_estimator_reset_moves_the_reference_by_the_jump_instead_of_being_flown() {
     assert_eq!(b.flight.stats.estimator_resets, 1);
     eprintln!("estimator reset: jump {j:?}, reference {xref:?}, largest roll/pitch rate after it {max_rate:.3} rad/s");
     assert!(max_rate < 0.05, "fly flew the jump: {max_rate} rad/s");
+}
+
+/// A bench whose deadline clock the test controls: the step per reading (s).
+fn slow_bench(edit: impl FnOnce(&mut FlyConfig)) -> (Bench, Arc<AtomicU64>) {
+    let mut b = Bench::with_config(Px4::new(true, true), edit);
+    let step = Arc::new(AtomicU64::new(0f64.to_bits()));
+    b.flight.set_work_clock(Box::new(SteppedClock { t: 0.0, step: step.clone() }));
+    (b, step)
+}
+
+/// The deadline (0.5 of the period by default) already passed when the feedback would start:
+/// the step is cut (the QP not run), the shifted plan flown; three slow ticks in a row (fewer
+/// than `max_deadline_misses` = 5) are counted as misses and cuts and the flight goes on.
+#[test]
+fn a_step_without_time_left_is_cut_and_a_short_burst_of_misses_is_flown_through() {
+    let (mut b, step) = slow_bench(|_| {});
+    let deadline = 0.5 * TS;
+    let mut slow = 0;
+    b.run(8.0, |_, t| {
+        let on = t >= 5.0 && slow < 3;
+        slow += usize::from(on);
+        step.store(if on { 1.2 * deadline } else { 0.0 }.to_bits(), Ordering::Relaxed);
+    });
+    let st = b.flight.stats;
+    eprintln!(
+        "deadline burst: misses {}, cuts {}, fallback {}, handovers {}",
+        st.deadline_misses, st.deadline_cuts, st.fallback_ticks, st.handovers
+    );
+    assert_eq!((st.deadline_misses, st.deadline_cuts), (3, 3));
+    assert_eq!(st.fallback_ticks, 3, "the cut steps flown on the shifted plan");
+    assert_eq!((st.handovers, st.deadline_handovers), (0, 0), "{:?}", b.events);
+    assert!(matches!(b.flight.phase(), Phase::Active { .. }), "{:?}", b.flight.phase());
+    assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
+}
+
+/// Every tick slow from 5 s on: `max_deadline_misses` (3 here) misses in a row hand over,
+/// well before the fallback's 10 cut steps would; the hand-over streams until PX4 shows Hold.
+#[test]
+fn repeated_deadline_misses_hand_over_before_the_fallback_runs_out() {
+    let (mut b, step) = slow_bench(|c| c.control.max_deadline_misses = 3);
+    let deadline = 0.5 * TS;
+    b.run(9.0, |_, t| {
+        let on = t >= 5.0;
+        step.store(if on { 1.2 * deadline } else { 0.0 }.to_bits(), Ordering::Relaxed);
+    });
+    let (t_start, start) = b.event(|e| matches!(e, Event::HandoverStarted(..))).expect("hand-over started");
+    assert_eq!(start, Event::HandoverStarted(Why::CannotFly, Some(Px4Mode::HOLD)));
+    let slow_ticks = ((t_start - 5.0) / TS).round() as i64 + 1;
+    eprintln!("deadline: every tick slow from 5 s, hand-over at the {slow_ticks}th slow tick");
+    assert_eq!(slow_ticks, 4, "hand-over at {t_start} s: the tick after the third miss");
+    let st = b.flight.stats;
+    assert_eq!((st.handovers, st.deadline_handovers), (1, 1));
+    assert!(st.deadline_misses >= 3 && st.deadline_cuts >= 3);
+    let (_, done) = b.event(|e| matches!(e, Event::HandedOver { .. })).expect("handed over");
+    assert_eq!(done, Event::HandedOver { why: Why::CannotFly, granted: Px4Mode::HOLD, asked: Some(Px4Mode::HOLD) });
+    assert_eq!(b.px4.failsafe, None);
+    assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
 }

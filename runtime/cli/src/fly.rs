@@ -384,7 +384,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
         (None, _) => "-".to_string(),
     };
     format!(
-        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} fb {} | loss {:.1} % drop other {} unsigned {} badsig {}",
+        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} cut {} fb {} | loss {:.1} % drop other {} unsigned {} badsig {}",
         r.t,
         r.mode.map_or("-", |m| m.name()),
         if r.armed { "armed" } else { "disarmed" },
@@ -396,6 +396,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
         r.prepare_us,
         st.setpoints_sent,
         st.deadline_misses,
+        st.deadline_cuts,
         st.fallback_ticks,
         100.0 * r.link_loss,
         s.other_system,
@@ -407,7 +408,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
 fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
     let st = &f.stats;
     format!(
-        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, deadline cuts {}, deadline hand-overs {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
         st.ticks,
         st.setpoints_sent,
         st.in_control_ticks,
@@ -417,6 +418,8 @@ fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
         st.handovers,
         st.degraded_preview_ticks,
         st.deadline_misses,
+        st.deadline_cuts,
+        st.deadline_handovers,
         st.late_ticks,
         st.rejected_acks,
         pitot_rejects,

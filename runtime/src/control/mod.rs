@@ -139,6 +139,29 @@ impl Controller {
         self.output(report)
     }
 
+    /// [`Controller::feedback`] with the QP's active-set iterations capped at `max_qp_iterations`
+    /// (at least 1): a QP that needs more fails as `QpMaxIterations` and the fallback flies.
+    pub fn feedback_bounded(&mut self, x: &[f64; NX], max_qp_iterations: usize) -> ControlOutput {
+        self.solver.set_max_qp_iterations(max_qp_iterations);
+        self.feedback(x)
+    }
+
+    /// No feedback this period (no time left for it: a deadline cut): counted as a failed step,
+    /// the fallback flies (the shifted previous solution, then hand-over). The solver is left as
+    /// it is; the next preparation prepares again from the same iterate.
+    pub fn skip(&mut self) -> ControlOutput {
+        let report = StepReport {
+            status: Status::QpMaxIterations,
+            sqp_iterations: 0,
+            qp_iterations: 0,
+            active_constraints: 0,
+            bound_slack: 0.0,
+            cost: f64::NAN,
+            step_norm: f64::NAN,
+        };
+        self.output(report)
+    }
+
     /// The preparation phase for the next period, after the command is sent: `wind` is the
     /// preview for the next state's time. On `Err` (a non-finite preview) nothing changes and
     /// the next feedback prepares with the last good preview.

@@ -45,6 +45,7 @@
 //! wind_preview = true             # false: the wind-unaware MPC (zero preview)
 //! max_fallback_steps = 10         # shifted previous solution at most this many periods
 //! deadline = 0.5                  # fraction of the period allowed from state to setpoint
+//! max_deadline_misses = 5         # misses in a row that hand over (0: never)
 //! reference_offset = [0.0, 0.0, 0.0]  # m NED, added to the position where offboard is entered
 //! ```
 //!
@@ -180,12 +181,20 @@ pub struct Control {
     pub wind_preview: bool,
     pub max_fallback_steps: u32,
     pub deadline: f64,
+    /// Deadline misses in a row that hand over (0: never).
+    pub max_deadline_misses: u32,
     pub reference_offset: [f64; 3],
 }
 
 impl Default for Control {
     fn default() -> Self {
-        Control { wind_preview: true, max_fallback_steps: 10, deadline: 0.5, reference_offset: [0.0; 3] }
+        Control {
+            wind_preview: true,
+            max_fallback_steps: 10,
+            deadline: 0.5,
+            max_deadline_misses: 5,
+            reference_offset: [0.0; 3],
+        }
     }
 }
 

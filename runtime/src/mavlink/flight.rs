@@ -64,6 +64,11 @@ pub struct FlightStats {
     pub fallback_ticks: u64,
     pub degraded_preview_ticks: u64,
     pub deadline_misses: u64,
+    /// Feedback steps cut for the deadline: skipped (no time left for one QP iteration) or
+    /// stopped at the iteration cap the time left allowed; the fallback flew instead.
+    pub deadline_cuts: u64,
+    /// Hand-overs after `max_deadline_misses` misses in a row.
+    pub deadline_handovers: u64,
     pub late_ticks: u64,
     pub handovers: u64,
     /// Our mode and arm requests the autopilot refused (acks addressed to us).
@@ -104,6 +109,31 @@ pub const RESET_JUMP_M: f64 = 0.5;
 /// s, states further apart than this are not compared (a gap, not a jump).
 pub const RESET_WINDOW_S: f64 = 0.5;
 
+/// The clock the deadline monitor measures a tick's work with (s, monotonic, any origin). The
+/// default is the machine's monotonic clock; lockstep tests inject one that makes a step look
+/// slow. Read a few times a tick: it must not allocate or block.
+pub trait WorkClock: Send {
+    fn now(&mut self) -> f64;
+}
+
+/// [`WorkClock`] on `std::time::Instant`.
+pub struct MonotonicClock(std::time::Instant);
+
+impl Default for MonotonicClock {
+    fn default() -> Self {
+        MonotonicClock(std::time::Instant::now())
+    }
+}
+
+impl WorkClock for MonotonicClock {
+    fn now(&mut self) -> f64 {
+        self.0.elapsed().as_secs_f64()
+    }
+}
+
+/// The QP's iteration cap when the time left does not bound it (the solver's default).
+pub const MAX_QP_ITERATIONS: usize = 200;
+
 /// The inbox as one tick sees it.
 struct Snapshot {
     estimate: Result<StateEstimate, NoState>,
@@ -121,6 +151,20 @@ struct Feedback {
     solve_us: f64,
     solver_status: &'static str,
     fallback_steps: usize,
+}
+
+/// The time a feedback step may take: `None` (cut: no time for one QP iteration), or the
+/// QP's iteration cap. `left` is the time left before the deadline, `iteration_s` the learnt
+/// cost of one QP iteration (the step's fixed part counted as one more); 0 while unknown.
+pub fn qp_budget(left: f64, iteration_s: f64) -> Option<usize> {
+    if left.is_nan() || left <= 0.0 {
+        return None;
+    }
+    if iteration_s.is_nan() || iteration_s <= 0.0 {
+        return Some(MAX_QP_ITERATIONS);
+    }
+    let n = (left / iteration_s).floor() - 1.0;
+    if n < 1.0 { None } else { Some((n.min(MAX_QP_ITERATIONS as f64)) as usize) }
 }
 
 impl Feedback {
@@ -180,6 +224,11 @@ pub struct Flight {
     interval_requests: u32,
     next_interval_request: f64,
     log: Option<LogQueue>,
+    work_clock: Box<dyn WorkClock>,
+    /// s, the learnt cost of one QP iteration (0 until a full step was measured).
+    qp_iteration_s: f64,
+    /// Deadline misses in a row.
+    misses_in_row: u32,
     pub stats: FlightStats,
 }
 
@@ -234,9 +283,17 @@ impl Flight {
             interval_requests: 0,
             next_interval_request: 0.0,
             log,
+            work_clock: Box::new(MonotonicClock::default()),
+            qp_iteration_s: 0.0,
+            misses_in_row: 0,
             stats: FlightStats::default(),
             cfg,
         }
+    }
+
+    /// The clock the deadline monitor reads (lockstep tests inject one).
+    pub fn set_work_clock(&mut self, clock: Box<dyn WorkClock>) {
+        self.work_clock = clock;
     }
 
     pub fn phase(&self) -> Phase {
@@ -310,7 +367,7 @@ impl Flight {
     /// One control period at `now` (s since start): the steps below, in this order.
     pub fn tick(&mut self, now: f64, link: &Link, inbox: &Mutex<Inbox>) -> TickReport {
         self.stats.ticks += 1;
-        let tick_start = std::time::Instant::now();
+        let tick_start = self.work_clock.now();
         let Some(snap) = self.snapshot(now, inbox) else {
             return self.idle_report(now);
         };
@@ -318,15 +375,17 @@ impl Flight {
         let target = link.autopilot().unwrap_or((1, 1));
         let hover_event = self.read_hover_throttle(now, link, target, &snap);
         let passive = self.offboard.phase().is_passive();
-        let fb = if !passive && self.hover_known { self.feedback(&snap.estimate) } else { Feedback::none() };
+        let fb =
+            if !passive && self.hover_known { self.feedback(&snap.estimate, tick_start) } else { Feedback::none() };
         let d = self.decide(now, &snap, rejected, fb.u.is_some(), passive);
         let (setpoint, kind) = self.send_setpoint(now, link, target, &d, fb.u);
         if d.in_control {
             self.stats.in_control_ticks += 1;
         }
-        let work = tick_start.elapsed().as_secs_f64();
+        let work = self.work_clock.now() - tick_start;
         let deadline_miss = work > self.cfg.control.deadline * TS;
         self.stats.deadline_misses += u64::from(deadline_miss);
+        self.misses_in_row = if deadline_miss { self.misses_in_row.saturating_add(1) } else { 0 };
         let (preview_status, prepare_us) =
             if !passive && self.hover_known { self.prepare_next(now) } else { (NO_PREVIEW, f64::NAN) };
         self.send_requests(now, link, target, &d, &snap.arrivals);
@@ -442,7 +501,11 @@ impl Flight {
     /// state the step fails as a non-finite state does, so the controller's fallback (the
     /// shifted previous solution, then hand-over) covers a stale estimate too, in every phase
     /// where fly streams on its own account (requesting, arming, in control, handing over).
-    fn feedback(&mut self, estimate: &Result<StateEstimate, NoState>) -> Feedback {
+    ///
+    /// The deadline: the QP's iterations are capped by the time left of `deadline` of the period
+    /// since `tick_start` (at the learnt cost of one iteration); with no time for one, the step
+    /// is cut (not run) and the fallback flies. Both are counted as `deadline_cuts`.
+    fn feedback(&mut self, estimate: &Result<StateEstimate, NoState>, tick_start: f64) -> Feedback {
         let phase = self.offboard.phase();
         // The reference holds from offboard entry until the flight ends.
         let holds_reference = matches!(phase, Phase::Active { .. } | Phase::HandingOver { .. });
@@ -467,9 +530,24 @@ impl Flight {
         let Some(x) = x else {
             return Feedback::none();
         };
-        let t0 = std::time::Instant::now();
-        let out = self.controller.feedback(&x);
-        let solve_us = t0.elapsed().as_secs_f64() * 1e6;
+        let t0 = self.work_clock.now();
+        let left = self.cfg.control.deadline * TS - (t0 - tick_start);
+        let budget = if estimate.is_ok() { qp_budget(left, self.qp_iteration_s) } else { Some(MAX_QP_ITERATIONS) };
+        let out = match budget {
+            Some(n) => self.controller.feedback_bounded(&x, n),
+            None => self.controller.skip(),
+        };
+        let solve_s = self.work_clock.now() - t0;
+        let capped = budget.is_some_and(|n| n < MAX_QP_ITERATIONS)
+            && out.report.status == mpc_generated::Status::QpMaxIterations;
+        let cut = budget.is_none() || capped;
+        self.stats.deadline_cuts += u64::from(cut);
+        if out.report.status.is_usable() && solve_s.is_finite() && solve_s >= 0.0 {
+            // The step's fixed part counted as one iteration; a moving average.
+            let per = solve_s / (1 + out.report.qp_iterations) as f64;
+            self.qp_iteration_s = if self.qp_iteration_s > 0.0 { 0.9 * self.qp_iteration_s + 0.1 * per } else { per };
+        }
+        let solve_us = solve_s * 1e6;
         if out.fallback {
             self.stats.solver_failures += u64::from(estimate.is_ok());
             self.stats.fallback_ticks += u64::from(!out.hand_over);
@@ -477,7 +555,13 @@ impl Flight {
         Feedback {
             u: (!out.hand_over).then_some(out.u),
             solve_us,
-            solver_status: if estimate.is_ok() { out.report.status.as_str() } else { "stale_state" },
+            solver_status: if cut {
+                "deadline_cut"
+            } else if estimate.is_ok() {
+                out.report.status.as_str()
+            } else {
+                "stale_state"
+            },
             fallback_steps: out.consecutive_failures,
         }
     }
@@ -488,9 +572,12 @@ impl Flight {
         let mut d = self.offboard.update(now, snap.autopilot, rejected, have_u);
         let on_our_account =
             matches!(self.offboard.phase(), Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. });
-        if !have_u && !passive && on_our_account && self.hover_known {
+        let max_misses = self.cfg.control.max_deadline_misses;
+        let too_slow = max_misses > 0 && self.misses_in_row >= max_misses;
+        if (!have_u || too_slow) && !passive && on_our_account && self.hover_known {
             let h = self.offboard.hand_over(now);
             self.stats.handovers += 1;
+            self.stats.deadline_handovers += u64::from(have_u && too_slow);
             d = Decision { event: h.event.or(d.event), request: h.request, stream: h.stream, in_control: false };
         }
         if matches!(d.event, Some(Event::OffboardEntered))
@@ -534,10 +621,10 @@ impl Flight {
     /// Step 7: preparation for the next period, off the latency path: the preview at the next
     /// tick's time (its samples are the ones in B now; eq. 9 holds the newest beyond).
     fn prepare_next(&mut self, now: f64) -> (PreviewStatus, f64) {
-        let t0 = std::time::Instant::now();
+        let t0 = self.work_clock.now();
         let status = self.fill_preview(now + TS);
         let _ = self.controller.prepare(&self.preview);
-        (status, t0.elapsed().as_secs_f64() * 1e6)
+        (status, (self.work_clock.now() - t0) * 1e6)
     }
 
     /// Step 8: the mode or arm request of this tick, the 1 Hz heartbeat, the telemetry rates.
@@ -850,6 +937,18 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_qp_budget_is_the_time_left_in_iterations_and_none_without_time_for_one() {
+        let it = 1e-4;
+        assert_eq!(qp_budget(0.0, it), None, "the deadline passed");
+        assert_eq!(qp_budget(-1e-3, it), None);
+        assert_eq!(qp_budget(f64::NAN, it), None);
+        assert_eq!(qp_budget(1.5 * it, it), None, "the fixed part and not one iteration");
+        assert_eq!(qp_budget(5.0 * it, it), Some(4), "one unit for the step's fixed part");
+        assert_eq!(qp_budget(1.0, it), Some(MAX_QP_ITERATIONS), "never above the solver's own cap");
+        assert_eq!(qp_budget(1e-3, 0.0), Some(MAX_QP_ITERATIONS), "cost not learnt yet");
+    }
 
     #[test]
     fn the_pitot_reader_queues_readings_counts_rejects_and_ends_with_the_inbox() {
