@@ -19,7 +19,7 @@ use windmpc_runtime::mavlink::flight_log::{FlightLog, LogQueue};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
 use windmpc_runtime::mavlink::offboard::{Event, Why};
 use windmpc_runtime::mavlink::px4::Px4Mode;
-use windmpc_runtime::mavlink::signing::SigningKey;
+use windmpc_runtime::mavlink::signing::{SigningKey, TimestampFile};
 use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 
 /// Arguments of `windmpc fly`.
@@ -153,6 +153,19 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         signing: signing.clone(),
     };
     let link = Link::open(&opts, epoch, handler)?;
+    // The signing timestamp resumes above the last one used (persisted beside the key).
+    let ts_file = cfg.signing.as_ref().map(|s| TimestampFile::beside(&s.key_file));
+    if let Some(f) = &ts_file {
+        let persisted = f.load()?;
+        link.resume_signing_after(persisted);
+        let now = windmpc_runtime::mavlink::signing::now_timestamp();
+        say!(
+            "fly: signing timestamp from {} ({}, {})",
+            link.signing_timestamp().unwrap_or(0),
+            f.path.display(),
+            if persisted >= now { "the persisted one: the clock is behind it" } else { "the clock" }
+        );
+    }
     let exposed = exposed_without_signing(&args.connect, signing.is_some());
     if let Some(w) = &exposed {
         say!("fly: WARNING: {w}");
@@ -184,9 +197,10 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     // The status and event lines are formatted and written on a thread of their own (a stalled
     // terminal or pipe never holds the loop up); a full queue drops the line and counts it.
     let (tx, rx) = std::sync::mpsc::sync_channel::<StatusMsg>(256);
+    let printer_ts = ts_file.clone();
     let printer = std::thread::Builder::new()
         .name("status".into())
-        .spawn(move || print_status(rx, tty))
+        .spawn(move || print_status(rx, tty, printer_ts))
         .context("cannot start the status thread")?;
     let mut status_drops = 0u64;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
@@ -194,14 +208,20 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         if line {
             next_status = r.t + if tty { 0.2 } else { 1.0 };
         }
-        if (line || r.event.is_some()) && tx.try_send(StatusMsg { report: *r, stats: f.stats, link: *s, line }).is_err()
-        {
+        let msg = StatusMsg { report: *r, stats: f.stats, link: *s, line, signing_timestamp: link.signing_timestamp() };
+        if (line || r.event.is_some()) && tx.try_send(msg).is_err() {
             status_drops += 1;
         }
     });
     drop(tx);
     let ending = printer.join().unwrap_or(None);
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
+    if let (Some(f), Some(ts)) = (&ts_file, link.signing_timestamp()) {
+        match f.store(ts) {
+            Ok(()) => say!("fly: signing timestamp {ts} saved to {}", f.path.display()),
+            Err(e) => say!("fly: WARNING: signing timestamp {ts} not saved to {}: {e}", f.path.display()),
+        }
+    }
     let s = link.stats();
     let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
     let (loss, pitot) = inbox.lock().map_or((0.0, Default::default()), |i| (i.sequence.loss(), i.pitot_in));
@@ -330,14 +350,30 @@ struct StatusMsg {
     link: LinkStats,
     /// Print the status line (else only the event).
     line: bool,
+    /// The largest signing timestamp used so far (signing on).
+    signing_timestamp: Option<u64>,
 }
+
+/// Written once a second by the status thread: ahead of the last timestamp used by this much
+/// (2 s in the spec's 10 us units), so a crash before the next write never lets a restart
+/// sign below what was sent.
+const SIGNING_TIMESTAMP_MARGIN: u64 = 200_000;
 
 /// The status thread: event lines and the status line, until the loop closes the queue; the
 /// event that ended the flight, if any.
-fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool) -> Option<Event> {
+fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool, ts_file: Option<TimestampFile>) -> Option<Event> {
     let mut ending = None;
+    let mut next_store = std::time::Instant::now();
     while let Ok(m) = rx.recv() {
         let r = &m.report;
+        if let (Some(f), Some(ts)) = (&ts_file, m.signing_timestamp)
+            && std::time::Instant::now() >= next_store
+        {
+            next_store = std::time::Instant::now() + std::time::Duration::from_secs(1);
+            if let Err(e) = f.store(ts.saturating_add(SIGNING_TIMESTAMP_MARGIN)) {
+                say!("fly: WARNING: signing timestamp not saved to {}: {e}", f.path.display());
+            }
+        }
         if let Some(e) = r.event {
             if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
                 ending = Some(e);

@@ -13,6 +13,7 @@
 //!
 //! [signing]                       # absent: no signing
 //! key_file = "/etc/windmpc/mavlink.key"   # 64 hex digits or 32 raw bytes
+//!                                 # the last signing timestamp is kept in KEY_FILE.timestamp
 //! link_id = 0
 //! accept_link_ids = [0]           # incoming signatures only on these links (absent or []: any)
 //!

@@ -226,6 +226,9 @@ pub struct Link {
     stop: Arc<AtomicBool>,
     sent: std::sync::atomic::AtomicU64,
     send_errors: std::sync::atomic::AtomicU64,
+    signing_key: Option<SigningKey>,
+    /// The largest signing timestamp sent (or seeded); 0 without signing.
+    signed_timestamp: std::sync::atomic::AtomicU64,
 }
 
 fn resolve(url: &str, rest: &str) -> Result<SocketAddr, LinkError> {
@@ -314,6 +317,8 @@ impl Link {
             stop,
             sent: 0.into(),
             send_errors: 0.into(),
+            signing_key: opts.signing.clone(),
+            signed_timestamp: 0.into(),
         })
     }
 
@@ -342,6 +347,26 @@ impl Link {
         }
     }
 
+    /// Signing on: our signatures' timestamps start above `persisted` (the last one used by a
+    /// previous run, [`super::signing::TimestampFile`]) even when the system clock is behind it.
+    /// Call before the first send. `false` without signing.
+    pub fn resume_signing_after(&self, persisted: u64) -> bool {
+        let (Some(data), Some(key)) = (&self.signing, &self.signing_key) else {
+            return false;
+        };
+        let start = persisted.saturating_add(1).max(super::signing::now_timestamp());
+        let ok = super::signing::seed_timestamp(data, key, self.own, start);
+        if ok {
+            self.signed_timestamp.fetch_max(start, Ordering::Relaxed);
+        }
+        ok
+    }
+
+    /// The largest signing timestamp used so far (or resumed from); `None` without signing.
+    pub fn signing_timestamp(&self) -> Option<u64> {
+        self.signing.as_ref().map(|_| self.signed_timestamp.load(Ordering::Relaxed))
+    }
+
     /// Sends one message as MAVLink 2 (signed when signing is on). A link with no peer yet
     /// drops it and returns `Ok(false)`.
     pub fn send(&self, msg: &MavMessage) -> io::Result<bool> {
@@ -355,6 +380,7 @@ impl Link {
             Some(s) => {
                 raw.serialize_message_for_signing(header, msg);
                 s.sign_message(&mut raw);
+                self.signed_timestamp.fetch_max(raw.signature_timestamp(), Ordering::Relaxed);
             }
             None => raw.serialize_message(header, msg),
         }

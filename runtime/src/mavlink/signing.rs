@@ -7,6 +7,14 @@
 //!
 //! Refused, as ssh refuses a private key: a key file readable or writable by group or others
 //! (Unix mode bits `0o077`; `chmod 600 FILE`), and an all-zero secret (an unset key).
+//!
+//! The signing timestamp never goes backwards across restarts (the spec: "the timestamp should
+//! be stored ... and restored on startup"; a system whose clock is behind would otherwise sign
+//! with timestamps the autopilot already saw and be refused as a replay): [`TimestampFile`]
+//! beside the key (`KEY_FILE.timestamp`, decimal, in the spec's 10 us units since 2015-01-01)
+//! holds the last timestamp used; on start the link signs from `max(persisted + 1, now)`
+//! ([`seed_timestamp`]), and `fly` writes the last used timestamp back once a second from its
+//! status thread (never from the control thread) and at exit.
 
 use std::path::{Path, PathBuf};
 
@@ -95,6 +103,81 @@ impl SigningKey {
     /// The crate's signing state: sign what we send, accept only valid signatures.
     pub fn signing_data(&self) -> mavlink::SigningData {
         mavlink::SigningData::from_config(mavlink::SigningConfig::new(self.secret, self.link_id, true, false))
+    }
+}
+
+/// The spec's timestamp (10 us units since 2015-01-01 00:00 UTC) of the system clock now.
+pub fn now_timestamp() -> u64 {
+    let us = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_micros());
+    (us.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
+}
+
+/// Raises the signing state's timestamp to at least `timestamp` (the crate's state is private:
+/// a frame signed by us at that timestamp, verified once, is how it learns it). The frame's
+/// stream is our own ids on our link id (no frame of the autopilot's has it). Returns whether
+/// the state took it.
+pub fn seed_timestamp(data: &mavlink::SigningData, key: &SigningKey, own: (u8, u8), timestamp: u64) -> bool {
+    use mavlink::dialects::common::{HEARTBEAT_DATA, MavMessage};
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    let header = mavlink::MavHeader { system_id: u32::from(own.0), component_id: own.1, sequence: 0 };
+    raw.serialize_message_for_signing(header, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+    *raw.signature_link_id_mut() = key.link_id;
+    let ts = timestamp.min((1u64 << 48) - 1).to_le_bytes();
+    raw.signature_timestamp_bytes_mut().copy_from_slice(&ts[..6]);
+    let mut sig = [0u8; 6];
+    raw.calculate_signature(&key.secret, &mut sig);
+    raw.signature_value_mut().copy_from_slice(&sig);
+    data.verify_signature(&raw)
+}
+
+/// The last signing timestamp used, persisted beside the key file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TimestampFile {
+    pub path: PathBuf,
+}
+
+impl TimestampFile {
+    /// `KEY_FILE.timestamp`.
+    pub fn beside(key_file: &Path) -> TimestampFile {
+        let mut name = key_file.as_os_str().to_owned();
+        name.push(".timestamp");
+        TimestampFile { path: PathBuf::from(name) }
+    }
+
+    /// The persisted timestamp: 0 if the file does not exist; an unreadable or malformed one is
+    /// an error (signing from the clock alone could go backwards).
+    pub fn load(&self) -> Result<u64, KeyFileError> {
+        let err = |reason: String| KeyFileError { path: self.path.clone(), reason };
+        match std::fs::read_to_string(&self.path) {
+            Ok(text) => text.trim().parse::<u64>().map_err(|e| {
+                err(format!(
+                    "signing timestamp file: expected a decimal number: {e} (delete it to start from the clock)"
+                ))
+            }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(0),
+            Err(e) => Err(err(format!("signing timestamp file: cannot read: {e}"))),
+        }
+    }
+
+    /// Writes `timestamp` (a temporary file renamed over the old one, mode 600): a crash in
+    /// the middle leaves the old value.
+    pub fn store(&self, timestamp: u64) -> std::io::Result<()> {
+        let mut tmp = self.path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = PathBuf::from(tmp);
+        {
+            let mut opts = std::fs::OpenOptions::new();
+            opts.write(true).create(true).truncate(true);
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::OpenOptionsExt;
+                opts.mode(0o600);
+            }
+            let mut f = opts.open(&tmp)?;
+            std::io::Write::write_all(&mut f, format!("{timestamp}\n").as_bytes())?;
+            f.sync_all()?;
+        }
+        std::fs::rename(&tmp, &self.path)
     }
 }
 
