@@ -15,7 +15,7 @@
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_VALUE_DATA,
 };
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -78,6 +78,10 @@ struct Px4 {
     changes: Vec<(f64, Px4Mode)>,
     /// A ground station's DO_SET_MODE refusal, sent to every link (as PX4 does) at these times.
     gcs_refusals: Vec<f64>,
+    /// PX4's SENS_DPRES_OFF (Pa), answered to PARAM_REQUEST_READ (`None`: never answered).
+    dpres_off: Option<f32>,
+    /// (time, param id) of every PARAM_REQUEST_READ fly sent.
+    param_requests: Vec<(f64, String)>,
 }
 
 impl Px4 {
@@ -104,6 +108,8 @@ impl Px4 {
             max_gap_in_offboard: 0.0,
             changes: Vec::new(),
             gcs_refusals: Vec::new(),
+            dpres_off: None,
+            param_requests: Vec::new(),
         }
     }
 
@@ -225,6 +231,20 @@ impl Px4 {
                         self.set_mode(t, mode);
                     }
                     self.emit(inbox, t + 0.002, &ack(result, OWN));
+                }
+                MavMessage::PARAM_REQUEST_READ(r) => {
+                    let id = r.param_id.to_str().unwrap_or("").to_string();
+                    if let (Some(v), "SENS_DPRES_OFF") = (self.dpres_off, id.as_str()) {
+                        let value = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                            param_value: v,
+                            param_count: 1000,
+                            param_index: 0,
+                            param_id: r.param_id,
+                            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+                        });
+                        self.emit(inbox, t + 0.003, &value);
+                    }
+                    self.param_requests.push((t, id));
                 }
                 _ => {}
             }
@@ -577,4 +597,39 @@ fn repeated_deadline_misses_hand_over_before_the_fallback_runs_out() {
     assert_eq!(done, Event::HandedOver { why: Why::CannotFly, granted: Px4Mode::HOLD, asked: Some(Px4Mode::HOLD) });
     assert_eq!(b.px4.failsafe, None);
     assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
+}
+
+/// `telemetry.pitot_offset_from_px4`: fly asks PX4 for SENS_DPRES_OFF (as for MPC_THR_HOVER),
+/// uses it as the pitot's zero offset once it arrives and says so; unanswered, it gives up after
+/// `max_requests` at the retry pace and says the tare stays; not configured, it asks nothing.
+#[test]
+fn sens_dpres_off_is_read_from_px4_when_configured_and_said_which_offset_is_used() {
+    let asked = |b: &Bench| b.px4.param_requests.iter().filter(|(_, id)| id == "SENS_DPRES_OFF").count();
+    let mut px4 = Px4::new(true, true);
+    px4.dpres_off = Some(2.75);
+    let mut b = Bench::with_config(px4, |c| c.telemetry.pitot_offset_from_px4 = true);
+    b.run(3.0, |_, _| {});
+    assert_eq!(asked(&b), 1, "asked once: {:?}", b.px4.param_requests);
+    let (t, e) = b.event(|e| matches!(e, Event::PitotOffset(..))).expect("the offset said");
+    assert_eq!(e, Event::PitotOffset(2.75, true));
+    let ib = b.inbox.lock().unwrap();
+    assert_eq!((ib.pitot_in.px4_offset, ib.pitot_in.offset()), (Some(2.75), 2.75));
+    eprintln!("SENS_DPRES_OFF 2.75 Pa read at {t:.3} s");
+    drop(ib);
+
+    // PX4 never answers: five requests a second apart, then the tare is said to stay.
+    let mut b = Bench::with_config(Px4::new(true, true), |c| c.telemetry.pitot_offset_from_px4 = true);
+    b.run(8.0, |_, _| {});
+    assert_eq!(asked(&b), 5);
+    assert!(matches!(b.event(|e| matches!(e, Event::PitotOffset(..))), Some((_, Event::PitotOffset(_, false)))));
+    assert_eq!(b.inbox.lock().unwrap().pitot_in.px4_offset, None);
+
+    // Not configured: nothing asked; a SENS_DPRES_OFF that arrives anyway (a ground station's
+    // parameter download) changes nothing.
+    let mut px4 = Px4::new(true, true);
+    px4.dpres_off = Some(2.75);
+    let mut b = Bench::new(px4);
+    b.run(3.0, |_, _| {});
+    assert_eq!(asked(&b), 0);
+    assert!(b.event(|e| matches!(e, Event::PitotOffset(..))).is_none());
 }

@@ -228,6 +228,9 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     if cfg_pitot_scaled {
         let zero = match (pitot.configured_offset, pitot.tare_n) {
             (Some(o), _) => format!("zero offset {o:.2} Pa (configured)"),
+            (None, _) if pitot.px4_offset.is_some() => {
+                format!("zero offset {:.2} Pa (PX4's SENS_DPRES_OFF)", pitot.offset())
+            }
             (None, 0) => "zero offset 0 Pa (not tared: never seen disarmed; set telemetry.pitot_offset_pa)".to_string(),
             (None, n) => format!("zero offset {:.2} Pa (tared over {n} readings while disarmed)", pitot.offset()),
         };
@@ -334,6 +337,10 @@ fn event_text(e: Event, r: &TickReport) -> String {
         Event::HoverThrottle(h, true) => format!("hover throttle {h:.3} (the autopilot's MPC_THR_HOVER)"),
         Event::HoverThrottle(h, false) => {
             format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
+        }
+        Event::PitotOffset(o, true) => format!("pitot zero offset {o:.2} Pa (the autopilot's SENS_DPRES_OFF)"),
+        Event::PitotOffset(o, false) => {
+            format!("pitot zero offset: SENS_DPRES_OFF not received; the tare while disarmed stays ({o:.2} Pa so far)")
         }
         Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
         Event::EstimatorReset(j) => format!(

@@ -26,6 +26,7 @@
 //! i2c_bus = "/dev/i2c-1"
 //! state_timeout = 0.1             # s, an older state is stale
 //! pitot_offset_pa = 0.0           # Pa subtracted from press_diff; absent: tared while disarmed
+//! pitot_offset_from_px4 = false   # true: PX4's SENS_DPRES_OFF (read as MPC_THR_HOVER is), tared until it arrives
 //!
 //! [offboard]
 //! arm = false                     # arm after switching (default: the pilot arms)
@@ -159,6 +160,9 @@ pub struct Telemetry {
     /// raw: its `SENS_DPRES_OFF` is applied only to its own airspeed). `None`: tared while the
     /// vehicle is disarmed (the mean of the readings before arming; 0 if it was armed at start).
     pub pitot_offset_pa: Option<f64>,
+    /// The zero offset is PX4's `SENS_DPRES_OFF`, read with `PARAM_REQUEST_READ` (tared while
+    /// disarmed until it arrives). Not with `pitot_offset_pa`.
+    pub pitot_offset_from_px4: bool,
 }
 
 impl Default for Telemetry {
@@ -172,6 +176,7 @@ impl Default for Telemetry {
             i2c_bus: PathBuf::from("/dev/i2c-1"),
             state_timeout: 0.1,
             pitot_offset_pa: None,
+            pitot_offset_from_px4: false,
         }
     }
 }
@@ -249,6 +254,15 @@ impl FlyConfig {
                 "must be >= 1 s (PX4 needs setpoints for more than a second before OFFBOARD)",
             ));
         }
+        if self.telemetry.pitot_offset_from_px4
+            && let Some(o) = self.telemetry.pitot_offset_pa
+        {
+            return Err(field(
+                "telemetry.pitot_offset_pa",
+                o,
+                "cannot be set with telemetry.pitot_offset_from_px4 = true (choose one)",
+            ));
+        }
         if self.offboard.max_requests == 0 {
             return Err(field("offboard.max_requests", 0.0, "must be >= 1"));
         }
@@ -290,6 +304,16 @@ impl FlyConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pitot_offset_comes_from_px4_or_the_config_not_both() {
+        let f = Path::new("fly.toml");
+        let c = FlyConfig::parse("[telemetry]\npitot_offset_from_px4 = true\n", f).unwrap();
+        assert!(c.telemetry.pitot_offset_from_px4 && c.telemetry.pitot_offset_pa.is_none());
+        let both = "[telemetry]\npitot_offset_from_px4 = true\npitot_offset_pa = 1.0\n";
+        let e = FlyConfig::parse(both, f).unwrap_err().to_string();
+        assert!(e.contains("telemetry.pitot_offset_pa") && e.contains("choose one"), "{e}");
+    }
 
     #[test]
     fn empty_file_is_the_defaults_and_errors_name_file_field_and_value() {

@@ -141,6 +141,8 @@ struct Snapshot {
     arrivals: Arrivals,
     n_acks: usize,
     hover_param: Option<f64>,
+    pitot_offset: Option<f64>,
+    tare: f64,
     sequence: Sequence,
 }
 
@@ -207,6 +209,10 @@ pub struct Flight {
     hover_known: bool,
     hover_requests: u32,
     next_hover_request: f64,
+    /// `SENS_DPRES_OFF` wanted and not settled yet (arrived, or the requests ran out).
+    pitot_offset_pending: bool,
+    pitot_offset_requests: u32,
+    next_pitot_offset_request: f64,
     controller: Controller,
     pipeline: Option<Pipeline>,
     offboard: Offboard,
@@ -264,6 +270,9 @@ impl Flight {
             hover_known: cfg.thrust.hover_throttle.is_some(),
             hover_requests: 0,
             next_hover_request: 0.0,
+            pitot_offset_pending: cfg.telemetry.pitot_offset_from_px4,
+            pitot_offset_requests: 0,
+            next_pitot_offset_request: 0.0,
             controller: {
                 let mut c = Controller::new(params, [0.0; NX]);
                 c.set_max_fallback_steps(cfg.control.max_fallback_steps as usize);
@@ -374,6 +383,11 @@ impl Flight {
         let rejected = self.read_acks(snap.n_acks);
         let target = link.autopilot().unwrap_or((1, 1));
         let hover_event = self.read_hover_throttle(now, link, target, &snap);
+        // One parameter event a tick: the offset's waits for a tick without the hover's.
+        let hover_event = match hover_event {
+            Some(e) => Some(e),
+            None => self.read_pitot_offset(now, link, target, &snap),
+        };
         let passive = self.offboard.phase().is_passive();
         let fb =
             if !passive && self.hover_known { self.feedback(&snap.estimate, tick_start) } else { Feedback::none() };
@@ -416,6 +430,7 @@ impl Flight {
     /// (with the estimate's attitude). `None` if the lock is poisoned.
     fn snapshot(&mut self, now: f64, inbox: &Mutex<Inbox>) -> Option<Snapshot> {
         let mut ib = inbox.lock().ok()?;
+        ib.pitot_in.px4_offset_wanted = self.cfg.telemetry.pitot_offset_from_px4;
         let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
         if let Ok(s) = &est {
             self.heading = s.x[8];
@@ -438,6 +453,8 @@ impl Flight {
             arrivals: ib.arrivals,
             n_acks: n,
             hover_param: ib.hover_throttle,
+            pitot_offset: ib.pitot_in.px4_offset,
+            tare: ib.pitot_in.offset(),
             sequence: ib.sequence,
         })
     }
@@ -491,6 +508,37 @@ impl Flight {
                     target_system: target.0,
                     target_component: target.1,
                     param_id: super::inbox::HOVER_PARAM.into(),
+                }),
+            );
+        }
+        None
+    }
+
+    /// Step 3b: PX4's `SENS_DPRES_OFF` when `telemetry.pitot_offset_from_px4`, asked for as
+    /// `MPC_THR_HOVER` is (the inbox applies it when it arrives; the tare while disarmed until
+    /// then, and for good if the requests run out).
+    fn read_pitot_offset(&mut self, now: f64, link: &Link, target: (u8, u8), snap: &Snapshot) -> Option<Event> {
+        if !self.pitot_offset_pending {
+            return None;
+        }
+        if let Some(o) = snap.pitot_offset {
+            self.pitot_offset_pending = false;
+            return Some(Event::PitotOffset(o, true));
+        }
+        if self.pitot_offset_requests >= self.cfg.offboard.max_requests && now >= self.next_pitot_offset_request {
+            self.pitot_offset_pending = false;
+            return Some(Event::PitotOffset(snap.tare, false));
+        }
+        if snap.autopilot.is_some() && now >= self.next_pitot_offset_request {
+            self.pitot_offset_requests += 1;
+            self.next_pitot_offset_request = now + self.cfg.offboard.retry_interval;
+            Self::send(
+                link,
+                &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                    param_index: -1,
+                    target_system: target.0,
+                    target_component: target.1,
+                    param_id: super::inbox::DPRES_OFF_PARAM.into(),
                 }),
             );
         }

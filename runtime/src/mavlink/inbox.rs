@@ -14,6 +14,8 @@ use ::mavlink::dialects::common::MavMessage;
 
 /// PX4's hover throttle parameter.
 pub const HOVER_PARAM: &str = "MPC_THR_HOVER";
+/// PX4's differential-pressure zero offset (Pa), read when `telemetry.pitot_offset_from_px4`.
+pub const DPRES_OFF_PARAM: &str = "SENS_DPRES_OFF";
 
 /// Acknowledgements kept between two ticks (older ones are overwritten).
 pub const ACK_RING: usize = 16;
@@ -73,6 +75,11 @@ pub struct PitotIn {
     last: Option<u32>,
     /// Pa, the configured zero offset (`telemetry.pitot_offset_pa`).
     pub configured_offset: Option<f64>,
+    /// `SENS_DPRES_OFF` is wanted (`telemetry.pitot_offset_from_px4`): only then does a
+    /// `PARAM_VALUE` of it (a ground station's parameter download shows it too) set the offset.
+    pub px4_offset_wanted: bool,
+    /// Pa, PX4's `SENS_DPRES_OFF`, once it arrived (wanted).
+    pub px4_offset: Option<f64>,
     tare_sum: f64,
     /// Readings averaged into the tare (disarmed).
     pub tare_n: u64,
@@ -85,7 +92,11 @@ pub struct PitotIn {
 impl PitotIn {
     /// Pa, the offset in use.
     pub fn offset(&self) -> f64 {
-        self.configured_offset.unwrap_or(if self.tare_n > 0 { self.tare_sum / self.tare_n as f64 } else { 0.0 })
+        self.configured_offset.or(self.px4_offset).unwrap_or(if self.tare_n > 0 {
+            self.tare_sum / self.tare_n as f64
+        } else {
+            0.0
+        })
     }
 
     /// One `press_diff` (hPa) received at `t_rx` while the vehicle is `armed` (`None`: not
@@ -100,7 +111,7 @@ impl PitotIn {
         }
         self.last = Some(press_diff_hpa.to_bits());
         let pa = f64::from(press_diff_hpa) * 100.0;
-        if self.configured_offset.is_none() && armed == Some(false) {
+        if self.configured_offset.is_none() && self.px4_offset.is_none() && armed == Some(false) {
             self.tare_sum += pa;
             self.tare_n += 1;
         }
@@ -288,8 +299,12 @@ impl Inbox {
             }
             MavMessage::PARAM_VALUE(p) => {
                 let v = f64::from(p.param_value);
-                if p.param_id.to_str().is_ok_and(|id| id == HOVER_PARAM) && v > 0.0 && v < 1.0 {
+                let id = p.param_id.to_str().unwrap_or("");
+                if id == HOVER_PARAM && v > 0.0 && v < 1.0 {
                     self.hover_throttle = Some(v);
+                }
+                if id == DPRES_OFF_PARAM && self.pitot_in.px4_offset_wanted && v.is_finite() {
+                    self.pitot_in.px4_offset = Some(v);
                 }
             }
             _ => {}
@@ -416,6 +431,29 @@ mod tests {
         let mut p = PitotIn { configured_offset: Some(1.0), ..PitotIn::default() };
         assert_eq!(p.reading(0.02, 0.0, Some(false)).map(|r| r.1.round()), Some(1.0));
         assert_eq!(p.tare_n, 0);
+    }
+
+    #[test]
+    fn sens_dpres_off_sets_the_offset_only_when_wanted_and_stops_the_tare() {
+        use ::mavlink::dialects::common::{MavParamType, PARAM_VALUE_DATA};
+        let value = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: 2.5,
+            param_count: 1,
+            param_index: 0,
+            param_id: DPRES_OFF_PARAM.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        });
+        let h = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+        let mut ib = Inbox::new(16);
+        // A ground station's parameter download shows it too: not wanted, not used.
+        ib.on_message(&h, &value, 1.0);
+        assert_eq!(ib.pitot_in.px4_offset, None);
+        ib.pitot_in.px4_offset_wanted = true;
+        ib.on_message(&MavHeader { sequence: 1, ..h }, &value, 1.1);
+        assert_eq!((ib.pitot_in.px4_offset, ib.pitot_in.offset()), (Some(2.5), 2.5));
+        // Disarmed readings no longer tare: 0.1 hPa = 10 Pa comes out as 7.5 Pa.
+        assert_eq!(ib.pitot_in.reading(0.1, 2.0, Some(false)).map(|r| r.1), Some(10.000000149011612 - 2.5));
+        assert_eq!(ib.pitot_in.tare_n, 0);
     }
 
     #[test]

@@ -249,6 +249,9 @@ pub enum Event {
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
+    /// Pa, the pitot zero offset from PX4's `SENS_DPRES_OFF` (`true`), or `false`: it never
+    /// answered (the tare while disarmed stays in use; the value is that tare so far).
+    PitotOffset(f64, bool),
     /// The estimator reset its position by this jump (m, NED): the reference moved with it.
     EstimatorReset([f64; 3]),
 }
