@@ -570,6 +570,7 @@ fn a_step_without_time_left_is_cut_and_a_short_burst_of_misses_is_flown_through(
     );
     assert_eq!((st.deadline_misses, st.deadline_cuts), (3, 3));
     assert_eq!(st.fallback_ticks, 3, "the cut steps flown on the shifted plan");
+    assert_eq!(st.solver_failures, 0, "a cut is not a solver failure");
     assert_eq!((st.handovers, st.deadline_handovers), (0, 0), "{:?}", b.events);
     assert!(matches!(b.flight.phase(), Phase::Active { .. }), "{:?}", b.flight.phase());
     assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);

@@ -597,7 +597,7 @@ impl Flight {
         }
         let solve_us = solve_s * 1e6;
         if out.fallback {
-            self.stats.solver_failures += u64::from(estimate.is_ok());
+            self.stats.solver_failures += u64::from(estimate.is_ok() && !cut);
             self.stats.fallback_ticks += u64::from(!out.hand_over);
         }
         Feedback {
