@@ -15,13 +15,14 @@
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_VALUE_DATA,
 };
 use std::net::UdpSocket;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::flight::Flight;
+use windmpc_runtime::mavlink::flight::{Flight, WorkClock};
 use windmpc_runtime::mavlink::inbox::Inbox;
 use windmpc_runtime::mavlink::link::{Accept, Gate, Link, LinkOptions};
 use windmpc_runtime::mavlink::offboard::{Event, Phase, Why};
@@ -77,6 +78,10 @@ struct Px4 {
     changes: Vec<(f64, Px4Mode)>,
     /// A ground station's DO_SET_MODE refusal, sent to every link (as PX4 does) at these times.
     gcs_refusals: Vec<f64>,
+    /// PX4's SENS_DPRES_OFF (Pa), answered to PARAM_REQUEST_READ (`None`: never answered).
+    dpres_off: Option<f32>,
+    /// (time, param id) of every PARAM_REQUEST_READ fly sent.
+    param_requests: Vec<(f64, String)>,
 }
 
 impl Px4 {
@@ -103,6 +108,8 @@ impl Px4 {
             max_gap_in_offboard: 0.0,
             changes: Vec::new(),
             gcs_refusals: Vec::new(),
+            dpres_off: None,
+            param_requests: Vec::new(),
         }
     }
 
@@ -225,6 +232,20 @@ impl Px4 {
                     }
                     self.emit(inbox, t + 0.002, &ack(result, OWN));
                 }
+                MavMessage::PARAM_REQUEST_READ(r) => {
+                    let id = r.param_id.to_str().unwrap_or("").to_string();
+                    if let (Some(v), "SENS_DPRES_OFF") = (self.dpres_off, id.as_str()) {
+                        let value = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                            param_value: v,
+                            param_count: 1000,
+                            param_index: 0,
+                            param_id: r.param_id,
+                            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+                        });
+                        self.emit(inbox, t + 0.003, &value);
+                    }
+                    self.param_requests.push((t, id));
+                }
                 _ => {}
             }
         }
@@ -258,8 +279,27 @@ struct Bench {
     sent: Vec<(f64, f64, [f64; 3])>,
 }
 
+/// The deadline monitor's clock in lockstep: every reading advances it by `step` s (0: the
+/// work takes no time), so a step of more than the deadline makes every tick look slow, with
+/// no wall clock involved.
+struct SteppedClock {
+    t: f64,
+    step: Arc<AtomicU64>,
+}
+
+impl WorkClock for SteppedClock {
+    fn now(&mut self) -> f64 {
+        self.t += f64::from_bits(self.step.load(Ordering::Relaxed));
+        self.t
+    }
+}
+
 impl Bench {
     fn new(px4: Px4) -> Bench {
+        Bench::with_config(px4, |_| {})
+    }
+
+    fn with_config(px4: Px4, edit: impl FnOnce(&mut FlyConfig)) -> Bench {
         let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
         socket.set_nonblocking(true).unwrap();
         let url = format!("udpout:{}", socket.local_addr().unwrap());
@@ -268,6 +308,7 @@ impl Bench {
         let mut cfg = FlyConfig::default();
         cfg.thrust.hover_throttle = Some(0.5);
         cfg.telemetry.pitot = PitotSource::None;
+        edit(&mut cfg);
         let flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, None, None);
         Bench {
             flight,
@@ -499,4 +540,97 @@ fn an_estimator_reset_moves_the_reference_by_the_jump_instead_of_being_flown() {
     assert_eq!(b.flight.stats.estimator_resets, 1);
     eprintln!("estimator reset: jump {j:?}, reference {xref:?}, largest roll/pitch rate after it {max_rate:.3} rad/s");
     assert!(max_rate < 0.05, "fly flew the jump: {max_rate} rad/s");
+}
+
+/// A bench whose deadline clock the test controls: the step per reading (s).
+fn slow_bench(edit: impl FnOnce(&mut FlyConfig)) -> (Bench, Arc<AtomicU64>) {
+    let mut b = Bench::with_config(Px4::new(true, true), edit);
+    let step = Arc::new(AtomicU64::new(0f64.to_bits()));
+    b.flight.set_work_clock(Box::new(SteppedClock { t: 0.0, step: step.clone() }));
+    (b, step)
+}
+
+/// The deadline (0.5 of the period by default) already passed when the feedback would start:
+/// the step is cut (the QP not run), the shifted plan flown; three slow ticks in a row (fewer
+/// than `max_deadline_misses` = 5) are counted as misses and cuts and the flight goes on.
+#[test]
+fn a_step_without_time_left_is_cut_and_a_short_burst_of_misses_is_flown_through() {
+    let (mut b, step) = slow_bench(|_| {});
+    let deadline = 0.5 * TS;
+    let mut slow = 0;
+    b.run(8.0, |_, t| {
+        let on = t >= 5.0 && slow < 3;
+        slow += usize::from(on);
+        step.store(if on { 1.2 * deadline } else { 0.0 }.to_bits(), Ordering::Relaxed);
+    });
+    let st = b.flight.stats;
+    eprintln!(
+        "deadline burst: misses {}, cuts {}, fallback {}, handovers {}",
+        st.deadline_misses, st.deadline_cuts, st.fallback_ticks, st.handovers
+    );
+    assert_eq!((st.deadline_misses, st.deadline_cuts), (3, 3));
+    assert_eq!(st.fallback_ticks, 3, "the cut steps flown on the shifted plan");
+    assert_eq!(st.solver_failures, 0, "a cut is not a solver failure");
+    assert_eq!((st.handovers, st.deadline_handovers), (0, 0), "{:?}", b.events);
+    assert!(matches!(b.flight.phase(), Phase::Active { .. }), "{:?}", b.flight.phase());
+    assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
+}
+
+/// Every tick slow from 5 s on: `max_deadline_misses` (3 here) misses in a row hand over,
+/// well before the fallback's 10 cut steps would; the hand-over streams until PX4 shows Hold.
+#[test]
+fn repeated_deadline_misses_hand_over_before_the_fallback_runs_out() {
+    let (mut b, step) = slow_bench(|c| c.control.max_deadline_misses = 3);
+    let deadline = 0.5 * TS;
+    b.run(9.0, |_, t| {
+        let on = t >= 5.0;
+        step.store(if on { 1.2 * deadline } else { 0.0 }.to_bits(), Ordering::Relaxed);
+    });
+    let (t_start, start) = b.event(|e| matches!(e, Event::HandoverStarted(..))).expect("hand-over started");
+    assert_eq!(start, Event::HandoverStarted(Why::CannotFly, Some(Px4Mode::HOLD)));
+    let slow_ticks = ((t_start - 5.0) / TS).round() as i64 + 1;
+    eprintln!("deadline: every tick slow from 5 s, hand-over at the {slow_ticks}th slow tick");
+    assert_eq!(slow_ticks, 4, "hand-over at {t_start} s: the tick after the third miss");
+    let st = b.flight.stats;
+    assert_eq!((st.handovers, st.deadline_handovers), (1, 1));
+    assert!(st.deadline_misses >= 3 && st.deadline_cuts >= 3);
+    let (_, done) = b.event(|e| matches!(e, Event::HandedOver { .. })).expect("handed over");
+    assert_eq!(done, Event::HandedOver { why: Why::CannotFly, granted: Px4Mode::HOLD, asked: Some(Px4Mode::HOLD) });
+    assert_eq!(b.px4.failsafe, None);
+    assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
+}
+
+/// `telemetry.pitot_offset_from_px4`: fly asks PX4 for SENS_DPRES_OFF (as for MPC_THR_HOVER),
+/// uses it as the pitot's zero offset once it arrives and says so; unanswered, it gives up after
+/// `max_requests` at the retry pace and says the tare stays; not configured, it asks nothing.
+#[test]
+fn sens_dpres_off_is_read_from_px4_when_configured_and_said_which_offset_is_used() {
+    let asked = |b: &Bench| b.px4.param_requests.iter().filter(|(_, id)| id == "SENS_DPRES_OFF").count();
+    let mut px4 = Px4::new(true, true);
+    px4.dpres_off = Some(2.75);
+    let mut b = Bench::with_config(px4, |c| c.telemetry.pitot_offset_from_px4 = true);
+    b.run(3.0, |_, _| {});
+    assert_eq!(asked(&b), 1, "asked once: {:?}", b.px4.param_requests);
+    let (t, e) = b.event(|e| matches!(e, Event::PitotOffset(..))).expect("the offset said");
+    assert_eq!(e, Event::PitotOffset(2.75, true));
+    let ib = b.inbox.lock().unwrap();
+    assert_eq!((ib.pitot_in.px4_offset, ib.pitot_in.offset()), (Some(2.75), 2.75));
+    eprintln!("SENS_DPRES_OFF 2.75 Pa read at {t:.3} s");
+    drop(ib);
+
+    // PX4 never answers: five requests a second apart, then the tare is said to stay.
+    let mut b = Bench::with_config(Px4::new(true, true), |c| c.telemetry.pitot_offset_from_px4 = true);
+    b.run(8.0, |_, _| {});
+    assert_eq!(asked(&b), 5);
+    assert!(matches!(b.event(|e| matches!(e, Event::PitotOffset(..))), Some((_, Event::PitotOffset(_, false)))));
+    assert_eq!(b.inbox.lock().unwrap().pitot_in.px4_offset, None);
+
+    // Not configured: nothing asked; a SENS_DPRES_OFF that arrives anyway (a ground station's
+    // parameter download) changes nothing.
+    let mut px4 = Px4::new(true, true);
+    px4.dpres_off = Some(2.75);
+    let mut b = Bench::new(px4);
+    b.run(3.0, |_, _| {});
+    assert_eq!(asked(&b), 0);
+    assert!(b.event(|e| matches!(e, Event::PitotOffset(..))).is_none());
 }

@@ -19,7 +19,7 @@ use windmpc_runtime::mavlink::flight_log::{FlightLog, LogQueue};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
 use windmpc_runtime::mavlink::offboard::{Event, Why};
 use windmpc_runtime::mavlink::px4::Px4Mode;
-use windmpc_runtime::mavlink::signing::SigningKey;
+use windmpc_runtime::mavlink::signing::{SigningKey, TimestampFile};
 use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 
 /// Arguments of `windmpc fly`.
@@ -153,6 +153,19 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         signing: signing.clone(),
     };
     let link = Link::open(&opts, epoch, handler)?;
+    // The signing timestamp resumes above the last one used (persisted beside the key).
+    let ts_file = cfg.signing.as_ref().map(|s| TimestampFile::beside(&s.key_file));
+    if let Some(f) = &ts_file {
+        let persisted = f.load()?;
+        link.resume_signing_after(persisted);
+        let now = windmpc_runtime::mavlink::signing::now_timestamp();
+        say!(
+            "fly: signing timestamp from {} ({}, {})",
+            link.signing_timestamp().unwrap_or(0),
+            f.path.display(),
+            if persisted >= now { "the persisted one: the clock is behind it" } else { "the clock" }
+        );
+    }
     let exposed = exposed_without_signing(&args.connect, signing.is_some());
     if let Some(w) = &exposed {
         say!("fly: WARNING: {w}");
@@ -184,9 +197,10 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     // The status and event lines are formatted and written on a thread of their own (a stalled
     // terminal or pipe never holds the loop up); a full queue drops the line and counts it.
     let (tx, rx) = std::sync::mpsc::sync_channel::<StatusMsg>(256);
+    let printer_ts = ts_file.clone();
     let printer = std::thread::Builder::new()
         .name("status".into())
-        .spawn(move || print_status(rx, tty))
+        .spawn(move || print_status(rx, tty, printer_ts))
         .context("cannot start the status thread")?;
     let mut status_drops = 0u64;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
@@ -194,20 +208,29 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         if line {
             next_status = r.t + if tty { 0.2 } else { 1.0 };
         }
-        if (line || r.event.is_some()) && tx.try_send(StatusMsg { report: *r, stats: f.stats, link: *s, line }).is_err()
-        {
+        let msg = StatusMsg { report: *r, stats: f.stats, link: *s, line, signing_timestamp: link.signing_timestamp() };
+        if (line || r.event.is_some()) && tx.try_send(msg).is_err() {
             status_drops += 1;
         }
     });
     drop(tx);
     let ending = printer.join().unwrap_or(None);
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
+    if let (Some(f), Some(ts)) = (&ts_file, link.signing_timestamp()) {
+        match f.store(ts) {
+            Ok(()) => say!("fly: signing timestamp {ts} saved to {}", f.path.display()),
+            Err(e) => say!("fly: WARNING: signing timestamp {ts} not saved to {}: {e}", f.path.display()),
+        }
+    }
     let s = link.stats();
     let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
     let (loss, pitot) = inbox.lock().map_or((0.0, Default::default()), |i| (i.sequence.loss(), i.pitot_in));
     if cfg_pitot_scaled {
         let zero = match (pitot.configured_offset, pitot.tare_n) {
             (Some(o), _) => format!("zero offset {o:.2} Pa (configured)"),
+            (None, _) if pitot.px4_offset.is_some() => {
+                format!("zero offset {:.2} Pa (PX4's SENS_DPRES_OFF)", pitot.offset())
+            }
             (None, 0) => "zero offset 0 Pa (not tared: never seen disarmed; set telemetry.pitot_offset_pa)".to_string(),
             (None, n) => format!("zero offset {:.2} Pa (tared over {n} readings while disarmed)", pitot.offset()),
         };
@@ -315,6 +338,10 @@ fn event_text(e: Event, r: &TickReport) -> String {
         Event::HoverThrottle(h, false) => {
             format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
         }
+        Event::PitotOffset(o, true) => format!("pitot zero offset {o:.2} Pa (the autopilot's SENS_DPRES_OFF)"),
+        Event::PitotOffset(o, false) => {
+            format!("pitot zero offset: SENS_DPRES_OFF not received; the tare while disarmed stays ({o:.2} Pa so far)")
+        }
         Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
         Event::EstimatorReset(j) => format!(
             "estimator reset: position jumped ({:.2}, {:.2}, {:.2}) m; the reference moved with it",
@@ -330,14 +357,30 @@ struct StatusMsg {
     link: LinkStats,
     /// Print the status line (else only the event).
     line: bool,
+    /// The largest signing timestamp used so far (signing on).
+    signing_timestamp: Option<u64>,
 }
+
+/// Written once a second by the status thread: ahead of the last timestamp used by this much
+/// (2 s in the spec's 10 us units), so a crash before the next write never lets a restart
+/// sign below what was sent.
+const SIGNING_TIMESTAMP_MARGIN: u64 = 200_000;
 
 /// The status thread: event lines and the status line, until the loop closes the queue; the
 /// event that ended the flight, if any.
-fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool) -> Option<Event> {
+fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool, ts_file: Option<TimestampFile>) -> Option<Event> {
     let mut ending = None;
+    let mut next_store = std::time::Instant::now();
     while let Ok(m) = rx.recv() {
         let r = &m.report;
+        if let (Some(f), Some(ts)) = (&ts_file, m.signing_timestamp)
+            && std::time::Instant::now() >= next_store
+        {
+            next_store = std::time::Instant::now() + std::time::Duration::from_secs(1);
+            if let Err(e) = f.store(ts.saturating_add(SIGNING_TIMESTAMP_MARGIN)) {
+                say!("fly: WARNING: signing timestamp not saved to {}: {e}", f.path.display());
+            }
+        }
         if let Some(e) = r.event {
             if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
                 ending = Some(e);
@@ -384,7 +427,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
         (None, _) => "-".to_string(),
     };
     format!(
-        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} fb {} | loss {:.1} % drop other {} unsigned {} badsig {}",
+        "t {:.1} s | {} {} {} | {pos} | {sp} | wind {:.2} m/s {} tau {:.2} s | feedback {:.0} us prepare {:.0} us | sent {} miss {} cut {} fb {} | loss {:.1} % drop other {} unsigned {} badsig {}",
         r.t,
         r.mode.map_or("-", |m| m.name()),
         if r.armed { "armed" } else { "disarmed" },
@@ -396,6 +439,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
         r.prepare_us,
         st.setpoints_sent,
         st.deadline_misses,
+        st.deadline_cuts,
         st.fallback_ticks,
         100.0 * r.link_loss,
         s.other_system,
@@ -407,7 +451,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
 fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
     let st = &f.stats;
     format!(
-        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, deadline cuts {}, deadline hand-overs {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
         st.ticks,
         st.setpoints_sent,
         st.in_control_ticks,
@@ -417,6 +461,8 @@ fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
         st.handovers,
         st.degraded_preview_ticks,
         st.deadline_misses,
+        st.deadline_cuts,
+        st.deadline_handovers,
         st.late_ticks,
         st.rejected_acks,
         pitot_rejects,

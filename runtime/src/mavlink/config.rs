@@ -13,6 +13,7 @@
 //!
 //! [signing]                       # absent: no signing
 //! key_file = "/etc/windmpc/mavlink.key"   # 64 hex digits or 32 raw bytes
+//!                                 # the last signing timestamp is kept in KEY_FILE.timestamp
 //! link_id = 0
 //! accept_link_ids = [0]           # incoming signatures only on these links (absent or []: any)
 //!
@@ -25,6 +26,7 @@
 //! i2c_bus = "/dev/i2c-1"
 //! state_timeout = 0.1             # s, an older state is stale
 //! pitot_offset_pa = 0.0           # Pa subtracted from press_diff; absent: tared while disarmed
+//! pitot_offset_from_px4 = false   # true: PX4's SENS_DPRES_OFF (read as MPC_THR_HOVER is), tared until it arrives
 //!
 //! [offboard]
 //! arm = false                     # arm after switching (default: the pilot arms)
@@ -45,6 +47,7 @@
 //! wind_preview = true             # false: the wind-unaware MPC (zero preview)
 //! max_fallback_steps = 10         # shifted previous solution at most this many periods
 //! deadline = 0.5                  # fraction of the period allowed from state to setpoint
+//! max_deadline_misses = 5         # misses in a row that hand over (0: never)
 //! reference_offset = [0.0, 0.0, 0.0]  # m NED, added to the position where offboard is entered
 //! ```
 //!
@@ -157,6 +160,9 @@ pub struct Telemetry {
     /// raw: its `SENS_DPRES_OFF` is applied only to its own airspeed). `None`: tared while the
     /// vehicle is disarmed (the mean of the readings before arming; 0 if it was armed at start).
     pub pitot_offset_pa: Option<f64>,
+    /// The zero offset is PX4's `SENS_DPRES_OFF`, read with `PARAM_REQUEST_READ` (tared while
+    /// disarmed until it arrives). Not with `pitot_offset_pa`.
+    pub pitot_offset_from_px4: bool,
 }
 
 impl Default for Telemetry {
@@ -170,6 +176,7 @@ impl Default for Telemetry {
             i2c_bus: PathBuf::from("/dev/i2c-1"),
             state_timeout: 0.1,
             pitot_offset_pa: None,
+            pitot_offset_from_px4: false,
         }
     }
 }
@@ -180,12 +187,20 @@ pub struct Control {
     pub wind_preview: bool,
     pub max_fallback_steps: u32,
     pub deadline: f64,
+    /// Deadline misses in a row that hand over (0: never).
+    pub max_deadline_misses: u32,
     pub reference_offset: [f64; 3],
 }
 
 impl Default for Control {
     fn default() -> Self {
-        Control { wind_preview: true, max_fallback_steps: 10, deadline: 0.5, reference_offset: [0.0; 3] }
+        Control {
+            wind_preview: true,
+            max_fallback_steps: 10,
+            deadline: 0.5,
+            max_deadline_misses: 5,
+            reference_offset: [0.0; 3],
+        }
     }
 }
 
@@ -239,6 +254,15 @@ impl FlyConfig {
                 "must be >= 1 s (PX4 needs setpoints for more than a second before OFFBOARD)",
             ));
         }
+        if self.telemetry.pitot_offset_from_px4
+            && let Some(o) = self.telemetry.pitot_offset_pa
+        {
+            return Err(field(
+                "telemetry.pitot_offset_pa",
+                o,
+                "cannot be set with telemetry.pitot_offset_from_px4 = true (choose one)",
+            ));
+        }
         if self.offboard.max_requests == 0 {
             return Err(field("offboard.max_requests", 0.0, "must be >= 1"));
         }
@@ -280,6 +304,16 @@ impl FlyConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pitot_offset_comes_from_px4_or_the_config_not_both() {
+        let f = Path::new("fly.toml");
+        let c = FlyConfig::parse("[telemetry]\npitot_offset_from_px4 = true\n", f).unwrap();
+        assert!(c.telemetry.pitot_offset_from_px4 && c.telemetry.pitot_offset_pa.is_none());
+        let both = "[telemetry]\npitot_offset_from_px4 = true\npitot_offset_pa = 1.0\n";
+        let e = FlyConfig::parse(both, f).unwrap_err().to_string();
+        assert!(e.contains("telemetry.pitot_offset_pa") && e.contains("choose one"), "{e}");
+    }
 
     #[test]
     fn empty_file_is_the_defaults_and_errors_name_file_field_and_value() {
