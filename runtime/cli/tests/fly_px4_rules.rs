@@ -6,7 +6,7 @@
 //! Wall-clock runs: every bound below keeps a wide margin against a loaded 2-core machine (the
 //! exact figures are checked in lockstep by `runtime/tests/fly_px4_rules.rs`); the measured
 //! figures are printed. python3 with pymavlink is required (a missing one fails the test).
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 #[allow(dead_code)]
 mod support;
@@ -14,13 +14,7 @@ use support::{Proc, fly, scratch};
 mod ports;
 
 fn require_pymavlink() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(ok, "python3 with pymavlink is required: `python3 -m pip install pymavlink`");
+    support::require_python_module("pymavlink");
 }
 
 fn script() -> std::path::PathBuf {

@@ -14,7 +14,7 @@
 //!
 //! python3 with pymavlink is required: without it the tests fail (`pip install pymavlink`; CI
 //! installs it), never pass silently.
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 // Each test crate uses a part of the shared harness.
 #[allow(dead_code)]
@@ -23,13 +23,7 @@ use support::{Proc, fly, scratch};
 mod ports;
 
 fn require_pymavlink() {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    assert!(ok, "python3 with pymavlink is required for the interop test: `python3 -m pip install pymavlink`");
+    support::require_python_module("pymavlink");
 }
 
 fn script() -> std::path::PathBuf {

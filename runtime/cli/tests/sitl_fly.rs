@@ -47,6 +47,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use windmpc_runtime::mavlink::px4::Px4Mode;
 
+#[allow(dead_code)]
 mod support;
 use support::{BIN, Proc, fly, fly_on, free_tcp_port, free_udp_port, scratch};
 

@@ -501,17 +501,22 @@ impl Flight {
         if snap.autopilot.is_some() && now >= self.next_hover_request {
             self.hover_requests += 1;
             self.next_hover_request = now + self.cfg.offboard.retry_interval;
-            Self::send(
-                link,
-                &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-                    param_index: -1,
-                    target_system: target.0,
-                    target_component: target.1,
-                    param_id: super::inbox::HOVER_PARAM.into(),
-                }),
-            );
+            Self::request_param(link, target, super::inbox::HOVER_PARAM);
         }
         None
+    }
+
+    /// Asks the autopilot for parameter `id` by name (`PARAM_REQUEST_READ`, index -1).
+    fn request_param(link: &Link, target: (u8, u8), id: &str) {
+        Self::send(
+            link,
+            &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                param_index: -1,
+                target_system: target.0,
+                target_component: target.1,
+                param_id: id.into(),
+            }),
+        );
     }
 
     /// Step 3b: PX4's `SENS_DPRES_OFF` when `telemetry.pitot_offset_from_px4`, asked for as
@@ -532,15 +537,7 @@ impl Flight {
         if snap.autopilot.is_some() && now >= self.next_pitot_offset_request {
             self.pitot_offset_requests += 1;
             self.next_pitot_offset_request = now + self.cfg.offboard.retry_interval;
-            Self::send(
-                link,
-                &MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
-                    param_index: -1,
-                    target_system: target.0,
-                    target_component: target.1,
-                    param_id: super::inbox::DPRES_OFF_PARAM.into(),
-                }),
-            );
+            Self::request_param(link, target, super::inbox::DPRES_OFF_PARAM);
         }
         None
     }

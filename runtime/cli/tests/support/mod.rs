@@ -174,3 +174,15 @@ pub fn free_udp_port() -> u16 {
 pub fn free_tcp_port() -> u16 {
     free_port()
 }
+
+/// Fails the test unless python3 can import `module` (an interop test that finds its peer
+/// missing fails, never passes silently), naming the command that installs it.
+pub fn require_python_module(module: &str) {
+    let ok = Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "python3 with {module} is required: `python3 -m pip install {module}`");
+}
