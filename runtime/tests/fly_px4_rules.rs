@@ -15,7 +15,7 @@
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, PARAM_VALUE_DATA,
+    MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, ODOMETRY_DATA, PARAM_VALUE_DATA,
 };
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -61,6 +61,9 @@ struct Px4 {
     rtf: f64,
     /// An estimator reset: from this time on the reported position is moved by this jump (m).
     reset: (f64, [f32; 3]),
+    /// The state as one ODOMETRY (child frame BODY_FRD, its `reset_counter` counting the reset)
+    /// instead of LOCAL_POSITION_NED + ATTITUDE_QUATERNION.
+    odometry: bool,
     rng: Rng,
     seq: u8,
     next_heartbeat: f64,
@@ -96,6 +99,7 @@ impl Px4 {
             loss: 0.0,
             rtf: 1.0,
             reset: (f64::INFINITY, [0.0; 3]),
+            odometry: false,
             rng: Rng(7),
             seq: 0,
             next_heartbeat: 0.0,
@@ -174,6 +178,21 @@ impl Px4 {
                 if next < self.telemetry_until && !gap {
                     let ms = (40_000.0 + self.rtf * next * 1e3).round() as u32;
                     let j = if next >= self.reset.0 { self.reset.1 } else { [0.0; 3] };
+                    if self.odometry {
+                        let odometry = MavMessage::ODOMETRY(ODOMETRY_DATA {
+                            time_usec: u64::from(ms) * 1000,
+                            frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+                            child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+                            x: 1.0 + j[0],
+                            y: -2.0 + j[1],
+                            z: -2.0 + j[2],
+                            q: [1.0, 0.0, 0.0, 0.0],
+                            reset_counter: u8::from(next >= self.reset.0),
+                            ..Default::default()
+                        });
+                        self.emit(inbox, next + 0.0005, &odometry);
+                        continue;
+                    }
                     let pos = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                         time_boot_ms: ms,
                         x: 1.0 + j[0],
@@ -540,6 +559,24 @@ fn an_estimator_reset_moves_the_reference_by_the_jump_instead_of_being_flown() {
     assert_eq!(b.flight.stats.estimator_resets, 1);
     eprintln!("estimator reset: jump {j:?}, reference {xref:?}, largest roll/pitch rate after it {max_rate:.3} rad/s");
     assert!(max_rate < 0.05, "fly flew the jump: {max_rate} rad/s");
+}
+
+/// A reset the position alone would not reveal (0.3 m, under the 0.5 m jump bound), counted by
+/// `ODOMETRY.reset_counter`: the reference moves with it all the same.
+#[test]
+fn an_estimator_reset_counted_by_odometry_moves_the_reference_by_its_small_jump() {
+    let mut px4 = Px4::new(true, true);
+    px4.odometry = true;
+    px4.reset = (6.0, [0.3, 0.0, 0.0]);
+    let mut b = Bench::new(px4);
+    b.run(10.0, |_, _| {});
+    let reset = b.event(|e| matches!(e, Event::EstimatorReset(_)));
+    let reset = reset.unwrap_or_else(|| panic!("no reset seen: {:?}, {:?}", b.events, b.flight.phase()));
+    let Event::EstimatorReset(j) = reset.1 else { unreachable!() };
+    assert!((j[0] - 0.3).abs() < 0.05 && j[1].abs() < 0.05 && j[2].abs() < 0.05, "{j:?}");
+    let xref = b.sent.last().unwrap().2;
+    assert!((xref[0] - 1.3).abs() < 0.05, "reference {xref:?}");
+    assert_eq!(b.flight.stats.estimator_resets, 1);
 }
 
 /// A bench whose deadline clock the test controls: the step per reading (s).
