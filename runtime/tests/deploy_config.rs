@@ -16,8 +16,11 @@ fn the_example_config_parses_with_the_fly_schema() {
     assert_eq!(cfg.telemetry.pitot, PitotSource::ScaledPressure);
     assert!(!cfg.offboard.arm, "the example must never arm the vehicle by itself");
     assert!(cfg.signing.is_none() && cfg.thrust.hover_throttle.is_none());
-    // Apart from the model path, the example writes out the defaults.
-    assert_eq!(FlyConfig { model: None, ..cfg }, FlyConfig::default());
+    // The service's in-control marker (outliving a crash and a reboot: /var/lib, the unit's
+    // StateDirectory).
+    assert_eq!(cfg.in_control_marker.as_deref(), Some(Path::new("/var/lib/windmpc/in-control")));
+    // Apart from the model path and the marker, the example writes out the defaults.
+    assert_eq!(FlyConfig { model: None, in_control_marker: None, ..cfg }, FlyConfig::default());
 }
 
 /// Every `key =` of the schema's documented example (the module doc of `config.rs`) appears in

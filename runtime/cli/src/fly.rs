@@ -33,7 +33,9 @@ saying what PX4 shows. A second signal while it waits stops the setpoints at onc
 offboard-loss failsafe then covers a lost request).
 
 Exit status: 0 (--duration reached, SIGTERM: a requested stop, as systemd sends it, or SIGHUP),
-130 after SIGINT (the shell's convention for an interrupted command), 2 on an error.")]
+130 after SIGINT (the shell's convention for an interrupted command), 2 on an error, 3 when the
+config's in_control_marker file exists (the last fly died in control of the vehicle: delete
+it once the vehicle is safe).")]
 pub struct FlyArgs {
     /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT (connect),
     /// tcpin:HOST:PORT (listen), serial:DEVICE:BAUD. A lost TCP or serial connection is
@@ -116,6 +118,18 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 s, got {d}");
     }
     let config_name = args.config.as_deref().unwrap_or(Path::new("<defaults>"));
+    if let Some(marker) = &cfg.in_control_marker
+        && marker.exists()
+    {
+        say!(
+            "fly: {} exists: the last fly ended while in control of the vehicle (it crashed or was killed); \
+             not flying, so that a restart never takes an armed vehicle back from the pilot or PX4's failsafe. \
+             Delete the file once the vehicle is safe (on the ground, or flown by the pilot) to fly again; exit {}",
+            marker.display(),
+            EXIT_IN_CONTROL_MARKER
+        );
+        return Ok(ExitCode::from(EXIT_IN_CONTROL_MARKER));
+    }
     let model_file = model_path(cfg.model.as_deref());
     let model = load_model(&model_file)?;
     let pipeline = match cfg.telemetry.pitot {
@@ -190,6 +204,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     );
     let handover_timeout = cfg.offboard.handover_timeout;
     let cfg_pitot_scaled = cfg.telemetry.pitot == PitotSource::ScaledPressure;
+    let marker = cfg.in_control_marker.clone();
     let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, pipeline, Some(log));
     let tty = std::io::stderr().is_terminal();
     let mut next_status = 0.0;
@@ -198,9 +213,10 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     // terminal or pipe never holds the loop up); a full queue drops the line and counts it.
     let (tx, rx) = std::sync::mpsc::sync_channel::<StatusMsg>(256);
     let printer_ts = ts_file.clone();
+    let printer_marker = marker.clone();
     let printer = std::thread::Builder::new()
         .name("status".into())
-        .spawn(move || print_status(rx, tty, printer_ts))
+        .spawn(move || print_status(rx, tty, printer_ts, printer_marker))
         .context("cannot start the status thread")?;
     let mut status_drops = 0u64;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
@@ -215,6 +231,13 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     });
     drop(tx);
     let ending = printer.join().unwrap_or(None);
+    // Every exit this far (a stop, a hand-over, a lost autopilot) leaves nothing in control.
+    if let Some(m) = &marker
+        && m.exists()
+        && let Err(e) = std::fs::remove_file(m)
+    {
+        say!("fly: WARNING: in-control marker {} not removed: {e}", m.display());
+    }
     flight.finish().with_context(|| format!("flight log {}: cannot write", log_path.display()))?;
     if let (Some(f), Some(ts)) = (&ts_file, link.signing_timestamp()) {
         match f.store(ts) {
@@ -350,6 +373,10 @@ fn event_text(e: Event, r: &TickReport) -> String {
     }
 }
 
+/// The exit code of a fly that refuses to start because the in-control marker exists (the
+/// service unit's RestartPreventExitStatus).
+const EXIT_IN_CONTROL_MARKER: u8 = 3;
+
 /// One tick's report for the status thread.
 struct StatusMsg {
     report: TickReport,
@@ -368,7 +395,12 @@ const SIGNING_TIMESTAMP_MARGIN: u64 = 200_000;
 
 /// The status thread: event lines and the status line, until the loop closes the queue; the
 /// event that ended the flight, if any.
-fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool, ts_file: Option<TimestampFile>) -> Option<Event> {
+fn print_status(
+    rx: std::sync::mpsc::Receiver<StatusMsg>,
+    tty: bool,
+    ts_file: Option<TimestampFile>,
+    marker: Option<PathBuf>,
+) -> Option<Event> {
     let mut ending = None;
     let mut next_store = std::time::Instant::now();
     while let Ok(m) = rx.recv() {
@@ -384,6 +416,13 @@ fn print_status(rx: std::sync::mpsc::Receiver<StatusMsg>, tty: bool, ts_file: Op
         if let Some(e) = r.event {
             if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
                 ending = Some(e);
+            }
+            if e == Event::OffboardEntered
+                && let Some(m) = &marker
+                && let Err(err) =
+                    std::fs::write(m, format!("fly pid {} in control since t = {:.2} s\n", std::process::id(), r.t))
+            {
+                say!("fly: WARNING: in-control marker {} not written: {err}", m.display());
             }
             if tty {
                 say!();

@@ -53,7 +53,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(a) => done(sim::run(a)),
         Command::Bench(a) => done(bench::run(a)),
         Command::Pitot(a) => done(pitot::run(a)),
-        // 0, or 130 after SIGINT (see `windmpc fly --help`).
+        // 0, 130 after SIGINT, 3 for a left in-control marker (see `windmpc fly --help`).
         Command::Fly(a) => fly::run(a),
         #[cfg(feature = "simulator")]
         Command::Sitl(a) => done(sitl::run(a)),

@@ -155,3 +155,53 @@ fn at_10_and_30_percent_frame_loss_fly_keeps_control() {
         assert!((loss - p).abs() < 0.05, "fly measured {loss}, {p} dropped");
     }
 }
+
+/// The service's in-control marker (`in_control_marker`): written when PX4 enters OFFBOARD on
+/// fly's account, removed at fly's exit; a fly that finds it at start (the last one died in
+/// control) refuses to fly with exit 3, so a restarted service never takes the armed vehicle
+/// back.
+#[test]
+fn the_in_control_marker_is_held_while_in_control_and_a_left_marker_refuses_the_flight() {
+    require_pymavlink();
+    let port = ports::free_udp_port();
+    let dir = scratch("marker");
+    let (log, cfg, marker) = (dir.join("flight.csv"), dir.join("fly.toml"), dir.join("in-control"));
+    std::fs::write(&cfg, format!("in_control_marker = \"{}\"\n", marker.display())).unwrap();
+    let f = fly(port, 8.0, &log, Some(&cfg));
+    let ap = Proc::spawn(
+        "px4_commander.py",
+        Command::new("python3").arg(script()).args(["--port", &port.to_string(), "--duration", "9", "--gps"]),
+    );
+    // In OFFBOARD (the log says so), the marker is there.
+    let start = std::time::Instant::now();
+    let mut seen = false;
+    while start.elapsed() < std::time::Duration::from_secs(8) && !seen {
+        seen = marker.exists();
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(seen, "no in-control marker while fly was in control");
+    let text = std::fs::read_to_string(&marker).unwrap();
+    assert!(text.starts_with("fly pid "), "{text}");
+    let fly_err = f.finish();
+    let _ = ap.output();
+    assert!(!marker.exists(), "the marker outlived a deliberate stop:\n{fly_err}");
+    // A marker left behind (the last fly died in control): refused before touching the link.
+    std::fs::write(&marker, "fly pid 1 in control since t = 5.00 s\n").unwrap();
+    let out = std::process::Command::new(support::BIN)
+        .args(["fly", "--connect", &format!("udpin:127.0.0.1:{}", ports::free_udp_port()), "--duration", "5"])
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--log")
+        .arg(dir.join("refused.csv"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("exists: the last fly ended while in control") && stderr.contains("Delete the file"),
+        "{stderr}"
+    );
+    assert!(!dir.join("refused.csv").exists(), "a refused fly created a flight log");
+    assert!(marker.exists(), "the refusal must leave the marker for the operator");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -2,6 +2,7 @@
 //!
 //! ```toml
 //! model = "models/s500.toml"      # model file (pitot, boom, air); default: the one the solver was built from
+//! in_control_marker = "/var/lib/windmpc/in-control"  # absent: none; see below
 //!
 //! [autopilot]
 //! system_id = 0                   # 0: the first autopilot heard; else only this system
@@ -51,6 +52,13 @@
 //! reference_offset = [0.0, 0.0, 0.0]  # m NED, added to the position where offboard is entered
 //! ```
 //!
+//! `in_control_marker`: a file `fly` writes when PX4 enters OFFBOARD on its account and removes
+//! when it exits. A `fly` that finds it at start refuses to fly (exit 3, naming the file): the
+//! last one ended while in control of the vehicle (it crashed or was killed), and a fly
+//! restarted by a service must not take an armed vehicle back from the pilot or PX4's
+//! failsafe. Delete it once the vehicle is safe. For a service (the deployment sets it, and its
+//! unit does not restart on exit 3); absent, a new `fly` may resume a vehicle still in OFFBOARD.
+//!
 //! Unknown fields are errors; every error names the file, the field and the value.
 
 use super::estimate::StateSource;
@@ -93,6 +101,8 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields, default)]
 pub struct FlyConfig {
     pub model: Option<PathBuf>,
+    /// The in-control marker (see the module doc; `None`: none).
+    pub in_control_marker: Option<PathBuf>,
     pub autopilot: Ids,
     pub companion: CompanionIds,
     pub signing: Option<SigningSection>,
