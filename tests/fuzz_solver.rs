@@ -84,13 +84,17 @@ fn check_case(
     }
     for (x0, w, xref) in steps {
         let w: [f64; N + 1] = w.as_slice().try_into().unwrap();
-        let before = (*solver.states(), *solver.inputs());
+        // Bit patterns: a diverged iterate may hold NaN, which equals nothing.
+        let bits = |s: &Solver| -> Vec<u64> {
+            s.states().iter().flatten().chain(s.inputs().iter().flatten()).map(|v| v.to_bits()).collect()
+        };
+        let before = bits(&solver);
         let report = solver.rti_step(x0, &w, xref);
         let finite = x0.iter().chain(&w).chain(xref).all(|v| v.is_finite());
         if !finite {
             // Rejected before anything is computed: the solver is as it was.
             prop_assert_eq!(report.status, Status::NonFiniteInput);
-            prop_assert_eq!((*solver.states(), *solver.inputs()), before, "a rejected call changed the solver");
+            prop_assert!(bits(&solver) == before, "a rejected call changed the solver");
         }
         // With finite input, NonFiniteInput says the iterate left the finite numbers (far off the
         // envelope, e.g. rolled past 80 deg on the hexa model's longer interval): the solver
