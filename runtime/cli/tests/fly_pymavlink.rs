@@ -142,7 +142,10 @@ fn with_signing_pymavlink_verifies_every_frame_fly_sends() {
     assert!(fly_err.contains("signing on"), "{fly_err}");
     let sg = &rep["signing"];
     let from_fly = rep["from_fly"].as_u64().unwrap();
-    assert!(from_fly > 300, "{from_fly} frames from fly");
+    // Setpoints at the model's rate for most of the 12 s, besides heartbeats and requests
+    // (measured 380 on s500 at 30 Hz, 260 on hexa at 20 Hz): at least 60 % of the setpoints.
+    let least = (0.6 * 12.0 / mpc_generated::generated::TS) as u64;
+    assert!(from_fly > least, "{from_fly} frames from fly, fewer than {least}");
     assert_eq!(sg["bad"], 0, "bad signatures: {sg}");
     assert_eq!(sg["unsigned_accepted"], 0);
     assert!(sg["good"].as_u64().unwrap() >= from_fly, "{from_fly} frames, {sg} good signatures");
