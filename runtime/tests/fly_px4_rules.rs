@@ -328,7 +328,11 @@ impl Bench {
         cfg.thrust.hover_throttle = Some(0.5);
         cfg.telemetry.pitot = PitotSource::None;
         edit(&mut cfg);
-        let flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, None, None);
+        let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, None, None);
+        // Lockstep: the deadline reads a clock that does not move, so how fast this machine
+        // (or qemu-user, for the Pi build) steps the solver never changes a result; the deadline
+        // tests set a clock of their own.
+        flight.set_work_clock(Box::new(SteppedClock { t: 0.0, step: Arc::new(AtomicU64::new(0f64.to_bits())) }));
         Bench {
             flight,
             link,
