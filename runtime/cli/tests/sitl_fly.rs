@@ -355,9 +355,11 @@ fn killing_fly_triggers_the_failsafe_and_a_new_fly_resumes_offboard() {
     assert_eq!(r["offboard_entries"], 2);
     assert!(fly2.contains("offboard entered"), "{fly2}");
     assert!(fly2.contains("stopping: handed over to PX4 AUTO.LOITER"), "{fly2}");
-    // The second fly held the vehicle in offboard until it stopped.
+    // The second fly held the vehicle in offboard until it stopped: at least 3 s of its 8 at the
+    // model's rate (s500 30 Hz, hexa 20 Hz).
     let rows = log_rows(&log2);
-    assert!(rows.iter().filter(|(p, sent)| p == "offboard" && *sent).count() > 100);
+    let offboard = rows.iter().filter(|(p, sent)| p == "offboard" && *sent).count();
+    assert!(offboard as f64 > 3.0 / mpc_generated::generated::TS, "{offboard} setpoints in offboard");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -130,6 +130,9 @@ pub struct SitlVehicle<'m> {
     epoch: Instant,
     /// s of sim time of the last (re)boot: every stamp is time since it.
     boot: f64,
+    /// s of sim time of the last state stamp sent: the estimate's latency jitters, and PX4's
+    /// stamps never go backwards, so neither do ours.
+    last_state_t: f64,
     inbox: Arc<Mutex<SitlInbox>>,
     setpoint: Option<Offboard>,
     /// The rate setpoint of the last attitude-control update (quaternion setpoints).
@@ -242,6 +245,7 @@ impl<'m> SitlVehicle<'m> {
             relay,
             epoch,
             boot: 0.0,
+            last_state_t: f64::NEG_INFINITY,
             inbox,
             setpoint: None,
             attitude_rates: None,
@@ -309,6 +313,7 @@ impl<'m> SitlVehicle<'m> {
     fn reboot(&mut self, t: f64) {
         println!("sitl: t={t:.3} rebooting the autopilot");
         self.boot = t;
+        self.last_state_t = t;
         self.links.clear();
         let mut reopened = None;
         // A listening link's old socket closes with its receive thread (within its 100 ms read
@@ -884,8 +889,10 @@ impl<'m> SitlVehicle<'m> {
     fn send_state(&mut self, e: &StateEstimate, t: f64) {
         let p = to_local(e.position);
         let q = quaternion_zyx(&e.euler).map(|v| v as f32);
-        let ms = ((e.t - self.boot).max(0.0) * 1e3) as u32;
-        let e_us = ((e.t - self.boot).max(0.0) * 1e6) as u64;
+        let stamp = e.t.max(self.last_state_t);
+        self.last_state_t = stamp;
+        let ms = ((stamp - self.boot).max(0.0) * 1e3) as u32;
+        let e_us = ((stamp - self.boot).max(0.0) * 1e6) as u64;
         if self.streams.take(streams::LOCAL_POSITION_NED, t) {
             self.send_all(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                 time_boot_ms: ms,
