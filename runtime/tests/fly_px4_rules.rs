@@ -405,7 +405,10 @@ fn indoors_the_lost_state_hands_over_to_land_with_no_setpoint_gap_and_no_failsaf
     assert!(gap <= 1.5 * TS, "a setpoint gap of {gap} s while PX4 was in OFFBOARD");
     // After the plan ran out: level attitude + thrust (type_mask 7).
     let level = b.px4.setpoints.iter().filter(|&&(t, m)| t >= t_start && m == 7).count();
-    assert!(level > 10, "{level} level setpoints during the hand-over");
+    // How many depends on the model's rate and how long its shifted plan lasts (s500: more than
+    // 10; hexa at 20 Hz, its plan 0.5 s: 7) before PX4's 1 Hz heartbeat shows Land; the gap
+    // bound above says they never lapsed.
+    assert!(level >= 3, "{level} level setpoints during the hand-over");
     assert!(b.flight.stats.level_setpoints as usize == level);
     let granted_t = b.px4.changes.iter().find(|c| c.1 == Px4Mode::LAND).unwrap().0;
     eprintln!(
