@@ -60,7 +60,6 @@ pub fn run_with(
     mut control: impl FnMut(&[f64; NX], &[f64; N + 1]) -> Command,
 ) -> LoopResult {
     let steps = (duration / TS).round() as usize;
-    let plant = params;
     let mut x = x0;
     let mut sq = [0.0; 3];
     let mut failures = 0;
@@ -83,7 +82,7 @@ pub fn run_with(
         let w = wind(t);
         trace.push([t, x[0], x[1], x[2], x[6], x[7], u[0], w]);
         inputs.push(u);
-        x = rk4_step(&x, &u, w, &plant, GRAVITY, TS, RK4_SUBSTEPS);
+        x = rk4_step(&x, &u, w, &params, GRAVITY, TS, RK4_SUBSTEPS);
         for i in 0..3 {
             sq[i] += x[i] * x[i];
         }
