@@ -4,7 +4,7 @@
 //! `px4-sitl`: `WINDMPC_PX4=/path/to/px4-sitl cargo test --release -p windmpc --features px4-sitl
 //! --test px4_sitl`. Without the variable every test fails, naming it (never a silent skip).
 //! Each test boots PX4 (instance 3: its ports 4563, 14543, 18573, so a PX4 of the user's on
-//! instance 0 is left alone), flies in real time and stops PX4 on every path; the tests run one
+//! instance 0 is left alone; `WINDMPC_PX4_INSTANCE` picks another, for two suites on one machine), flies in real time and stops PX4 on every path; the tests run one
 //! at a time (a lock), each a few minutes.
 #![cfg(feature = "px4-sitl")]
 
@@ -17,7 +17,11 @@ use windmpc_sim::vehicle::BoomConfig;
 use windmpc_sim::wind_field::Steady;
 
 const BIN: &str = env!("CARGO_BIN_EXE_windmpc");
-const INSTANCE: u16 = 3;
+/// PX4's instance number: 3 unless `WINDMPC_PX4_INSTANCE` says otherwise.
+static INSTANCE: std::sync::LazyLock<u16> = std::sync::LazyLock::new(|| match std::env::var("WINDMPC_PX4_INSTANCE") {
+    Ok(v) => v.parse().unwrap_or_else(|_| panic!("WINDMPC_PX4_INSTANCE={v:?} is not an instance number (0-9)")),
+    Err(_) => 3,
+});
 
 /// One PX4 at a time.
 static PX4: Mutex<()> = Mutex::new(());
@@ -43,7 +47,7 @@ fn setup() -> Px4Setup {
     Px4Setup {
         install: install(),
         fly: PathBuf::from(BIN),
-        instance: INSTANCE,
+        instance: *INSTANCE,
         speed: 1.0,
         runs: Default::default(),
         version: Default::default(),
@@ -237,7 +241,7 @@ fn streams(url: &str, seconds: f64) -> std::collections::BTreeMap<String, f64> {
 /// `target/px4-vs-sitl.txt` (the README's table comes from it); what fly needs is asserted.
 #[test]
 fn our_sitl_streams_what_px4_sitl_streams_to_a_companion() {
-    let port = 14540 + INSTANCE;
+    let port = 14540 + *INSTANCE;
     let px4 = session("streams", Site::Simulation, |s| {
         let _ = s;
         Ok(streams(&format!("udpin:127.0.0.1:{port}"), 10.0))
