@@ -37,6 +37,11 @@ pub struct BenchArgs {
     /// `bench_load`): p50 / p99 / max and deadline misses per hour.
     #[arg(long)]
     pub load: bool,
+    /// With `--load`: exit non-zero when one of the table's targets fails: a tick's work reaching
+    /// the deadline in any condition (a stalled log writer reaching the tick), or the stalling
+    /// writer slowing the other ticks (p99 against the same load with a sink, over 3x).
+    #[arg(long, requires = "load")]
+    pub check: bool,
     /// Wall-clock seconds per `--load` condition.
     #[arg(long, default_value_t = 60.0)]
     pub load_seconds: f64,
@@ -101,11 +106,18 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     );
     if args.load {
         let results = crate::bench_load::run(&model, args.load_seconds)?;
+        let targets = crate::bench_load::targets(&results);
         if let Some(path) = &args.json {
-            let json = serde_json::json!({ "load": results, "model": mpc_generated::generated::MODEL_FILE });
+            let json = serde_json::json!({
+                "load": results,
+                "targets": targets,
+                "model": mpc_generated::generated::MODEL_FILE,
+            });
             std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n")
                 .with_context(|| format!("cannot write {}", path.display()))?;
         }
+        let failed: Vec<&str> = targets.iter().filter(|t| !t.pass).map(|t| t.name.as_str()).collect();
+        anyhow::ensure!(!args.check || failed.is_empty(), "timing under load: targets failed: {}", failed.join("; "));
         return Ok(());
     }
     let spec = OcpSpec::from_model(&model);

@@ -16,6 +16,14 @@
 //! flight's own monitor counts them) and late ticks (a period started more than a period
 //! late), each per hour; log rows dropped. Timings are this machine's: rerun the command to
 //! compare.
+//!
+//! The claims the timing-under-load table makes are checked as ratios measured side by side in
+//! the same run ([`targets`]): no tick's work reaches the deadline in any condition (max /
+//! deadline below 1: a log written on the tick's thread puts the writer's 2 s stall into a tick,
+//! a ratio near 50), and the stalling writer does not slow the ticks it does not stall (its p99
+//! within [`STALL_P99_RATIO`] of the same CPU load's p99 with a sink). `windmpc bench --load
+//! --check` exits non-zero when one fails. The CPU-bound conditions are not compared with idle:
+//! on a machine doing other work the spinner's cost is that work's, not the loop's.
 use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState,
     MavType, SCALED_PRESSURE_DATA,
@@ -49,6 +57,43 @@ pub struct LoadResult {
     pub late_per_hour: f64,
     pub log_drops: u64,
     pub spinners: usize,
+}
+
+/// The bound on a p99 ratio between two conditions of one run (see the module doc): wide
+/// enough for a shared machine's noise, three orders of magnitude below a stall on the tick.
+pub const STALL_P99_RATIO: f64 = 3.0;
+
+/// One of the table's claims, measured in one run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Target {
+    /// What is compared, e.g. `p99 slow-log / p99 idle`.
+    pub name: String,
+    /// The measured ratio.
+    pub ratio: f64,
+    /// The bound it must stay below.
+    pub bound: f64,
+    /// `ratio < bound`.
+    pub pass: bool,
+}
+
+/// The table's claims as ratios of the conditions of one run: each slow-log condition's p99
+/// against the same CPU load without the stall, and every condition's max against its deadline. Conditions missing from `results` are skipped.
+pub fn targets(results: &[LoadResult]) -> Vec<Target> {
+    let get = |name: &str| results.iter().find(|r| r.condition == name);
+    let mut out = Vec::new();
+    let mut ratio = |name: String, ratio: f64, bound: f64| {
+        // A NaN (no ticks) fails.
+        out.push(Target { name, ratio, bound, pass: ratio < bound });
+    };
+    for (num, den) in [("slow-log", "idle"), ("cpu+slow-log", "cpu")] {
+        if let (Some(a), Some(b)) = (get(num), get(den)) {
+            ratio(format!("p99 {num} / p99 {den}"), a.p99_us / b.p99_us, STALL_P99_RATIO);
+        }
+    }
+    for r in results {
+        ratio(format!("max {} / deadline", r.condition), r.max_us / r.deadline_us, 1.0);
+    }
+    out
 }
 
 /// A writer that stalls `stall` of every `every` (wall clock).
@@ -286,5 +331,56 @@ pub fn run(model: &windmpc_model::Model, seconds: f64) -> anyhow::Result<Vec<Loa
         );
         out.push(r);
     }
+    println!("targets (ratios of this run's conditions):");
+    for t in targets(&out) {
+        println!("  {:<34} {:>8.3}  < {:<5} {}", t.name, t.ratio, t.bound, if t.pass { "ok" } else { "FAILED" });
+    }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(condition: &'static str, p99_us: f64, max_us: f64) -> LoadResult {
+        LoadResult {
+            condition,
+            ticks: 600,
+            p50_us: p99_us / 3.0,
+            p99_us,
+            max_us,
+            deadline_us: 16_667.0,
+            deadline_misses: 0,
+            misses_per_hour: 0.0,
+            late_ticks: 0,
+            late_per_hour: 0.0,
+            log_drops: 0,
+            spinners: usize::from(condition.starts_with("cpu")),
+        }
+    }
+
+    #[test]
+    fn a_stall_that_reaches_the_tick_fails_its_target_and_a_quiet_run_passes() {
+        let quiet = [
+            result("idle", 400.0, 900.0),
+            result("cpu", 450.0, 1000.0),
+            result("slow-log", 500.0, 1200.0),
+            result("cpu+slow-log", 520.0, 1300.0),
+        ];
+        let t = targets(&quiet);
+        assert_eq!(t.len(), 6, "{t:?}");
+        assert!(t.iter().all(|t| t.pass), "{t:?}");
+        // The log written on the tick's thread (measured so: a queue of one row, blocking): the
+        // 2 s stall inside one tick of five seconds (max 0.8 s), the others quick.
+        let mut stalled = quiet.clone();
+        stalled[2] = result("slow-log", 63.0, 8.0e5);
+        stalled[3] = result("cpu+slow-log", 13_000.0, 8.0e5);
+        let failed: Vec<String> = targets(&stalled).into_iter().filter(|t| !t.pass).map(|t| t.name).collect();
+        assert_eq!(failed, ["p99 cpu+slow-log / p99 cpu", "max slow-log / deadline", "max cpu+slow-log / deadline"]);
+        // A condition with no ticks fails every target it is in rather than passes.
+        let mut empty = quiet.clone();
+        empty[1] = result("cpu", f64::NAN, f64::NAN);
+        let failed: Vec<String> = targets(&empty).into_iter().filter(|t| !t.pass).map(|t| t.name).collect();
+        assert_eq!(failed, ["p99 cpu+slow-log / p99 cpu", "max cpu / deadline"]);
+    }
 }

@@ -1,6 +1,7 @@
 //! `windmpc bench --load`: the command runs its four conditions and prints and writes every
 //! field (the values are this machine's timings: not asserted, only that they are numbers and
-//! the counts add up).
+//! the counts add up; the targets' verdicts are the benchmark's, `--check`, and their logic is
+//! unit-tested in `bench_load`).
 use std::process::Command;
 
 #[test]
@@ -36,6 +37,22 @@ fn bench_load_prints_every_condition_and_writes_its_fields() {
             r["ticks"].as_u64().unwrap() > 0 && r["deadline_misses"].as_u64().unwrap() <= r["ticks"].as_u64().unwrap()
         );
         assert_eq!(r["spinners"].as_u64().unwrap() > 0, name.starts_with("cpu"), "{name}");
+    }
+    // Every target is reported, with its ratio recomputed from the rows it names.
+    let targets = v["targets"].as_array().unwrap();
+    assert_eq!(targets.len(), 6, "{targets:?}");
+    let row = |name: &str| rows.iter().find(|r| r["condition"] == name).unwrap();
+    for t in targets {
+        let name = t["name"].as_str().unwrap();
+        assert!(stdout.contains(name), "target `{name}` not printed:\n{stdout}");
+        let words: Vec<&str> = name.split_whitespace().collect();
+        let expect = match words.as_slice() {
+            ["p99", a, "/", "p99", b] => row(a)["p99_us"].as_f64().unwrap() / row(b)["p99_us"].as_f64().unwrap(),
+            ["max", a, "/", "deadline"] => row(a)["max_us"].as_f64().unwrap() / row(a)["deadline_us"].as_f64().unwrap(),
+            _ => panic!("unknown target {name}"),
+        };
+        assert!((t["ratio"].as_f64().unwrap() - expect).abs() <= 1e-12 * expect.abs(), "{t}");
+        assert_eq!(t["pass"].as_bool().unwrap(), expect < t["bound"].as_f64().unwrap(), "{t}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
