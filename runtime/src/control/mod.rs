@@ -33,6 +33,7 @@
 pub mod disturbance;
 pub mod fallback;
 pub mod heading;
+pub mod supervisor;
 
 use disturbance::{DisturbanceObserver, DisturbanceSettings};
 use fallback::{DEFAULT_MAX_FALLBACK_STEPS, Fallback, FallbackPlan};
@@ -269,6 +270,13 @@ impl Controller {
     pub fn feedback_bounded(&mut self, x: &[f64; NX], max_qp_iterations: usize) -> ControlOutput {
         self.solver.set_max_qp_iterations(max_qp_iterations);
         self.feedback(x)
+    }
+
+    /// [`Controller::step`] with the QP's active-set iterations capped at `max_qp_iterations`
+    /// (at least 1), as [`Controller::feedback_bounded`] caps the feedback.
+    pub fn step_bounded(&mut self, x: &[f64; NX], wind: &[f64; N + 1], max_qp_iterations: usize) -> ControlOutput {
+        self.solver.set_max_qp_iterations(max_qp_iterations);
+        self.step(x, wind)
     }
 
     /// No feedback this period (no time left for it: a deadline cut): counted as a failed step,
