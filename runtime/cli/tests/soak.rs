@@ -52,8 +52,9 @@ use std::io::Write;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+use windmpc_runtime::control::supervisor::MAX_QP_ITERATIONS;
 use windmpc_runtime::mavlink::config::FlyConfig;
-use windmpc_runtime::mavlink::flight::{self, Flight, MAX_QP_ITERATIONS, SteppedClock};
+use windmpc_runtime::mavlink::flight::{self, Flight, SteppedClock};
 use windmpc_runtime::mavlink::flight_log::{FlightLog, HEADER, LogQueue};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions};
 use windmpc_runtime::mavlink::offboard::{Event, Phase};
@@ -199,7 +200,7 @@ const BURST: f64 = 0.25;
 /// Ticks in a row the solver overruns, every 5 s.
 const OVERRUN_TICKS: u64 = 3;
 /// m, the EKF reset's jump (reversed on odd cycles): 0.36 m, under fly's uncounted jump rule
-/// (`flight::RESET_JUMP_M`, 0.5 m), so that only ODOMETRY's `reset_counter` can make fly
+/// (`supervisor::RESET_JUMP_M`, 0.5 m), so that only ODOMETRY's `reset_counter` can make fly
 /// re-anchor its reference.
 const RESET_JUMP: [f64; 3] = [0.3, -0.2, 0.0];
 /// m/s added to the reported north velocity for [`GLITCH`] s of every 5 s in the

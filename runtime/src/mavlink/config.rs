@@ -71,6 +71,7 @@
 use super::estimate::StateSource;
 use super::offboard::OffboardConfig;
 use super::setpoint::ThrustModel;
+use crate::control::supervisor::SupervisorSettings;
 
 /// The `[thrust]` table: the thrust model, with the hover throttle optional.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -208,9 +209,9 @@ impl Default for Telemetry {
             pitot_rate_hz: 100.0,
             pitot_profile: None,
             i2c_bus: PathBuf::from("/dev/i2c-1"),
-            state_timeout: 0.1,
+            state_timeout: SupervisorSettings::DEFAULT.state_timeout,
             max_position_std: 1.0,
-            max_round_trip: 0.07,
+            max_round_trip: SupervisorSettings::DEFAULT.max_round_trip,
             pitot_offset_pa: None,
             pitot_offset_from_px4: false,
         }
@@ -245,11 +246,11 @@ impl Default for Control {
             integral: true,
             integral_time_constant: crate::control::disturbance::DisturbanceSettings::DEFAULT.time_constant,
             rotor_drag: true,
-            heading_into_wind: false,
-            max_fallback_steps: 10,
-            deadline: 0.5,
-            max_deadline_misses: 5,
-            reference_offset: [0.0; 3],
+            heading_into_wind: SupervisorSettings::DEFAULT.heading_into_wind,
+            max_fallback_steps: SupervisorSettings::DEFAULT.max_fallback_steps,
+            deadline: SupervisorSettings::DEFAULT.deadline,
+            max_deadline_misses: SupervisorSettings::DEFAULT.max_deadline_misses,
+            reference_offset: SupervisorSettings::DEFAULT.reference_offset,
         }
     }
 }
@@ -266,6 +267,20 @@ pub enum ConfigError {
 }
 
 impl FlyConfig {
+    /// The per-tick rules' settings (`control::supervisor`): its `[control]` and `[telemetry]`
+    /// fields of the same names.
+    pub fn supervisor_settings(&self) -> SupervisorSettings {
+        SupervisorSettings {
+            reference_offset: self.control.reference_offset,
+            heading_into_wind: self.control.heading_into_wind,
+            deadline: self.control.deadline,
+            max_deadline_misses: self.control.max_deadline_misses,
+            max_round_trip: self.telemetry.max_round_trip,
+            state_timeout: self.telemetry.state_timeout,
+            max_fallback_steps: self.control.max_fallback_steps,
+        }
+    }
+
     /// Reads and checks a config file.
     pub fn load(file: &Path) -> Result<FlyConfig, ConfigError> {
         let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read { file: file.into(), source })?;

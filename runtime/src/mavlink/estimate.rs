@@ -110,6 +110,13 @@ pub struct StateEstimate {
     pub reset_counter: Option<u8>,
 }
 
+impl StateEstimate {
+    /// The estimate as the per-tick rules read it (`control::supervisor`).
+    pub fn sample(&self) -> crate::control::supervisor::Sample {
+        crate::control::supervisor::Sample { t: self.t, x: self.x, reset_counter: self.reset_counter }
+    }
+}
+
 /// Why there is no usable state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NoState {

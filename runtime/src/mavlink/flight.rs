@@ -41,7 +41,7 @@ use super::round_trip::RoundTrip;
 use super::setpoint::{RateSetpoint, ThrustModel};
 use crate::control::Controller;
 use crate::control::disturbance::DisturbanceSettings;
-use crate::control::heading::{HeadingControl, HeadingSettings};
+use crate::control::supervisor::{HandOver, Rti, Supervisor, TickMode};
 use crate::wind::{Attitude, Pipeline, PressureSource, PreviewStatus};
 use ::mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
@@ -113,28 +113,6 @@ impl SetpointKind {
 
 const NO_PREVIEW: PreviewStatus = PreviewStatus::Degraded(crate::wind::DegradedReason::NoData);
 
-/// m, a position jump beyond what the velocity explains, between two fresh states, that is an
-/// estimator reset.
-pub const RESET_JUMP_M: f64 = 0.5;
-/// s, states further apart than this are not compared (a gap, not a jump).
-pub const RESET_WINDOW_S: f64 = 0.5;
-
-/// The estimator reset between two fresh states `last` and `now` (`(t, x)`: sample time, the
-/// MPC's state), if there is one: the position jump beyond what `last`'s velocity explains,
-/// when `counted` (the estimator's reset counter moved) or when it is longer than
-/// [`RESET_JUMP_M`]. States more than [`RESET_WINDOW_S`] apart (or out of order) are not
-/// compared. The flight loop moves its reference by the jump; the simulator's closed loop
-/// does the same with this rule.
-pub fn estimator_jump(last: (f64, &[f64; NX]), now: (f64, &[f64; NX]), counted: bool) -> Option<[f64; 3]> {
-    let dt = now.0 - last.0;
-    if !(0.0..=RESET_WINDOW_S).contains(&dt) {
-        return None;
-    }
-    let jump: [f64; 3] = std::array::from_fn(|i| now.1[i] - last.1[i] - last.1[3 + i] * dt);
-    let size = (jump[0] * jump[0] + jump[1] * jump[1] + jump[2] * jump[2]).sqrt();
-    (counted || size > RESET_JUMP_M).then_some(jump)
-}
-
 /// The clock the deadline monitor measures a tick's work with (s, monotonic, any origin). The
 /// default is the machine's monotonic clock; lockstep tests inject one that makes a step look
 /// slow. Read a few times a tick: it must not allocate or block.
@@ -179,9 +157,6 @@ impl WorkClock for SteppedClock {
     }
 }
 
-/// The QP's iteration cap when the time left does not bound it (the solver's default).
-pub const MAX_QP_ITERATIONS: usize = 200;
-
 /// The inbox as one tick sees it.
 struct Snapshot {
     estimate: Result<StateEstimate, NoState>,
@@ -206,20 +181,6 @@ struct Feedback {
     solver_status: &'static str,
     fallback_steps: usize,
     qp_iterations: usize,
-}
-
-/// The time a feedback step may take: `None` (cut: no time for one QP iteration), or the
-/// QP's iteration cap. `left` is the time left before the deadline, `iteration_s` the learnt
-/// cost of one QP iteration (the step's fixed part counted as one more); 0 while unknown.
-pub fn qp_budget(left: f64, iteration_s: f64) -> Option<usize> {
-    if left.is_nan() || left <= 0.0 {
-        return None;
-    }
-    if iteration_s.is_nan() || iteration_s <= 0.0 {
-        return Some(MAX_QP_ITERATIONS);
-    }
-    let n = (left / iteration_s).floor() - 1.0;
-    if n < 1.0 { None } else { Some((n.min(MAX_QP_ITERATIONS as f64)) as usize) }
 }
 
 impl Feedback {
@@ -274,13 +235,11 @@ pub struct Flight {
     controller: Controller,
     pipeline: Option<Pipeline>,
     offboard: Offboard,
-    xref: [f64; NX],
+    /// The per-tick rules: the reference, estimator resets, the heading, the QP's time budget,
+    /// deadline misses, the hand-over for a slow loop or link.
+    supervisor: Supervisor,
     /// rad, the last estimated heading (the level setpoint's).
     heading: f64,
-    /// `[control] heading_into_wind`: turns `xref[8]` upwind while the reference holds.
-    heading_control: Option<HeadingControl>,
-    /// The last fresh state (for estimator resets).
-    last_state: Option<StateEstimate>,
     /// An event of a step before the offboard decision, reported with this tick's.
     pending_event: Option<Event>,
     preview: [f64; N + 1],
@@ -293,10 +252,6 @@ pub struct Flight {
     next_interval_request: f64,
     log: Option<LogQueue>,
     work_clock: Box<dyn WorkClock>,
-    /// s, the learnt cost of one QP iteration (0 until a full step was measured).
-    qp_iteration_s: f64,
-    /// Deadline misses in a row.
-    misses_in_row: u32,
     /// The clock map's restarts already acted on.
     clock_resets_seen: u64,
     /// `TIMESYNC` requests and the round trips they measured (`max_round_trip`).
@@ -318,12 +273,6 @@ fn command(cmd: MavCmd, target: (u8, u8), p: [f32; 7]) -> MavMessage {
         target_component: target.1,
         confirmation: 0,
     })
-}
-
-/// The heading `psi` moved by whole turns to lie within pi of `reference`.
-pub fn unwrap_heading(psi: f64, reference: f64) -> f64 {
-    let tau = std::f64::consts::TAU;
-    psi - tau * ((psi - reference) / tau).round()
 }
 
 impl Flight {
@@ -354,10 +303,8 @@ impl Flight {
             params,
             pipeline,
             offboard,
-            xref: [0.0; NX],
+            supervisor: Supervisor::new(cfg.supervisor_settings()),
             heading: 0.0,
-            heading_control: cfg.control.heading_into_wind.then(|| HeadingControl::new(HeadingSettings::DEFAULT)),
-            last_state: None,
             pending_event: None,
             preview: [0.0; N + 1],
             acks_seen: 0,
@@ -368,8 +315,6 @@ impl Flight {
             next_interval_request: 0.0,
             log,
             work_clock: Box::new(MonotonicClock::default()),
-            qp_iteration_s: 0.0,
-            misses_in_row: 0,
             clock_resets_seen: 0,
             round_trip: RoundTrip::new((cfg.companion.system_id, cfg.companion.component_id)),
             stats: FlightStats::default(),
@@ -496,9 +441,9 @@ impl Flight {
             self.stats.in_control_ticks += 1;
         }
         let work = self.work_clock.now() - tick_start;
-        let deadline_miss = work > self.cfg.control.deadline * TS;
+        let deadline_miss = work > self.supervisor.deadline_s();
         self.stats.deadline_misses += u64::from(deadline_miss);
-        self.misses_in_row = if deadline_miss { self.misses_in_row.saturating_add(1) } else { 0 };
+        self.supervisor.record_deadline(deadline_miss);
         let (preview_status, prepare_us) =
             if !passive && self.hover_known { self.prepare_next(now) } else { (NO_PREVIEW, f64::NAN) };
         self.send_requests(now, link, target, &d, &snap.arrivals, snap.pitot_wire);
@@ -509,7 +454,7 @@ impl Flight {
             mode: snap.autopilot.map(|a| a.mode),
             armed: snap.autopilot.is_some_and(|a| a.armed),
             state: snap.estimate.ok(),
-            xref: self.xref,
+            xref: *self.supervisor.reference(),
             setpoint,
             setpoint_kind: kind,
             u: fb.u.unwrap_or([f64::NAN; NU]),
@@ -662,66 +607,25 @@ impl Flight {
         // The reference holds from offboard entry until the flight ends.
         let holds_reference = matches!(phase, Phase::Active { .. } | Phase::HandingOver { .. });
         let on_our_account = holds_reference || matches!(phase, Phase::Requesting { .. } | Phase::Arming { .. });
-        let x = match estimate {
-            Ok(s) => {
-                if !holds_reference {
-                    self.set_reference(s);
-                } else {
-                    self.follow_estimator_reset(s);
-                }
-                self.last_state = Some(*s);
-                let mut x = s.x;
-                x[8] = unwrap_heading(x[8], self.xref[8]);
-                Some(x)
-            }
-            Err(_) => {
-                self.stats.stale_ticks += 1;
-                on_our_account.then_some([f64::NAN; NX])
-            }
-        };
+        let mode = TickMode { holds_reference, on_our_account };
+        let sample = estimate.as_ref().ok().map(StateEstimate::sample);
+        let (x, state) = self.supervisor.state(&mut self.controller, sample.as_ref(), mode, Rti::Split(&self.preview));
+        self.stats.stale_ticks += u64::from(state.stale);
+        if let Some(jump) = state.reanchored {
+            self.stats.estimator_resets += 1;
+            self.pending_event = Some(Event::EstimatorReset(jump));
+        }
         let Some(x) = x else {
             return Feedback::none();
         };
         let t0 = self.work_clock.now();
-        let left = self.cfg.control.deadline * TS - (t0 - tick_start);
-        let budget = if estimate.is_ok() { qp_budget(left, self.qp_iteration_s) } else { Some(MAX_QP_ITERATIONS) };
-        if budget.is_none() && left > 0.0 {
-            // Cut on the learnt cost alone (time was left): halve it, so that a cost learnt from
-            // one preempted step (a loaded machine) cannot cut every step after it; a step runs
-            // again within a few periods and is measured.
-            self.qp_iteration_s *= 0.5;
-        }
-        let out = match budget {
-            Some(n) => self.controller.feedback_bounded(&x, n),
-            None => self.controller.skip(),
-        };
-        if !holds_reference {
-            // Nothing to learn before offboard entry (the vehicle flies PX4's mode or sits on
-            // the ground, not our input): the estimate starts at the entry, from zero.
-            self.controller.reset_disturbance();
-            if let Some(h) = self.heading_control.as_mut() {
-                h.reset();
-            }
-        } else if let Some(h) = self.heading_control.as_mut()
-            && estimate.is_ok()
-            && !out.fallback
-        {
-            let psi = h.update(&x, &out.u, self.params.mass, TS, self.xref[8]);
-            if psi != self.xref[8] {
-                self.xref[8] = psi;
-                self.controller.set_reference(self.xref);
-            }
-        }
+        let left = self.supervisor.deadline_s() - (t0 - tick_start);
+        let fresh = estimate.is_ok();
+        let step = self.supervisor.solve(&mut self.controller, &x, fresh, left, mode, Rti::Split(&self.preview));
         let solve_s = self.work_clock.now() - t0;
-        let capped = budget.is_some_and(|n| n < MAX_QP_ITERATIONS)
-            && out.report.status == mpc_generated::Status::QpMaxIterations;
-        let cut = budget.is_none() || capped;
+        self.supervisor.learn(solve_s, &step);
+        let (out, cut) = (step.out, step.cut);
         self.stats.deadline_cuts += u64::from(cut);
-        if out.report.status.is_usable() && solve_s.is_finite() && solve_s >= 0.0 {
-            // The step's fixed part counted as one iteration; a moving average.
-            let per = solve_s / (1 + out.report.qp_iterations) as f64;
-            self.qp_iteration_s = if self.qp_iteration_s > 0.0 { 0.9 * self.qp_iteration_s + 0.1 * per } else { per };
-        }
         let solve_us = solve_s * 1e6;
         if out.fallback {
             self.stats.solver_failures += u64::from(estimate.is_ok() && !cut);
@@ -748,27 +652,30 @@ impl Flight {
         let mut d = self.offboard.update(now, snap.autopilot, rejected, have_u);
         let on_our_account =
             matches!(self.offboard.phase(), Phase::Active { .. } | Phase::Requesting { .. } | Phase::Arming { .. });
-        let max_misses = self.cfg.control.max_deadline_misses;
-        let too_slow = max_misses > 0 && self.misses_in_row >= max_misses;
         // The link's round trip, once two answers came back (an autopilot that does not answer
         // TIMESYNC is flown as before).
-        let limit = self.cfg.telemetry.max_round_trip;
         let rtt = self.round_trip.typical().filter(|_| self.round_trip.count() >= 2);
-        let link_slow = limit > 0.0 && rtt.is_some_and(|r| r > limit);
-        if (!have_u || too_slow || link_slow) && !passive && on_our_account && self.hover_known {
+        if !passive
+            && on_our_account
+            && self.hover_known
+            && let Some(why) = self.supervisor.hand_over(have_u, rtt)
+        {
             let h = self.offboard.hand_over(now);
             self.stats.handovers += 1;
-            self.stats.deadline_handovers += u64::from(have_u && too_slow);
-            if have_u && !too_slow && link_slow {
-                self.stats.latency_handovers += 1;
-                self.pending_event = Some(Event::LinkTooSlow(rtt.unwrap_or(f64::NAN)));
+            match why {
+                HandOver::NoInput => {}
+                HandOver::DeadlineMisses => self.stats.deadline_handovers += 1,
+                HandOver::LinkTooSlow(r) => {
+                    self.stats.latency_handovers += 1;
+                    self.pending_event = Some(Event::LinkTooSlow(r));
+                }
             }
             d = Decision { event: h.event.or(d.event), request: h.request, stream: h.stream, in_control: false };
         }
         if matches!(d.event, Some(Event::OffboardEntered))
             && let Ok(s) = &snap.estimate
         {
-            self.set_reference(s);
+            self.supervisor.anchor(&mut self.controller, &s.sample());
         }
         d
     }
@@ -875,7 +782,10 @@ impl Flight {
             armed: report.armed,
             x: report.state.map_or([f64::NAN; NX], |s| s.x),
             state_age: report.state.map_or(f64::NAN, |s| now - s.t),
-            xref: [self.xref[0], self.xref[1], self.xref[2], self.xref[8]],
+            xref: {
+                let r = self.supervisor.reference();
+                [r[0], r[1], r[2], r[8]]
+            },
             sent: report.setpoint.is_some(),
             u: report.u,
             thrust_norm: report.setpoint.map_or(f64::NAN, |s| s.thrust),
@@ -904,7 +814,7 @@ impl Flight {
             mode: None,
             armed: false,
             state: None,
-            xref: self.xref,
+            xref: *self.supervisor.reference(),
             setpoint: None,
             setpoint_kind: SetpointKind::None,
             u: [f64::NAN; NU],
@@ -918,37 +828,6 @@ impl Flight {
             qp_iterations: 0,
             round_trip: self.round_trip.typical().unwrap_or(f64::NAN),
         }
-    }
-
-    /// An estimator reset (EKF2 after a GPS glitch, a vision re-localisation): the
-    /// `ODOMETRY.reset_counter` moved, or the position jumped by more than [`RESET_JUMP_M`]
-    /// beyond what the velocity explains. The reference moves by the same jump, so the vehicle
-    /// is not flown across it. The heading is not re-anchored (a yaw reset shows in the attitude,
-    /// which the MPC flies on its own).
-    fn follow_estimator_reset(&mut self, s: &StateEstimate) {
-        let Some(last) = self.last_state else {
-            return;
-        };
-        let counted = matches!((s.reset_counter, last.reset_counter), (Some(a), Some(b)) if a != b);
-        if let Some(jump) = estimator_jump((last.t, &last.x), (s.t, &s.x), counted) {
-            for (i, j) in jump.iter().enumerate() {
-                self.xref[i] += j;
-            }
-            self.controller.set_reference(self.xref);
-            // The jump is not motion: the disturbance estimate does not learn from it.
-            self.controller.reanchor_disturbance();
-            // The preparation made last period holds the old reference: made again (one extra
-            // preparation, on this tick only).
-            let _ = self.controller.prepare(&self.preview);
-            self.stats.estimator_resets += 1;
-            self.pending_event = Some(Event::EstimatorReset(jump));
-        }
-    }
-
-    fn set_reference(&mut self, s: &StateEstimate) {
-        let off = self.cfg.control.reference_offset;
-        self.xref = [s.x[0] + off[0], s.x[1] + off[1], s.x[2] + off[2], 0.0, 0.0, 0.0, 0.0, 0.0, s.x[8]];
-        self.controller.set_reference(self.xref);
     }
 
     fn fill_preview(&mut self, now: f64) -> PreviewStatus {
@@ -1160,18 +1039,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_qp_budget_is_the_time_left_in_iterations_and_none_without_time_for_one() {
-        let it = 1e-4;
-        assert_eq!(qp_budget(0.0, it), None, "the deadline passed");
-        assert_eq!(qp_budget(-1e-3, it), None);
-        assert_eq!(qp_budget(f64::NAN, it), None);
-        assert_eq!(qp_budget(1.5 * it, it), None, "the fixed part and not one iteration");
-        assert_eq!(qp_budget(5.0 * it, it), Some(4), "one unit for the step's fixed part");
-        assert_eq!(qp_budget(1.0, it), Some(MAX_QP_ITERATIONS), "never above the solver's own cap");
-        assert_eq!(qp_budget(1e-3, 0.0), Some(MAX_QP_ITERATIONS), "cost not learnt yet");
-    }
-
-    #[test]
     fn the_pitot_reader_queues_readings_counts_rejects_and_ends_with_the_inbox() {
         use crate::wind::dlvr::{Dlvr, DlvrStatus};
         use crate::wind::source::{DlvrSource, FrameReader};
@@ -1214,12 +1081,5 @@ mod tests {
         // The flight ends (its inbox dropped): the thread ends too.
         drop(inbox);
         reader.join().unwrap();
-    }
-
-    #[test]
-    fn heading_unwraps_to_within_pi_of_the_reference() {
-        let pi = std::f64::consts::PI;
-        assert!((unwrap_heading(-pi + 0.1, pi - 0.1) - (pi + 0.1)).abs() < 1e-12);
-        assert!((unwrap_heading(0.3, 0.0) - 0.3).abs() < 1e-12);
     }
 }
