@@ -31,7 +31,7 @@ use std::collections::VecDeque;
 use windmpc_model::{EstimateNoise, Model};
 use windmpc_runtime::control::Controller;
 use windmpc_runtime::control::disturbance::DisturbanceSettings;
-use windmpc_runtime::control::heading::{HeadingControl, HeadingSettings};
+use windmpc_runtime::control::supervisor::{Rti, Sample, Supervisor, SupervisorSettings, TickMode};
 use windmpc_runtime::wind::{Attitude, Motion, Pipeline, PipelineConfig, PreviewStatus};
 
 /// A run is lost when the vehicle leaves this box (m, any axis, about the reference).
@@ -453,7 +453,10 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
     };
     let rotated = Rotated { inner: field, angle: cfg.wind_dir_deg.to_radians() };
     let field: &dyn WindField = if cfg.wind_dir_deg != 0.0 { &rotated } else { field };
-    let mut heading = cfg.heading.then(|| HeadingControl::new(HeadingSettings::DEFAULT));
+    // `fly`'s per-tick rules at their defaults, in control from the start, the reference at the
+    // origin; the heading turned into the wind with `cfg.heading`.
+    let mut supervisor =
+        Supervisor::new(SupervisorSettings { heading_into_wind: cfg.heading, ..SupervisorSettings::DEFAULT });
     let mut rig = SimRig::with_physics(model, &cfg.boom, cfg.site, cfg.seed, None, cfg.physics);
     let dt = rig.dt();
     let latency_steps = (model.simulator.command_latency / dt).round() as u64;
@@ -507,14 +510,18 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
             if preview_for(cfg.controller, &mut pipeline, field, &est, t, &mut preview).is_some_and(|s| !s.is_good()) {
                 degraded += 1;
             }
-            let out = faults.step(t, &mut mpc, &read, &preview);
-            if let Some(h) = heading.as_mut()
-                && !out.fallback
-            {
-                let mut xref = *mpc.reference();
-                xref[8] = h.update(&est.mpc_state(), &out.u, mpc.solver().params().mass, TS, xref[8]);
-                mpc.set_reference(xref);
-            }
+            // No clock here: an overrun is a step with no time left (cut), and a deadline miss.
+            let overrun = faults.overrun(t);
+            let sample =
+                (!read.stale).then(|| Sample { t: est.t, x: est.mpc_state(), reset_counter: Some(read.resets as u8) });
+            let mode = TickMode::IN_CONTROL;
+            let (x, state) = supervisor.state(&mut mpc, sample.as_ref(), mode, Rti::Whole(&preview));
+            let x = x.unwrap_or([f64::NAN; NX]);
+            let left = if overrun { 0.0 } else { f64::INFINITY };
+            let step = supervisor.solve(&mut mpc, &x, sample.is_some(), left, mode, Rti::Whole(&preview));
+            supervisor.record_deadline(overrun);
+            let out = step.out;
+            faults.record(t, &state, supervisor.hand_over(!out.hand_over, None).is_some());
             let thrust = rig.vehicle().thrust_command(out.u[0]);
             let n = if link_jitter > 0.0 {
                 use rand_distr::Distribution;

@@ -11,8 +11,9 @@
 //! - [`FaultSchedule`]: the state of a run's faults, and the hooks the closed loop calls:
 //!   [`FaultSchedule::push_pitot`] (the sampled frame before the pipeline),
 //!   [`FaultSchedule::read_state`] (the estimate the controller reads),
-//!   [`FaultSchedule::step`] (the control step: its deadline, a stale state, a re-anchor) and
-//!   the hand-over to PX4's position cascade;
+//!   [`FaultSchedule::overrun`] (the control step misses its deadline) and
+//!   [`FaultSchedule::record`] (what the step did: a stale state, a re-anchor, the hand-over to
+//!   PX4's position cascade);
 //! - [`FaultReport`]: what the run's faults made happen, counted.
 //!
 //! # Where each fault acts, and the behaviour it must produce
@@ -31,9 +32,11 @@
 //! | `ekf-reset` | from `start` on the estimate is offset by `dx, dy, dz` m and `dyaw` deg; with `counted=1` (the default) its reset counter steps, as PX4's `ODOMETRY.reset_counter` does on every EKF2 reset | a counted reset, or without a counter (`counted=0`, an estimate from `LOCAL_POSITION_NED`) a jump over `RESET_JUMP_M`: re-anchor (the reference moves by the jump); the heading is not re-anchored |
 //! | `solver-overrun` | every `every`-th control step in the window misses its deadline | the step is cut (`Controller::skip`): the shifted solution; `max_deadline_misses` cuts in a row hand over |
 //!
-//! The rules are the flight loop's (`windmpc_runtime::mavlink::flight`): the staleness timeout
-//! and the deadline-miss limit are the `fly` config's defaults, the jump rule is
-//! [`estimator_jump`], the fallback is the controller's. The hand-over is final, as in the
+//! The rules are `fly`'s, from their one implementation: the control layer's supervisor
+//! ([`windmpc_runtime::control::supervisor`]), which the closed loop steps the MPC through. The
+//! staleness timeout and the deadline-miss limit are its defaults (`fly`'s config defaults),
+//! the jump rule is [`estimator_jump`], the fallback is the controller's; an overrun is a step
+//! with no time left (cut, and a deadline miss). The hand-over is final, as in the
 //! flight loop: PX4's position cascade (the `px4` baseline's, [`crate::position_control`]) holds
 //! the position its own estimate shows at the switch, for the rest of the run. PX4 reads its own
 //! estimate, unfaulted: `state-delay` and `state-loss` are on the companion's link, and PX4
@@ -45,11 +48,10 @@
 //! With no fault the run is exactly the run without this module.
 use crate::estimate::StateEstimate;
 use crate::plant::quaternion_from_euler;
-use mpc_generated::{N, NX};
 use std::collections::VecDeque;
-use windmpc_runtime::control::{ControlOutput, Controller};
-use windmpc_runtime::mavlink::config::{Control, Telemetry};
-use windmpc_runtime::mavlink::flight::estimator_jump;
+#[cfg(doc)]
+use windmpc_runtime::control::supervisor::{RESET_JUMP_M, estimator_jump};
+use windmpc_runtime::control::supervisor::{StateReport, SupervisorSettings};
 use windmpc_runtime::wind::Pipeline;
 use windmpc_runtime::wind::dlvr::{Dlvr, DlvrStatus};
 
@@ -341,6 +343,8 @@ pub struct StateRead {
     pub stamp: f64,
     /// Older than `state_timeout`: the controller must not step on it.
     pub stale: bool,
+    /// The estimator's reset counter as it carries it: the counted resets begun by `stamp`.
+    pub resets: usize,
 }
 
 /// The faults of one run and their state (see the module doc).
@@ -349,7 +353,6 @@ pub struct FaultSchedule {
     faults: Vec<Fault>,
     dlvr: Dlvr,
     state_timeout: f64,
-    max_deadline_misses: usize,
     /// The last frame pushed before any stuck fault began (what a stuck sensor repeats).
     last_frame: Option<[u8; 4]>,
     stuck_frame: Option<[u8; 4]>,
@@ -361,11 +364,6 @@ pub struct FaultSchedule {
     history: VecDeque<(f64, StateEstimate)>,
     /// The estimate the controller has (`(received, estimate)`).
     held: Option<(f64, StateEstimate)>,
-    /// The last fresh estimate the controller stepped on (for the jump rule).
-    last_fresh: Option<StateEstimate>,
-    /// The estimator's reset counter as that estimate carried it (the counted resets so far).
-    last_resets: usize,
-    cuts_in_row: usize,
     report: FaultReport,
 }
 
@@ -375,17 +373,13 @@ impl FaultSchedule {
         FaultSchedule {
             faults: faults.to_vec(),
             dlvr: Dlvr::new(full_scale_inh2o),
-            state_timeout: Telemetry::default().state_timeout,
-            max_deadline_misses: Control::default().max_deadline_misses as usize,
+            state_timeout: SupervisorSettings::DEFAULT.state_timeout,
             last_frame: None,
             stuck_frame: None,
             next_spike: faults.iter().map(Fault::start).collect(),
             periods: vec![0; faults.len()],
             history: VecDeque::new(),
             held: None,
-            last_fresh: None,
-            last_resets: 0,
-            cuts_in_row: 0,
             report: FaultReport::default(),
         }
     }
@@ -476,7 +470,7 @@ impl FaultSchedule {
             self.report.held_states += 1;
         }
         let stale = t - stamp > self.state_timeout + 1e-9;
-        StateRead { estimate, stamp, stale }
+        StateRead { estimate, stamp, stale, resets: self.counted_resets(stamp) }
     }
 
     /// The reset counter of the estimate received at `stamp`: the counted resets begun by then
@@ -488,11 +482,9 @@ impl FaultSchedule {
             .count()
     }
 
-    /// The control step at `t` on `read` with `preview`: cut by an overrun (the controller's
-    /// `skip`), on a NaN state when the estimate is stale, else re-anchored across an estimator
-    /// reset and stepped. Sets the hand-over when the controller asks for it, or after
-    /// `max_deadline_misses` cuts in a row.
-    pub fn step(&mut self, t: f64, mpc: &mut Controller, read: &StateRead, preview: &[f64; N + 1]) -> ControlOutput {
+    /// Does the control step at `t` overrun (every `every`-th period in a `solver-overrun`
+    /// window)? Counted; the closed loop steps it with no time left: cut, a deadline miss.
+    pub fn overrun(&mut self, t: f64) -> bool {
         let mut cut = false;
         for (i, f) in self.faults.iter().enumerate() {
             if f.kind == FaultKind::SolverOverrun && f.active(t) {
@@ -501,37 +493,18 @@ impl FaultSchedule {
                 self.periods[i] += 1;
             }
         }
-        let out = if cut {
-            self.report.overruns += 1;
-            mpc.skip()
-        } else if read.stale {
-            self.report.stale_states += 1;
-            mpc.step(&[f64::NAN; NX], preview)
-        } else {
-            let x = read.estimate.mpc_state();
-            let resets = self.counted_resets(read.stamp);
-            if let Some(last) = self.last_fresh
-                && let Some(jump) =
-                    estimator_jump((last.t, &last.mpc_state()), (read.estimate.t, &x), resets != self.last_resets)
-            {
-                let mut xref = *mpc.reference();
-                for (r, j) in xref.iter_mut().zip(jump) {
-                    *r += j;
-                }
-                mpc.set_reference(xref);
-                mpc.reanchor_disturbance();
-                self.report.reanchors += 1;
-            }
-            self.last_fresh = Some(read.estimate);
-            self.last_resets = resets;
-            mpc.step(&x, preview)
-        };
-        self.cuts_in_row = if cut { self.cuts_in_row + 1 } else { 0 };
-        let too_slow = self.max_deadline_misses > 0 && self.cuts_in_row >= self.max_deadline_misses;
-        if out.hand_over || too_slow {
+        self.report.overruns += usize::from(cut);
+        cut
+    }
+
+    /// What the control step at `t` did: its state (stale, re-anchored) and whether the MPC
+    /// handed over (final).
+    pub fn record(&mut self, t: f64, state: &StateReport, hand_over: bool) {
+        self.report.stale_states += usize::from(state.stale);
+        self.report.reanchors += usize::from(state.reanchored.is_some());
+        if hand_over && self.report.handed_over.is_none() {
             self.report.handed_over = Some(t);
         }
-        out
     }
 }
 
