@@ -2,7 +2,7 @@
 //! `/etc/windmpc/windmpc.toml`) parses with the fly config schema, differs from the defaults
 //! only where it says so, and explains every field the schema documents.
 use std::path::Path;
-use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::config::{FlyConfig, PitotSource};
 
 fn example() -> String {
     std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/windmpc.toml")).unwrap()

@@ -21,11 +21,11 @@ use std::net::UdpSocket;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::config::{FlyConfig, PitotSource};
 use windmpc_runtime::mavlink::flight::{Flight, SteppedClock};
-use windmpc_runtime::mavlink::inbox::Inbox;
 use windmpc_runtime::mavlink::link::{Accept, Gate, Link, LinkOptions};
-use windmpc_runtime::mavlink::offboard::{Event, Phase, Why};
+use windmpc_runtime::mavlink::px4::inbox::Inbox;
+use windmpc_runtime::mavlink::px4::offboard::{Event, Phase, Why};
 use windmpc_runtime::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
 
 const TS: f64 = mpc_generated::generated::TS;

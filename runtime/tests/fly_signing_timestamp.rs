@@ -7,8 +7,8 @@
 use mavlink::dialects::common::{HEARTBEAT_DATA, MavMessage};
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
+use windmpc_runtime::mavlink::link::signing::{SigningKey, TimestampFile, now_timestamp};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions};
-use windmpc_runtime::mavlink::signing::{SigningKey, TimestampFile, now_timestamp};
 
 /// An hour in the spec's 10 us units.
 const HOUR: u64 = 3600 * 100_000;

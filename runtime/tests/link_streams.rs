@@ -63,7 +63,7 @@ fn eventually(what: &str, mut cond: impl FnMut() -> bool) {
 fn send_in_pieces(w: &mut impl Write) {
     w.write_all(&[0x00, 0x55, 0xfd, 0x05, 0x00]).unwrap();
     let hb = frame(1, &heartbeat());
-    let gap = windmpc_runtime::mavlink::stream::READ_TIMEOUT.mul_f64(1.5) / hb.len() as u32;
+    let gap = windmpc_runtime::mavlink::link::stream::READ_TIMEOUT.mul_f64(1.5) / hb.len() as u32;
     for b in &hb {
         w.write_all(&[*b]).unwrap();
         w.flush().unwrap();
@@ -174,7 +174,7 @@ fn serial_reassembles_frames_sends_whole_ones_and_survives_the_device_vanishing(
     eventually("the loss seen", || link.stats().io_errors >= 1);
     assert!(!link.has_peer());
     let first = link.stats().io_errors;
-    let wait = windmpc_runtime::mavlink::stream::RECONNECT_INTERVAL * 3;
+    let wait = windmpc_runtime::mavlink::link::stream::RECONNECT_INTERVAL * 3;
     std::thread::sleep(wait);
     let retries = link.stats().io_errors - first;
     assert!((1..=4).contains(&retries), "{retries} failed reopenings in {wait:?}");

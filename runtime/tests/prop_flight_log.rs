@@ -16,7 +16,7 @@ use proptest::test_runner::RngSeed;
 use std::io::Write;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
-use windmpc_runtime::mavlink::flight_log::{FlightLog, HEADER, LogQueue, LogSink, Record, Row, end};
+use windmpc_runtime::mavlink::flight::log::{FlightLog, HEADER, LogQueue, LogSink, Record, Row, end};
 
 fn config() -> ProptestConfig {
     let mut c = ProptestConfig::default();

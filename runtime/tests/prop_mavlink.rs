@@ -19,15 +19,17 @@ use proptest::prelude::*;
 use std::io::Read;
 use std::path::Path;
 use std::sync::{Mutex, OnceLock};
-use windmpc_runtime::mavlink::clock::{ClockMap, MAX_RATE, MIN_RATE};
-use windmpc_runtime::mavlink::config::{ConfigError, FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::estimate::{StateSource, euler_zyx, quaternion_zyx};
 use windmpc_runtime::mavlink::flight::Flight;
-use windmpc_runtime::mavlink::inbox::{ACK_RING, Ack, Inbox};
+use windmpc_runtime::mavlink::flight::config::{ConfigError, FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::link::signing::{ANY_LINK_ID, SigningKey};
 use windmpc_runtime::mavlink::link::{Accept, Gate, Link, LinkOptions};
-use windmpc_runtime::mavlink::offboard::{AutopilotView, Decision, Event, Offboard, OffboardConfig, Rejected, Request};
+use windmpc_runtime::mavlink::px4::clock::{ClockMap, MAX_RATE, MIN_RATE};
+use windmpc_runtime::mavlink::px4::estimate::{StateSource, euler_zyx, quaternion_zyx};
+use windmpc_runtime::mavlink::px4::inbox::{ACK_RING, Ack, Inbox};
+use windmpc_runtime::mavlink::px4::offboard::{
+    AutopilotView, Decision, Event, Offboard, OffboardConfig, Rejected, Request,
+};
 use windmpc_runtime::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
-use windmpc_runtime::mavlink::signing::{ANY_LINK_ID, SigningKey};
 use windmpc_runtime::wind::PressureSource;
 
 #[path = "../../tests/support/fuzz_seed.rs"]
@@ -298,7 +300,7 @@ proptest! {
         data.extend_from_slice(&[0u8; 300]);
         let exhausted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let source = Pieces { exhausted: exhausted.clone(), data, cuts: cuts.into_iter().collect(), at: 0, pending_timeout: false };
-        let mut reader: windmpc_runtime::mavlink::stream::Reader = ::mavlink::MavlinkReader::new(Box::new(source));
+        let mut reader: windmpc_runtime::mavlink::link::stream::Reader = ::mavlink::MavlinkReader::new(Box::new(source));
         let mut got = Vec::new();
         while !exhausted.load(std::sync::atomic::Ordering::Relaxed) {
             match reader.read_any_raw_message::<MavMessage>() {
@@ -643,8 +645,8 @@ proptest! {
         steps in proptest::collection::vec(ap_step(), 1..200),
         arm in any::<bool>(),
         handover in prop_oneof![
-            Just(windmpc_runtime::mavlink::offboard::HandoverMode::Auto),
-            Just(windmpc_runtime::mavlink::offboard::HandoverMode::Land),
+            Just(windmpc_runtime::mavlink::px4::offboard::HandoverMode::Auto),
+            Just(windmpc_runtime::mavlink::px4::offboard::HandoverMode::Land),
         ],
     ) {
         let cfg = OffboardConfig { arm, handover_mode: handover, ..OffboardConfig::default() };
@@ -698,7 +700,7 @@ proptest! {
                         over = Some("the hand-over".into());
                     }
                     Some(Event::AutopilotLost) => {
-                        lost_in_control = matches!(before, windmpc_runtime::mavlink::offboard::Phase::Active { .. });
+                        lost_in_control = matches!(before, windmpc_runtime::mavlink::px4::offboard::Phase::Active { .. });
                     }
                     Some(Event::OffboardEntered) if lost_in_control => {
                         prop_assert!(alive.is_some_and(|v| v.mode.is_offboard() && v.armed));

@@ -34,11 +34,11 @@ use std::io::Write;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-use windmpc_runtime::mavlink::config::FlyConfig;
-use windmpc_runtime::mavlink::estimate::quaternion_zyx;
+use windmpc_runtime::mavlink::flight::config::FlyConfig;
+use windmpc_runtime::mavlink::flight::log::{FlightLog, LogQueue};
 use windmpc_runtime::mavlink::flight::{self, Flight};
-use windmpc_runtime::mavlink::flight_log::{FlightLog, LogQueue};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions};
+use windmpc_runtime::mavlink::px4::estimate::quaternion_zyx;
 use windmpc_runtime::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
 use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 

@@ -1,5 +1,5 @@
 //! `windmpc fly --connect URL [--config FILE]`: flies the wind-preview MPC on PX4 in offboard
-//! mode (see [`windmpc_runtime::mavlink`] for the protocol and [`windmpc_runtime::mavlink::config`] for the file).
+//! mode (see [`windmpc_runtime::mavlink`] for the protocol and [`windmpc_runtime::mavlink::flight::config`] for the file).
 //!
 //! With no config file the defaults fly PX4 SITL: the model the solver was generated from, the
 //! pitot from `SCALED_PRESSURE.press_diff`, no arming (the vehicle must be armed and hovering;
@@ -13,14 +13,14 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
-use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::log::{FlightLog, LogQueue, end};
 use windmpc_runtime::mavlink::flight::{self, Flight, FlightStats, SetpointKind, StopCause, TickReport, preview_name};
-use windmpc_runtime::mavlink::flight_log::{FlightLog, LogQueue, end};
-use windmpc_runtime::mavlink::inbox::PitotWire;
+use windmpc_runtime::mavlink::link::signing::{SigningKey, TimestampFile};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
-use windmpc_runtime::mavlink::offboard::{Event, Why};
 use windmpc_runtime::mavlink::px4::Px4Mode;
-use windmpc_runtime::mavlink::signing::{SigningKey, TimestampFile};
+use windmpc_runtime::mavlink::px4::inbox::PitotWire;
+use windmpc_runtime::mavlink::px4::offboard::{Event, Why};
 use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 
 /// Arguments of `windmpc fly`.
@@ -43,7 +43,7 @@ pub struct FlyArgs {
     /// re-established (once a second).
     #[arg(long, default_value = "udpin:0.0.0.0:14540")]
     pub connect: String,
-    /// TOML config file (every field optional; see the module doc of windmpc_runtime::mavlink::config).
+    /// TOML config file (every field optional; see the module doc of windmpc_runtime::mavlink::flight::config).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// CSV flight log (default: `windmpc-flight-<unix seconds>.csv` in the current folder).
@@ -173,7 +173,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     if let Some(f) = &ts_file {
         let persisted = f.load()?;
         link.resume_signing_after(persisted);
-        let now = windmpc_runtime::mavlink::signing::now_timestamp();
+        let now = windmpc_runtime::mavlink::link::signing::now_timestamp();
         say!(
             "fly: signing timestamp from {} ({}, {})",
             link.signing_timestamp().unwrap_or(0),
@@ -583,7 +583,7 @@ fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
 fn start_i2c_pitot(
     cfg: &FlyConfig,
     model: &windmpc_model::Model,
-    inbox: &std::sync::Arc<std::sync::Mutex<windmpc_runtime::mavlink::inbox::Inbox>>,
+    inbox: &std::sync::Arc<std::sync::Mutex<windmpc_runtime::mavlink::px4::inbox::Inbox>>,
     epoch: std::time::Instant,
 ) -> anyhow::Result<()> {
     let dlvr = windmpc_runtime::wind::dlvr::Dlvr::new(model.pitot.full_scale);
@@ -598,7 +598,7 @@ fn start_i2c_pitot(
 fn start_i2c_pitot(
     _cfg: &FlyConfig,
     _model: &windmpc_model::Model,
-    _inbox: &std::sync::Arc<std::sync::Mutex<windmpc_runtime::mavlink::inbox::Inbox>>,
+    _inbox: &std::sync::Arc<std::sync::Mutex<windmpc_runtime::mavlink::px4::inbox::Inbox>>,
     _epoch: std::time::Instant,
 ) -> anyhow::Result<()> {
     anyhow::bail!("`telemetry.pitot` = \"i2c\": this build has no I2C support (build with --features i2c)")

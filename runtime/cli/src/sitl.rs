@@ -1,7 +1,7 @@
 //! `windmpc sitl [--mavlink URL]`: the simulated vehicle as a PX4-SITL-like MAVLink vehicle
 //! (see [`windmpc_sim::sitl`]). Defaults fly together with `windmpc fly --connect udpin:0.0.0.0:14540`.
 use std::path::PathBuf;
-use windmpc_runtime::mavlink::signing::SigningKey;
+use windmpc_runtime::mavlink::link::signing::SigningKey;
 use windmpc_sim::sitl::commander::CommanderConfig;
 use windmpc_sim::sitl::link_faults::{LinkFault, LinkFaultKind, LinkSchedule};
 use windmpc_sim::sitl::{SitlOptions, WindChoice};

@@ -2,7 +2,7 @@
 //! `--duration`, SIGINT, SIGTERM, and a log device that fills up (the file size limited with
 //! `RLIMIT_FSIZE`, as a full disk refuses bytes: the write takes what fits, then fails). Each
 //! log is whole rows with the header's columns, and its last row is the end row naming the
-//! reason (`end_reason`, see `windmpc_runtime::mavlink::flight_log`). The hand-over paths with
+//! reason (`end_reason`, see `windmpc_runtime::mavlink::flight::log`). The hand-over paths with
 //! a vehicle are in `sitl_fly.rs` (its stop tests check the same end row), the error and panic
 //! paths and writers that stall or fail in `runtime/tests/prop_flight_log.rs`.
 use std::os::unix::process::CommandExt;
@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 mod support;
 use support::{BIN, Proc, scratch};
 mod ports;
-use windmpc_runtime::mavlink::flight_log::{HEADER, end};
+use windmpc_runtime::mavlink::flight::log::{HEADER, end};
 
 /// The log's rows (header checked, every row whole with the header's columns) and the last
 /// row's `end_reason`.

@@ -52,7 +52,7 @@ fn run(name: &str, fly_s: f64, ap_s: f64, args: &[&str]) -> Run {
 
 /// The index of a flight-log column.
 fn column(name: &str) -> usize {
-    windmpc_runtime::mavlink::flight_log::HEADER.split(',').position(|c| c == name).unwrap()
+    windmpc_runtime::mavlink::flight::log::HEADER.split(',').position(|c| c == name).unwrap()
 }
 
 fn modes_asked(rep: &serde_json::Value) -> Vec<(f64, String, bool)> {

@@ -14,10 +14,10 @@
 #![cfg(feature = "simulator")]
 
 use std::time::Instant;
-use windmpc_runtime::mavlink::config::{FlyConfig, PitotSource};
+use windmpc_runtime::mavlink::flight::config::{FlyConfig, PitotSource};
 use windmpc_runtime::mavlink::flight::{self, Flight, FlightStats};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions};
-use windmpc_runtime::mavlink::offboard::{Event, Phase};
+use windmpc_runtime::mavlink::px4::offboard::{Event, Phase};
 use windmpc_sim::sitl::link_faults::{LinkFault, LinkSchedule};
 use windmpc_sim::sitl::relay::FaultQueue;
 use windmpc_sim::sitl::{SitlOptions, SitlVehicle};
@@ -173,7 +173,7 @@ fn a_link_slower_than_max_round_trip_is_never_taken_into_offboard() {
     assert!(last.round_trip >= 2.0 * delay, "round trip {} s", last.round_trip);
     let slow = events.iter().find_map(|(t, e)| if let Event::LinkTooSlow(r) = e { Some((*t, *r)) } else { None });
     let (t_slow, r) = slow.unwrap_or_else(|| panic!("no LinkTooSlow: {events:?}"));
-    assert!(r > windmpc_runtime::mavlink::config::Telemetry::default().max_round_trip, "{r}");
+    assert!(r > windmpc_runtime::mavlink::flight::config::Telemetry::default().max_round_trip, "{r}");
     assert!(t_slow < 3.0, "refused only at {t_slow} s");
     assert!(!events.iter().any(|(_, e)| *e == Event::OffboardEntered), "entered offboard: {events:?}");
     assert_eq!(last.stats.in_control_ticks, 0);

@@ -627,7 +627,7 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     // The log is complete: every row has the header's columns, the last one included, and it
     // ends on the hand-over after setpoints kept flowing while stopping.
     let text = std::fs::read_to_string(&log).unwrap();
-    let columns = windmpc_runtime::mavlink::flight_log::HEADER.split(',').count();
+    let columns = windmpc_runtime::mavlink::flight::log::HEADER.split(',').count();
     assert!(text.ends_with('\n'));
     assert!(text.lines().all(|l| l.split(',').count() == columns));
     let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
@@ -635,7 +635,7 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     assert_eq!(last[1], "handed_over", "{last:?}");
     assert!(matches!(last[columns - 1], "0" | "1"), "{last:?}");
     // The last row is the end row, naming the signal (the hand-over's phase kept beside it).
-    let end_reason = windmpc_runtime::mavlink::flight_log::HEADER.split(',').position(|c| c == "end_reason").unwrap();
+    let end_reason = windmpc_runtime::mavlink::flight::log::HEADER.split(',').position(|c| c == "end_reason").unwrap();
     assert_eq!(last[end_reason], name.to_lowercase(), "{last:?}");
     assert_log_ends_in_a_deliberate_stop(&log);
     let rows = log_rows(&log);

@@ -53,11 +53,11 @@ use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use windmpc_runtime::control::supervisor::MAX_QP_ITERATIONS;
-use windmpc_runtime::mavlink::config::FlyConfig;
+use windmpc_runtime::mavlink::flight::config::FlyConfig;
+use windmpc_runtime::mavlink::flight::log::{FlightLog, HEADER, LogQueue};
 use windmpc_runtime::mavlink::flight::{self, Flight, SteppedClock};
-use windmpc_runtime::mavlink::flight_log::{FlightLog, HEADER, LogQueue};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions};
-use windmpc_runtime::mavlink::offboard::{Event, Phase};
+use windmpc_runtime::mavlink::px4::offboard::{Event, Phase};
 use windmpc_runtime::wind::{Pipeline, PipelineConfig};
 use windmpc_sim::sitl::link_faults::LinkSchedule;
 use windmpc_sim::sitl::relay::{FaultQueue, Faults};
@@ -191,7 +191,7 @@ const SCHEDULE: [(Fault, f64, f64); 11] = [
 /// its due time, up to a period later, and its age is then read up to a period after that: at
 /// 20 Hz a 60 ms delay is 100 ms old when read, stale by fly's 0.1 s rule). Flown, not stale.
 fn state_delay() -> f64 {
-    let timeout = windmpc_runtime::mavlink::config::Telemetry::default().state_timeout;
+    let timeout = windmpc_runtime::mavlink::flight::config::Telemetry::default().state_timeout;
     (timeout - 1.5 * TS).min(0.06)
 }
 /// s of every 5 s: state lost (`StateLoss`), frames lost both ways (`FrameBursts`).

@@ -5,7 +5,7 @@
 use mpc_generated::generated::TS;
 use windmpc_model::Model;
 use windmpc_runtime::control::fallback::DEFAULT_MAX_FALLBACK_STEPS;
-use windmpc_runtime::mavlink::config::{Control, Telemetry};
+use windmpc_runtime::mavlink::flight::config::{Control, Telemetry};
 use windmpc_sim::closed_loop::{ControllerKind, RunConfig, RunResult, Site, run};
 use windmpc_sim::faults::{Fault, FaultKind};
 use windmpc_sim::vehicle::BoomConfig;

@@ -59,16 +59,6 @@
 //! | reordered or duplicated telemetry / heartbeat | dropped (per-stream sample time, sequence number) |
 //! | estimator reset (reset counter, position jump) | the reference moves by the jump |
 
-pub mod clock;
-pub mod config;
-pub mod estimate;
 pub mod flight;
-pub mod flight_log;
-pub mod inbox;
 pub mod link;
-pub mod offboard;
 pub mod px4;
-pub mod round_trip;
-pub mod setpoint;
-pub mod signing;
-pub mod stream;

@@ -2,7 +2,7 @@
 //!
 //! | log | recognised by | state | thrust | wind at the vehicle |
 //! | --- | --- | --- | --- | --- |
-//! | `fly`'s CSV | its header ([`windmpc_runtime::mavlink::flight_log::HEADER`]'s `px`, `thrust_norm`) | the estimate (`px..psi`, velocity included) | `thrust_norm` on rows with `sent` = 1, armed | `pitot_filtered` `tau` earlier |
+//! | `fly`'s CSV | its header ([`windmpc_runtime::mavlink::flight::log::HEADER`]'s `px`, `thrust_norm`) | the estimate (`px..psi`, velocity included) | `thrust_norm` on rows with `sent` = 1, armed | `pitot_filtered` `tau` earlier |
 //! | the simulator's trace | its header ([`crate::closed_loop::TraceRow::HEADER`]) | `x, y, z` (velocity by differences), `phi, theta, psi` | `thrust` | `wind_filtered` `tau` earlier |
 //! | PX4's ULog | its magic bytes `ULog` | `vehicle_local_position` (its rate sets the samples), `vehicle_attitude` | `vehicle_thrust_setpoint.xyz[2]` (negated), else `actuator_controls_0.control[3]` | `differential_pressure` as a signed airspeed (no pipeline delay); none logged: still air |
 //!

@@ -57,7 +57,7 @@ use commander::CommanderConfig;
 use std::time::{Duration, Instant};
 pub use vehicle::SitlVehicle;
 use windmpc_model::Model;
-use windmpc_runtime::mavlink::signing::SigningKey;
+use windmpc_runtime::mavlink::link::signing::SigningKey;
 
 /// m, the hover altitude above the ground at start.
 pub const HOVER_ALTITUDE: f64 = 2.0;

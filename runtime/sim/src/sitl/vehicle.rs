@@ -35,8 +35,8 @@ use ::mavlink::dialects::common::{
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use windmpc_model::Model;
-use windmpc_runtime::mavlink::estimate::quaternion_zyx;
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions};
+use windmpc_runtime::mavlink::px4::estimate::quaternion_zyx;
 use windmpc_runtime::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
 use windmpc_runtime::wind::dlvr::Dlvr;
 

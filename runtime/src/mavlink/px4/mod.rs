@@ -9,6 +9,13 @@
 //! the packed word in `param2` truncates to main mode 0 ("Unsupported main mode"), a common bug;
 //! [`set_mode_params`] is the one place that builds these parameters.
 
+pub mod clock;
+pub mod estimate;
+pub mod inbox;
+pub mod offboard;
+pub mod round_trip;
+pub mod setpoint;
+
 /// `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`.
 pub const MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
 /// `MAV_MODE_FLAG_SAFETY_ARMED`.

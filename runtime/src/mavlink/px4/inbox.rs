@@ -5,9 +5,9 @@
 //! to the autopilot's ids); the loop locks the inbox once per tick, copies what it needs and
 //! drains the pitot queue. Fixed-size storage only: nothing here allocates after creation.
 
-use super::estimate::Telemetry;
-use super::offboard::AutopilotView;
-use super::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
+use crate::mavlink::px4::estimate::Telemetry;
+use crate::mavlink::px4::offboard::AutopilotView;
+use crate::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
 use crate::wind::PushSource;
 use ::mavlink::MavHeader;
 use ::mavlink::dialects::common::MavMessage;
@@ -105,7 +105,7 @@ pub struct Sequence {
 pub struct PitotIn {
     last: Option<u32>,
     /// The configured source (`telemetry.pitot`).
-    pub wanted: Option<super::config::PitotSource>,
+    pub wanted: Option<crate::mavlink::flight::config::PitotSource>,
     /// The message the readings come from, once chosen.
     pub wire: Option<PitotWire>,
     /// When the first `HIGHRES_IMU` with a differential pressure arrived (`auto`).
@@ -181,7 +181,7 @@ impl PitotWire {
 impl PitotIn {
     /// Whether a message of `wire` at `t_rx` feeds the pitot (choosing the wire under `auto`).
     pub fn takes(&mut self, wire: PitotWire, t_rx: f64) -> bool {
-        use super::config::PitotSource;
+        use crate::mavlink::flight::config::PitotSource;
         if let Some(w) = self.wire {
             return w == wire;
         }
@@ -273,7 +273,7 @@ pub struct Inbox {
     /// PX4's `MPC_THR_HOVER`, once a `PARAM_VALUE` carried it.
     pub hover_throttle: Option<f64>,
     /// Readings a pitot source on the companion (the DLVR on I2C) rejected: stale, fault or
-    /// out-of-range frames, failed bus reads ([`super::flight::spawn_pitot_reader`]).
+    /// out-of-range frames, failed bus reads ([`crate::mavlink::flight::spawn_pitot_reader`]).
     pub pitot_source_rejects: u64,
     /// The autopilot's sequence numbers (loss, duplicates, late frames).
     pub sequence: Sequence,
@@ -282,8 +282,8 @@ pub struct Inbox {
     /// Heartbeats dropped because they were duplicates or arrived after a newer frame (their
     /// mode could be older than the one shown).
     pub stale_heartbeats: u64,
-    /// `TIMESYNC` answers (`tc1 != 0`), for the round trip ([`super::round_trip`]).
-    pub timesync: super::round_trip::Replies,
+    /// `TIMESYNC` answers (`tc1 != 0`), for the round trip ([`crate::mavlink::px4::round_trip`]).
+    pub timesync: crate::mavlink::px4::round_trip::Replies,
     acks: Ring<Ack, ACK_RING>,
 }
 
@@ -340,7 +340,8 @@ impl Inbox {
                 });
             }
             MavMessage::TIMESYNC(t) if t.tc1 != 0 => {
-                if let Some(r) = super::round_trip::Reply::received(t.ts1, (t.target_system, t.target_component), t_rx)
+                if let Some(r) =
+                    crate::mavlink::px4::round_trip::Reply::received(t.ts1, (t.target_system, t.target_component), t_rx)
                 {
                     self.timesync.push(r);
                 }
@@ -493,7 +494,7 @@ mod tests {
     /// source takes only its own message.
     #[test]
     fn the_pitot_source_is_chosen_from_what_the_autopilot_sends() {
-        use crate::mavlink::config::PitotSource;
+        use crate::mavlink::flight::config::PitotSource;
         use ::mavlink::dialects::common::{HIGHRES_IMU_DATA, HighresImuUpdatedFlags, SCALED_PRESSURE_DATA};
         let highres = |pa: f32, fresh: bool| {
             MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {

@@ -30,18 +30,21 @@
 //! read once per period): [`Flight::stop`] requests `handover_mode` and the ticks go on,
 //! setpoints included, until PX4 shows it has left OFFBOARD or `handover_timeout` passes.
 
-use super::config::{FlyConfig, PitotSource};
-use super::estimate::{NoState, StateEstimate};
-use super::flight_log::{LogQueue, Row};
-use super::inbox::{ACK_RING, Ack, Arrivals, Inbox, PitotWire, Sequence};
-use super::link::{Link, LinkStats};
-use super::offboard::{AutopilotView, Decision, Event, Offboard, Phase, Rejected, Request};
-use super::px4::{self, Px4Mode};
-use super::round_trip::RoundTrip;
-use super::setpoint::{RateSetpoint, ThrustModel};
+pub mod config;
+pub mod log;
+
 use crate::control::Controller;
 use crate::control::disturbance::DisturbanceSettings;
 use crate::control::supervisor::{HandOver, Rti, Supervisor, TickMode};
+use crate::mavlink::flight::config::{FlyConfig, PitotSource};
+use crate::mavlink::flight::log::{LogQueue, Row};
+use crate::mavlink::link::{Link, LinkStats};
+use crate::mavlink::px4::estimate::{NoState, StateEstimate};
+use crate::mavlink::px4::inbox::{ACK_RING, Ack, Arrivals, Inbox, PitotWire, Sequence};
+use crate::mavlink::px4::offboard::{AutopilotView, Decision, Event, Offboard, Phase, Rejected, Request};
+use crate::mavlink::px4::round_trip::RoundTrip;
+use crate::mavlink::px4::setpoint::{RateSetpoint, ThrustModel};
+use crate::mavlink::px4::{self, Px4Mode};
 use crate::wind::{Attitude, Pipeline, PressureSource, PreviewStatus};
 use ::mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
@@ -383,7 +386,7 @@ impl Flight {
         self.interval_requests += 1;
         let state_us = (1e6 / self.cfg.telemetry.state_rate_hz) as f32;
         let pitot_us = (1e6 / self.cfg.telemetry.pitot_rate_hz) as f32;
-        use super::estimate::StateSource;
+        use crate::mavlink::px4::estimate::StateSource;
         let src = self.cfg.telemetry.state_source;
         // The first round sets every rate; later rounds repeat what has not arrived yet.
         let missing = |arrived: u64| self.interval_requests == 1 || arrived == 0;
@@ -553,7 +556,7 @@ impl Flight {
         if snap.autopilot.is_some() && now >= self.next_hover_request {
             self.hover_requests += 1;
             self.next_hover_request = now + self.cfg.offboard.retry_interval;
-            Self::request_param(link, target, super::inbox::HOVER_PARAM);
+            Self::request_param(link, target, crate::mavlink::px4::inbox::HOVER_PARAM);
         }
         None
     }
@@ -589,7 +592,7 @@ impl Flight {
         if snap.autopilot.is_some() && now >= self.next_pitot_offset_request {
             self.pitot_offset_requests += 1;
             self.next_pitot_offset_request = now + self.cfg.offboard.retry_interval;
-            Self::request_param(link, target, super::inbox::DPRES_OFF_PARAM);
+            Self::request_param(link, target, crate::mavlink::px4::inbox::DPRES_OFF_PARAM);
         }
         None
     }
@@ -702,7 +705,7 @@ impl Flight {
         }
         if matches!(self.offboard.phase(), Phase::HandingOver { .. }) {
             let thrust = self.thrust.hover_throttle.clamp(self.thrust.min, self.thrust.max);
-            Self::send(link, &super::setpoint::level_message(self.heading, thrust, time_boot_ms, target));
+            Self::send(link, &crate::mavlink::px4::setpoint::level_message(self.heading, thrust, time_boot_ms, target));
             self.stats.setpoints_sent += 1;
             self.stats.level_setpoints += 1;
             return (Some(RateSetpoint { rates: [0.0; 3], thrust }), SetpointKind::Level);
@@ -880,15 +883,15 @@ impl Flight {
     /// the file (rows dropped while it stalled are counted in `stats.log_drops`); its end row
     /// says `closed` ([`Flight::finish_because`] gives the cause).
     pub fn finish(&mut self) -> std::io::Result<()> {
-        self.finish_because(super::flight_log::end::CLOSED)
+        self.finish_because(crate::mavlink::flight::log::end::CLOSED)
     }
 
-    /// [`Flight::finish`] with the end row's reason (one of [`super::flight_log::end`]'s words).
+    /// [`Flight::finish`] with the end row's reason (one of [`crate::mavlink::flight::log::end`]'s words).
     pub fn finish_because(&mut self, reason: &'static str) -> std::io::Result<()> {
         let Some(log) = self.log.take() else {
             return Ok(());
         };
-        let (result, lost) = log.close_within(reason, super::flight_log::CLOSE_TIMEOUT);
+        let (result, lost) = log.close_within(reason, crate::mavlink::flight::log::CLOSE_TIMEOUT);
         self.stats.log_lost = lost;
         result
     }

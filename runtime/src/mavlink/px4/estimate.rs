@@ -10,12 +10,12 @@
 //!   with their own sample times; the state's time is the older of the two.
 //!
 //! `Auto` uses ODOMETRY while it keeps arriving (newer than the staleness limit) and the pair
-//! otherwise. Every sample time comes from the shared [`ClockMap`] (see [`super::clock`]). A
+//! otherwise. Every sample time comes from the shared [`ClockMap`] (see [`crate::mavlink::px4::clock`]). A
 //! message with a non-finite field, an unknown frame or a degenerate quaternion is rejected and
 //! counted; it never reaches the state. The attitude is returned as ZYX Euler angles (the
 //! model's `phi, theta, psi`).
 
-use super::clock::ClockMap;
+use crate::mavlink::px4::clock::ClockMap;
 
 /// Which telemetry builds the state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -214,10 +214,10 @@ impl Telemetry {
     }
 
     /// A sample at autopilot time `remote` is newer than the stream's last one, or the
-    /// autopilot's clock went back by more than [`super::clock::RESET_JUMP`] (it restarted).
+    /// autopilot's clock went back by more than [`crate::mavlink::px4::clock::RESET_JUMP`] (it restarted).
     fn in_order(&self, stream: Stream, remote: f64) -> Result<(), TelemetryReject> {
         match self.last_remote[stream as usize] {
-            Some(last) if remote <= last && remote >= last - super::clock::RESET_JUMP => {
+            Some(last) if remote <= last && remote >= last - crate::mavlink::px4::clock::RESET_JUMP => {
                 Err(TelemetryReject::OutOfOrder)
             }
             _ => Ok(()),

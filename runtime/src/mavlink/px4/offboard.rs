@@ -51,7 +51,7 @@
 //! commander grants AUTO.LOITER only with a global position, POSCTL only with RC (manual
 //! control), AUTO.LAND whenever armed, and answers the rest TEMPORARILY_REJECTED.
 
-use super::px4::Px4Mode;
+use crate::mavlink::px4::Px4Mode;
 
 /// The sequence's settings (the `[offboard]` table of the fly config).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]

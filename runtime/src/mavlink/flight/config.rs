@@ -68,10 +68,10 @@
 //!
 //! Unknown fields are errors; every error names the file, the field and the value.
 
-use super::estimate::StateSource;
-use super::offboard::OffboardConfig;
-use super::setpoint::ThrustModel;
 use crate::control::supervisor::SupervisorSettings;
+use crate::mavlink::px4::estimate::StateSource;
+use crate::mavlink::px4::offboard::OffboardConfig;
+use crate::mavlink::px4::setpoint::ThrustModel;
 
 /// The `[thrust]` table: the thrust model, with the hover throttle optional.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -157,7 +157,7 @@ pub struct SigningSection {
 pub enum PitotSource {
     /// What the autopilot sends: `SCALED_PRESSURE` when it answers the interval request with
     /// it, else `HIGHRES_IMU.diff_pressure` (stock PX4 v1.12 never sends `SCALED_PRESSURE`);
-    /// chosen once, within [`super::inbox::PITOT_AUTO_WAIT`] of the first `HIGHRES_IMU` that
+    /// chosen once, within [`crate::mavlink::px4::inbox::PITOT_AUTO_WAIT`] of the first `HIGHRES_IMU` that
     /// carries a differential pressure, and said at start.
     Auto,
     /// `SCALED_PRESSURE.press_diff` (hPa) from the autopilot.

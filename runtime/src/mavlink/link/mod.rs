@@ -14,13 +14,16 @@
 //! `udpout:HOST:PORT` (send to it from an ephemeral port) are this module's own UDP, so
 //! that a datagram from a stranger (another port, wrong system id, garbage) can never redirect
 //! our replies; `tcpout:HOST:PORT`, `tcpin:HOST:PORT` and `serial:PATH:BAUD` are byte streams
-//! with one peer each ([`super::stream`]: timeouts, reconnection); `mem:NAME` is an in-memory
+//! with one peer each ([`crate::mavlink::link::stream`]: timeouts, reconnection); `mem:NAME` is an in-memory
 //! endpoint for lockstep tests: no socket and no receive thread, what it sends waits in a
 //! bounded queue allocated once ([`Link::take_sent`]), and what it receives is handed to it with
 //! the caller's receive time ([`Link::receive`]), so a test clocks both sides itself and decides
 //! what the wire between them does. Every dropped frame is counted
 //! in [`LinkStats`]; nothing in the receive path panics on any input, and the thread lives until
 //! the [`Link`] is dropped.
+
+pub mod signing;
+pub mod stream;
 
 use ::mavlink::dialects::common::{MavAutopilot, MavMessage};
 use ::mavlink::{MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, Message};
@@ -30,8 +33,8 @@ use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use super::signing::SigningKey;
-use super::stream::{Endpoint, Reader, Received, Stream};
+use crate::mavlink::link::signing::SigningKey;
+use crate::mavlink::link::stream::{Endpoint, Reader, Received, Stream};
 
 /// s: on `udpin` without signing, replies move to another address only after the autopilot's
 /// address has sent no admitted datagram for this long (it restarted on a new port); with
@@ -120,7 +123,7 @@ impl Gate {
             accept,
             locked,
             signing: signing.map(SigningKey::signing_data),
-            link_ids: signing.map_or(super::signing::ANY_LINK_ID, |k| k.accepted_link_ids),
+            link_ids: signing.map_or(crate::mavlink::link::signing::ANY_LINK_ID, |k| k.accepted_link_ids),
             stats: LinkStats::default(),
         }
     }
@@ -399,14 +402,14 @@ impl Link {
     }
 
     /// Signing on: our signatures' timestamps start above `persisted` (the last one used by a
-    /// previous run, [`super::signing::TimestampFile`]) even when the system clock is behind it.
+    /// previous run, [`crate::mavlink::link::signing::TimestampFile`]) even when the system clock is behind it.
     /// Call before the first send. `false` without signing.
     pub fn resume_signing_after(&self, persisted: u64) -> bool {
         let (Some(data), Some(key)) = (&self.signing, &self.signing_key) else {
             return false;
         };
-        let start = persisted.saturating_add(1).max(super::signing::now_timestamp());
-        let ok = super::signing::seed_timestamp(data, key, self.own, start);
+        let start = persisted.saturating_add(1).max(crate::mavlink::link::signing::now_timestamp());
+        let ok = crate::mavlink::link::signing::seed_timestamp(data, key, self.own, start);
         if ok {
             self.signed_timestamp.fetch_max(start, Ordering::Relaxed);
         }
@@ -641,7 +644,7 @@ mod tests {
 
     #[test]
     fn with_signing_unsigned_and_wrongly_signed_frames_are_dropped_and_counted() {
-        let any = super::super::signing::ANY_LINK_ID;
+        let any = crate::mavlink::link::signing::ANY_LINK_ID;
         let key = SigningKey { secret: [9; 32], link_id: 0, accepted_link_ids: any };
         let signer = key.signing_data();
         let wrong = SigningKey { secret: [8; 32], link_id: 0, accepted_link_ids: any }.signing_data();

@@ -114,7 +114,7 @@ impl RateSetpoint {
             thrust: self.thrust as f32,
             target_system: target.0,
             target_component: target.1,
-            type_mask: AttitudeTargetTypemask::from_bits_truncate(super::px4::TYPE_MASK_RATES_THRUST),
+            type_mask: AttitudeTargetTypemask::from_bits_truncate(crate::mavlink::px4::TYPE_MASK_RATES_THRUST),
             thrust_body: [0.0; 3],
         })
     }
@@ -134,7 +134,7 @@ pub fn level_message(
 ) -> ::mavlink::dialects::common::MavMessage {
     use ::mavlink::dialects::common::{AttitudeTargetTypemask, MavMessage, SET_ATTITUDE_TARGET_DATA};
     let yaw = if yaw.is_finite() { yaw } else { 0.0 };
-    let q = super::estimate::quaternion_zyx(&[0.0, 0.0, yaw]);
+    let q = crate::mavlink::px4::estimate::quaternion_zyx(&[0.0, 0.0, yaw]);
     MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
         time_boot_ms,
         q: q.map(|v| v as f32),

@@ -1,6 +1,6 @@
 //! The link's round trip, from MAVLink `TIMESYNC`: what the state's timestamps cannot show.
 //!
-//! The clock map ([`super::clock`]) aligns the autopilot's stamps by the *minimum* one-way
+//! The clock map ([`crate::mavlink::px4::clock`]) aligns the autopilot's stamps by the *minimum* one-way
 //! latency, so a state that always arrives late looks fresh: a constant telemetry delay is
 //! invisible to `state_timeout`. In the simulator the MPC flies two control periods of state
 //! delay at no cost and is lost at three (`windmpc sim faults --fault state-delay:delay=0.1`);
@@ -43,7 +43,7 @@ impl Reply {
 }
 
 /// The inbox's ring of answers.
-pub type Replies = super::inbox::Ring<Reply, REPLY_RING>;
+pub type Replies = crate::mavlink::px4::inbox::Ring<Reply, REPLY_RING>;
 
 /// `fly`'s side: its requests and the round trips they measured.
 #[derive(Debug, Clone, Copy, PartialEq)]
