@@ -14,8 +14,9 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 use windmpc_runtime::mavlink::flight::config::{FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::flight::log::{FlightLog, LogQueue, end};
-use windmpc_runtime::mavlink::flight::{self, Flight, FlightStats, SetpointKind, StopCause, TickReport, preview_name};
+use windmpc_runtime::mavlink::flight::lifecycle::{InControlMarker, SigningClock};
+use windmpc_runtime::mavlink::flight::log::{FlightLog, LogQueue};
+use windmpc_runtime::mavlink::flight::{self, Flight, FlightStats, SetpointKind, TickReport, preview_name};
 use windmpc_runtime::mavlink::link::signing::{SigningKey, TimestampFile};
 use windmpc_runtime::mavlink::link::{Accept, Link, LinkOptions, LinkStats};
 use windmpc_runtime::mavlink::px4::Px4Mode;
@@ -101,6 +102,13 @@ macro_rules! say_partial {
 /// returned flag (no thread, nothing else done in the handler); the control loop reads it once
 /// per period.
 fn stop_flag() -> anyhow::Result<Arc<AtomicUsize>> {
+    use windmpc_runtime::mavlink::flight::lifecycle as l;
+    // The stop causes' words and exit statuses are the library's, by these numbers.
+    const _: () = assert!(
+        l::SIGINT == signal_hook::consts::SIGINT as usize
+            && l::SIGTERM == signal_hook::consts::SIGTERM as usize
+            && l::SIGHUP == signal_hook::consts::SIGHUP as usize
+    );
     use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
     let flag = Arc::new(AtomicUsize::new(0));
     for sig in [SIGINT, SIGTERM, SIGHUP] {
@@ -119,14 +127,15 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be > 0 s, got {d}");
     }
     let config_name = args.config.as_deref().unwrap_or(Path::new("<defaults>"));
-    if let Some(marker) = &cfg.in_control_marker
+    let marker = cfg.in_control_marker.as_deref().map(InControlMarker::new);
+    if let Some(marker) = &marker
         && marker.exists()
     {
         say!(
             "fly: {} exists: the last fly ended while in control of the vehicle (it crashed or was killed); \
              not flying, so that a restart never takes an armed vehicle back from the pilot or PX4's failsafe. \
              Delete the file once the vehicle is safe (on the ground, or flown by the pilot) to fly again; exit {}",
-            marker.display(),
+            marker.path.display(),
             EXIT_IN_CONTROL_MARKER
         );
         return Ok(ExitCode::from(EXIT_IN_CONTROL_MARKER));
@@ -169,18 +178,19 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     };
     let link = Link::open(&opts, epoch, handler)?;
     // The signing timestamp resumes above the last one used (persisted beside the key).
-    let ts_file = cfg.signing.as_ref().map(|s| TimestampFile::beside(&s.key_file));
-    if let Some(f) = &ts_file {
-        let persisted = f.load()?;
-        link.resume_signing_after(persisted);
-        let now = windmpc_runtime::mavlink::link::signing::now_timestamp();
-        say!(
-            "fly: signing timestamp from {} ({}, {})",
-            link.signing_timestamp().unwrap_or(0),
-            f.path.display(),
-            if persisted >= now { "the persisted one: the clock is behind it" } else { "the clock" }
-        );
-    }
+    let signing_clock = match cfg.signing.as_ref().map(|s| TimestampFile::beside(&s.key_file)) {
+        Some(f) => {
+            let (clock, resumed) = SigningClock::resume(f, &link)?;
+            say!(
+                "fly: signing timestamp from {} ({}, {})",
+                resumed.timestamp,
+                clock.file.path.display(),
+                if resumed.from_file { "the persisted one: the clock is behind it" } else { "the clock" }
+            );
+            Some(clock)
+        }
+        None => None,
+    };
     let exposed = exposed_without_signing(&args.connect, signing.is_some());
     if let Some(w) = &exposed {
         say!("fly: WARNING: {w}");
@@ -207,7 +217,6 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let cfg_pitot = cfg.telemetry.pitot;
     let cfg_pitot_autopilot =
         matches!(cfg_pitot, PitotSource::Auto | PitotSource::ScaledPressure | PitotSource::HighresImu);
-    let marker = cfg.in_control_marker.clone();
     let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, pipeline, Some(log));
     let tty = std::io::stderr().is_terminal();
     let mut next_status = 0.0;
@@ -215,7 +224,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     // The status and event lines are formatted and written on a thread of their own (a stalled
     // terminal or pipe never holds the loop up); a full queue drops the line and counts it.
     let (tx, rx) = std::sync::mpsc::sync_channel::<StatusMsg>(256);
-    let printer_ts = ts_file.clone();
+    let printer_ts = signing_clock.clone();
     let printer_marker = marker.clone();
     let printer = std::thread::Builder::new()
         .name("status".into())
@@ -247,28 +256,21 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let ending = printer.join().unwrap_or(None);
     // Every exit this far (a stop, a hand-over, a lost autopilot) leaves nothing in control.
     if let Some(m) = &marker
-        && m.exists()
-        && let Err(e) = std::fs::remove_file(m)
+        && let Err(e) = m.remove()
     {
-        say!("fly: WARNING: in-control marker {} not removed: {e}", m.display());
+        say!("fly: WARNING: in-control marker {} not removed: {e}", m.path.display());
     }
-    let end_reason = match cause {
-        StopCause::Duration => end::DURATION,
-        StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => end::SIGINT,
-        StopCause::Signal(n) if n == signal_hook::consts::SIGTERM as usize => end::SIGTERM,
-        StopCause::Signal(n) if n == signal_hook::consts::SIGHUP as usize => end::SIGHUP,
-        StopCause::Signal(_) => end::SIGNAL,
-    };
+    let end_reason = cause.end_reason();
     // A log that could not be written (a full disk) does not skip the rest of the shutdown (the
     // signing timestamp, the summary): it is reported, and the exit status is 2.
     let log_error = flight.finish_because(end_reason).err();
     if let Some(e) = &log_error {
         say!("fly: ERROR: flight log {}: cannot write: {e}", log_path.display());
     }
-    if let (Some(f), Some(ts)) = (&ts_file, link.signing_timestamp()) {
-        match f.store(ts) {
-            Ok(()) => say!("fly: signing timestamp {ts} saved to {}", f.path.display()),
-            Err(e) => say!("fly: WARNING: signing timestamp {ts} not saved to {}: {e}", f.path.display()),
+    if let (Some(c), Some(ts)) = (&signing_clock, link.signing_timestamp()) {
+        match c.store(ts) {
+            Ok(()) => say!("fly: signing timestamp {ts} saved to {}", c.file.path.display()),
+            Err(e) => say!("fly: WARNING: signing timestamp {ts} not saved to {}: {e}", c.file.path.display()),
         }
     }
     let s = link.stats();
@@ -304,13 +306,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         flight.stats.log_drops,
         flight.stats.log_lost
     );
-    let (why, code) = match cause {
-        StopCause::Duration => (format!("--duration {} s reached", args.duration.unwrap_or(0.0)), 0),
-        StopCause::Signal(n) if n == signal_hook::consts::SIGINT as usize => ("SIGINT".to_string(), 130),
-        StopCause::Signal(n) if n == signal_hook::consts::SIGTERM as usize => ("SIGTERM".to_string(), 0),
-        StopCause::Signal(n) if n == signal_hook::consts::SIGHUP as usize => ("SIGHUP".to_string(), 0),
-        StopCause::Signal(n) => (format!("signal {n}"), 0),
-    };
+    let (why, code) = cause.outcome(args.duration);
     let outcome = match ending {
         Some(Event::HandedOver { granted, asked, .. }) => match asked {
             Some(m) if m != granted => format!("PX4 shows {} (fly asked for {})", granted.name(), m.name()),
@@ -442,33 +438,24 @@ struct StatusMsg {
     pitot_wire: Option<PitotWire>,
 }
 
-/// Written once a second by the status thread: ahead of the last timestamp used by this much
-/// (2 s in the spec's 10 us units), so a crash before the next write never lets a restart
-/// sign below what was sent.
-const SIGNING_TIMESTAMP_MARGIN: u64 = 200_000;
-
 /// The status thread: event lines and the status line, until the loop closes the queue; the
 /// event that ended the flight, if any.
 fn print_status(
     rx: std::sync::mpsc::Receiver<StatusMsg>,
     tty: bool,
-    ts_file: Option<TimestampFile>,
-    marker: Option<PathBuf>,
+    mut signing_clock: Option<SigningClock>,
+    marker: Option<InControlMarker>,
 ) -> Option<Event> {
     let mut ending = None;
-    let mut next_store = std::time::Instant::now();
     while let Ok(m) = rx.recv() {
         let r = &m.report;
         if let Some(w) = m.pitot_wire {
             say!("fly: t={:.2} pitot: reading {} from the autopilot", r.t, w.name());
         }
-        if let (Some(f), Some(ts)) = (&ts_file, m.signing_timestamp)
-            && std::time::Instant::now() >= next_store
+        if let Some(c) = &mut signing_clock
+            && let Some(e) = c.keep_ahead(m.signing_timestamp)
         {
-            next_store = std::time::Instant::now() + std::time::Duration::from_secs(1);
-            if let Err(e) = f.store(ts.saturating_add(SIGNING_TIMESTAMP_MARGIN)) {
-                say!("fly: WARNING: signing timestamp not saved to {}: {e}", f.path.display());
-            }
+            say!("fly: WARNING: signing timestamp not saved to {}: {e}", c.file.path.display());
         }
         if let Some(e) = r.event {
             if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
@@ -476,10 +463,9 @@ fn print_status(
             }
             if e == Event::OffboardEntered
                 && let Some(m) = &marker
-                && let Err(err) =
-                    std::fs::write(m, format!("fly pid {} in control since t = {:.2} s\n", std::process::id(), r.t))
+                && let Err(err) = m.write(r.t)
             {
-                say!("fly: WARNING: in-control marker {} not written: {err}", m.display());
+                say!("fly: WARNING: in-control marker {} not written: {err}", m.path.display());
             }
             if tty {
                 say!();

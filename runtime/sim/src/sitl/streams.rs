@@ -35,22 +35,24 @@
 //! `handle_request_message_command`).
 
 use super::commander::CommandResult;
+use ::mavlink::MessageData;
+use ::mavlink::dialects::common as c;
 
-pub const HEARTBEAT: u32 = 0;
-pub const SYS_STATUS: u32 = 1;
-pub const GPS_RAW_INT: u32 = 24;
-pub const SCALED_PRESSURE: u32 = 29;
-pub const ATTITUDE: u32 = 30;
-pub const HIGHRES_IMU: u32 = 105;
-pub const ATTITUDE_QUATERNION: u32 = 31;
-pub const LOCAL_POSITION_NED: u32 = 32;
-pub const GLOBAL_POSITION_INT: u32 = 33;
-pub const ALTITUDE: u32 = 141;
-pub const BATTERY_STATUS: u32 = 147;
-pub const AUTOPILOT_VERSION: u32 = 148;
-pub const HOME_POSITION: u32 = 242;
-pub const EXTENDED_SYS_STATE: u32 = 245;
-pub const ODOMETRY: u32 = 331;
+pub const HEARTBEAT: u32 = c::HEARTBEAT_DATA::ID;
+pub const SYS_STATUS: u32 = c::SYS_STATUS_DATA::ID;
+pub const GPS_RAW_INT: u32 = c::GPS_RAW_INT_DATA::ID;
+pub const SCALED_PRESSURE: u32 = c::SCALED_PRESSURE_DATA::ID;
+pub const ATTITUDE: u32 = c::ATTITUDE_DATA::ID;
+pub const HIGHRES_IMU: u32 = c::HIGHRES_IMU_DATA::ID;
+pub const ATTITUDE_QUATERNION: u32 = c::ATTITUDE_QUATERNION_DATA::ID;
+pub const LOCAL_POSITION_NED: u32 = c::LOCAL_POSITION_NED_DATA::ID;
+pub const GLOBAL_POSITION_INT: u32 = c::GLOBAL_POSITION_INT_DATA::ID;
+pub const ALTITUDE: u32 = c::ALTITUDE_DATA::ID;
+pub const BATTERY_STATUS: u32 = c::BATTERY_STATUS_DATA::ID;
+pub const AUTOPILOT_VERSION: u32 = c::AUTOPILOT_VERSION_DATA::ID;
+pub const HOME_POSITION: u32 = c::HOME_POSITION_DATA::ID;
+pub const EXTENDED_SYS_STATE: u32 = c::EXTENDED_SYS_STATE_DATA::ID;
+pub const ODOMETRY: u32 = c::ODOMETRY_DATA::ID;
 
 /// The default rates (Hz; 0 off).
 pub const PX4_ONBOARD: [(u32, f64); 15] = [

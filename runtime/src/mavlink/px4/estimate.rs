@@ -77,7 +77,7 @@ enum Stream {
 
 /// The latest usable telemetry, as the link thread stores it.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Telemetry {
+pub struct StateStreams {
     pub clock: ClockMap,
     pub odometry: Option<(Stamped<PosVel>, Stamped<AttitudeRates>)>,
     /// The last `ODOMETRY.reset_counter`.
@@ -99,7 +99,7 @@ pub struct Telemetry {
 
 /// A state estimate ready for the controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StateEstimate {
+pub struct Px4Estimate {
     pub x: [f64; 9],
     /// Body rates (FRD), for the pitot motion compensation and the log.
     pub rates: [f64; 3],
@@ -110,7 +110,7 @@ pub struct StateEstimate {
     pub reset_counter: Option<u8>,
 }
 
-impl StateEstimate {
+impl Px4Estimate {
     /// The estimate as the per-tick rules read it (`control::supervisor`).
     pub fn sample(&self) -> crate::control::supervisor::Sample {
         crate::control::supervisor::Sample { t: self.t, x: self.x, reset_counter: self.reset_counter }
@@ -129,7 +129,7 @@ pub enum NoState {
     Uncertain,
 }
 
-impl Telemetry {
+impl StateStreams {
     /// `ODOMETRY` fields, `time_usec` as sent; `t_rx` our receive time.
     #[allow(clippy::too_many_arguments)]
     pub fn on_odometry(
@@ -234,10 +234,10 @@ impl Telemetry {
     }
 
     /// The state at `now` from `source`, if its parts are at most `max_age` old.
-    pub fn estimate(&self, source: StateSource, now: f64, max_age: f64) -> Result<StateEstimate, NoState> {
+    pub fn estimate(&self, source: StateSource, now: f64, max_age: f64) -> Result<Px4Estimate, NoState> {
         let fresh = |t: f64| now - t <= max_age;
         let resets = self.odometry_resets;
-        let from_odometry = |(pv, att): (Stamped<PosVel>, Stamped<AttitudeRates>)| StateEstimate {
+        let from_odometry = |(pv, att): (Stamped<PosVel>, Stamped<AttitudeRates>)| Px4Estimate {
             reset_counter: Some(resets),
             ..compose(pv, att, true)
         };
@@ -271,11 +271,11 @@ impl Telemetry {
     }
 }
 
-fn compose(pv: Stamped<PosVel>, att: Stamped<AttitudeRates>, from_odometry: bool) -> StateEstimate {
+fn compose(pv: Stamped<PosVel>, att: Stamped<AttitudeRates>, from_odometry: bool) -> Px4Estimate {
     let [px, py, pz] = pv.value.p;
     let [vx, vy, vz] = pv.value.v;
     let [phi, theta, psi] = att.value.euler;
-    StateEstimate {
+    Px4Estimate {
         x: [px, py, pz, vx, vy, vz, phi, theta, psi],
         rates: att.value.rates,
         t: pv.t.min(att.t),
@@ -346,7 +346,7 @@ mod tests {
             assert!((back[i] - e[i]).abs() < 1e-12);
         }
         // Heading 90 deg: body forward velocity is NED east.
-        let mut t = Telemetry::default();
+        let mut t = StateStreams::default();
         let yaw90 = q32([0.0, 0.0, std::f64::consts::FRAC_PI_2]);
         t.on_odometry(
             1_000_000,
@@ -369,9 +369,9 @@ mod tests {
 
     #[test]
     fn an_estimator_that_lost_its_position_is_uncertain_and_its_pair_is_not_taken() {
-        let mut t = Telemetry { max_position_std: 0.5, ..Telemetry::default() };
+        let mut t = StateStreams { max_position_std: 0.5, ..StateStreams::default() };
         let q = q32([0.0; 3]);
-        let odo = |t: &mut Telemetry, us: u64, var: f32, rx: f64| {
+        let odo = |t: &mut StateStreams, us: u64, var: f32, rx: f64| {
             t.on_odometry(us, FRAME_LOCAL_NED, FRAME_LOCAL_NED, [0.0; 3], q, [0.0; 3], [0.0; 3], 0, var, rx).unwrap()
         };
         t.on_local_position(900, [0.0; 3], [0.0; 3], 0.9).unwrap();
@@ -393,7 +393,7 @@ mod tests {
 
     #[test]
     fn pair_is_as_old_as_its_older_part_and_goes_stale() {
-        let mut t = Telemetry::default();
+        let mut t = StateStreams::default();
         assert_eq!(t.estimate(StateSource::Auto, 0.0, 0.1), Err(NoState::NoData));
         t.on_local_position(1000, [1.0, 0.0, -2.0], [0.0; 3], 10.0).unwrap();
         t.on_attitude_quaternion(1020, q32([0.0, 0.0, 0.3]), [0.0; 3], 10.02).unwrap();
@@ -407,7 +407,7 @@ mod tests {
 
     #[test]
     fn bad_telemetry_is_rejected_and_counted() {
-        let mut t = Telemetry::default();
+        let mut t = StateStreams::default();
         assert_eq!(t.on_local_position(1, [f32::NAN, 0.0, 0.0], [0.0; 3], 1.0), Err(TelemetryReject::NonFinite));
         assert_eq!(t.on_attitude_quaternion(1, [0.0; 4], [0.0; 3], 1.0), Err(TelemetryReject::BadQuaternion));
         assert_eq!(

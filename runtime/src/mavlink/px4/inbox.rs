@@ -5,7 +5,7 @@
 //! to the autopilot's ids); the loop locks the inbox once per tick, copies what it needs and
 //! drains the pitot queue. Fixed-size storage only: nothing here allocates after creation.
 
-use crate::mavlink::px4::estimate::Telemetry;
+use crate::mavlink::px4::estimate::StateStreams;
 use crate::mavlink::px4::offboard::AutopilotView;
 use crate::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
 use crate::wind::PushSource;
@@ -253,7 +253,7 @@ impl Sequence {
     }
 }
 
-/// Telemetry messages whose arrival the loop tracks (for the interval requests).
+/// StateStreams messages whose arrival the loop tracks (for the interval requests).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Arrivals {
     pub odometry: u64,
@@ -266,7 +266,7 @@ pub struct Arrivals {
 /// The receive side's shared state.
 #[derive(Debug, Clone)]
 pub struct Inbox {
-    pub telemetry: Telemetry,
+    pub telemetry: StateStreams,
     pub pitot: PushSource,
     pub autopilot: Option<AutopilotView>,
     pub arrivals: Arrivals,
@@ -290,7 +290,7 @@ pub struct Inbox {
 impl Inbox {
     pub fn new(pitot_capacity: usize) -> Inbox {
         Inbox {
-            telemetry: Telemetry::default(),
+            telemetry: StateStreams::default(),
             pitot: PushSource::with_capacity(pitot_capacity),
             autopilot: None,
             arrivals: Arrivals::default(),

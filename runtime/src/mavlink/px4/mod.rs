@@ -13,6 +13,7 @@ pub mod clock;
 pub mod estimate;
 pub mod inbox;
 pub mod offboard;
+pub mod requests;
 pub mod round_trip;
 pub mod setpoint;
 

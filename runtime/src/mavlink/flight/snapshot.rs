@@ -1,0 +1,89 @@
+//! Steps 1 and 2 of a tick: the inbox as the tick sees it (copied under its lock, the pitot
+//! queue drained into the wind pipeline), and the refusals among the new acks.
+use super::Flight;
+use crate::mavlink::px4::estimate::{NoState, Px4Estimate};
+use crate::mavlink::px4::inbox::{Arrivals, Inbox, PitotWire, Sequence};
+use crate::mavlink::px4::offboard::{AutopilotView, Rejected};
+use crate::wind::Attitude;
+use ::mavlink::dialects::common::{MavCmd, MavResult};
+use std::sync::Mutex;
+
+/// The inbox as one tick sees it.
+pub(super) struct Snapshot {
+    pub(super) estimate: Result<Px4Estimate, NoState>,
+    pub(super) autopilot: Option<AutopilotView>,
+    pub(super) arrivals: Arrivals,
+    /// The message the pitot readings come from, once chosen.
+    pub(super) pitot_wire: Option<PitotWire>,
+    pub(super) n_acks: usize,
+    pub(super) hover_param: Option<f64>,
+    pub(super) pitot_offset: Option<f64>,
+    pub(super) tare: f64,
+    pub(super) sequence: Sequence,
+    /// Restarts of the autopilot's clock the clock map has seen.
+    pub(super) clock_resets: u64,
+}
+
+impl Flight {
+    /// Step 1: the inbox under its lock, copied; the pitot queue drained into the wind pipeline
+    /// (with the estimate's attitude). `None` if the lock is poisoned.
+    pub(super) fn snapshot(&mut self, now: f64, inbox: &Mutex<Inbox>) -> Option<Snapshot> {
+        let mut ib = inbox.lock().ok()?;
+        ib.pitot_in.px4_offset_wanted = self.cfg.telemetry.pitot_offset_from_px4;
+        ib.pitot_in.wanted = Some(self.cfg.telemetry.pitot);
+        ib.telemetry.max_position_std = self.cfg.telemetry.max_position_std;
+        let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
+        if let Ok(s) = &est {
+            self.heading = s.x[8];
+        }
+        if let Some(p) = &mut self.pipeline {
+            if let Ok(s) = &est {
+                p.set_attitude(Attitude { phi: s.x[6], theta: s.x[7], psi: s.x[8] });
+            }
+            p.drain(&mut ib.pitot, now);
+        } else {
+            while !ib.pitot.is_empty() {
+                let _ = crate::wind::PressureSource::poll(&mut ib.pitot, now);
+            }
+        }
+        let (n, total) = ib.acks_since(self.acks_seen, &mut self.acks);
+        self.acks_seen = total;
+        self.round_trip.read(&ib.timesync);
+        Some(Snapshot {
+            estimate: est,
+            autopilot: ib.autopilot,
+            arrivals: ib.arrivals,
+            pitot_wire: ib.pitot_in.wire,
+            n_acks: n,
+            hover_param: ib.hover_throttle,
+            pitot_offset: ib.pitot_in.px4_offset,
+            tare: ib.pitot_in.offset(),
+            sequence: ib.sequence,
+            clock_resets: ib.telemetry.clock.resets(),
+        })
+    }
+
+    /// Step 2: the new acks that answer our mode and arm requests (addressed to our system
+    /// and component: PX4 sends every ack on every link, a ground station's refusal is not
+    /// ours) and are refusals.
+    pub(super) fn read_acks(&mut self, n_acks: usize) -> Rejected {
+        let own = (self.cfg.companion.system_id, self.cfg.companion.component_id);
+        let mut rejected = Rejected::default();
+        for a in &self.acks[..n_acks] {
+            let ok =
+                a.result == MavResult::MAV_RESULT_ACCEPTED as u8 || a.result == MavResult::MAV_RESULT_IN_PROGRESS as u8;
+            if ok || !a.is_for(own) {
+                continue;
+            }
+            if a.command == MavCmd::MAV_CMD_DO_SET_MODE as u32 {
+                rejected.set_mode = true;
+            } else if a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u32 {
+                rejected.arm = true;
+            } else {
+                continue;
+            }
+            self.stats.rejected_acks += 1;
+        }
+        rejected
+    }
+}
