@@ -28,7 +28,7 @@ fn the_example_config_parses_with_the_fly_schema() {
 /// not explained to the user fails here.
 #[test]
 fn the_example_config_explains_every_documented_field() {
-    let schema = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/mavlink/config.rs")).unwrap();
+    let schema = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/mavlink/flight/config.rs")).unwrap();
     let example = example();
     let keys: Vec<&str> = schema
         .lines()

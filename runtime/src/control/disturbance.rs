@@ -99,6 +99,7 @@ impl DisturbanceObserver {
         }
     }
 
+    /// The observer's settings (after [`DisturbanceSettings::check`]).
     pub fn settings(&self) -> &DisturbanceSettings {
         &self.settings
     }

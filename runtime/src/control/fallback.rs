@@ -32,6 +32,7 @@ pub struct FallbackPlan {
 }
 
 impl FallbackPlan {
+    /// No plan yet; at most `max_steps` (capped at `N - 1`) failed steps flown on one.
     pub fn new(max_steps: usize) -> FallbackPlan {
         FallbackPlan {
             plan: [[0.0; NU]; N],
@@ -47,6 +48,7 @@ impl FallbackPlan {
         self.max_steps
     }
 
+    /// Changes the bound (capped at `N - 1`).
     pub fn set_max_steps(&mut self, max_steps: usize) {
         self.max_steps = max_steps.min(N - 1);
     }

@@ -61,6 +61,7 @@ pub struct HeadingControl {
 }
 
 impl HeadingControl {
+    /// Nothing learnt yet; the first update starts from the heading it is given.
     pub fn new(settings: HeadingSettings) -> HeadingControl {
         HeadingControl { settings, push: [0.0; 2], reference: None, turning: false }
     }

@@ -172,10 +172,12 @@ impl Controller {
         self.fallback.set_max_steps(steps);
     }
 
+    /// The bound on failed steps in a row flown on the shifted plan.
     pub fn max_fallback_steps(&self) -> usize {
         self.fallback.max_steps()
     }
 
+    /// The generated solver.
     pub fn solver(&self) -> &Solver {
         &self.solver
     }
@@ -185,6 +187,7 @@ impl Controller {
         &mut self.solver
     }
 
+    /// The user's reference (`[p, v, phi, theta, psi]`), before the target calculation.
     pub fn reference(&self) -> &[f64; NX] {
         &self.xref
     }

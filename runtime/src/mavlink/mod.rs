@@ -1,28 +1,26 @@
 //! The PX4 offboard link: everything `windmpc fly` does on MAVLink.
 //!
-//! # What this module owns
+//! # What this module owns, by role
 //!
-//! - [`link`]: transports (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`, `serial:`), the receive
-//!   thread, the admission [`link::Gate`] (autopilot identity, MAVLink 2 signing) and sending;
-//! - [`stream`]: the TCP and serial byte streams (timeouts, reconnection after a loss);
-//! - [`signing`]: signing key files;
-//! - [`inbox`]: what the receive thread leaves for the loop (telemetry, pitot queue, mode, acks);
-//! - [`clock`]: the autopilot-to-our-clock alignment (receive stamps, sliding minimum);
-//! - [`estimate`]: the state from `ODOMETRY` or `LOCAL_POSITION_NED` + `ATTITUDE_QUATERNION`;
-//! - [`px4`]: PX4 custom modes and the `DO_SET_MODE` parameters;
-//! - [`offboard`]: PX4's offboard sequence as a pure state machine;
-//! - [`setpoint`]: the thrust model and `SET_ATTITUDE_TARGET`;
-//! - [`flight`]: the control loop at the model's rate, fallbacks, deadline monitor;
-//! - [`flight_log`]: the CSV flight log; [`config`]: the `fly` config file.
+//! - [`link`]: the link (transports, byte streams, signing, the admission gate);
+//! - [`px4`]: PX4's side (the inbox, the estimate, the clock map, the round trip, the offboard
+//!   state machine, setpoints, the requests);
+//! - [`flight`]: the flight application ([`flight::Flight`], its config, the flight log, the
+//!   pitot reader, the lifecycle: the loop, the stop, the in-control marker, the signing
+//!   timestamp).
+//!
+//! The per-tick rules the flight flies by (reference, estimator resets, heading, QP time budget,
+//! deadline misses, the too-slow link, the stale state) are the control layer's
+//! ([`crate::control::supervisor`]), which the simulator flies too.
 //!
 //! # Data flow
 //!
 //! ```text
 //! autopilot --MAVLink--> link rx thread: frame -> Gate (signature, identity) -> Inbox
 //!    HEARTBEAT -> mode, armed      COMMAND_ACK -> acks      SCALED_PRESSURE -> pitot queue
-//!    ODOMETRY | LOCAL_POSITION_NED + ATTITUDE_QUATERNION -> Telemetry (ClockMap times)
+//!    ODOMETRY | LOCAL_POSITION_NED + ATTITUDE_QUATERNION -> StateStreams (ClockMap times)
 //! control thread, every Ts: Inbox -> state estimate (stale?) -> wind pipeline -> preview
-//!    -> Offboard machine -> Controller (feedback) -> RateSetpoint -> SET_ATTITUDE_TARGET
+//!    -> Offboard machine -> Supervisor + Controller (feedback) -> RateSetpoint -> SET_ATTITUDE_TARGET
 //!    -> requests (DO_SET_MODE, ARM, SET_MESSAGE_INTERVAL), HEARTBEAT 1 Hz, log row
 //! ```
 //!
@@ -33,7 +31,7 @@
 //!   frame is dropped and counted ([`link::LinkStats`]). On `udpin`, replies go to the
 //!   autopilot's address (its first admitted datagram's), so strangers cannot redirect our
 //!   setpoints.
-//! - Setpoints flow only while the [`offboard::Offboard`] machine says so: never before the
+//! - Setpoints flow only while the [`px4::offboard::Offboard`] machine says so: never before the
 //!   autopilot is heard, never after the pilot leaves OFFBOARD (stopped on the first tick that
 //!   sees the heartbeat) or after a hand-over; during a hand-over they never lapse while PX4
 //!   shows OFFBOARD (the MPC's, its shifted plan, then level attitude at hover thrust), up to

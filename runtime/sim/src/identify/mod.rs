@@ -4,7 +4,7 @@
 //!
 //! # What this module owns
 //!
-//! - [`logs`]: the readers. `fly`'s CSV flight log (`runtime/src/mavlink/flight_log.rs`), the
+//! - [`logs`]: the readers. `fly`'s CSV flight log (`runtime/src/mavlink/flight/log.rs`), the
 //!   simulator's traces (the CSVs `windmpc sim --out` writes, [`crate::closed_loop::TraceRow`])
 //!   and PX4's ULog (through `yule_log`), each into one [`Flight`]: time, position, velocity,
 //!   attitude, the normalized thrust command, and the headwind at the vehicle as the pipeline

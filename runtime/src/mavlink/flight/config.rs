@@ -79,8 +79,12 @@ use crate::mavlink::px4::setpoint::ThrustModel;
 pub struct ThrustSection {
     /// `None`: read PX4's `MPC_THR_HOVER` from the autopilot.
     pub hover_throttle: Option<f64>,
+    /// The thrust curve `k` of `f(s) = (1 - k) s + k s^2` (0: linear, as PX4 assumes; never
+    /// PX4's `THR_MDL_FAC`: see `px4::setpoint`).
     pub curve: f64,
+    /// The smallest normalized thrust sent.
     pub min: f64,
+    /// The largest normalized thrust sent.
     pub max: f64,
 }
 
@@ -107,30 +111,45 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
+/// The `fly` config file (every field optional; the module doc lists them with their defaults).
 pub struct FlyConfig {
+    /// The model file (`None`: the one the solver was generated from).
     pub model: Option<PathBuf>,
     /// The in-control marker (see the module doc; `None`: none).
     pub in_control_marker: Option<PathBuf>,
+    /// `[autopilot]`: whose frames are admitted.
     pub autopilot: Ids,
+    /// `[companion]`: our own ids.
     pub companion: CompanionIds,
+    /// `[signing]`: MAVLink 2 signing (`None`: off).
     pub signing: Option<SigningSection>,
+    /// `[telemetry]`: the state and the pitot.
     pub telemetry: Telemetry,
+    /// `[offboard]`: the offboard sequence and the hand-over.
     pub offboard: OffboardConfig,
+    /// `[thrust]`: the thrust model.
     pub thrust: ThrustSection,
+    /// `[control]`: the MPC and the per-tick rules.
     pub control: Control,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
+/// `[autopilot]`: the autopilot's ids (0: the first autopilot heard, any component).
 pub struct Ids {
+    /// Its system id (0: the first autopilot heard).
     pub system_id: u8,
+    /// Its component id (0: the first autopilot component of that system).
     pub component_id: u8,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+/// `[companion]`: the ids `fly` sends with.
 pub struct CompanionIds {
+    /// Our system id (the autopilot's, 1 by default).
     pub system_id: u8,
+    /// Our component id (191, `MAV_COMP_ID_ONBOARD_COMPUTER`, by default).
     pub component_id: u8,
 }
 
@@ -142,9 +161,12 @@ impl Default for CompanionIds {
 
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// `[signing]`: MAVLink 2 signing.
 pub struct SigningSection {
+    /// The 32-byte key file (its signing timestamp is kept beside it).
     pub key_file: PathBuf,
     #[serde(default)]
+    /// The link id our frames carry.
     pub link_id: u8,
     /// Incoming signatures accepted only with these link ids (empty: any).
     #[serde(default)]
@@ -174,14 +196,21 @@ pub enum PitotSource {
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+/// `[telemetry]`: where the state and the pitot come from, at which rates, and when a state is stale.
 pub struct Telemetry {
+    /// Which messages build the state.
     pub state_source: StateSource,
+    /// Hz, the state's messages asked for.
     pub state_rate_hz: f64,
+    /// Where the pitot's reading comes from.
     pub pitot: PitotSource,
+    /// Hz, the pitot's message asked for (or the I2C read rate).
     pub pitot_rate_hz: f64,
     /// A `[pitot_profiles.NAME]` table of the model file (`None`: its `[pitot]`).
     pub pitot_profile: Option<String>,
+    /// The I2C bus of the DLVR (`pitot = "i2c"`).
     pub i2c_bus: PathBuf,
+    /// s, an older state is stale.
     pub state_timeout: f64,
     /// m: an `ODOMETRY` whose position standard deviation (its `pose_covariance`) exceeds this
     /// is an unusable state, flown as a stale one (the fallback, then the hand-over): PX4's
@@ -220,7 +249,9 @@ impl Default for Telemetry {
 
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+/// `[control]`: the MPC flown and the per-tick rules' settings (`control::supervisor`).
 pub struct Control {
+    /// The pitot pipeline's preview flown (false: the wind-unaware MPC).
     pub wind_preview: bool,
     /// Offset-free MPC: the disturbance observer on (`control::disturbance`), from offboard
     /// entry on, reset on every new session and hand-over.
@@ -232,10 +263,13 @@ pub struct Control {
     pub rotor_drag: bool,
     /// Turn the yaw reference slowly into the mean wind while in control (`control::heading`).
     pub heading_into_wind: bool,
+    /// Failed steps in a row flown on the shifted previous solution before hand-over.
     pub max_fallback_steps: u32,
+    /// Fraction of the period allowed from the state to the setpoint.
     pub deadline: f64,
     /// Deadline misses in a row that hand over (0: never).
     pub max_deadline_misses: u32,
+    /// m NED, added to the position where offboard is entered.
     pub reference_offset: [f64; 3],
 }
 
@@ -258,12 +292,34 @@ impl Default for Control {
 /// A configuration that was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file could not be read.
     #[error("{}: cannot read: {source}", file.display())]
-    Read { file: PathBuf, source: std::io::Error },
+    Read {
+        /// The config file.
+        file: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// It is not TOML of the config's shape (an unknown field, a wrong type).
     #[error("{}: {message}", file.display())]
-    Parse { file: PathBuf, message: String },
+    Parse {
+        /// The config file.
+        file: PathBuf,
+        /// The parser's message (it names the field).
+        message: String,
+    },
+    /// A field's value breaks its rule.
     #[error("{}: `{field}` = {value}: {rule}", file.display())]
-    Field { file: PathBuf, field: String, value: String, rule: String },
+    Field {
+        /// The config file.
+        file: PathBuf,
+        /// The field (`control.deadline`).
+        field: String,
+        /// Its value.
+        value: String,
+        /// The rule it breaks.
+        rule: String,
+    },
 }
 
 impl FlyConfig {

@@ -44,6 +44,7 @@ use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
+/// The CSV header, one column per [`Row`] field in this order.
 pub const HEADER: &str = "t,phase,mode,armed,px,py,pz,vx,vy,vz,phi,theta,psi,state_age,ref_px,ref_py,ref_pz,ref_psi,\
 sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,setpoint,link_loss,\
 end_reason,solver_status,fallback_steps,deadline_miss";
@@ -52,8 +53,11 @@ end_reason,solver_status,fallback_steps,deadline_miss";
 pub mod end {
     /// `--duration` passed.
     pub const DURATION: &str = "duration";
+    /// SIGINT (Ctrl-C).
     pub const SIGINT: &str = "sigint";
+    /// SIGTERM (a requested stop).
     pub const SIGTERM: &str = "sigterm";
+    /// SIGHUP (the terminal went away).
     pub const SIGHUP: &str = "sighup";
     /// A stop signal other than those three.
     pub const SIGNAL: &str = "signal";
@@ -73,27 +77,49 @@ pub const CLOSE_TIMEOUT: Duration = Duration::from_secs(5);
 /// One row.
 #[derive(Debug, Clone, Copy)]
 pub struct Row<'a> {
+    /// s, the tick's time.
     pub t: f64,
+    /// The offboard phase's name.
     pub phase: &'a str,
+    /// PX4's mode's name (`none`: not heard).
     pub mode: &'a str,
+    /// PX4 shows itself armed.
     pub armed: bool,
+    /// The state `[p, v, phi, theta, psi]` (NaN: none).
     pub x: [f64; 9],
+    /// s, the state's age at the tick.
     pub state_age: f64,
+    /// The reference's position and heading.
     pub xref: [f64; 4],
+    /// A setpoint was sent.
     pub sent: bool,
+    /// The MPC's input `[T (N), wx, wy, wz]`.
     pub u: [f64; 4],
+    /// The normalized thrust sent.
     pub thrust_norm: f64,
+    /// m/s, the pitot's last raw airspeed.
     pub pitot_raw: f64,
+    /// m/s, its filtered value.
     pub pitot_filtered: f64,
+    /// m/s, the preview's first value.
     pub preview_w0: f64,
+    /// The preview's status word.
     pub preview_status: &'a str,
+    /// s, the pipeline's delay estimate.
     pub tau: f64,
+    /// us, the feedback phase.
     pub solve_us: f64,
+    /// us, the preparation phase.
     pub prepare_us: f64,
+    /// The solver's status word (`deadline_cut`, `stale_state`, ...).
     pub solver_status: &'a str,
+    /// Failed steps in a row.
     pub fallback_steps: u32,
+    /// The tick missed its deadline.
     pub deadline_miss: bool,
+    /// What was sent (`none`, `mpc`, `level`).
     pub setpoint: &'a str,
+    /// The autopilot's frames lost so far (0..1).
     pub link_loss: f64,
     /// Empty but on the end row (see the module doc).
     pub end_reason: &'a str,
@@ -210,6 +236,7 @@ pub struct FlightLog {
 }
 
 impl FlightLog {
+    /// A new log at `path`, its header written.
     pub fn create(path: &Path) -> std::io::Result<FlightLog> {
         FlightLog::from_sink(File::create(path)?)
     }

@@ -1,5 +1,20 @@
-//! The control loop of `fly`: one tick per model period (`Ts`), each step a method of
-//! [`Flight`], in this order:
+//! The flight application: `fly`'s loop ([`Flight`]), its config, its log and its life around
+//! the ticks. It joins the link, PX4's side and the control layer; the per-tick rules it flies
+//! by are the control layer's ([`crate::control::supervisor`]), shared with the simulator.
+//!
+//! # What this tree owns
+//!
+//! - this module: [`Flight`], one tick per model period;
+//! - [`config`]: the `fly` config file; [`log`]: the CSV flight log and its writer thread;
+//! - [`report`]: each tick's report, the flight's counters;
+//! - [`lifecycle`]: the loop at the model's rate and why it stopped, the deliberate stop, the
+//!   in-control marker, the signing timestamp across restarts;
+//! - [`pitot_reader`]: the companion's own pitot on a thread of its own;
+//! - [`work_clock`]: the clock the deadline monitor measures with.
+//!
+//! # One tick
+//!
+//! One tick per model period (`Ts`), each step a method of [`Flight`], in this order:
 //!
 //! ```text
 //! 1. snapshot:      lock the inbox: copy telemetry, mode and acks; state estimate (staleness
@@ -110,10 +125,12 @@ pub struct Flight {
     clock_resets_seen: u64,
     /// `TIMESYNC` requests and the round trips they measured (`max_round_trip`).
     round_trip: RoundTrip,
+    /// The flight's counters so far.
     pub stats: FlightStats,
 }
 
 impl Flight {
+    /// The loop for `cfg` and the model's `params` (without rotor drag unless `control.rotor_drag`), the wind `pipeline` (`None`: no pitot) and the flight `log` (`None`: none kept).
     pub fn new(cfg: FlyConfig, params: Params, pipeline: Option<Pipeline>, log: Option<LogQueue>) -> Flight {
         let params = if cfg.control.rotor_drag { params } else { params.without_rotor_drag() };
         let offboard = Offboard::new(cfg.offboard);
@@ -178,10 +195,12 @@ impl Flight {
         self.work_clock = clock;
     }
 
+    /// Where the offboard sequence is.
     pub fn phase(&self) -> Phase {
         self.offboard.phase()
     }
 
+    /// The model parameters the MPC flies.
     pub fn params(&self) -> &Params {
         &self.params
     }

@@ -12,20 +12,30 @@ use mpc_generated::{NU, NX};
 /// Counters over the flight.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FlightStats {
+    /// Ticks run.
     pub ticks: u64,
+    /// Setpoints sent (the MPC's and level ones).
     pub setpoints_sent: u64,
+    /// Ticks the MPC was in control (PX4 in OFFBOARD on our account).
     pub in_control_ticks: u64,
+    /// Steps the solver failed on a fresh state (the fallback flew).
     pub solver_failures: u64,
+    /// Ticks without a fresh state (stale, none or unusable).
     pub stale_ticks: u64,
+    /// Ticks that flew the shifted previous solution.
     pub fallback_ticks: u64,
+    /// Ticks whose preview was degraded (the zero preview flew).
     pub degraded_preview_ticks: u64,
+    /// Ticks whose work, state to setpoint, took longer than `deadline` of the period.
     pub deadline_misses: u64,
     /// Feedback steps cut for the deadline: skipped (no time left for one QP iteration) or
     /// stopped at the iteration cap the time left allowed; the fallback flew instead.
     pub deadline_cuts: u64,
     /// Hand-overs after `max_deadline_misses` misses in a row.
     pub deadline_handovers: u64,
+    /// Ticks that started a whole period late (the schedule skipped ahead).
     pub late_ticks: u64,
+    /// Hand-overs to PX4 (every cause, a deliberate stop included).
     pub handovers: u64,
     /// Our mode and arm requests the autopilot refused (acks addressed to us).
     pub rejected_acks: u64,
@@ -69,23 +79,35 @@ pub(super) const NO_PREVIEW: PreviewStatus = PreviewStatus::Degraded(crate::wind
 /// What one tick did (for the status line and tests).
 #[derive(Debug, Clone, Copy)]
 pub struct TickReport {
+    /// s, the tick's time (since the start).
     pub t: f64,
+    /// The offboard sequence's phase after the tick.
     pub phase: Phase,
+    /// PX4's mode as its heartbeat shows it (`None`: not heard).
     pub mode: Option<Px4Mode>,
+    /// PX4 shows itself armed.
     pub armed: bool,
+    /// The fresh state the tick stepped on (`None`: stale or none).
     pub state: Option<Px4Estimate>,
+    /// The reference `[p, v, phi, theta, psi]`.
     pub xref: [f64; NX],
     /// What was sent (a level setpoint shows as zero rates and its thrust).
     pub setpoint: Option<RateSetpoint>,
+    /// What kind of setpoint was sent.
     pub setpoint_kind: SetpointKind,
+    /// The MPC's input `[T (N), wx, wy, wz (rad/s)]` (NaN: none).
     pub u: [f64; NU],
+    /// The preview's status for the next period.
     pub preview: PreviewStatus,
+    /// m/s, the preview's first value.
     pub preview_w0: f64,
+    /// s, the pipeline's probe-to-vehicle delay (NaN without a pipeline).
     pub tau: f64,
     /// us, the feedback phase (state to command).
     pub solve_us: f64,
     /// us, the preparation phase (after the send).
     pub prepare_us: f64,
+    /// What happened this tick, if anything (one event a tick).
     pub event: Option<Event>,
     /// The autopilot's frames lost so far (0..1, from sequence numbers).
     pub link_loss: f64,

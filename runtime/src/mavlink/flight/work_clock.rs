@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// default is the machine's monotonic clock; lockstep tests inject one that makes a step look
 /// slow. Read a few times a tick: it must not allocate or block.
 pub trait WorkClock: Send {
+    /// s, now (monotonic, any origin).
     fn now(&mut self) -> f64;
 }
 

@@ -1,3 +1,14 @@
+//! The link: everything between our MAVLink messages and the wire, and nothing about PX4 or the
+//! flight.
+//!
+//! # What this tree owns
+//!
+//! - this module: the transports (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`, `serial:`, `mem:`),
+//!   the receive thread, the admission [`Gate`] (autopilot identity, MAVLink 2 signing),
+//!   sending, and the counters of both ([`LinkStats`]);
+//! - [`stream`]: the TCP and serial byte streams (timeouts, reconnection after a loss);
+//! - [`signing`]: signing key files, the signing timestamp and its file.
+//!
 //! The MAVLink link: transports, the receive thread, the admission gate, and sending.
 //!
 //! ```text
@@ -49,7 +60,12 @@ pub enum Accept {
     FirstAutopilot,
     /// Admit only this system id, and this component id if given (else the first component of
     /// that system whose heartbeat is an autopilot's).
-    Only { system: u8, component: Option<u8> },
+    Only {
+        /// The system id admitted.
+        system: u8,
+        /// The component id admitted (`None`: the first autopilot component of that system).
+        component: Option<u8>,
+    },
     /// Admit every sender (the simulated vehicle's side, like PX4 itself).
     Any,
 }
@@ -57,10 +73,13 @@ pub enum Accept {
 /// How to open a link.
 #[derive(Debug, Clone)]
 pub struct LinkOptions {
+    /// The address (`udpin:HOST:PORT`, `tcpout:`, `tcpin:`, `serial:DEVICE:BAUD`, `mem:`).
     pub url: String,
     /// Our system and component id.
     pub own: (u8, u8),
+    /// Whose frames are admitted.
     pub accept: Accept,
+    /// MAVLink 2 signing (`None`: off).
     pub signing: Option<SigningKey>,
 }
 
@@ -69,6 +88,7 @@ pub struct LinkOptions {
 pub struct LinkStats {
     /// CRC-valid frames seen.
     pub frames: u64,
+    /// Frames admitted to the handler.
     pub accepted: u64,
     /// From another system or component than the autopilot's.
     pub other_system: u64,
@@ -97,10 +117,22 @@ pub struct LinkStats {
 /// A link that could not be opened.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
+    /// The address is not one of the transports'.
     #[error("--connect `{url}`: {reason}")]
-    Url { url: String, reason: String },
+    Url {
+        /// The address.
+        url: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The transport could not be opened.
     #[error("--connect `{url}`: {source}")]
-    Io { url: String, source: io::Error },
+    Io {
+        /// The address.
+        url: String,
+        /// Why.
+        source: io::Error,
+    },
 }
 
 /// The admission rules and their counters (no I/O: tested on bytes).
@@ -110,10 +142,12 @@ pub struct Gate {
     signing: Option<::mavlink::SigningData>,
     /// The accepted incoming link ids (a 256-bit set).
     link_ids: [u64; 4],
+    /// What the gate admitted and dropped.
     pub stats: LinkStats,
 }
 
 impl Gate {
+    /// A gate admitting by `accept`, and with `signing` only validly signed MAVLink 2 frames.
     pub fn new(accept: Accept, signing: Option<&SigningKey>) -> Gate {
         let locked = match accept {
             Accept::Only { system, component: Some(c) } => Some((system, c)),

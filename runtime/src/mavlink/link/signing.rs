@@ -22,8 +22,11 @@ use std::path::{Path, PathBuf};
 /// frames (a 256-bit set; all by default).
 #[derive(Clone, PartialEq, Eq)]
 pub struct SigningKey {
+    /// The 32-byte secret.
     pub secret: [u8; 32],
+    /// The link id our frames carry.
     pub link_id: u8,
+    /// The link ids accepted on received frames (a bit set; all by default).
     pub accepted_link_ids: [u64; 4],
 }
 
@@ -40,7 +43,9 @@ impl std::fmt::Debug for SigningKey {
 #[derive(Debug, thiserror::Error)]
 #[error("signing key file {}: {reason}", path.display())]
 pub struct KeyFileError {
+    /// The key file.
     pub path: PathBuf,
+    /// Why it was refused.
     pub reason: String,
 }
 
@@ -133,6 +138,7 @@ pub fn seed_timestamp(data: &mavlink::SigningData, key: &SigningKey, own: (u8, u
 /// The last signing timestamp used, persisted beside the key file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TimestampFile {
+    /// The file.
     pub path: PathBuf,
 }
 

@@ -32,9 +32,17 @@ pub const RECONNECT_INTERVAL: Duration = Duration::from_secs(1);
 
 /// Where a stream goes.
 pub enum Endpoint {
+    /// `tcpout:`: connect to this address (again after a loss).
     TcpOut(SocketAddr),
+    /// `tcpin:`: accept one peer at a time on this listener.
     TcpIn(TcpListener),
-    Serial { path: String, baud: u32 },
+    /// `serial:`: this device at this baud rate.
+    Serial {
+        /// The device (`/dev/ttyAMA0`).
+        path: String,
+        /// Its baud rate.
+        baud: u32,
+    },
 }
 
 /// The reading half of one connection.

@@ -33,8 +33,9 @@ pub const WINDOW: f64 = 10.0;
 pub const RESET_JUMP: f64 = 1.0;
 /// s, the first bucket's length (each next one twice as long, up to `WINDOW / 2`).
 pub const FIRST_BUCKET: f64 = 0.25;
-/// Bounds of the rate estimate (our seconds per autopilot second).
+/// The smallest rate estimate accepted (our seconds per autopilot second).
 pub const MIN_RATE: f64 = 0.2;
+/// The largest rate estimate accepted (our seconds per autopilot second).
 pub const MAX_RATE: f64 = 5.0;
 /// A rate within this of 1 is taken as 1. Measured: `sitl` on a loaded machine tilted the
 /// slope by about 1.4 %, which marked fresh state stale within seconds; a lockstep factor
@@ -68,6 +69,7 @@ impl Default for ClockMap {
 }
 
 impl ClockMap {
+    /// A map that has seen nothing.
     pub const fn new() -> ClockMap {
         ClockMap {
             current: None,

@@ -23,7 +23,9 @@ use crate::mavlink::px4::clock::ClockMap;
 pub enum StateSource {
     /// ODOMETRY while it arrives, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION.
     Auto,
+    /// ODOMETRY only.
     Odometry,
+    /// LOCAL_POSITION_NED + ATTITUDE_QUATERNION only.
     LocalPosition,
 }
 
@@ -37,6 +39,7 @@ pub const FRAME_LOCAL_FRD: u8 = 20;
 /// One timestamped part of the state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stamped<T> {
+    /// The value.
     pub value: T,
     /// s, the sample time in our clock.
     pub t: f64,
@@ -45,22 +48,29 @@ pub struct Stamped<T> {
 /// Position and velocity (NED).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PosVel {
+    /// m NED, the position.
     pub p: [f64; 3],
+    /// m/s NED, the velocity.
     pub v: [f64; 3],
 }
 
 /// ZYX Euler angles and body rates (FRD).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AttitudeRates {
+    /// rad, ZYX Euler angles.
     pub euler: [f64; 3],
+    /// rad/s, body rates (FRD).
     pub rates: [f64; 3],
 }
 
 /// Why a telemetry message was not used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TelemetryReject {
+    /// A NaN or infinite value.
     NonFinite,
+    /// A quaternion far from unit length.
     BadQuaternion,
+    /// A frame other than local NED or FRD (and, for ODOMETRY's velocity, body FRD).
     UnsupportedFrame,
     /// Not newer than the stream's last sample (a duplicate, or reordered on the link): the
     /// newer sample is kept.
@@ -78,7 +88,9 @@ enum Stream {
 /// The latest usable telemetry, as the link thread stores it.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StateStreams {
+    /// The autopilot-to-our-clock map of the stamps.
     pub clock: ClockMap,
+    /// The last ODOMETRY: its position and velocity, its attitude and rates.
     pub odometry: Option<(Stamped<PosVel>, Stamped<AttitudeRates>)>,
     /// The last `ODOMETRY.reset_counter`.
     pub odometry_resets: u8,
@@ -88,8 +100,11 @@ pub struct StateStreams {
     /// m, an `ODOMETRY` position standard deviation above this makes the estimate
     /// [`NoState::Uncertain`] (`telemetry.max_position_std`; 0: not checked).
     pub max_position_std: f64,
+    /// The last LOCAL_POSITION_NED.
     pub local_position: Option<Stamped<PosVel>>,
+    /// The last ATTITUDE_QUATERNION.
     pub attitude: Option<Stamped<AttitudeRates>>,
+    /// Samples rejected ([`TelemetryReject`]).
     pub rejected: u64,
     /// Samples dropped as duplicates or reordered ([`TelemetryReject::OutOfOrder`]).
     pub out_of_order: u64,
@@ -100,11 +115,13 @@ pub struct StateStreams {
 /// A state estimate ready for the controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Px4Estimate {
+    /// The MPC's state `[p, v, phi, theta, psi]`.
     pub x: [f64; 9],
     /// Body rates (FRD), for the pitot motion compensation and the log.
     pub rates: [f64; 3],
     /// s, the oldest part's sample time (our clock).
     pub t: f64,
+    /// From ODOMETRY (else the pair).
     pub from_odometry: bool,
     /// `ODOMETRY.reset_counter` (the estimator's resets; `None` from the pair).
     pub reset_counter: Option<u8>,

@@ -36,6 +36,7 @@ impl<T: Copy + Default, const N: usize> Default for Ring<T, N> {
 }
 
 impl<T: Copy, const N: usize> Ring<T, N> {
+    /// Keeps `item` (the oldest is overwritten once full).
     pub fn push(&mut self, item: T) {
         self.items[(self.total % N as u64) as usize] = item;
         self.total += 1;
@@ -54,6 +55,7 @@ impl<T: Copy, const N: usize> Ring<T, N> {
 /// One `COMMAND_ACK`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Ack {
+    /// The command it answers (`MAV_CMD`).
     pub command: u32,
     /// `MAV_RESULT`.
     pub result: u8,
@@ -82,9 +84,13 @@ impl Ack {
 pub struct Sequence {
     last: Option<u8>,
     late_run: u32,
+    /// Frames counted.
     pub received: u64,
+    /// Frames missing from the sequence.
     pub lost: u64,
+    /// Frames seen twice.
     pub duplicates: u64,
+    /// Frames behind the newest.
     pub late: u64,
 }
 
@@ -165,11 +171,14 @@ pub const PITOT_AUTO_WAIT: f64 = 2.0;
 /// The message the pitot readings come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PitotWire {
+    /// `SCALED_PRESSURE.press_diff`.
     ScaledPressure,
+    /// `HIGHRES_IMU.diff_pressure`.
     HighresImu,
 }
 
 impl PitotWire {
+    /// The message's name.
     pub fn name(self) -> &'static str {
         match self {
             PitotWire::ScaledPressure => "SCALED_PRESSURE.press_diff (hPa)",
@@ -208,12 +217,16 @@ pub const RESYNC: u32 = 8;
 /// How a frame relates to the ones before it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Order {
+    /// The next frame (or after a gap).
     New,
+    /// The same sequence number again.
     Duplicate,
+    /// Behind the newest.
     Late,
 }
 
 impl Sequence {
+    /// Where the frame numbered `seq` stands, counted.
     pub fn observe(&mut self, seq: u8) -> Order {
         self.received += 1;
         let Some(last) = self.last else {
@@ -256,19 +269,28 @@ impl Sequence {
 /// StateStreams messages whose arrival the loop tracks (for the interval requests).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Arrivals {
+    /// ODOMETRY samples.
     pub odometry: u64,
+    /// LOCAL_POSITION_NED samples.
     pub local_position: u64,
+    /// ATTITUDE_QUATERNION samples.
     pub attitude: u64,
+    /// SCALED_PRESSURE samples.
     pub scaled_pressure: u64,
+    /// HIGHRES_IMU samples.
     pub highres_imu: u64,
 }
 
 /// The receive side's shared state.
 #[derive(Debug, Clone)]
 pub struct Inbox {
+    /// The state's messages as they arrived.
     pub telemetry: StateStreams,
+    /// The pitot's readings, queued for the loop.
     pub pitot: PushSource,
+    /// What the autopilot's heartbeat says (`None`: not heard).
     pub autopilot: Option<AutopilotView>,
+    /// How many of each telemetry message arrived.
     pub arrivals: Arrivals,
     /// PX4's `MPC_THR_HOVER`, once a `PARAM_VALUE` carried it.
     pub hover_throttle: Option<f64>,
@@ -288,6 +310,7 @@ pub struct Inbox {
 }
 
 impl Inbox {
+    /// An empty inbox whose pitot queue holds `pitot_capacity` readings.
     pub fn new(pitot_capacity: usize) -> Inbox {
         Inbox {
             telemetry: StateStreams::default(),

@@ -1,3 +1,20 @@
+//! PX4's side: what PX4 says and what it is asked, as `fly` reads and writes it; no clock of
+//! its own (times are the caller's), no flight policy.
+//!
+//! # What this tree owns
+//!
+//! - this module: PX4's custom modes and the `DO_SET_MODE` parameters (below);
+//! - [`inbox`]: what the receive thread leaves for the loop (telemetry, the pitot queue, the
+//!   mode, acks, parameters, sequence numbers);
+//! - [`estimate`]: the state from `ODOMETRY` or `LOCAL_POSITION_NED` + `ATTITUDE_QUATERNION`
+//!   ([`estimate::Px4Estimate`], from [`estimate::StateStreams`]);
+//! - [`clock`]: the autopilot-to-our-clock map (receive stamps, sliding minimum, restarts);
+//! - [`round_trip`]: the link's `TIMESYNC` round trip;
+//! - [`offboard`]: PX4's offboard sequence as a pure state machine;
+//! - [`setpoint`]: the thrust model and `SET_ATTITUDE_TARGET`;
+//! - [`requests`]: what is asked of PX4 (heartbeat, mode and arm, telemetry rates, parameter
+//!   reads, `TIMESYNC`) and the one retry rule they follow.
+//!
 //! PX4's side of the protocol: custom modes, the packed `HEARTBEAT.custom_mode` word, and the
 //! command parameters PX4 reads (facts.md section 1).
 //!
@@ -29,39 +46,58 @@ pub const FORCE_ARM_MAGIC: f32 = 21196.0;
 /// PX4 main modes (`px4_custom_mode.h`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MainMode {
+    /// Manual.
     Manual = 1,
+    /// Altitude.
     Altitude = 2,
+    /// Position.
     Position = 3,
+    /// Auto (its sub mode: Hold, Takeoff, Mission, RTL, Land, ...).
     Auto = 4,
+    /// Acro.
     Acro = 5,
+    /// Offboard.
     Offboard = 6,
+    /// Stabilized.
     Stabilized = 7,
+    /// Rattitude.
     Rattitude = 8,
 }
 
 /// PX4 auto sub modes (main mode AUTO).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AutoSubMode {
+    /// Ready.
     Ready = 1,
+    /// Takeoff.
     Takeoff = 2,
     /// "Hold".
     Loiter = 3,
+    /// Mission.
     Mission = 4,
+    /// Return to launch.
     Rtl = 5,
+    /// Land.
     Land = 6,
 }
 
 /// A PX4 flight mode: main mode number and sub mode number as PX4 packs them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Px4Mode {
+    /// The main mode ([`MainMode`] as a number).
     pub main: u8,
+    /// The sub mode (Auto's: [`AutoSubMode`] as a number; 0 otherwise).
     pub sub: u8,
 }
 
 impl Px4Mode {
+    /// Offboard.
     pub const OFFBOARD: Px4Mode = Px4Mode { main: MainMode::Offboard as u8, sub: 0 };
+    /// Position.
     pub const POSITION: Px4Mode = Px4Mode { main: MainMode::Position as u8, sub: 0 };
+    /// Hold (Auto, Loiter).
     pub const HOLD: Px4Mode = Px4Mode { main: MainMode::Auto as u8, sub: AutoSubMode::Loiter as u8 };
+    /// Land (Auto, Land).
     pub const LAND: Px4Mode = Px4Mode { main: MainMode::Auto as u8, sub: AutoSubMode::Land as u8 };
 
     /// Decodes `HEARTBEAT.custom_mode`.
@@ -74,6 +110,7 @@ impl Px4Mode {
         (u32::from(self.main) << 16) | (u32::from(self.sub) << 24)
     }
 
+    /// Offboard, whatever the sub mode.
     pub fn is_offboard(self) -> bool {
         self.main == MainMode::Offboard as u8
     }

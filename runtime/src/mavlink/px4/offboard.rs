@@ -128,48 +128,74 @@ pub enum Why {
 /// Where the sequence is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Phase {
+    /// No autopilot heard yet.
     WaitingForAutopilot,
+    /// Waiting for the vehicle to be armed (`arm = false`).
     WaitingForArm,
+    /// Streaming setpoints before the mode request (PX4 needs them first).
     Streaming {
+        /// s, since when.
         since: f64,
     },
+    /// Asking for OFFBOARD.
     Requesting {
+        /// s, the last request.
         last: f64,
+        /// Requests sent.
         requests: u32,
     },
+    /// Asking to arm (`arm = true`).
     Arming {
+        /// s, the last request.
         last: f64,
+        /// Requests sent.
         requests: u32,
     },
+    /// In control: PX4 flies our setpoints.
     Active {
+        /// s, since when.
         since: f64,
     },
     /// Giving control back since `at`: setpoints still flow; `step` indexes the hand-over
     /// chain, `requests` of that mode were sent, the last at `last`.
     HandingOver {
+        /// Why.
         why: Why,
+        /// s, since when.
         at: f64,
+        /// s, the last request.
         last: f64,
+        /// Requests of this mode sent.
         requests: u32,
+        /// The hand-over chain's mode asked for.
         step: usize,
     },
+    /// The pilot (or PX4) switched out of OFFBOARD: passive.
     PilotTookOver {
+        /// s, when.
         at: f64,
+        /// The mode it switched to.
         mode: Px4Mode,
     },
+    /// Handed over: passive.
     HandedOver {
+        /// s, when.
         at: f64,
     },
     /// The autopilot restarted while fly streamed on its own account.
     AutopilotRebooted {
+        /// s, when.
         at: f64,
     },
+    /// PX4 refused offboard or arming `max_requests` times: passive.
     Refused {
+        /// s, when.
         at: f64,
     },
 }
 
 impl Phase {
+    /// The log word.
     pub fn name(&self) -> &'static str {
         match self {
             Phase::WaitingForAutopilot => "waiting_for_autopilot",
@@ -204,7 +230,9 @@ impl Phase {
 /// What the autopilot said, as of this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AutopilotView {
+    /// Its mode.
     pub mode: Px4Mode,
+    /// Armed.
     pub armed: bool,
     /// s, when its last heartbeat arrived (the mode's time).
     pub heartbeat_t: f64,
@@ -215,7 +243,9 @@ pub struct AutopilotView {
 /// A command to send this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Request {
+    /// DO_SET_MODE to this mode.
     SetMode(Px4Mode),
+    /// Arm.
     Arm,
 }
 
@@ -223,29 +253,40 @@ pub enum Request {
 /// us, result neither ACCEPTED nor IN_PROGRESS).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Rejected {
+    /// A DO_SET_MODE was refused.
     pub set_mode: bool,
+    /// An arm was refused.
     pub arm: bool,
 }
 
 /// Something worth a log line.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
+    /// The autopilot was heard.
     AutopilotFound,
+    /// No frame from the autopilot for `heartbeat_timeout`: setpoints stopped.
     AutopilotLost,
+    /// PX4 shows OFFBOARD on our request: in control.
     OffboardEntered,
+    /// The pilot switched to this mode: setpoints stopped.
     PilotTookOver(Px4Mode),
     /// A hand-over began; this mode requested (`None`: PX4 was not in OFFBOARD, nothing to
     /// request). Setpoints go on until PX4 shows it has left OFFBOARD.
     HandoverStarted(Why, Option<Px4Mode>),
     /// PX4 refused `refused`; `next` requested now (the same mode: retried at the retry pace).
     ModeRefused {
+        /// The mode refused.
         refused: Px4Mode,
+        /// The mode requested now.
         next: Px4Mode,
     },
     /// Done: PX4's heartbeat shows `granted` (not OFFBOARD); `asked` was the last request.
     HandedOver {
+        /// Why.
         why: Why,
+        /// The mode PX4 shows.
         granted: Px4Mode,
+        /// The mode last asked for.
         asked: Option<Px4Mode>,
     },
     /// PX4 did not show a mode other than OFFBOARD within `handover_timeout` (or fell silent):
@@ -256,6 +297,7 @@ pub enum Event {
     /// The autopilot, lost while fly was in control, is back in this mode (not OFFBOARD):
     /// fly stays passive.
     LeftOffboardWhileLost(Px4Mode),
+    /// PX4 refused offboard or arming `max_requests` times: passive.
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
@@ -279,7 +321,9 @@ pub struct Decision {
     pub stream: bool,
     /// The controller's output reaches the vehicle (offboard is active).
     pub in_control: bool,
+    /// A command to send this tick.
     pub request: Option<Request>,
+    /// What happened, if anything.
     pub event: Option<Event>,
 }
 
@@ -296,10 +340,12 @@ pub struct Offboard {
 }
 
 impl Offboard {
+    /// The sequence for `cfg`, before any autopilot is heard.
     pub fn new(cfg: OffboardConfig) -> Offboard {
         Offboard { cfg, phase: Phase::WaitingForAutopilot, lost_in_control: false, last_mode: None }
     }
 
+    /// Where the sequence is.
     pub fn phase(&self) -> Phase {
         self.phase
     }
