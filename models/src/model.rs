@@ -257,7 +257,7 @@ pub struct Simulator {
     pub downwash_decay_length: f64,
     pub rate_control: RateControl,
     pub position_control: PositionControl,
-    /// The plant's aerodynamics and motors beyond eq. (2) (issue 16): what the MPC does not model.
+    /// The plant's aerodynamics and motors beyond eq. (2): what the MPC does not model.
     pub aero: Aero,
     /// The inner loop's gyro filtering, the estimate's and link's timing jitter, the run-to-run
     /// spread of the vehicle.

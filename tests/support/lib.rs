@@ -1,5 +1,5 @@
 //! Shared helpers of the workspace-level integration tests and benchmarks (the root package's
-//! library, so that `tests/` and `benches/` sit at the top level of the design card's layout).
+//! library, so that `tests/` and `benches/` sit at the top level of the workspace).
 //!
 //! A test that depends on the vehicle loads the model the solver was built from:
 //! `windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH)` (`WINDMPC_MODEL`, default

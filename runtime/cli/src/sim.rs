@@ -24,12 +24,12 @@ pub enum Scenario {
     Rates,
     /// Mean 4 m/s with gusts to ~7.5 m/s, GPS-like estimate: x and y RMSE (paper Fig. 10).
     Outdoor,
-    /// Each of the plant's effects beyond eq. (2) alone, on hover and gust x RMSE (issue 16).
+    /// Each of the plant's effects beyond eq. (2) alone, on hover and gust x RMSE (`--physics paper` plus one).
     Ablation,
     /// 4 m/s IEC hover with the mean wind 0-90 deg off the boom, aware and aware+i, heading
-    /// control off and on (issue 17).
+    /// control off and on.
     Heading,
-    /// The hover with each fault alone (or each `--fault` given), against no fault (issue 19).
+    /// The hover with each fault alone (or each `--fault` given), against no fault (`--fault NAME[:k=v,...]`).
     Faults,
 }
 

@@ -15,7 +15,7 @@
 //! assumption in its profile and its 30 % fluctuation) tilts the flow into the probe and
 //! corrupts booms shorter than about 0.4 m, where the paper found the readings unusable.
 //!
-//! # The rotor's flow field ([`crate::plant::Physics::probe_flow`], issue 16)
+//! # The rotor's flow field ([`crate::plant::Physics::probe_flow`])
 //!
 //! With the probe flow on, the assumed downwash profile above is replaced by each rotor's flow
 //! at the tip, from momentum theory and the vortex-cylinder picture of an actuator disk

@@ -21,7 +21,7 @@
 //! `runtime/tests/sim_plant.rs` (fourth order; about 3e-12 m of position error over 2 s of
 //! manoeuvring at 1200 Hz).
 //!
-//! # Beyond eq. (2): the physics the MPC does not model (issue 16)
+//! # Beyond eq. (2): the physics the MPC does not model
 //!
 //! With [`Physics`] effects on (all of them by default, `--physics paper` for none), the plant
 //! gains, per rotor `i` at its hub `r_i` (the rotor plane `hub_height` above the centre of mass)
@@ -122,7 +122,7 @@ impl RigidBodyState {
     }
 }
 
-/// Which of the plant's effects beyond eq. (2) are on (issue 16). Each can be switched off alone
+/// Which of the plant's effects beyond eq. (2) are on. Each can be switched off alone
 /// (`windmpc sim --without NAME` or `--only NAME`), so its share of a result can be shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Physics {
@@ -198,7 +198,7 @@ impl Physics {
         Physics::paper().with_all(true)
     }
 
-    /// None: the plant before issue 16, eq. (2) and first-order thrust (`--physics paper`).
+    /// None: eq. (2) and first-order thrust (`--physics paper`).
     pub fn paper() -> Physics {
         Physics {
             rotor_drag: false,

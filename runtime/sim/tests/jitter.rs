@@ -1,5 +1,5 @@
 //! The estimate's latency jitter and the offboard link's jitter against their definitions
-//! (issue 16, `Physics::jitter`): a standard deviation of the model file's sigma, a clip at
+//! (`Physics::jitter`): a standard deviation of the model file's sigma, a clip at
 //! +-3 sigma, never negative, the link keeping order.
 //! `cargo test --release -p windmpc-sim --test jitter`.
 use rand::SeedableRng;

@@ -38,7 +38,7 @@ fn the_gust_reaches_the_probe_first_and_the_aware_mpc_leans_into_it_earlier() {
     let aware = gust_run(&m, &field, ControllerKind::Aware, 3);
     let unaware = gust_run(&m, &field, ControllerKind::Unaware, 3);
     assert!(aware.lost.is_none() && unaware.lost.is_none());
-    // The same gust as `fan(3)` (the physical jet, issue 16): its front, its decay.
+    // The same gust as `fan(3)` (the physical jet): its front, its decay.
     let gust =
         FanGust::new(&FanGustConfig { setting: FanSetting::High, seed: 3, duration: 20.0, ..Default::default() })
             .unwrap();

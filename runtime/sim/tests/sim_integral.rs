@@ -1,4 +1,4 @@
-//! Offset-free MPC (issue 17): the plant's forces beyond the MPC's eq. (2) (rotor drag, blade
+//! Offset-free MPC: the plant's forces beyond the MPC's eq. (2) (rotor drag, blade
 //! flapping, the motors) leave the paper's MPC a steady offset downwind; the disturbance
 //! observer's `unaware+i` and `aware+i` remove it, and on a plant that is the MPC's own model
 //! (nothing to remove) they cost little.

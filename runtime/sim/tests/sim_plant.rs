@@ -48,7 +48,7 @@ fn hover_trim_holds_still() {
     for l in [0.0, 1.0, 2.5] {
         let mut plant = paper(&m, &boom(l));
         let c = plant.hover_command();
-        // Issue 18 row 11: the trim is m g / (4 T_max), all from the model file.
+        // The trim is m g / (4 T_max), all from the model file.
         let mass = m.vehicle.mass + m.boom.linear_density * l + m.boom.sensor_mass;
         let expected = mass * m.environment.gravity / (4.0 * m.simulator.motor_thrust_max);
         assert!((c - expected).abs() < 1e-12, "hover command {c} vs m g / (4 T_max) = {expected}");
@@ -121,7 +121,7 @@ fn an_unbalanced_boom_pitches_the_nose_down_at_hover() {
     }
     let theta = plant.state().euler()[1];
     assert!(theta < -1e-3, "theta {theta}");
-    // Issue 18 row 11: the weight acts d behind the thrust's centre, a torque m g d nose-down
+    // The weight acts d behind the thrust's centre, a torque m g d nose-down
     // about the centre of mass: theta = -1/2 (m g d / I_yy) t^2 while the motors hold hover thrust.
     let p = plant.mass_properties();
     let t = plant.time();

@@ -384,7 +384,7 @@ fn one_seed_shares_its_large_eddies_across_coherence_models() {
     }
 }
 
-/// Issue 18 row 12: the IEC field's length scales and spectra against IEC 61400-1 Ed. 3's closed
+/// The IEC field's length scales and spectra against IEC 61400-1 Ed. 3's closed
 /// forms, written out here from the standard (not from `iec.rs`): `Lambda_1 = 0.7 z` below 60 m
 /// and 42 m above, `L_u, L_v, L_w = 8.1, 2.7, 0.66 Lambda_1`, `sigma_1 = I_ref (0.75 V + 5.6)`,
 /// `sigma_2, sigma_3 = 0.8, 0.5 sigma_1`, and the Kaimal spectrum at a few frequencies.

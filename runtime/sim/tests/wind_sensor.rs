@@ -256,7 +256,7 @@ fn the_sensor_does_not_follow_the_pipelines_table() {
     assert!(v < 0.95 * u);
 }
 
-/// The rotor's flow at the probe (issue 16, `Physics::probe_flow`): the disks draw air along the
+/// The rotor's flow at the probe (`Physics::probe_flow`): the disks draw air along the
 /// boom into the probe, so in a steady 3 m/s headwind at hover a 0.5 m boom reads high by more
 /// than a 1.0 m one, and the 1.0 m boom reads within 0.25 m/s of the wind (mean of 2000 noisy
 /// samples: the 1.5 Pa noise averages to 0.03 Pa).

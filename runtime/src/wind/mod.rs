@@ -11,7 +11,7 @@
 //! is the simulator's (`windmpc_sim::sensor_model`). There is no I/O in the math: only [`source`] touches hardware, and only
 //! behind the `i2c` feature; time always comes from the caller.
 //!
-//! # Data flow (the design map's chain)
+//! # Data flow
 //!
 //! ```text
 //! pitot samples (I2C DLVR frame, or MAVLink SCALED_PRESSURE.press_diff), ~100 Hz

@@ -1,4 +1,4 @@
-//! `ablation`: each of the plant's effects beyond eq. (2) alone (issue 16), on the hover and the
+//! `ablation`: each of the plant's effects beyond eq. (2) alone, on the hover and the
 //! gust results: `paper` (the plant is the MPC's own model), every [`Physics::NAMES`] effect on
 //! its own over `paper`, and `full` (all of them). Same seeds, fields and noise for every row
 //! (common random numbers), the same parameters for every scenario, boom and controller.

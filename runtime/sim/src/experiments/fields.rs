@@ -22,7 +22,7 @@ pub enum FieldSpec {
     Iec { mean: f64, coherence: Coherence, seed: u64, duration: f64, height: f64, uw: bool, local: bool },
     /// The indoor fan gust (the physical jet), covering `duration` s.
     FanSetting { fan: FanSetting, seed: u64, duration: f64 },
-    /// The gust before issue 16 ([`FanGustConfig::step`]: `Physics::fan_jet` off).
+    /// The simple gust ([`FanGustConfig::step`]: `Physics::fan_jet` off).
     FanStep { fan: FanSetting, seed: u64, duration: f64 },
 }
 

@@ -1,4 +1,4 @@
-//! `heading`: the boom off the wind (issue 17). Hover in IEC class A turbulence at 4 m/s with the
+//! `heading`: the boom off the wind. Hover in IEC class A turbulence at 4 m/s with the
 //! mean wind 0-90 deg off the boom, each MPC with and without heading control
 //! (`windmpc_runtime::control::heading`: the yaw reference turned slowly upwind). The paper
 //! points the boom into the wind by hand; off the wind the probe reads only the along-boom part

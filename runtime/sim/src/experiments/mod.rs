@@ -17,7 +17,7 @@
 //! - [`shard`]: a scenario's runs split over machines (`--shard K/N`) and merged back
 //!   (`windmpc sim merge`) into the same outputs as one run.
 //!
-//! # Contract (`../shared/design.md`, issue 7)
+//! # Contract (what scripts rely on)
 //!
 //! `DIR/summary.json` holds `scenario`, the inputs, and either `controllers` (an object keyed
 //! by controller: `rmse_x`, `rmse_y`, `rmse_z`, `std_x`, `runs`, `lost`, ...) or `cells` (a

@@ -91,7 +91,7 @@ pub fn assumptions(model: &windmpc_model::Model) -> String {
            motor at full command (hover at about 0.58), yaw torque {} m per newton; RK4 at {} Hz; aerodynamics eq. (2) \
            alone, the MPC's own drag model (Cd A = {} m^2 at the centre of mass). The counterweight that removes the \
            boom's centre-of-mass shift is massless (`--com-shift` leaves the shift in).\n\
-         - Plant (`--physics full`, the default; issue 16, `sim::plant` and `[simulator.aero]`): per rotor its H-force \
+         - Plant (`--physics full`, the default; `sim::plant` and `[simulator.aero]`): per rotor its H-force \
            ({} N per rad/s per m/s, Gazebo's x500), induced inflow ({}) and translational lift ({} N/(m/s)^2, RotorPy's \
            Hummingbird scaled by R^3 and R^2), flap-back hub moment ({}), the rotor plane {} m above the centre of mass; \
            body drag Cd A {:?} m^2 along body x, y, z; cross-flow drag on a {} m boom tube (Cd {}); rotor-speed motors \

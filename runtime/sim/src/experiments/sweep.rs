@@ -331,7 +331,7 @@ fn how_the_optimum_moves(optima: &[serde_json::Value]) -> String {
           separations of tens of metres in large-eddy simulations of turbine-scale flow; at 0.25-2.5 m it is an \
           extrapolation, and whether a boom helps at all depends on which model is right. The paper's optimum of \
           1.25 m at 4 and 7 m/s (evoTurb fields) is what frozen turbulence gives here. Kristensen's eddy-lifetime \
-          model (the default since issue 16) tends to frozen turbulence as the boom shrinks against the eddies \
+          model (the default) tends to frozen turbulence as the boom shrinks against the eddies \
           (`alpha = sigma d / (U L)` of 0.02-0.2 here), which is why it is the default at boom scale.\n";
     s
 }

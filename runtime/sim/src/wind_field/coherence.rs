@@ -31,7 +31,7 @@
 //! reports it. Both are written for the longitudinal component `u`; the field applies the same
 //! coherence to `v` and `w`.
 //!
-//! The default is `kristensen` (issue 16), on the evidence of each model's limit at boom scale:
+//! The default is `kristensen`, on the evidence of each model's limit at boom scale:
 //! an eddy of scale `L` lives about `L / sigma`, so over `d / U` it has aged `alpha = (sigma / U)
 //! (d / L)` of its life, and Kristensen's coherence goes to 1 as `alpha` goes to 0 (0.02-0.2 for
 //! a 0.25-2.5 m boom in these fields, frequency by frequency as `xi` says); this is Taylor's

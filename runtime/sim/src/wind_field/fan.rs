@@ -44,7 +44,7 @@
 //! | turbulence record period | `duration` = 30 s | longer than a gust run; the record repeats after it |
 
 //!
-//! # The physical jet (issue 16; the default, [`FanGustConfig::default`])
+//! # The physical jet (the default, [`FanGustConfig::default`])
 //!
 //! [`FanGustConfig::step`] is the gust above: a front at the flow's own speed, no decay, frozen
 //! 5 % turbulence, no end. The default is a physical fan jet instead:
@@ -138,7 +138,7 @@ pub struct FanGustConfig {
 }
 
 impl FanGustConfig {
-    /// The gust before issue 16: a front at the flow's speed, no decay, frozen turbulence, no end.
+    /// The simple gust (`--physics paper`): a front at the flow's speed, no decay, frozen turbulence, no end.
     pub fn step() -> FanGustConfig {
         FanGustConfig {
             front_speed_ratio: 1.0,

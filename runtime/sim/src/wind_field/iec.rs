@@ -22,7 +22,7 @@
 //! gustier than a median site, as the paper's class A fields were. The small scales make the
 //! spectra broad: at 10 m/s `L_w / V = 0.09 s`.
 //!
-//! Two effects of issue 16 are switchable (`IecConfig::uw_correlation`,
+//! Two effects of the full plant are switchable (`IecConfig::uw_correlation`,
 //! `IecConfig::local_advection`; the simulator's `uw-correlation` and `local-advection`
 //! physics, off under `--physics paper`): the surface layer's u-w correlation (Kaimal's 1972
 //! cospectrum, `r = -0.32`, see [`UwCospectrum`]) and advection at the local speed `V + u`

@@ -44,7 +44,7 @@
 //! changes within one step: by `cos^2(pi f dt)` at mid-sample in time, and by
 //! `(1 + gamma(f, dx)) / 2` midway between planes.
 //!
-//! # u-w correlation ([`UwCospectrum`], issue 16)
+//! # u-w correlation ([`UwCospectrum`])
 //!
 //! Optionally (`synthesize_correlated`), the vertical component carries the surface layer's
 //! Reynolds stress: at each frequency and eigenvector, `w`'s phasor is `r e_u + sqrt(1 - r^2) e_w`
@@ -54,7 +54,7 @@
 //! uncorrelated field's. The realized correlation over a long record is `-0.32` less what lies
 //! below the record's lowest frequency (`tests/wind_field.rs` measures it).
 //!
-//! # Advection at the local speed ([`LineTurbulence::with_local_advection`], issue 16)
+//! # Advection at the local speed ([`LineTurbulence::with_local_advection`])
 //!
 //! Taylor's delay `x / U` carries every eddy at the mean speed. With local advection on, the
 //! delay is `x / (U + u_bar)`, `u_bar` the longitudinal fluctuation averaged over the transit
