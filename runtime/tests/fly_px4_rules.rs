@@ -4,7 +4,7 @@
 //! link to a socket of this test, on a port the OS picks) is read back after each tick and acted
 //! on as PX4 would.
 //!
-//! The commander rules played here, read from PX4's source (facts.md 1.10): every
+//! The commander rules played here, read from PX4's source (`src/modules/commander/`): every
 //! SET_ATTITUDE_TARGET is offboard proof of life; OFFBOARD is granted with a recent signal;
 //! AUTO.LOITER (Hold) needs a global position, POSCTL needs RC, AUTO.LAND is granted whenever
 //! armed, a refused mode is answered TEMPORARILY_REJECTED; every COMMAND_ACK carries the

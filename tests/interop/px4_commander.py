@@ -2,7 +2,7 @@
 """A PX4 autopilot that plays the commander's mode rules, written with pymavlink (not windmpc's
 code), for the hand-over and liveness tests of `windmpc fly` (runtime/cli/tests/fly_px4_rules.rs).
 
-The rules, read from PX4's source (facts.md 1.10; `src/modules/commander/`,
+The rules, read from PX4's source (`src/modules/commander/`,
 `ModeUtil/mode_requirements.cpp`, `HealthAndArmingChecks/checks/offboardCheck.cpp`,
 `mavlink_receiver.cpp`, `mavlink_main.cpp`):
 - every SET_ATTITUDE_TARGET is offboard proof of life; OFFBOARD is granted while the last one is

@@ -167,7 +167,7 @@ impl SimVehicle {
 
     /// Normalized collective command for a total thrust in newtons, as PX4 and the companion
     /// normalize it: linear, scaled by the hover command (`T / (m g) * c_hover`, PX4's
-    /// `a = g c / c_hover`, facts.md 1.5), with the model file's mass `m` (what the MPC assumes)
+    /// `a = g c / c_hover`, PX4's own assumption), with the model file's mass `m` (what the MPC assumes)
     /// and the vehicle's true hover command (what PX4's hover-thrust estimate converges to).
     /// Under the paper's plant this is `T / (4 T_max)` exactly; under the rotor-speed motors the
     /// true thrust is not linear in the command, and the difference is model mismatch.

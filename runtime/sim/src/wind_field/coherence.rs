@@ -164,7 +164,7 @@ mod tests {
 
     #[test]
     fn simley_pao_matches_the_worked_example_of_facts() {
-        // facts.md 5.3: class A, U = 5 m/s: a = 3.51, gamma^2(1 Hz, 1 m) ~ exp(-3.51 * 0.2).
+        // IEC class A, U = 5 m/s: a = 3.51, gamma^2(1 Hz, 1 m) ~ exp(-3.51 * 0.2).
         let a: f64 = 8.4 * 2.06 / 5.0 + 0.05;
         assert!((a - 3.51).abs() < 0.01);
         let g = Coherence::SimleyPao.squared(1.0, 1.0, &INPUTS);
