@@ -249,11 +249,8 @@ fn check(docs: &[Doc], book: &Path) -> Vec<String> {
                 Some((f, a)) => (f, Some(a)),
                 None => (dest.as_str(), None),
             };
-            let target = if file.is_empty() {
-                doc.path.clone()
-            } else {
-                normalize(&doc.path.parent().unwrap().join(file))
-            };
+            let target =
+                if file.is_empty() { doc.path.clone() } else { normalize(&doc.path.parent().unwrap().join(file)) };
             if !target.exists() {
                 errors.push(format!("{at}: no such file {}", target.display()));
                 continue;
@@ -351,4 +348,65 @@ fn the_checker_catches_broken_links() {
     assert!(errors[1].contains("no heading `#no-such-heading`"), "{}", errors[1]);
     assert!(errors[2].contains("outside the guide"), "{}", errors[2]);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The dotted keys of a TOML file, read line by line: `[table]` headers and `key = value` lines,
+/// commented-out ones included when `commented` (the deployed fly config shows its optional
+/// fields as `# key = value`). A `pitot_profiles.NAME` table counts as `pitot_profiles.NAME`.
+fn toml_keys(text: &str, commented: bool) -> Vec<String> {
+    let mut keys = Vec::new();
+    let mut table = String::new();
+    for line in text.lines() {
+        let mut l = line.trim();
+        if commented && let Some(rest) = l.strip_prefix('#') {
+            l = rest.trim();
+        } else if l.starts_with('#') {
+            continue;
+        }
+        if l.starts_with('[') && l.ends_with(']') && !l.contains('=') {
+            table = l.trim_matches(['[', ']']).trim().to_string();
+            if table.starts_with("pitot_profiles.") {
+                table = "pitot_profiles.NAME".into();
+            }
+            continue;
+        }
+        let Some((key, _)) = l.split_once(" = ") else { continue };
+        let key = key.trim();
+        if key.is_empty() || !key.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_') {
+            continue;
+        }
+        keys.push(if table.is_empty() { key.to_string() } else { format!("{table}.{key}") });
+    }
+    keys.dedup();
+    keys
+}
+
+fn missing_from(reference: &str, keys: &[String]) -> Vec<String> {
+    let text = std::fs::read_to_string(root().join(reference)).unwrap();
+    keys.iter().filter(|k| !text.contains(&format!("`{k}`"))).cloned().collect()
+}
+
+/// Every field of the deployed fly config has its row in the fly-config reference.
+#[test]
+fn the_fly_config_reference_lists_every_field() {
+    let text = std::fs::read_to_string(root().join("runtime/deploy/windmpc.toml")).unwrap();
+    let keys = toml_keys(&text, true);
+    assert!(keys.len() >= 35 && keys.contains(&"signing.key_file".to_string()), "{keys:?}");
+    let missing = missing_from("docs/src/reference/fly-config.md", &keys);
+    assert!(
+        missing.is_empty(),
+        "docs/src/reference/fly-config.md lacks these fields of runtime/deploy/windmpc.toml: {missing:?}"
+    );
+}
+
+/// Every field of both model files has its row in the model-file reference.
+#[test]
+fn the_model_file_reference_lists_every_field() {
+    for file in ["models/s500.toml", "models/hexa.toml"] {
+        let text = std::fs::read_to_string(root().join(file)).unwrap();
+        let keys = toml_keys(&text, false);
+        assert!(keys.len() > 90 && keys.contains(&"simulator.aero.hub_height".to_string()), "{file}: {keys:?}");
+        let missing = missing_from("docs/src/reference/model-file.md", &keys);
+        assert!(missing.is_empty(), "docs/src/reference/model-file.md lacks these fields of {file}: {missing:?}");
+    }
 }
