@@ -25,6 +25,7 @@
 //!   under `catch_unwind` as well (`PANICKED`, after which the memory must be initialized again).
 //! - One solver per memory block; calls on one block must not overlap (no locking inside).
 #![cfg_attr(not(feature = "std"), no_std)]
+#![warn(missing_docs)]
 
 use core::mem::MaybeUninit;
 use mpc_generated::{N, NB, NU, NX, Solver, SolverBounds, SqpOptions, Status, StepReport};
@@ -98,6 +99,7 @@ pub struct WindmpcDims {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WindmpcReport {
+    /// How the call ended.
     pub status: WindmpcStatus,
     /// SQP iterations (1 for a step).
     pub sqp_iterations: u32,

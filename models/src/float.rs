@@ -13,9 +13,13 @@
 
 /// `f64`'s elementary functions where `core` has none.
 pub trait Float: Copy {
+    /// The sine.
     fn sin(self) -> Self;
+    /// The cosine.
     fn cos(self) -> Self;
+    /// The tangent.
     fn tan(self) -> Self;
+    /// The square root.
     fn sqrt(self) -> Self;
     /// `self^n` by repeated squaring (as LLVM's `powi` evaluates it).
     fn powi(self, n: i32) -> Self;

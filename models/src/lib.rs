@@ -13,6 +13,7 @@
 //! controller) the crate holds [`Params`], the sizes and names, and the [`tape`] types; the model
 //! file schema and its TOML loading ([`Model`] and its tables, `serde` and `toml`) need `std`.
 #![cfg_attr(not(feature = "std"), no_std)]
+#![warn(missing_docs)]
 // The tests use the standard library (the harness needs it) with or without the feature.
 #[cfg(all(test, not(feature = "std")))]
 extern crate std;

@@ -7,11 +7,13 @@ use std::path::{Path, PathBuf};
 /// A model file that failed to load: which file, which field, which value, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelError {
+    /// The model file.
     pub file: PathBuf,
     /// Dotted path of the field (`vehicle.mass`), empty when the file itself is unreadable.
     pub field: String,
     /// The offending value as written (or a description when there is none).
     pub value: String,
+    /// Why the value was refused.
     pub reason: String,
 }
 
@@ -31,6 +33,7 @@ impl std::error::Error for ModelError {}
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Vehicle {
+    /// The vehicle's name (reports).
     pub name: String,
     /// kg, the drone without boom and sensor.
     pub mass: f64,
@@ -58,6 +61,7 @@ pub struct Boom {
     pub sensor_mass: f64,
 }
 
+/// The air and gravity (`[environment]`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Environment {
@@ -67,6 +71,7 @@ pub struct Environment {
     pub gravity: f64,
 }
 
+/// The horizon (`[horizon]`), baked into the generated solver.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Horizon {
@@ -83,8 +88,11 @@ pub struct Horizon {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Weights {
+    /// Q, the stage weights on `x`.
     pub state: [f64; NX],
+    /// R, the weights on `u - u_hover`.
     pub input: [f64; NU],
+    /// P, the terminal weights on `x`.
     pub terminal: [f64; NX],
     /// Exact L1 penalty on the violation `s` of a state bound, in cost per unit of that state
     /// (1/rad for a tilt bound): the OCP cost gains `slack_l1 s + slack_l2 s^2` per bound and
@@ -106,7 +114,9 @@ pub struct ModelBounds {
     pub thrust_over_weight: [f64; 2],
     /// rad/s, symmetric bounds on the body rates.
     pub body_rate_max: [f64; 3],
+    /// Lower state bounds on stages 1..N (`-inf`: none).
     pub state_lower: [f64; NX],
+    /// Upper state bounds on stages 1..N (`inf`: none).
     pub state_upper: [f64; NX],
 }
 
@@ -116,6 +126,7 @@ pub struct ModelBounds {
 pub struct Pitot {
     /// Hz.
     pub sample_rate: f64,
+    /// -, alpha_EMA at the sensor rate, in (0, 1].
     pub ema_alpha: f64,
     /// s.
     pub rolling_max_window: f64,
@@ -135,8 +146,11 @@ pub struct Pitot {
     pub stuck_window: f64,
     /// deg, increasing.
     pub cp_alpha_deg: Vec<f64>,
+    /// -, the pressure coefficient at each of `cp_alpha_deg`.
     pub cp_value: Vec<f64>,
+    /// Add the boom tip's velocity back to the reading (off in the paper).
     pub motion_compensation: bool,
+    /// Shift timestamps by the EMA's group delay (off in the paper).
     pub delay_compensation: bool,
     /// The first filtering stage: `"ema"` (the paper's, the default) or `"kalman"`.
     #[serde(default)]
@@ -182,8 +196,11 @@ impl Default for KalmanSettings {
 /// A field of one table that failed a check: the field's name within the table, its value, why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldIssue {
+    /// The field's name within its table.
     pub field: String,
+    /// The value as written.
     pub value: String,
+    /// Why it was refused.
     pub reason: String,
 }
 
@@ -255,7 +272,9 @@ pub struct Simulator {
     pub pitot_noise_pa: f64,
     /// m, decay length of the rotor downwash at the probe beyond the rotor disks.
     pub downwash_decay_length: f64,
+    /// PX4's body-rate PID and mixer (`[simulator.rate_control]`).
     pub rate_control: RateControl,
+    /// PX4's position mode, the `px4` baseline (`[simulator.position_control]`).
     pub position_control: PositionControl,
     /// The plant's aerodynamics and motors beyond eq. (2): what the MPC does not model.
     pub aero: Aero,
@@ -264,7 +283,9 @@ pub struct Simulator {
     pub sensing: Sensing,
     /// The simulated probe's own response to the flow angle.
     pub probe: Probe,
+    /// The estimate's errors indoors (motion capture).
     pub estimate_indoor: EstimateNoise,
+    /// The estimate's errors outdoors (GPS).
     pub estimate_outdoor: EstimateNoise,
     /// The raw sensors the vehicle gives PX4 when it flies behind the real autopilot (PX4's
     /// simulator protocol): IMU, magnetometer, barometer, GPS and motion capture.
@@ -388,8 +409,11 @@ pub struct Sensing {
     /// Relative one-sigma spread between runs of mass, drag areas, rotor coefficients (thrust,
     /// drag), hover thrust (through the thrust coefficient) and motor time constants.
     pub spread_mass: f64,
+    /// Relative one-sigma spread of the drag areas.
     pub spread_drag: f64,
+    /// Relative one-sigma spread of the rotor coefficients.
     pub spread_thrust: f64,
+    /// Relative one-sigma spread of the motor time constants.
     pub spread_motor_time: f64,
 }
 
@@ -401,8 +425,11 @@ pub struct RateControl {
     pub loop_rate: f64,
     /// Per axis (roll, pitch, yaw), normalized torque per rad/s.
     pub p: [f64; 3],
+    /// Integral gains per axis.
     pub i: [f64; 3],
+    /// Derivative gains per axis (on the measured rate).
     pub d: [f64; 3],
+    /// Integrator limits per axis.
     pub integrator_limit: [f64; 3],
     /// Hz, low-pass on the measured rate derivative of the D term.
     pub d_cutoff: f64,
@@ -420,13 +447,17 @@ pub struct PositionControl {
     pub loop_rate: f64,
     /// 1/s, (x, y, z).
     pub position_p: [f64; 3],
+    /// 1/s, velocity P gains (x, y, z).
     pub velocity_p: [f64; 3],
+    /// 1/s^2, velocity I gains.
     pub velocity_i: [f64; 3],
+    /// -, velocity D gains.
     pub velocity_d: [f64; 3],
     /// Hz.
     pub velocity_d_cutoff: f64,
     /// m/s: horizontal, up, down.
     pub velocity_max: [f64; 3],
+    /// deg, the largest tilt the cascade commands (`MPC_TILTMAX_AIR`).
     pub tilt_max_deg: f64,
     /// Normalized collective thrust floor.
     pub thrust_min: f64,
@@ -502,16 +533,24 @@ pub struct PitotProfile {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Model {
+    /// `[vehicle]`.
     pub vehicle: Vehicle,
+    /// `[boom]`.
     pub boom: Boom,
+    /// `[environment]`.
     pub environment: Environment,
+    /// `[horizon]`.
     pub horizon: Horizon,
+    /// `[weights]`.
     pub weights: Weights,
+    /// `[bounds]`.
     pub bounds: ModelBounds,
+    /// `[pitot]`.
     pub pitot: Pitot,
     /// Named pipeline profiles (`[pitot_profiles.indoor]`), applied with [`Model::pitot_profile`].
     #[serde(default)]
     pub pitot_profiles: std::collections::BTreeMap<String, PitotProfile>,
+    /// `[simulator]`: the simulated vehicle.
     pub simulator: Simulator,
 }
 

@@ -20,16 +20,25 @@ use crate::float::Float;
 /// One operation of the virtual machine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Op {
+    /// `a + b`.
     Add,
+    /// `a - b`.
     Sub,
+    /// `a * b`.
     Mul,
+    /// `a / b`.
     Div,
+    /// `-a`.
     Neg,
     /// `a^n`; `n = 2, 3` are evaluated as products (as the generated code does).
     Powi(i32),
+    /// `sin(a)`.
     Sin,
+    /// `cos(a)`.
     Cos,
+    /// `tan(a)`.
     Tan,
+    /// `sqrt(a)`.
     Sqrt,
 }
 
@@ -72,6 +81,7 @@ pub struct Tape<'a> {
     pub slots: usize,
     /// The values of slots `inputs..inputs + constants.len()`.
     pub constants: &'a [f64],
+    /// The instructions, in evaluation order.
     pub code: &'a [Instr],
     /// The slot of each output.
     pub outputs: &'a [u32],

@@ -38,6 +38,7 @@ pub struct OpCount {
 }
 
 impl OpCount {
+    /// All operations counted.
     pub fn total(&self) -> usize {
         self.arithmetic + self.calls
     }
@@ -67,20 +68,27 @@ pub fn f64_literal(v: f64) -> TokenStream {
 /// variables; a constant operand of `SubConst` and `MulConst` is folded into the literal).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Op {
+    /// `a + b`.
     Add(Id, Id),
+    /// `a - b` (a negation absorbed).
     Sub(Id, Id),
     /// `a - c` with `c > 0`.
     SubConst(Id, f64),
+    /// `a * b`.
     Mul(Id, Id),
     /// `c * a`.
     MulConst(f64, Id),
+    /// `-a`.
     Neg(Id),
+    /// `a / b`.
     Div(Id, Id),
     /// `a * a`.
     Square(Id),
     /// `a * a * a`.
     Cube(Id),
+    /// `a^n` for an integer `n`.
     Powi(Id, i32),
+    /// A call of a unary function.
     Call(Func, Id),
 }
 
@@ -165,7 +173,9 @@ pub fn schedule(g: &Graph, outputs: &[Id]) -> Vec<(Id, Op)> {
 
 /// A straight-line block over a graph: the statements that compute `outputs`.
 pub struct Block {
+    /// The emitted statements.
     pub statements: TokenStream,
+    /// What they cost, by operation.
     pub ops: OpCount,
     /// Variables the block reads (bind them before the statements), in declaration order.
     pub used_vars: Vec<u32>,

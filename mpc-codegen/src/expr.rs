@@ -18,9 +18,13 @@ pub struct Id(pub u32);
 /// Unary functions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Func {
+    /// The sine.
     Sin,
+    /// The cosine.
     Cos,
+    /// The tangent.
     Tan,
+    /// The square root.
     Sqrt,
 }
 
@@ -31,11 +35,17 @@ pub enum Node {
     Const(u64),
     /// Input variable number `n` (see [`Graph::var_name`]).
     Var(u32),
+    /// `a + b`.
     Add(Id, Id),
+    /// `a * b`.
     Mul(Id, Id),
+    /// `-a`.
     Neg(Id),
+    /// `a / b`.
     Div(Id, Id),
+    /// `a^n` for an integer `n`.
     Powi(Id, i32),
+    /// A call of a unary function.
     Call(Func, Id),
 }
 
@@ -60,6 +70,7 @@ pub struct Graph {
 }
 
 impl Graph {
+    /// An empty graph.
     pub fn new() -> Graph {
         Graph::default()
     }
@@ -69,22 +80,27 @@ impl Graph {
         &self.nodes
     }
 
+    /// The node `id`.
     pub fn node(&self, id: Id) -> Node {
         self.nodes[id.0 as usize]
     }
 
+    /// The number of nodes.
     pub fn len(&self) -> usize {
         self.nodes.len()
     }
 
+    /// Whether the graph has no node.
     pub fn is_empty(&self) -> bool {
         self.nodes.is_empty()
     }
 
+    /// The name of variable `n`.
     pub fn var_name(&self, n: u32) -> &str {
         &self.vars[n as usize]
     }
 
+    /// The number of variables.
     pub fn var_count(&self) -> usize {
         self.vars.len()
     }
@@ -115,12 +131,14 @@ impl Graph {
         self.intern(Node::Var(n))
     }
 
+    /// The constant `v` (shared by its bit pattern).
     pub fn constant(&mut self, v: f64) -> Id {
         // -0.0 and 0.0 are the same constant for our purposes.
         let v = if v == 0.0 { 0.0 } else { v };
         self.intern(Node::Const(v.to_bits()))
     }
 
+    /// `a + b`, folded and shared.
     pub fn add(&mut self, a: Id, b: Id) -> Id {
         match (self.as_const(a), self.as_const(b)) {
             (Some(x), Some(y)) => return self.constant(x + y),
@@ -132,6 +150,7 @@ impl Graph {
         self.intern(Node::Add(a, b))
     }
 
+    /// `a - b`, as `a + (-b)`.
     pub fn sub(&mut self, a: Id, b: Id) -> Id {
         if a == b {
             return self.constant(0.0);
@@ -140,6 +159,7 @@ impl Graph {
         self.add(a, nb)
     }
 
+    /// `a * b`, folded and shared.
     pub fn mul(&mut self, a: Id, b: Id) -> Id {
         match (self.as_const(a), self.as_const(b)) {
             (Some(x), Some(y)) => return self.constant(x * y),
@@ -154,6 +174,7 @@ impl Graph {
         self.intern(Node::Mul(a, b))
     }
 
+    /// `-a`, folded and shared.
     pub fn neg(&mut self, a: Id) -> Id {
         match self.node(a) {
             Node::Const(bits) => self.constant(-f64::from_bits(bits)),
@@ -162,6 +183,7 @@ impl Graph {
         }
     }
 
+    /// `a / b`, folded and shared.
     pub fn div(&mut self, a: Id, b: Id) -> Id {
         match (self.as_const(a), self.as_const(b)) {
             (Some(x), Some(y)) if y != 0.0 => return self.constant(x / y),
@@ -176,6 +198,7 @@ impl Graph {
         self.intern(Node::Div(a, b))
     }
 
+    /// `a^n`, folded and shared.
     pub fn powi(&mut self, a: Id, n: i32) -> Id {
         match n {
             0 => return self.constant(1.0),
@@ -188,6 +211,7 @@ impl Graph {
         self.intern(Node::Powi(a, n))
     }
 
+    /// `f(a)`, folded and shared.
     pub fn call(&mut self, f: Func, a: Id) -> Id {
         if let Some(x) = self.as_const(a) {
             return self.constant(eval_func(f, x));
@@ -195,15 +219,19 @@ impl Graph {
         self.intern(Node::Call(f, a))
     }
 
+    /// `sin(a)`.
     pub fn sin(&mut self, a: Id) -> Id {
         self.call(Func::Sin, a)
     }
+    /// `cos(a)`.
     pub fn cos(&mut self, a: Id) -> Id {
         self.call(Func::Cos, a)
     }
+    /// `tan(a)`.
     pub fn tan(&mut self, a: Id) -> Id {
         self.call(Func::Tan, a)
     }
+    /// `sqrt(a)`.
     pub fn sqrt(&mut self, a: Id) -> Id {
         self.call(Func::Sqrt, a)
     }

@@ -22,6 +22,7 @@ pub const GENERATOR_VERSION: &str = env!("CARGO_PKG_VERSION");
 pub struct Generated {
     /// The formatted Rust source, header included.
     pub source: String,
+    /// Sizes and operation counts of what was generated.
     pub stats: Stats,
 }
 
@@ -36,6 +37,7 @@ pub struct Stats {
     pub ops_jacobian: OpCount,
     /// Structural nonzeros of A = dF/dx and B = dF/du that are not constants.
     pub nnz_jac_x: usize,
+    /// Structural nonzeros of the Jacobian with respect to `u`.
     pub nnz_jac_u: usize,
     /// Lines of the formatted source.
     pub lines: usize,
@@ -194,6 +196,7 @@ fn constants(
         pub const P_DIAG: [f64; NX] = #p;
         /// Penalty `SLACK_L1 s + SLACK_L2 s^2` of a state bound violated by `s` (0 without bounds).
         pub const SLACK_L1: f64 = #slack_l1;
+        /// The quadratic part of that penalty.
         pub const SLACK_L2: f64 = #slack_l2;
         /// Physical parameters of the model file (MPC mass = drone + boom + sensor, its rotor drag).
         pub const DEFAULT_PARAMS: crate::Params = crate::Params { mass: #mass, drag_area: #cda, air_density: #rho, disturbance: [0.0; 3], rotor_drag: #rotor_drag };
@@ -203,6 +206,7 @@ fn constants(
         pub const BODY_RATE_MAX: [f64; 3] = #rates;
         /// Default state bounds (stages 1..N); only those of `BOUNDED_STATES` are finite.
         pub const STATE_LOWER: [f64; NX] = #xl;
+        /// The model file's upper state bounds (`inf`: none).
         pub const STATE_UPPER: [f64; NX] = #xu;
         /// The model file this solver was generated from.
         pub const MODEL_FILE: &str = #label;

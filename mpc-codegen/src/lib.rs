@@ -24,6 +24,7 @@
 //!
 //! To read the generated code:
 //! `cargo run -p mpc-codegen --features cli -- --model models/s500.toml --out out/generated`.
+#![warn(missing_docs)]
 pub mod diff;
 pub mod emit;
 pub mod expr;

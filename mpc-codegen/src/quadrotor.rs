@@ -33,11 +33,17 @@ pub const ROTOR_DRAG_NAMES: [&str; 3] = ["rotor_drag_x", "rotor_drag_y", "rotor_
 /// The symbols of one stage: state, input, wind and physical parameters.
 #[derive(Debug, Clone, Copy)]
 pub struct StageSymbols {
+    /// The state's symbols.
     pub x: [Id; NX],
+    /// The input's symbols.
     pub u: [Id; NU],
+    /// The stage's headwind along the boom.
     pub wind: Id,
+    /// The MPC's mass (a run-time parameter).
     pub mass: Id,
+    /// Cd*A (a run-time parameter).
     pub drag_area: Id,
+    /// rho (a run-time parameter).
     pub air_density: Id,
     /// `d` in NED (`Params::disturbance`).
     pub disturbance: [Id; 3],
@@ -48,7 +54,9 @@ pub struct StageSymbols {
 /// The discrete model of one shooting interval on a graph.
 #[derive(Debug, Clone)]
 pub struct DiscreteModel {
+    /// The expression graph.
     pub graph: Graph,
+    /// The stage's symbols in it.
     pub sym: StageSymbols,
     /// `x_{j+1} = F(x_j, u_j, w_j)`.
     pub next: [Id; NX],

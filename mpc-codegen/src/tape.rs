@@ -37,6 +37,7 @@ pub struct LoweredTape {
     pub constants: Vec<f64>,
     /// Total slots (inputs, constants, work).
     pub slots: usize,
+    /// The instructions, in evaluation order.
     pub code: Vec<Instr>,
     /// Slot of each output.
     pub outputs: Vec<u32>,

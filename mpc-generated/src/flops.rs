@@ -20,6 +20,7 @@ pub struct StepOps {
 }
 
 impl StepOps {
+    /// All floating-point operations of the step.
     pub fn total(&self) -> usize {
         self.prepare + self.feedback
     }

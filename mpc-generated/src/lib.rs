@@ -13,6 +13,31 @@
 //!   infeasible;
 //! - [`flops`]: the operation count of one step.
 //!
+//! # Generate and solve
+//!
+//! `cargo build` generates the solver for `WINDMPC_MODEL` (default `models/s500.toml`); a
+//! program then solves with the model's sizes and parameters as constants:
+//!
+//! ```
+//! use mpc_generated::{DEFAULT_PARAMS, N, NX, Solver, SqpOptions, Status};
+//!
+//! let mut solver = Solver::new(DEFAULT_PARAMS);
+//! let mut x0 = [0.0; NX];
+//! x0[0] = 1.0; // 1 m north of the reference (NED)
+//! let wind = [4.0; N + 1]; // m/s of headwind on the probe, each stage
+//! let report = solver.solve(&x0, &wind, &[0.0; NX], &SqpOptions::default());
+//! assert_eq!(report.status, Status::Converged);
+//! let [thrust, _wx, wy, _wz] = solver.u0();
+//! assert!(thrust > 0.0);
+//! assert!(wy < 0.0, "pitches nose down to fly back south: {wy}");
+//!
+//! // Onboard, one real-time iteration per period, warm-started from the last one.
+//! let report = solver.rti_step(&x0, &wind, &[0.0; NX]);
+//! assert!(report.status.is_usable());
+//! ```
+//!
+//! `examples/solve_one_step.rs` is the same as a program.
+//!
 //! # The optimal control problem
 //!
 //! With `x = [px, py, pz, vx, vy, vz, phi, theta, psi]`, `u = [T, wx, wy, wz]`, the wind preview
@@ -64,6 +89,7 @@
 //! portable path. The allocating helpers (`Solver::hessian`, `DenseQp::new_boxed`) need `std`.
 //! The tests need `std`. The build script still runs on the host, as before.
 #![cfg_attr(not(feature = "std"), no_std)]
+#![warn(missing_docs)]
 
 /// The generated code (`$OUT_DIR/solver_generated.rs`; `cargo run -p mpc-codegen --features cli`
 /// writes the same file for reading). Linted like hand-written code.

@@ -154,6 +154,7 @@ pub enum QpStatus {
 /// The result of one [`DenseQp::solve`].
 #[derive(Debug, Clone, Copy)]
 pub struct QpOutcome {
+    /// How the solve ended.
     pub status: QpStatus,
     /// Working-set changes (constraint additions and drops) made by this solve: what
     /// `max_iter` caps. The re-factorization of the warm working set after new matrices is

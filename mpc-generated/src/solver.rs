@@ -53,6 +53,7 @@ impl Status {
         matches!(self, Status::Converged | Status::MaxIterations)
     }
 
+    /// The status's name in logs and JSON (`converged`, ...).
     pub fn as_str(self) -> &'static str {
         match self {
             Status::Converged => "converged",
@@ -69,6 +70,7 @@ impl Status {
 /// What one solver call did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepReport {
+    /// How the call ended.
     pub status: Status,
     /// SQP iterations (1 for an RTI step).
     pub sqp_iterations: usize,
@@ -91,10 +93,13 @@ pub struct StepReport {
 /// soft (exact penalty, see `elastic.rs`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolverBounds {
+    /// Lower input bounds `[T, wx, wy, wz]`.
     pub u_lower: [f64; NU],
+    /// Upper input bounds.
     pub u_upper: [f64; NU],
     /// SolverBounds on `x[BOUNDED_STATES[b]]`, stages 1..N.
     pub x_lower: [f64; NB],
+    /// Upper bounds of the bounded states.
     pub x_upper: [f64; NB],
 }
 
@@ -137,6 +142,7 @@ impl SolverBounds {
 pub struct SqpOptions {
     /// Stop when the step's infinity norm (du and dx) is below this.
     pub tolerance: f64,
+    /// SQP iterations at most.
     pub max_iterations: usize,
     /// Active-set iterations per QP.
     pub max_qp_iterations: usize,
@@ -155,11 +161,17 @@ pub struct CondensedQp<'a> {
     /// `L^T`, the Cholesky factor of `H = L L'` transposed (upper triangular: `lt[j][i] =
     /// L_ij`; zero below the diagonal), the layout of `DenseQp::set_cholesky_transposed`.
     pub lt: &'a [[f64; NV]; NV],
+    /// The general constraints' rows.
     pub c: &'a [[f64; NV]; NC],
+    /// The gradient.
     pub g: &'a [f64; NV],
+    /// Lower variable bounds.
     pub lb: &'a [f64; NV],
+    /// Upper variable bounds.
     pub ub: &'a [f64; NV],
+    /// Lower constraint bounds.
     pub lc: &'a [f64; NC],
+    /// Upper constraint bounds.
     pub uc: &'a [f64; NC],
 }
 
@@ -323,10 +335,12 @@ impl Solver {
         core::mem::size_of::<Solver>()
     }
 
+    /// The run-time parameters in use.
     pub fn params(&self) -> &Params {
         &self.params
     }
 
+    /// The bounds in use.
     pub fn bounds(&self) -> &SolverBounds {
         &self.bounds
     }

@@ -10,6 +10,11 @@
 //!   math; the I2C reader behind the `i2c` feature);
 //! - [`control`]: the loop around the generated solver (fallbacks, recovery, run-time setters);
 //! - [`mod@mavlink`]: the PX4 offboard link and the flight loop behind `windmpc fly`.
+#![warn(missing_docs)]
+// `control/` and `mavlink/` are being reorganized (the flight loop's lifecycle moves into
+// `mavlink/`); their public items are documented once that lands, and these allows go.
+#[allow(missing_docs)]
 pub mod control;
+#[allow(missing_docs)]
 pub mod mavlink;
 pub mod wind;

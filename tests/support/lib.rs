@@ -5,6 +5,7 @@
 //! `windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH)` (`WINDMPC_MODEL`, default
 //! `models/s500.toml`); only tests of a model file itself name the file.
 
+#![warn(missing_docs)]
 use mpc_generated::generated::{BODY_RATE_MAX, GRAVITY};
 use mpc_generated::{NU, NX, Params};
 use rand::RngExt;
@@ -47,6 +48,7 @@ thread_local! {
 }
 
 impl CountingAllocator {
+    /// A counter at zero.
     pub const fn new() -> Self {
         CountingAllocator { allocations: AtomicUsize::new(0) }
     }

@@ -10,6 +10,7 @@
 //!
 //! It builds on the onboard crate (`windmpc_runtime::control` is the loop the generated solver
 //! runs in); neither the onboard crate nor the simulator depends on it.
+#![warn(missing_docs)]
 pub mod bench;
 pub mod nominal;
 pub mod reference;

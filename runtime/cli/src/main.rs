@@ -13,6 +13,7 @@ mod bench_load;
 mod fly;
 #[cfg(feature = "simulator")]
 mod identify;
+mod logger;
 mod pitot;
 #[cfg(feature = "simulator")]
 mod sim;
@@ -56,6 +57,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    logger::init();
     let cli = Cli::parse();
     let done = |r: anyhow::Result<()>| r.map(|()| std::process::ExitCode::SUCCESS);
     let result = match &cli.command {

@@ -25,7 +25,9 @@ use windmpc_model::EstimateNoise;
 pub struct StateEstimate {
     /// s, the time the estimate describes (`now - latency`).
     pub t: f64,
+    /// m, NED.
     pub position: [f64; 3],
+    /// m/s, NED.
     pub velocity: [f64; 3],
     /// ZYX Euler angles (rad).
     pub euler: [f64; 3],

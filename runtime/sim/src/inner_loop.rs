@@ -148,14 +148,17 @@ impl SimVehicle {
         self.step as f64 * self.dt
     }
 
+    /// The plant's state.
     pub fn state(&self) -> &RigidBodyState {
         self.plant.state()
     }
 
+    /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant
     }
 
+    /// The plant, to change it.
     pub fn plant_mut(&mut self) -> &mut Plant {
         &mut self.plant
     }
@@ -179,6 +182,7 @@ impl SimVehicle {
         }
     }
 
+    /// The rate setpoint in force.
     pub fn setpoint(&self) -> &RateSetpoint {
         &self.setpoint
     }

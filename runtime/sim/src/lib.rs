@@ -42,6 +42,25 @@
 //!     └─> SimPitot (100 Hz, tip position and velocity) ─> DLVR frame ─> Pipeline ─> preview (eq. 9)
 //! ```
 //!
+//! # A closed-loop run
+//!
+//! One controller, one wind field, one seed: the model file's vehicle with its probe, the
+//! pipeline and the MPC in the loop, scored on the true position.
+//!
+//! ```
+//! use mpc_generated::generated::MODEL_PATH;
+//! use windmpc_model::Model;
+//! use windmpc_sim::{BoomConfig, ControllerKind, RunConfig, Site, closed_loop, wind_field::Steady};
+//!
+//! let model = Model::load(MODEL_PATH).unwrap();
+//! let cfg = RunConfig::new(ControllerKind::AwareI, BoomConfig::from_model(&model), 5.0, 1, Site::Simulation);
+//! let result = closed_loop::run(&model, &Steady::headwind(3.0), &cfg).unwrap();
+//! assert!(result.lost.is_none());
+//! assert!(result.rmse[0] < 0.2, "x RMSE {} m", result.rmse[0]);
+//! ```
+//!
+//! `examples/custom_controller.rs` flies a controller of your own on the same rig.
+//!
 //! # Invariants
 //!
 //! - Every vehicle number comes from the model file (`[simulator]`, `[vehicle]`, `[boom]`; the
@@ -50,9 +69,14 @@
 //!   are named and documented as assumptions or as the experiment's definition.
 //! - A run is a pure function of the model, the field and its [`RunConfig`] (seeded noise,
 //!   integer step counters for every rate): the same inputs give bit-identical results.
+#![warn(missing_docs)]
+// `closed_loop`, `faults` and `sitl` are being reworked; their public items are documented once
+// that lands, and these allows go.
+#[allow(missing_docs)]
 pub mod closed_loop;
 pub mod estimate;
 pub mod experiments;
+#[allow(missing_docs)]
 pub mod faults;
 pub mod identify;
 pub mod inner_loop;
@@ -63,6 +87,7 @@ pub mod px4;
 pub mod rate_control;
 pub mod rig;
 pub mod sensor_model;
+#[allow(missing_docs)]
 pub mod sitl;
 pub mod vehicle;
 pub mod wind_field;

@@ -70,6 +70,7 @@ pub struct PitotSample {
 /// the dynamic pressure they carried.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ProbeExposure {
+    /// Readings taken.
     pub readings: usize,
     /// Readings beyond the measured range.
     pub beyond: usize,

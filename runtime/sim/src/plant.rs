@@ -284,9 +284,13 @@ impl Physics {
 /// Multipliers of one run's vehicle on the model file's nominal values (1 without spread).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleSpread {
+    /// Relative factor on the mass.
     pub mass: f64,
+    /// Relative factor on the drag areas.
     pub drag: f64,
+    /// Relative factor on the rotor coefficients.
     pub thrust: f64,
+    /// Relative factor on the motor time constants.
     pub motor_time: f64,
 }
 
@@ -389,10 +393,12 @@ impl Plant {
         plant
     }
 
+    /// The rigid body's state.
     pub fn state(&self) -> &RigidBodyState {
         &self.state
     }
 
+    /// Sets the rigid body's state.
     pub fn set_state(&mut self, state: RigidBodyState) {
         self.state = state;
     }
@@ -402,6 +408,7 @@ impl Plant {
         self.t
     }
 
+    /// The mass properties flown.
     pub fn mass_properties(&self) -> &MassProperties {
         &self.props
     }
@@ -417,6 +424,7 @@ impl Plant {
         self.gravity
     }
 
+    /// The physics that are on.
     pub fn physics(&self) -> &Physics {
         &self.physics
     }

@@ -35,13 +35,16 @@ pub struct Px4PositionControl {
 /// The estimate the cascade reads.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseEstimate {
+    /// m, NED.
     pub position: [f64; 3],
+    /// m/s, NED.
     pub velocity: [f64; 3],
     /// `[w, x, y, z]`, body to NED.
     pub attitude: [f64; 4],
 }
 
 impl Px4PositionControl {
+    /// The cascade with the model file's `gains`, `gravity` and the plant's hover thrust.
     pub fn new(gains: &PositionControl, gravity: f64, hover_thrust: f64) -> Px4PositionControl {
         Px4PositionControl {
             gains: gains.clone(),

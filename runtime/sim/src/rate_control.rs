@@ -34,10 +34,12 @@ pub struct RateController {
 }
 
 impl RateController {
+    /// The controller with the model file's `gains`.
     pub fn new(gains: &RateControl) -> RateController {
         RateController { gains: gains.clone(), integral: [0.0; 3], last_rate: None, rate_dot: [0.0; 3] }
     }
 
+    /// Zeroes the integrators and filters.
     pub fn reset(&mut self) {
         self.integral = [0.0; 3];
         self.last_rate = None;

@@ -185,14 +185,17 @@ impl SimRig {
         )
     }
 
+    /// The vehicle.
     pub fn vehicle(&self) -> &SimVehicle {
         &self.vehicle
     }
 
+    /// The vehicle, to change it.
     pub fn vehicle_mut(&mut self) -> &mut SimVehicle {
         &mut self.vehicle
     }
 
+    /// The plant's state.
     pub fn state(&self) -> &RigidBodyState {
         self.vehicle.state()
     }

@@ -26,6 +26,7 @@ use windmpc_runtime::wind::dlvr::{Dlvr, DlvrStatus};
 /// See the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DlvrSensorModel {
+    /// The DLVR's decoder, for its counts.
     pub dlvr: Dlvr,
     /// kg/m^3.
     pub air_density: f64,

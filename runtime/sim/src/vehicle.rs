@@ -44,10 +44,12 @@ pub struct MassProperties {
     pub motor_spin: [f64; 4],
     /// m, probe tip relative to the centre of mass.
     pub probe_position: [f64; 3],
+    /// The boom.
     pub boom: BoomConfig,
 }
 
 impl MassProperties {
+    /// The mass properties of the model's vehicle with `boom`.
     pub fn new(model: &Model, boom: BoomConfig) -> MassProperties {
         let (mu, ms, l) = (model.boom.linear_density, model.boom.sensor_mass, boom.length);
         let boom_mass = mu * l + ms;

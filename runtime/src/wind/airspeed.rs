@@ -22,8 +22,11 @@ pub fn dp_from_airspeed(v: f64, air_density: f64, cp: f64) -> f64 {
 /// The attitude estimate: ZYX Euler angles of body FRD relative to NED (rad).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Attitude {
+    /// rad, roll.
     pub phi: f64,
+    /// rad, pitch.
     pub theta: f64,
+    /// rad, yaw.
     pub psi: f64,
 }
 
@@ -35,6 +38,7 @@ impl Attitude {
         [ct * cp, ct * sp, -st]
     }
 
+    /// Whether every angle is finite.
     pub fn is_finite(&self) -> bool {
         self.phi.is_finite() && self.theta.is_finite() && self.psi.is_finite()
     }
@@ -69,6 +73,7 @@ pub struct Motion {
 }
 
 impl Motion {
+    /// Whether every component is finite.
     pub fn is_finite(&self) -> bool {
         self.velocity_ned.iter().chain(&self.body_rates).all(|v| v.is_finite())
     }

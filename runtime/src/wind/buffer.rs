@@ -22,9 +22,21 @@ pub enum Lookup {
     /// The query precedes the oldest entry.
     BeforeStart,
     /// The query follows the newest entry (whose value and time are given).
-    AfterEnd { t_newest: f64, v_newest: f64 },
+    /// After the newest sample: it is held.
+    AfterEnd {
+        /// s, the newest sample's time.
+        t_newest: f64,
+        /// m/s, its value.
+        v_newest: f64,
+    },
     /// The two entries around the query are more than `max_gap` apart.
-    Gap { t_before: f64, t_after: f64 },
+    /// Inside a hole longer than the allowed gap.
+    Gap {
+        /// s, the sample before the hole.
+        t_before: f64,
+        /// s, the sample after it.
+        t_after: f64,
+    },
 }
 
 /// A push the buffer refused.
@@ -59,14 +71,17 @@ impl PreviewBuffer {
         PreviewBuffer::with_capacity(if n.is_finite() && n > 0.0 { n as usize + 16 } else { 16 })
     }
 
+    /// The most samples it holds.
     pub fn capacity(&self) -> usize {
         self.t.len()
     }
 
+    /// The samples it holds.
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether it holds no sample.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
@@ -83,10 +98,12 @@ impl PreviewBuffer {
         })
     }
 
+    /// The oldest sample `(t, v)`.
     pub fn oldest(&self) -> Option<(f64, f64)> {
         self.get(0)
     }
 
+    /// The newest sample `(t, v)`.
     pub fn newest(&self) -> Option<(f64, f64)> {
         self.len.checked_sub(1).and_then(|i| self.get(i))
     }
@@ -113,6 +130,7 @@ impl PreviewBuffer {
         Ok(())
     }
 
+    /// Forgets every sample.
     pub fn clear(&mut self) {
         self.head = 0;
         self.len = 0;

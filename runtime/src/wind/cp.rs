@@ -25,6 +25,11 @@ impl std::fmt::Display for CpTableError {
 impl std::error::Error for CpTableError {}
 
 impl CpTable {
+    /// A table from its angles (deg) and coefficients.
+    ///
+    /// # Errors
+    ///
+    /// [`CpTableError`] with fewer than two entries or lengths that differ, an angle that is negative, not finite or not increasing, or a value that is not finite and positive.
     pub fn new(alpha_deg: &[f64], cp: &[f64]) -> Result<CpTable, CpTableError> {
         if alpha_deg.len() < 2 || alpha_deg.len() != cp.len() {
             return Err(CpTableError("needs at least 2 points and as many angles as values"));

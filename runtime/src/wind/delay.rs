@@ -16,6 +16,7 @@ pub struct DelayEstimator {
 }
 
 impl DelayEstimator {
+    /// An estimator for a boom of `boom_length` m, with the pipeline's V_th, T_MA and sample rate.
     pub fn new(boom_length: f64, v_threshold: f64, ma_window: f64, sample_rate: f64) -> DelayEstimator {
         DelayEstimator { ma: MovingAverage::new(ma_window, sample_rate), boom_length, v_threshold }
     }
@@ -43,6 +44,7 @@ impl DelayEstimator {
         self.boom_length / self.v_safe()
     }
 
+    /// Forgets the history.
     pub fn reset(&mut self) {
         self.ma.reset();
     }

@@ -97,6 +97,7 @@ impl Dlvr {
     /// The DLVR-L10D (+-10 inH2O).
     pub const L10D: Dlvr = Dlvr { full_scale_inh2o: 10.0 };
 
+    /// A decoder for a sensor of +- `full_scale_inh2o` inH2O.
     pub fn new(full_scale_inh2o: f64) -> Dlvr {
         Dlvr { full_scale_inh2o }
     }

@@ -32,6 +32,26 @@
 //! sample (after `set_attitude` / `set_motion` with the latest state estimate), `preview` per
 //! control step. `Ts` and `N` come from the caller (the generated solver knows them).
 //!
+//! ```
+//! use mpc_generated::{N, generated::{MODEL_PATH, TS}};
+//! use windmpc_model::Model;
+//! use windmpc_runtime::wind::{PreviewStatus, pipeline::Pipeline};
+//!
+//! let model = Model::load(MODEL_PATH).unwrap();
+//! let mut pipeline = Pipeline::from_model(&model).unwrap();
+//! let rho = model.environment.air_density;
+//! // 3 s of a steady 4 m/s headwind on the probe at the sensor's rate, as dp = rho v^2 / 2.
+//! let rate = model.pitot.sample_rate;
+//! for k in 0..(3.0 * rate) as usize {
+//!     pipeline.push_dp(k as f64 / rate, 0.5 * rho * 16.0).unwrap();
+//! }
+//! let mut preview = [0.0; N + 1];
+//! assert_eq!(pipeline.preview(3.0, TS, &mut preview), PreviewStatus::Good);
+//! assert!(preview.iter().all(|w| (w - 4.0).abs() < 0.3), "{preview:?}");
+//! ```
+//!
+//! `examples/pitot_csv.rs` feeds a pitot CSV log through it.
+//!
 //! # Invariants
 //!
 //! - No allocation after [`Pipeline::new`]; no panic on any input.

@@ -22,6 +22,7 @@ pub struct MovingAverage {
 }
 
 impl MovingAverage {
+    /// A moving average over `window` s at `sample_rate` Hz.
     pub fn new(window: f64, sample_rate: f64) -> MovingAverage {
         let cap = (1.5 * window * sample_rate).ceil().max(0.0) as usize + 16;
         MovingAverage {
@@ -76,10 +77,12 @@ impl MovingAverage {
         self.len
     }
 
+    /// Whether it holds no sample.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
 
+    /// Forgets every sample.
     pub fn reset(&mut self) {
         self.head = 0;
         self.len = 0;

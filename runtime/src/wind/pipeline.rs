@@ -69,8 +69,11 @@ impl PipelineConfig {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("wind pipeline: `{field}` = {value}: {reason}")]
 pub struct ConfigError {
+    /// The field's name.
     pub field: String,
+    /// The value as given.
     pub value: String,
+    /// Why it was refused.
     pub reason: String,
 }
 
@@ -104,6 +107,7 @@ pub enum RejectReason {
 impl RejectReason {
     /// Number of reasons (for counters).
     pub const COUNT: usize = 11;
+    /// Every reason, in declaration order (the index of the counters).
     pub const ALL: [RejectReason; RejectReason::COUNT] = [
         RejectReason::NonFinite,
         RejectReason::TimeNotIncreasing,
@@ -182,6 +186,7 @@ pub enum PreviewStatus {
 }
 
 impl PreviewStatus {
+    /// Whether the preview is the pipeline's (not degraded).
     pub fn is_good(&self) -> bool {
         matches!(self, PreviewStatus::Good)
     }
@@ -205,16 +210,20 @@ pub struct Estimate {
 /// Counters since creation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PipelineStats {
+    /// Samples used.
     pub accepted: u64,
+    /// Samples rejected, by reason ([`RejectReason::ALL`]'s order).
     pub rejected: [u64; RejectReason::COUNT],
     /// Full resets (gap longer than the buffer, recovery from stuck, clock restart).
     pub resets: u64,
 }
 
 impl PipelineStats {
+    /// Samples rejected for any reason.
     pub fn rejected_total(&self) -> u64 {
         self.rejected.iter().sum()
     }
+    /// Samples rejected for `r`.
     pub fn rejected_for(&self, r: RejectReason) -> u64 {
         self.rejected[r.index()]
     }
@@ -349,6 +358,7 @@ impl Pipeline {
         Pipeline::new(PipelineConfig::from_model(model))
     }
 
+    /// The configuration it runs.
     pub fn config(&self) -> &PipelineConfig {
         &self.cfg
     }
@@ -358,6 +368,7 @@ impl Pipeline {
         &self.dlvr
     }
 
+    /// Its counters.
     pub fn stats(&self) -> &PipelineStats {
         &self.stats
     }

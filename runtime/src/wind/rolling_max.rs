@@ -66,6 +66,7 @@ impl RollingMax {
         (self.len > 0).then(|| self.v[self.head])
     }
 
+    /// Forgets every sample.
     pub fn reset(&mut self) {
         self.head = 0;
         self.len = 0;

@@ -8,11 +8,14 @@
 /// See the module doc.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SigmoidWeight {
+    /// m/s, the centre V_th.
     pub v_threshold: f64,
+    /// m/s, the width of the transition.
     pub width: f64,
 }
 
 impl SigmoidWeight {
+    /// The weight around `v_threshold` of `width`.
     pub fn new(v_threshold: f64, width: f64) -> SigmoidWeight {
         SigmoidWeight { v_threshold, width }
     }

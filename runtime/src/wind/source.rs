@@ -41,6 +41,7 @@ pub struct PushSource {
 }
 
 impl PushSource {
+    /// A source holding at most `capacity` frames.
     pub fn with_capacity(capacity: usize) -> PushSource {
         let cap = capacity.max(1);
         PushSource {
@@ -74,10 +75,12 @@ impl PushSource {
         self.push_pa(t, press_diff_hpa * 100.0)
     }
 
+    /// Frames waiting.
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether no frame is waiting.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
@@ -102,7 +105,13 @@ impl PressureSource for PushSource {
 
 /// Reads one raw 4-byte DLVR frame.
 pub trait FrameReader {
+    /// A failed read.
     type Error;
+    /// Reads one 4-byte DLVR frame.
+    ///
+    /// # Errors
+    ///
+    /// The bus's error; the pipeline counts it as a rejected sample.
     fn read_frame(&mut self, frame: &mut [u8; 4]) -> Result<(), Self::Error>;
 }
 
@@ -123,6 +132,7 @@ impl<R: FrameReader> DlvrSource<R> {
         DlvrSource { reader, dlvr, period: 1.0 / sample_rate, last_read: None }
     }
 
+    /// The reader, to configure it.
     pub fn reader_mut(&mut self) -> &mut R {
         &mut self.reader
     }

@@ -51,9 +51,13 @@ pub fn a72_estimate(instructions: f64, ipc: f64, clock_ghz: f64) -> f64 {
 /// Per-step distribution of a count.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct PerStep {
+    /// The median.
     pub median: f64,
+    /// The 99th percentile.
     pub p99: f64,
+    /// The largest.
     pub max: f64,
+    /// The mean.
     pub mean: f64,
 }
 
@@ -71,10 +75,13 @@ impl PerStep {
 /// What `bench --counts` found.
 #[derive(Debug, Clone, Serialize)]
 pub struct CountsReport {
+    /// The loop's name.
     pub scenario: &'static str,
+    /// Steps counted.
     pub steps: usize,
     /// Operations of one unconstrained RTI step.
     pub ops_prepare: usize,
+    /// Floating-point operations of the feedback phase.
     pub ops_feedback: usize,
     /// Why there are no hardware counts (`None`: counted).
     pub counters_unavailable: Option<String>,
@@ -140,7 +147,9 @@ pub fn run(params: Params, spec: &OcpSpec, duration: f64) -> CountsReport {
 /// A reading of the two counters.
 #[derive(Debug, Clone, Copy)]
 pub struct Reading {
+    /// Instructions retired.
     pub instructions: u64,
+    /// CPU cycles.
     pub cycles: u64,
 }
 
@@ -189,6 +198,7 @@ impl Counters {
         })
     }
 
+    /// The counters' values now.
     pub fn read(&mut self) -> Reading {
         Reading { instructions: read_counter(&mut self.instructions), cycles: read_counter(&mut self.cycles) }
     }

@@ -14,6 +14,7 @@ use std::time::Instant;
 /// One run of a loop by one solver.
 #[derive(Debug, Clone)]
 pub struct SolverRun {
+    /// What the loop did.
     pub result: LoopResult,
     /// The phases of each step, where the solver reports them (the generated solver: prepare
     /// as `linearize_us`, feedback as `qp_us`, see [`generated`]).
@@ -31,7 +32,9 @@ pub struct Repeated {
     pub last: SolverRun,
     /// Every timed run's step times and phases, in order.
     pub step_us: Vec<f64>,
+    /// us, each step's thread CPU time.
     pub cpu_us: Vec<f64>,
+    /// Each step's phases.
     pub phases: Vec<PhaseTimes>,
 }
 

@@ -47,14 +47,20 @@ pub const CONSTRAINED_TILT: f64 = 0.2;
 /// Distribution of per-step times (us).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Timing {
+    /// us, the median.
     pub median: f64,
+    /// us, the 90th percentile.
     pub p90: f64,
+    /// us, the 99th percentile.
     pub p99: f64,
+    /// us, the slowest.
     pub max: f64,
+    /// Samples.
     pub samples: usize,
 }
 
 impl Timing {
+    /// The order statistics of `us`.
     pub fn of(us: &[f64]) -> Timing {
         Timing {
             median: median(us),
@@ -71,8 +77,11 @@ impl Timing {
 pub struct ConstrainedSteps {
     /// Such steps in one run of the loop.
     pub count: usize,
+    /// us, the median.
     pub p50: f64,
+    /// us, the 99th percentile.
     pub p99: f64,
+    /// us, the slowest.
     pub max: f64,
 }
 
@@ -92,8 +101,11 @@ impl ConstrainedSteps {
 /// Medians of the phases (us).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct PhaseMedians {
+    /// us, linearization.
     pub linearize: f64,
+    /// us, condensing.
     pub condense: f64,
+    /// us, the QP.
     pub qp: f64,
 }
 
@@ -111,8 +123,11 @@ pub struct BaselineBench {
     pub timing: Timing,
     /// The thread's CPU time per step (the wall-clock time less any wait while preempted).
     pub cpu: Timing,
+    /// Its phases' medians.
     pub phases: PhaseMedians,
+    /// m, the loop's x RMSE.
     pub x_rmse: f64,
+    /// Steps that failed.
     pub failures: usize,
     /// Largest |u0 - u0 generated| over the loop.
     pub max_u0_difference: f64,
@@ -121,37 +136,50 @@ pub struct BaselineBench {
     pub constrained_steps_cpu: Option<ConstrainedSteps>,
     /// Its median over the generated solver's, wall-clock and CPU time.
     pub ratio_to_generated: f64,
+    /// Its median CPU time over the generated solver's.
     pub cpu_ratio_to_generated: f64,
 }
 
 /// One closed loop, every solver.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopBench {
+    /// The loop's name.
     pub name: &'static str,
+    /// Control steps.
     pub steps: usize,
     /// The generated solver's wall-clock and CPU time per step.
     pub generated: Timing,
+    /// The generated solver's CPU time per step.
     pub generated_cpu: Timing,
     /// RTI phases of the generated solver (medians, us).
     pub prepare_us: f64,
+    /// us, the generated solver's median feedback phase.
     pub feedback_us: f64,
     /// The generated solver's steps with a non-empty working set: wall-clock and CPU time.
     pub constrained_steps: ConstrainedSteps,
+    /// The generated solver's CPU time on the constrained steps.
     pub constrained_steps_cpu: ConstrainedSteps,
     /// Per step, the least CPU time of the generated solver over the timed repetitions
     /// ([`loops::Repeated::fastest_cpu_per_step`]: the step's own cost, without the machine's
     /// interference), then its distribution over the steps of one run: all steps, and those
     /// with a non-empty working set.
     pub generated_fastest_of_repetitions: Timing,
+    /// The same, each step's fastest repetition.
     pub constrained_steps_fastest_of_repetitions: ConstrainedSteps,
     /// The same with each step's median CPU time over the repetitions
     /// ([`loops::Repeated::median_cpu_per_step`]).
     pub generated_median_of_repetitions: Timing,
+    /// The same, each step's median repetition.
     pub constrained_steps_median_of_repetitions: ConstrainedSteps,
+    /// m, the generated solver's x RMSE.
     pub x_rmse_generated: f64,
+    /// Steps of the generated solver that failed.
     pub failures_generated: usize,
+    /// The interpreted solver (absent with `--generated-only`).
     pub interpreted: Option<BaselineBench>,
+    /// The sparse clarabel route.
     pub sparse_clarabel: Option<BaselineBench>,
+    /// The generic reference.
     pub generic: Option<BaselineBench>,
 }
 
@@ -166,16 +194,19 @@ pub struct QpBench {
     pub dense_cholesky_us: f64,
     /// Vector phase of the dense QP, cold and warm (us).
     pub solve_cold_us: f64,
+    /// us, a warm solve after new matrices.
     pub solve_warm_us: f64,
     /// Vector phase, warm, after new matrices: the working set re-factored first (us; the
     /// median of matrix phase + solve less the matrix phase's median).
     pub solve_refactored_us: f64,
+    /// Constraints active at the solution.
     pub active_constraints: usize,
     /// clarabel on the same condensed QP, setup + solve (us).
     pub clarabel_condensed_us: f64,
     /// clarabel on the sparse (uncondensed, multiple-shooting) QP of the same iterate: setup and
     /// solve (us).
     pub clarabel_sparse_setup_us: f64,
+    /// us, clarabel on the sparse QP of the same iterate.
     pub clarabel_sparse_solve_us: f64,
     /// max |z_dense - z_clarabel|.
     pub max_solution_difference: f64,
@@ -186,12 +217,14 @@ pub struct QpBench {
 pub struct CostFloor {
     /// Operations of one unconstrained RTI step ([`mpc_generated::flops::rti_step`]).
     pub ops_prepare: usize,
+    /// Floating-point operations of the feedback phase.
     pub ops_feedback: usize,
     /// Operations / median step time of the first loop (GFLOP/s).
     pub achieved_gflops: f64,
     /// One core's double-precision peak: clock x FMA lanes x 2 x 2 FMA units (see
     /// [`machine_peak`]); `None` where /proc/cpuinfo does not tell.
     pub peak_gflops_one_core: Option<f64>,
+    /// The processor's name.
     pub cpu: String,
     /// Bytes held by one generated solver.
     pub solver_memory_bytes: usize,
@@ -200,8 +233,11 @@ pub struct CostFloor {
 /// All results of `windmpc bench`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// Each loop's figures.
     pub loops: Vec<LoopBench>,
+    /// The QP alone.
     pub qp: Option<QpBench>,
+    /// The operation counts.
     pub cost_floor: CostFloor,
 }
 
@@ -248,8 +284,11 @@ impl Default for BenchConfig {
 /// One benchmark loop: start, mean wind, and the tilt bound if the loop tightens it.
 #[derive(Debug, Clone, Copy)]
 pub struct Scenario {
+    /// The loop's name.
     pub name: &'static str,
+    /// The initial state.
     pub x0: [f64; NX],
+    /// m/s, the mean headwind of its gusts.
     pub mean_wind: f64,
     /// |phi|, |theta| bound (rad) replacing the model file's, when set.
     pub tilt_bound: Option<f64>,

@@ -13,6 +13,7 @@ use std::time::Instant;
 /// The primal solution of [`solve_dense_qp`] and how clarabel got there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DenseQpSolution {
+    /// The solution.
     pub z: Vec<f64>,
     /// Clarabel's status: `Solved`, or `AlmostSolved` (reduced accuracy, still returned).
     pub status: String,
@@ -22,6 +23,7 @@ pub struct DenseQpSolution {
     pub obj_val: f64,
     /// Wall-clock time of clarabel's setup (`DefaultSolver::new`) and of its solve (us).
     pub setup_us: f64,
+    /// us, the solve's time.
     pub solve_us: f64,
 }
 

@@ -12,9 +12,13 @@ pub trait Scalar:
 {
     /// A constant (zero derivative).
     fn cst(v: f64) -> Self;
+    /// The sine.
     fn sin(self) -> Self;
+    /// The cosine.
     fn cos(self) -> Self;
+    /// The tangent.
     fn tan(self) -> Self;
+    /// The square root.
     fn sqrt(self) -> Self;
 }
 

@@ -52,6 +52,7 @@ pub struct SubproblemStep {
     /// Wall-clock time of clarabel's setup (`DefaultSolver::new`) and of its solve (us); the QP
     /// assembly before it is not included.
     pub setup_us: f64,
+    /// us, the solve's time.
     pub solve_us: f64,
 }
 

@@ -24,9 +24,11 @@ use std::time::Instant;
 /// What one [`SparseClarabelRti::rti_step`] did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SparseStep {
+    /// The first input.
     pub u0: [f64; NU],
     /// Interior-point iterations.
     pub iterations: u32,
+    /// The step's phases.
     pub phases: PhaseTimes,
 }
 
@@ -70,6 +72,11 @@ pub struct SparseClarabelRti {
 }
 
 impl SparseClarabelRti {
+    /// The solver for `spec`, clarabel set up once.
+    ///
+    /// # Errors
+    ///
+    /// [`ReferenceError`] when `spec` is not valid or clarabel refuses the problem.
     pub fn new(spec: &OcpSpec) -> Result<SparseClarabelRti, ReferenceError> {
         spec.validate()?;
         let n = spec.n;

@@ -26,6 +26,7 @@ pub struct OcpSpec {
     pub ts: f64,
     /// RK4 steps per interval.
     pub substeps: usize,
+    /// m/s^2, g.
     pub gravity: f64,
     /// Diagonal of Q (stages 0..N-1).
     pub q: [f64; NX],
@@ -33,6 +34,7 @@ pub struct OcpSpec {
     pub r: [f64; NU],
     /// Diagonal of P (stage N).
     pub p: [f64; NX],
+    /// The run-time parameters (mass, drag, air).
     pub params: Params,
     /// Thrust bounds as multiples of `mass * gravity`.
     pub thrust_over_weight: [f64; 2],
@@ -40,6 +42,7 @@ pub struct OcpSpec {
     pub body_rate_max: [f64; 3],
     /// State bounds on stages 1..N; a component with both bounds infinite is unconstrained.
     pub x_lower: [f64; NX],
+    /// Upper state bounds on stages 1..N.
     pub x_upper: [f64; NX],
 }
 
@@ -166,7 +169,9 @@ pub struct ReferenceSolution {
 /// The SQP's guess `(xbar_0..N, ubar_0..N-1)`, the point the next iteration linearizes at.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Guess<'a> {
+    /// The states `xbar_0..N`.
     pub x: &'a [[f64; NX]],
+    /// The inputs `ubar_0..N-1`.
     pub u: &'a [[f64; NU]],
 }
 
@@ -184,11 +189,13 @@ pub struct ReferenceSqp {
 }
 
 impl ReferenceSqp {
+    /// The solver for `spec`.
     pub fn new(spec: OcpSpec) -> Self {
         let (xbar, ubar) = (vec![[0.0; NX]; spec.n + 1], vec![spec.u_hover(); spec.n]);
         ReferenceSqp { spec, xbar, ubar, cold: true, last_phases: PhaseTimes::default() }
     }
 
+    /// Its specification.
     pub fn spec(&self) -> &OcpSpec {
         &self.spec
     }

@@ -58,6 +58,7 @@ pub struct AdviceConfig {
 /// The answer under one coherence model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Answer {
+    /// The wind-evolution model of this answer.
     pub coherence: Coherence,
     /// m, one of the grid's booms (`None`: every boom lost a run).
     pub boom: Option<f64>,
@@ -71,14 +72,18 @@ pub struct Answer {
     pub per_seed: Vec<Option<f64>>,
     /// m, mean `std_x` at `boom` and without a probe.
     pub std_x: Option<f64>,
+    /// m, the std of the x error of the vehicle without a probe.
     pub std_x_no_probe: Option<f64>,
     /// m, mean over seeds of `std_x(boom) - std_x(no probe)` (negative: the boom helps) and its
     /// standard error.
     pub paired_gain: Option<(f64, f64)>,
     /// m, the same against the curve's 0 m boom (the probe at the vehicle), if flown.
     pub gain_over_zero: Option<(f64, f64)>,
+    /// Whether a boom longer than 0 m beats no probe.
     pub boom_helps: bool,
+    /// Whether that gain is beyond two standard errors.
     pub significant: bool,
+    /// The answer in words.
     pub verdict: String,
 }
 
@@ -210,6 +215,7 @@ pub fn answer(coherence: Coherence, curve: &[&Cell], none: &Cell, seed: u64) -> 
 }
 
 impl Answer {
+    /// The answer as `advice.json`'s `by_coherence` entry.
     pub fn json(&self, curve: &[&Cell], none: &Cell) -> serde_json::Value {
         json!({
             "coherence": self.coherence.name(),

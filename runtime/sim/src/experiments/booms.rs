@@ -22,6 +22,11 @@ pub const PAPER_TABLE2: [(f64, MeanSd, MeanSd); 4] = [
     (1.25, (0.0552, 0.006), (0.0538, 0.009)),
 ];
 
+/// Flies the scenario (paper Table II) and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common, fans: &[FanSetting], booms: Option<Vec<f64>>) -> anyhow::Result<String> {
     let runs = common.runs_or(10);
     let duration = common.duration_or(12.0);

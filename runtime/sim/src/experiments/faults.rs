@@ -29,16 +29,25 @@ pub struct Observed {
     pub rmse_3d: Option<f64>,
     /// m, `rmse_x` minus the no-fault row's (`None` on the no-fault row or if either is lost).
     pub cost_x: Option<f64>,
+    /// m, the 3-D RMSE's cost against the same runs without the fault.
     pub cost_3d: Option<f64>,
+    /// Runs flown.
     pub runs: usize,
+    /// Runs lost.
     pub lost: usize,
     /// Failed control steps (shifted solution or hand-over), over all runs.
     pub fallbacks: usize,
+    /// Control periods whose preview was degraded.
     pub degraded_previews: usize,
+    /// Pitot samples the fault changed.
     pub pitot_samples_faulted: usize,
+    /// Periods flown on an estimate that was not new.
     pub held_states: usize,
+    /// Periods whose estimate was stale.
     pub stale_states: usize,
+    /// Estimator resets re-anchored.
     pub reanchors: usize,
+    /// Steps cut by the deadline.
     pub cut_steps: usize,
     /// Runs that handed over to PX4's position cascade.
     pub handovers: usize,
@@ -81,8 +90,11 @@ impl Observed {
 /// One row of the table: a fault set (`none`, one spec, or several joined by ` + `), a controller.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Row {
+    /// The fault as given (`NAME[:k=v,...]`).
     pub fault: String,
+    /// The controller flown.
     pub controller: &'static str,
+    /// What was seen.
     #[serde(flatten)]
     pub observed: Observed,
 }

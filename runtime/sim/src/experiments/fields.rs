@@ -19,16 +19,50 @@ pub enum FieldSpec {
     /// IEC 61400-1 class A normal turbulence at `mean` m/s, covering `duration` s, with `height`
     /// (m) as its hub height (the length scales follow it).
     /// `uw` and `local` are the physics' `uw-correlation` and `local-advection`.
-    Iec { mean: f64, coherence: Coherence, seed: u64, duration: f64, height: f64, uw: bool, local: bool },
+    /// The IEC 61400-1 field.
+    Iec {
+        /// m/s, the mean wind.
+        mean: f64,
+        /// The wind-evolution model.
+        coherence: Coherence,
+        /// The realization's seed.
+        seed: u64,
+        /// s, the record's length.
+        duration: f64,
+        /// m, the hub height of the length scales.
+        height: f64,
+        /// The u-w correlation on.
+        uw: bool,
+        /// Advection at the local speed on.
+        local: bool,
+    },
     /// The indoor fan gust (the physical jet), covering `duration` s.
-    FanSetting { fan: FanSetting, seed: u64, duration: f64 },
+    /// The indoor fan gust.
+    FanSetting {
+        /// The fan setting.
+        fan: FanSetting,
+        /// The realization's seed.
+        seed: u64,
+        /// s, the record's length.
+        duration: f64,
+    },
     /// The simple gust ([`FanGustConfig::step`]: `Physics::fan_jet` off).
-    FanStep { fan: FanSetting, seed: u64, duration: f64 },
+    /// The simple gust.
+    FanStep {
+        /// The fan setting.
+        fan: FanSetting,
+        /// The realization's seed.
+        seed: u64,
+        /// s, the record's length.
+        duration: f64,
+    },
 }
 
 /// A built field and, for the fan, its gust onset at the vehicle (s).
 pub struct BuiltField {
+    /// The field.
     pub field: Box<dyn WindField>,
+    /// s, the gust's onset at the vehicle (the fan only).
     pub onset: Option<f64>,
 }
 

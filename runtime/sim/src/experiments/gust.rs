@@ -20,9 +20,13 @@ pub const PAPER_FIG8: [(ControllerKind, f64); 3] =
 
 /// Every run of one (fan, boom, controller) setting, with the onsets of its fields.
 pub struct FanCell {
+    /// The fan setting.
     pub fan: FanSetting,
+    /// m, the boom.
     pub boom: f64,
+    /// The controller.
     pub controller: ControllerKind,
+    /// Its runs.
     pub runs: Vec<RunResult>,
     /// s, the gust's onset at the vehicle in each run.
     pub onsets: Vec<f64>,
@@ -125,6 +129,11 @@ fn interp(trace: &[crate::closed_loop::TraceRow], t: f64, f: &dyn Fn(&crate::clo
     f(a) + s * (f(b) - f(a))
 }
 
+/// Flies the scenario (paper Fig. 8) and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common, fans: &[FanSetting]) -> anyhow::Result<String> {
     let runs = common.runs_or(10);
     let duration = common.duration_or(12.0);

@@ -11,7 +11,9 @@ use crate::closed_loop::{ControllerKind, RunConfig, RunResult, Site};
 use crate::wind_field::Coherence;
 use serde_json::json;
 
+/// m/s, the mean wind.
 pub const MEAN_WIND: f64 = 4.0;
+/// m, the boom.
 pub const BOOM: f64 = 1.0;
 /// s before the window: the heading filter's 5 s and a 90 deg turn at 10 deg/s fit in it.
 pub const SETTLE: f64 = 20.0;
@@ -32,6 +34,11 @@ fn mean(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// Flies the scenario and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common, wind_dirs: Option<Vec<f64>>) -> anyhow::Result<String> {
     let runs = common.runs_or(2);
     let duration = common.duration_or(40.0);

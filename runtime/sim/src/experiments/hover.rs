@@ -8,7 +8,9 @@ use crate::closed_loop::{ControllerKind, RunResult, Site};
 use crate::wind_field::Coherence;
 use serde_json::json;
 
+/// m/s, the mean wind.
 pub const MEAN_WIND: f64 = 4.0;
+/// m, the boom.
 pub const BOOM: f64 = 1.0;
 
 /// Runs the scenario, writes its outputs and returns the table printed on stdout.

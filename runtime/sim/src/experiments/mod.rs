@@ -50,11 +50,15 @@ use windmpc_model::Model;
 /// The settings every scenario shares (the common flags).
 #[derive(Debug, Clone)]
 pub struct Common {
+    /// The model file, loaded.
     pub model: Model,
+    /// Its path (recorded in the outputs).
     pub model_path: PathBuf,
     /// Runs (seeds) per setting (`None`: the scenario's default).
     pub runs: Option<usize>,
+    /// The first seed; run `k` draws seed `seed + k`.
     pub seed: u64,
+    /// The output folder.
     pub out: PathBuf,
     /// s of evaluation per run (`None`: the scenario's default).
     pub duration: Option<f64>,
@@ -86,14 +90,17 @@ pub struct Common {
 }
 
 impl Common {
+    /// `--runs`, or the scenario's `default`.
     pub fn runs_or(&self, default: usize) -> usize {
         self.runs.unwrap_or(default).max(1)
     }
 
+    /// `--duration`, or the scenario's `default`.
     pub fn duration_or(&self, default: f64) -> f64 {
         self.duration.unwrap_or(default)
     }
 
+    /// `--coherence`, or the scenario's `default`.
     pub fn coherence_or(&self, default: &[crate::wind_field::Coherence]) -> Vec<crate::wind_field::Coherence> {
         self.coherence.clone().unwrap_or_else(|| default.to_vec())
     }
@@ -120,6 +127,7 @@ impl Common {
         }
     }
 
+    /// The boom of `length` m, with the scenario's centre-of-mass setting.
     pub fn boom(&self, length: f64) -> crate::BoomConfig {
         crate::BoomConfig { length, counterweighted: !self.com_shift }
     }
@@ -144,7 +152,9 @@ pub fn build_fields(common: &Common, specs: &[fields::FieldSpec]) -> anyhow::Res
 /// One closed-loop run to do: which field (index into the scenario's fields) and how.
 #[derive(Debug, Clone)]
 pub struct Job {
+    /// The index of the wind field it flies in.
     pub field: usize,
+    /// The run's configuration.
     pub cfg: RunConfig,
 }
 
@@ -152,12 +162,19 @@ pub struct Job {
 /// IEC class A fields at `mean` m/s (one realization per run, shared by every controller), after
 /// `settle` s, with traces. Results in run-major, controller-minor order.
 pub struct IecHover {
+    /// m/s, the mean wind.
     pub mean: f64,
+    /// The wind-evolution model.
     pub coherence: crate::wind_field::Coherence,
+    /// m, the boom.
     pub boom: f64,
+    /// Runs per controller.
     pub runs: usize,
+    /// s, the evaluation window.
     pub duration: f64,
+    /// s, flown before the window.
     pub settle: f64,
+    /// Indoor or outdoor: the estimate and the pitot profile.
     pub site: closed_loop::Site,
 }
 

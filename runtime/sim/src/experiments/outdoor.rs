@@ -9,8 +9,14 @@ use crate::closed_loop::{ControllerKind, Site};
 use crate::wind_field::Coherence;
 use serde_json::json;
 
+/// m/s, the mean wind.
 pub const MEAN_WIND: f64 = 4.0;
 
+/// Flies the scenario (paper Fig. 10) and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common) -> anyhow::Result<String> {
     let runs = common.runs_or(5);
     let duration = common.duration_or(60.0);

@@ -19,7 +19,9 @@ fn register_font() {
 /// One curve.
 #[derive(Debug, Clone, Default)]
 pub struct Line {
+    /// The legend's text.
     pub label: String,
+    /// The points `(x, y)`.
     pub points: Vec<(f64, f64)>,
     /// `(x, low, high)`: a shaded band (one sigma).
     pub band: Vec<(f64, f64, f64)>,
@@ -30,9 +32,13 @@ pub struct Line {
 /// One panel of a figure.
 #[derive(Debug, Clone, Default)]
 pub struct Panel {
+    /// The panel's title.
     pub title: String,
+    /// The x axis's label.
     pub x_label: String,
+    /// The y axis's label.
     pub y_label: String,
+    /// The lines drawn.
     pub lines: Vec<Line>,
 }
 

@@ -18,11 +18,17 @@ use crate::closed_loop::{ControllerKind, RunConfig, Site};
 use crate::wind_field::Coherence;
 use serde_json::json;
 
+/// m/s, the mean wind.
 pub const WIND: f64 = 4.0;
 
 /// The motors' time constants over the model file's, slowest last.
 pub const MOTOR_TIME_SCALES: [f64; 4] = [1.0, 2.0, 4.0, 8.0];
 
+/// Flies the scenario (paper Fig. 7) and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common, booms: Option<Vec<f64>>, limits: Option<Vec<f64>>) -> anyhow::Result<String> {
     let booms = booms.unwrap_or_else(|| (0..=8).map(|i| i as f64 * 0.25).collect());
     match limits {

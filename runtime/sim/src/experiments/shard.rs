@@ -51,7 +51,9 @@ pub const PART_FILE: &str = "part.json";
 /// The `K`-th of `N` disjoint parts of a scenario's jobs (`1 <= K <= N`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
+    /// This part, 1..=n.
     pub k: usize,
+    /// The number of parts.
     pub n: usize,
 }
 
@@ -85,12 +87,15 @@ impl std::str::FromStr for Shard {
 /// Who the part is: what the command line knows (the simulator only adds the jobs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PartMeta {
+    /// The scenario's name.
     pub scenario: String,
     /// The command line after `sim`, without `--shard`, `--out` and `--quiet`.
     pub args: Vec<String>,
     /// Those arguments as parsed (a canonical form: parts are compared on it).
     pub flags: String,
+    /// The seed.
     pub seed: u64,
+    /// Which part this is.
     pub shard: Shard,
 }
 
@@ -119,6 +124,7 @@ impl std::fmt::Debug for Exec {
 /// One shard's runs: the error a shard's `run_jobs` stops the scenario with.
 #[derive(Debug)]
 pub struct ShardDone {
+    /// The part as read.
     pub part: Part,
 }
 
@@ -133,11 +139,15 @@ impl std::error::Error for ShardDone {}
 /// A part: its metadata, the grid it belongs to, and its jobs' results.
 #[derive(Debug, Clone)]
 pub struct Part {
+    /// What the part was flown with.
     pub meta: PartMeta,
+    /// The binary's version.
     pub version: String,
+    /// The hash of the model the solver was generated from.
     pub model_hash: String,
     /// Jobs in the whole grid.
     pub jobs: usize,
+    /// A fingerprint of the model and every run's configuration.
     pub fingerprint: String,
     /// `(job index, result)`, in job order.
     pub runs: Vec<(usize, RunResult)>,
@@ -146,9 +156,13 @@ pub struct Part {
 /// The parts of one run, checked, and their results in job order.
 #[derive(Debug)]
 pub struct Merged {
+    /// What the parts were flown with.
     pub meta: PartMeta,
+    /// The parts merged.
     pub parts: Vec<PathBuf>,
+    /// The grid's fingerprint.
     pub fingerprint: String,
+    /// Every run's result, in the unsharded run's order.
     pub results: Vec<RunResult>,
     /// Set once `run_jobs` has handed the results out (a second job list is refused).
     pub used: AtomicBool,

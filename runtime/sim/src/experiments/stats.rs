@@ -12,18 +12,22 @@ use serde::Serialize;
 pub struct Stats {
     /// m, mean over surviving runs of the per-run RMSE of x, y, z.
     pub rmse_x: Option<f64>,
+    /// m, the same for y.
     pub rmse_y: Option<f64>,
+    /// m, the same for z.
     pub rmse_z: Option<f64>,
     /// m, standard deviation across runs of the per-run x RMSE.
     pub rmse_x_sd: Option<f64>,
     /// m, mean over surviving runs of the per-run standard deviation of the x error.
     pub std_x: Option<f64>,
+    /// m, its standard deviation across runs.
     pub std_x_sd: Option<f64>,
     /// m, mean x error (the steady offset the mean wind pushes the vehicle to).
     pub mean_x: Option<f64>,
     /// m, per-run RMSE of the *estimated* x and y (what the vehicle's own estimate shows,
     /// the only error a flight log has).
     pub rmse_x_estimate: Option<f64>,
+    /// m, the same for y.
     pub rmse_y_estimate: Option<f64>,
     /// Runs done (lost ones included).
     pub runs: usize,
@@ -35,6 +39,7 @@ pub struct Stats {
     /// table's measured range (`[simulator.probe] measured_to_deg`), where the table is an
     /// assumption, and the share of the dynamic pressure they carried.
     pub probe_beyond_measured: f64,
+    /// -, the share of the dynamic pressure those readings carried.
     pub probe_q_beyond_measured: f64,
 }
 

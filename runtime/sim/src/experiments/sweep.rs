@@ -14,12 +14,17 @@ use serde_json::json;
 /// One cell of a grid.
 #[derive(Debug, Clone)]
 pub struct Cell {
+    /// The controller.
     pub controller: ControllerKind,
+    /// The wind-evolution model.
     pub coherence: Coherence,
+    /// m/s, the mean wind.
     pub wind: f64,
+    /// m, the boom.
     pub boom: f64,
     /// deg/s, the MPC's roll/pitch rate bound (`None`: the model file's).
     pub rate_limit_deg_s: Option<f64>,
+    /// Its pooled figures.
     pub stats: Stats,
     /// The runs pooled in `stats`, in seed order (run `r` flew `Common::run_seed(r)`'s field):
     /// what a per-seed analysis reads (`advise`).
@@ -27,6 +32,11 @@ pub struct Cell {
 }
 
 impl Cell {
+    /// The cell as a `summary.json` entry.
+    ///
+    /// # Errors
+    ///
+    /// When the figures cannot be serialized.
     pub fn json(&self) -> anyhow::Result<serde_json::Value> {
         let mut v = serde_json::to_value(&self.stats)?;
         if let Some(o) = v.as_object_mut() {
@@ -119,6 +129,11 @@ pub fn optimum<'a>(cells: impl Iterator<Item = &'a Cell>) -> Option<&'a Cell> {
         .min_by(|a, b| a.stats.std_x.unwrap_or(f64::INFINITY).total_cmp(&b.stats.std_x.unwrap_or(f64::INFINITY)))
 }
 
+/// Flies the scenario (paper Fig. 6) and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) -> anyhow::Result<String> {
     let runs = common.runs_or(10);
     let duration = common.duration_or(70.0);

@@ -48,13 +48,16 @@ pub enum Parameter {
     DragArea,
     /// kg/s, in-plane rotor drag (`d_x = d_y`).
     RotorDragXy,
+    /// kg/s, the rotor drag along body x (with `--anisotropic`).
     RotorDragX,
+    /// kg/s, the rotor drag along body y (with `--anisotropic`).
     RotorDragY,
     /// kg/s.
     RotorDragZ,
 }
 
 impl Parameter {
+    /// The parameter's name in the output.
     pub fn name(self) -> &'static str {
         match self {
             Parameter::ThrustGain => "thrust gain k_T",
@@ -66,6 +69,7 @@ impl Parameter {
         }
     }
 
+    /// Its unit.
     pub fn unit(self) -> &'static str {
         match self {
             Parameter::ThrustGain => "N",
@@ -78,7 +82,9 @@ impl Parameter {
 /// One fitted value.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimate {
+    /// Which parameter.
     pub parameter: Parameter,
+    /// Its fitted value.
     pub value: f64,
     /// One sigma (see the module doc of [`super`]); 0 for a value held at its bound.
     pub sigma: f64,
@@ -91,7 +97,9 @@ pub struct Estimate {
 pub struct Row {
     /// Which flight, which sample time, which axis (0 N, 1 E, 2 D).
     pub flight: usize,
+    /// s, the sample's time.
     pub t: f64,
+    /// The axis (0, 1, 2: north, east, down).
     pub axis: usize,
     /// N, `m (a - g e3)` along the axis.
     pub measured: f64,
@@ -104,22 +112,28 @@ pub struct Row {
 /// The fit over all the flights.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fit {
+    /// Every fitted parameter with its uncertainty.
     pub estimates: Vec<Estimate>,
     /// s, the thrust delay of the smallest residual.
     pub delay: f64,
     /// N, rms of the residual over every row; over the steady and the gusty segments' rows.
     pub residual: f64,
+    /// N rms, the residual in the steady segments.
     pub residual_steady: f64,
+    /// N rms, the residual in the gusty segments.
     pub residual_gusty: f64,
     /// N, rms of the measured force about its mean per axis (what the residual compares with).
     pub spread: f64,
     /// Samples used (steady, gusty).
     pub samples: (usize, usize),
+    /// The rows fitted.
     pub rows: Vec<Row>,
+    /// The options it was fitted with.
     pub options: FitOptions,
 }
 
 impl Fit {
+    /// The estimate of `p`, if it was fitted.
     pub fn get(&self, p: Parameter) -> Option<&Estimate> {
         self.estimates.iter().find(|e| e.parameter == p)
     }

@@ -14,12 +14,16 @@ use std::path::{Path, PathBuf};
 /// Which reader read a log.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LogKind {
+    /// `windmpc fly`'s CSV flight log.
     Fly,
+    /// A trace of `windmpc sim`.
     SimTrace,
+    /// A PX4 ULog.
     Ulog,
 }
 
 impl LogKind {
+    /// The kind's name in the output.
     pub fn name(self) -> &'static str {
         match self {
             LogKind::Fly => "fly",
@@ -49,7 +53,9 @@ pub struct Sample {
 /// One log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Flight {
+    /// The file read.
     pub path: PathBuf,
+    /// What kind of log it is.
     pub kind: LogKind,
     /// In time order, at least 2 s apart from none (see [`read_log`]).
     pub samples: Vec<Sample>,
@@ -230,6 +236,11 @@ pub mod ulog {
         }
     }
 
+    /// Reads a ULog's samples (`bytes`, named `path` in errors).
+    ///
+    /// # Errors
+    ///
+    /// A file that is not a ULog, or lacks the topics the fit needs.
     pub fn read(path: &Path, bytes: &[u8], air_density: f64) -> anyhow::Result<Flight> {
         let parser = ULogParserBuilder::new(bytes)
             .set_subscription_allow_list(TOPICS)

@@ -46,6 +46,7 @@ const SIM_IDS: (u8, u8) = (1, 51);
 pub struct Sample {
     /// s, plant time.
     pub t: f64,
+    /// The plant's state.
     pub state: RigidBodyState,
     /// m/s, NED, the air at the centre of mass.
     pub wind: [f64; 3],
@@ -60,6 +61,7 @@ pub struct Shared {
     pub scenario_start: Option<f64>,
     /// Record a [`Sample`] every this many seconds (`None`: not recording).
     pub record_every: Option<f64>,
+    /// The samples recorded.
     pub samples: Vec<Sample>,
     /// The probe's samples while recording.
     pub pitot: Vec<PitotSample>,
@@ -67,9 +69,11 @@ pub struct Shared {
     pub positioning_off: bool,
     /// Plant time now, and the state.
     pub time: f64,
+    /// The plant's latest state.
     pub state: Option<RigidBodyState>,
     /// PX4 connected, and whether its outputs say armed.
     pub connected: bool,
+    /// Whether PX4's actuators are armed.
     pub armed: bool,
     /// The loop should end.
     pub stop: bool,

@@ -35,7 +35,9 @@ pub struct GcsView {
     pub local_position: Option<(f64, [f64; 3], [f64; 3])>,
     /// POSITION_TARGET_LOCAL_NED's position (the Hold point in AUTO modes).
     pub position_target: Option<[f64; 3]>,
+    /// PX4's landed state.
     pub landed: Option<MavLandedState>,
+    /// Whether PX4 sent a home position.
     pub home: bool,
     /// AUTOPILOT_VERSION's `flight_sw_version` as `major.minor.patch`.
     pub version: Option<String>,

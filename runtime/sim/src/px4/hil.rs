@@ -68,6 +68,7 @@ pub enum Positioning {
 /// The wind field's clock: frozen at its time 0 until the scenario starts (the vehicle takes
 /// off and is handed over in the field's first instant), then running.
 pub struct FieldClock<'a> {
+    /// The wind the plant flies in.
     pub field: &'a dyn WindField,
     /// Plant time (s) at which the field's time 0 passes.
     pub start: Option<f64>,
@@ -176,10 +177,12 @@ impl HilVehicle {
         self.plant.time()
     }
 
+    /// The plant's state.
     pub fn state(&self) -> &RigidBodyState {
         self.plant.state()
     }
 
+    /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant
     }

@@ -104,7 +104,9 @@ impl Px4Install {
 /// A parameter value for `px4-rc.params`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ParamValue {
+    /// An INT32 parameter.
     Int(i32),
+    /// A FLOAT parameter.
     Float(f64),
 }
 

@@ -44,6 +44,7 @@ pub const HOLD_BEFORE: f64 = 3.0;
 /// How the experiments reach PX4.
 #[derive(Debug)]
 pub struct Px4Setup {
+    /// The PX4 SITL build.
     pub install: Px4Install,
     /// The `windmpc` executable whose `fly` flies the MPCs.
     pub fly: PathBuf,
@@ -62,10 +63,13 @@ pub struct Px4Setup {
 /// What one PX4 run measured beyond the experiment's [`RunResult`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Px4Run {
+    /// The controller flown.
     pub controller: String,
+    /// The seed.
     pub seed: u64,
     /// The run's folder (PX4's working folder: its ULog, console, parameters; fly's log).
     pub folder: String,
+    /// The ULog PX4 wrote, if any.
     pub ulog: Option<String>,
     /// s from the takeoff command to Hold at the hover point.
     pub takeoff_s: f64,
@@ -79,6 +83,7 @@ pub struct Px4Run {
     pub failsafes: Vec<String>,
     /// m, the estimate's offset from the truth in the Hold before (truth - estimate).
     pub estimate_offset: [f64; 3],
+    /// The bridge's counters.
     pub bridge: BridgeReport,
 }
 
@@ -115,7 +120,7 @@ pub fn run_jobs(
         let name =
             format!("{what}_{}_seed{}", crate::experiments::output::file_key(job.cfg.controller.name()), job.cfg.seed);
         if !quiet {
-            eprintln!("px4 run {}/{}: {name}", i + 1, jobs.len());
+            log::info!("px4 run {}/{}: {name}", i + 1, jobs.len());
         }
         let dir = out.join("px4").join(&name);
         if dir.exists() {
@@ -224,8 +229,11 @@ fn relative(s: &crate::plant::RigidBodyState, reference: [f64; 3]) -> crate::pla
 /// One PX4 instance with the vehicle behind it, its bridge running, a ground station on its
 /// link: what a run (or a test) drives. Made by [`with_session`].
 pub struct Session<'a> {
+    /// The PX4 process.
     pub px4: &'a mut Px4Process,
+    /// The ground station.
     pub gcs: Gcs,
+    /// What the bridge thread shares.
     pub shared: &'a Mutex<Shared>,
     /// The run's folder (PX4's working folder).
     pub dir: PathBuf,
@@ -233,6 +241,7 @@ pub struct Session<'a> {
     pub model_path: PathBuf,
     /// The `windmpc` executable.
     pub fly_exe: PathBuf,
+    /// No progress lines.
     pub quiet: bool,
     /// GPS or motion capture.
     pub positioning: Positioning,
@@ -394,10 +403,10 @@ impl<'a> Session<'a> {
         Ok(s)
     }
 
-    /// Prints a progress line (not with `quiet`).
+    /// A progress event (none with `quiet`); the binary prints it.
     pub fn say(&self, text: &str) {
         if !self.quiet {
-            eprintln!("  {text}");
+            log::info!("  {text}");
         }
     }
 
@@ -814,6 +823,7 @@ fn experiment_run(model: &Model, cfg: &RunConfig, s: &mut Session) -> anyhow::Re
 
 /// A `fly` process of a session; killed if the session ends while it runs.
 pub struct FlyChild {
+    /// The process.
     pub child: Child,
     /// Its stdout and stderr.
     pub out: PathBuf,

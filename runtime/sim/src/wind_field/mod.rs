@@ -116,7 +116,9 @@ fn check_positive(field: &'static str, value: f64) -> Result<(), WindFieldError>
 /// A field turned about the vertical by `angle` rad (positive toward east): its mean wind comes
 /// from `angle` off the vehicle's initial heading, a wind `angle` off the boom (`--wind-dir`).
 pub struct Rotated<F: WindField> {
+    /// The field turned.
     pub inner: F,
+    /// rad, the turn about the vertical.
     pub angle: f64,
 }
 

@@ -10,6 +10,7 @@ use std::time::Instant;
 /// What one [`InterpretedRti::rti_step`] did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InterpretedStep {
+    /// The first input.
     pub u0: [f64; NU],
     /// The QP ended at its iteration cap (its best point was applied).
     pub max_iterations: bool,
