@@ -1,7 +1,7 @@
 //! The expression graph: scalar symbolic math with sharing by construction.
 //!
 //! Nodes live in one flat `Vec`; a node's operands always have lower ids, so the list order is an
-//! evaluation order. Every constructor goes through [`Graph::intern`], a hash map from node to id,
+//! evaluation order. Every constructor goes through `Graph::intern`, a hash map from node to id,
 //! so an expression built twice is the same node (common subexpressions are shared for free).
 //! Commutative operands are stored in a fixed order and constants are keyed by their bit pattern.
 //!

@@ -29,7 +29,7 @@
 //! assert_eq!(report.status, Status::Converged);
 //! let [thrust, _wx, wy, _wz] = solver.u0();
 //! assert!(thrust > 0.0);
-//! assert!(wy < 0.0, "pitches nose down to fly back south: {wy}");
+//! assert!(wy > 0.0, "pitches nose up (FRD) to fly back south: {wy}");
 //!
 //! // Onboard, one real-time iteration per period, warm-started from the last one.
 //! let report = solver.rti_step(&x0, &wind, &[0.0; NX]);

@@ -53,12 +53,13 @@ fn read_csv(path: &str) -> Result<Vec<(f64, f64)>, Box<dyn std::error::Error>> {
     Ok(rows)
 }
 
-/// 10 s at the sensor's rate: 2 m/s, then a gust to 4 m/s from 4 s, as `dp = rho v^2 / 2`.
+/// 10 s at the sensor's rate: 2 m/s, then a gust to 4 m/s from 4 s, as `dp = rho v^2 / 2`, with
+/// a little turbulence (a reading bit-identical for `pitot.stuck_window` is a stuck sensor).
 fn made_up_gust(rho: f64, rate: f64) -> Vec<(f64, f64)> {
     (0..(10.0 * rate) as usize)
         .map(|k| {
             let t = k as f64 / rate;
-            let v = if t < 4.0 { 2.0 } else { 4.0 };
+            let v = if t < 4.0 { 2.0 } else { 4.0 } + 0.05 * (k as f64).sin();
             (t, 0.5 * rho * v * v)
         })
         .collect()

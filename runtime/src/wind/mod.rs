@@ -40,10 +40,12 @@
 //! let model = Model::load(MODEL_PATH).unwrap();
 //! let mut pipeline = Pipeline::from_model(&model).unwrap();
 //! let rho = model.environment.air_density;
-//! // 3 s of a steady 4 m/s headwind on the probe at the sensor's rate, as dp = rho v^2 / 2.
+//! // 3 s of a 4 m/s headwind on the probe at the sensor's rate, as dp = rho v^2 / 2, with a
+//! // little turbulence (a reading bit-identical for `pitot.stuck_window` is a stuck sensor).
 //! let rate = model.pitot.sample_rate;
 //! for k in 0..(3.0 * rate) as usize {
-//!     pipeline.push_dp(k as f64 / rate, 0.5 * rho * 16.0).unwrap();
+//!     let v = 4.0 + 0.05 * (k as f64).sin();
+//!     pipeline.push_dp(k as f64 / rate, 0.5 * rho * v * v).unwrap();
 //! }
 //! let mut preview = [0.0; N + 1];
 //! assert_eq!(pipeline.preview(3.0, TS, &mut preview), PreviewStatus::Good);

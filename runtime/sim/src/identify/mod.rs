@@ -10,7 +10,7 @@
 //!   attitude, the normalized thrust command, and the headwind at the vehicle as the pipeline
 //!   gave it (the filtered probe reading `tau` earlier, eq. 9's `w_0`), never the truth the
 //!   simulator knows;
-//! - [`fit`]: the regression and its statistics;
+//! - [`mod@fit`]: the regression and its statistics;
 //! - [`report`]: the printed table, the model-file fragment and the force plot.
 //!
 //! # The regression

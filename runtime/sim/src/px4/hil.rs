@@ -28,7 +28,7 @@
 //! mocap   (indoors) estimate_indoor's errors, VISION_POSITION_ESTIMATE at mocap_rate, PX4's local NED
 //! ```
 //!
-//! The simulation's frame has its origin at the hover point, [`super::HOVER_ALTITUDE`] above the
+//! The simulation's frame has its origin at the hover point, [`crate::sitl::HOVER_ALTITUDE`] above the
 //! ground (where the in-process experiments fly); PX4's local frame has its origin on the ground
 //! at home. Seeds: the spread, the probe and the GPS/motion-capture errors are drawn as
 //! [`crate::SimRig`] draws them for the same seed; the IMU's from `seed * 13 ^ 0x4a11`.
