@@ -4,7 +4,7 @@
 //! range; a preview is finite, and all zeros when degraded; the filter outputs stay finite.
 //!
 //! The pipeline's push / preview path is also counted by a global allocator: no case may
-//! allocate in it (the README's claim, on arbitrary sequences rather than `tests/wind_no_alloc.rs`'s
+//! allocate in it (the pipeline's claim, on arbitrary sequences rather than `tests/wind_no_alloc.rs`'s
 //! fixed one).
 //!
 //! Each run draws a new seed and prints it (`tests/support/fuzz_seed.rs`): `PROPTEST_RNG_SEED`
