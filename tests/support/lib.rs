@@ -1,10 +1,11 @@
 //! Shared helpers of the workspace-level integration tests and benchmarks (the root package's
-//! library, so that `tests/` and `benches/` sit at the top level of the design card's layout).
+//! library, so that `tests/` and `benches/` sit at the top level of the workspace).
 //!
 //! A test that depends on the vehicle loads the model the solver was built from:
 //! `windmpc_model::Model::load(mpc_generated::generated::MODEL_PATH)` (`WINDMPC_MODEL`, default
 //! `models/s500.toml`); only tests of a model file itself name the file.
 
+#![warn(missing_docs)]
 use mpc_generated::generated::{BODY_RATE_MAX, GRAVITY};
 use mpc_generated::{NU, NX, Params};
 use rand::RngExt;
@@ -47,6 +48,7 @@ thread_local! {
 }
 
 impl CountingAllocator {
+    /// A counter at zero.
     pub const fn new() -> Self {
         CountingAllocator { allocations: AtomicUsize::new(0) }
     }

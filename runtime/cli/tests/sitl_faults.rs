@@ -149,7 +149,7 @@ fn an_autopilot_reboot_is_seen_as_a_reboot_and_fly_goes_passive() {
     assert_eq!(last.stats.handovers, 0, "a reboot is not a hand-over");
 }
 
-/// The link's round trip (`mavlink::round_trip`): the vehicle answers TIMESYNC as PX4 does, and
+/// The link's round trip (`mavlink::px4::round_trip`): the vehicle answers TIMESYNC as PX4 does, and
 /// fly measures it. In this lockstep a frame comes out at the first tick after its due time, so
 /// a clean link's round trip is one period; `frame-latency` holds every frame both ways.
 #[test]

@@ -148,14 +148,17 @@ impl SimVehicle {
         self.step as f64 * self.dt
     }
 
+    /// The plant's state.
     pub fn state(&self) -> &RigidBodyState {
         self.plant.state()
     }
 
+    /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant
     }
 
+    /// The plant, to change it.
     pub fn plant_mut(&mut self) -> &mut Plant {
         &mut self.plant
     }
@@ -167,7 +170,7 @@ impl SimVehicle {
 
     /// Normalized collective command for a total thrust in newtons, as PX4 and the companion
     /// normalize it: linear, scaled by the hover command (`T / (m g) * c_hover`, PX4's
-    /// `a = g c / c_hover`, facts.md 1.5), with the model file's mass `m` (what the MPC assumes)
+    /// `a = g c / c_hover`, PX4's own assumption), with the model file's mass `m` (what the MPC assumes)
     /// and the vehicle's true hover command (what PX4's hover-thrust estimate converges to).
     /// Under the paper's plant this is `T / (4 T_max)` exactly; under the rotor-speed motors the
     /// true thrust is not linear in the command, and the difference is model mismatch.
@@ -179,6 +182,7 @@ impl SimVehicle {
         }
     }
 
+    /// The rate setpoint in force.
     pub fn setpoint(&self) -> &RateSetpoint {
         &self.setpoint
     }

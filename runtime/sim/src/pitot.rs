@@ -15,7 +15,7 @@
 //! assumption in its profile and its 30 % fluctuation) tilts the flow into the probe and
 //! corrupts booms shorter than about 0.4 m, where the paper found the readings unusable.
 //!
-//! # The rotor's flow field ([`crate::plant::Physics::probe_flow`], issue 16)
+//! # The rotor's flow field ([`crate::plant::Physics::probe_flow`])
 //!
 //! With the probe flow on, the assumed downwash profile above is replaced by each rotor's flow
 //! at the tip, from momentum theory and the vortex-cylinder picture of an actuator disk
@@ -70,6 +70,7 @@ pub struct PitotSample {
 /// the dynamic pressure they carried.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ProbeExposure {
+    /// Readings taken.
     pub readings: usize,
     /// Readings beyond the measured range.
     pub beyond: usize,

@@ -11,7 +11,7 @@
 //! is the simulator's (`windmpc_sim::sensor_model`). There is no I/O in the math: only [`source`] touches hardware, and only
 //! behind the `i2c` feature; time always comes from the caller.
 //!
-//! # Data flow (the design map's chain)
+//! # Data flow
 //!
 //! ```text
 //! pitot samples (I2C DLVR frame, or MAVLink SCALED_PRESSURE.press_diff), ~100 Hz
@@ -31,6 +31,28 @@
 //! [`Pipeline`] is the entry point: `push_frame` / `push_dp` / `push_press_diff_hpa` per
 //! sample (after `set_attitude` / `set_motion` with the latest state estimate), `preview` per
 //! control step. `Ts` and `N` come from the caller (the generated solver knows them).
+//!
+//! ```
+//! use mpc_generated::{N, generated::{MODEL_PATH, TS}};
+//! use windmpc_model::Model;
+//! use windmpc_runtime::wind::{PreviewStatus, pipeline::Pipeline};
+//!
+//! let model = Model::load(MODEL_PATH).unwrap();
+//! let mut pipeline = Pipeline::from_model(&model).unwrap();
+//! let rho = model.environment.air_density;
+//! // 3 s of a 4 m/s headwind on the probe at the sensor's rate, as dp = rho v^2 / 2, with a
+//! // little turbulence (a reading bit-identical for `pitot.stuck_window` is a stuck sensor).
+//! let rate = model.pitot.sample_rate;
+//! for k in 0..(3.0 * rate) as usize {
+//!     let v = 4.0 + 0.05 * (k as f64).sin();
+//!     pipeline.push_dp(k as f64 / rate, 0.5 * rho * v * v).unwrap();
+//! }
+//! let mut preview = [0.0; N + 1];
+//! assert_eq!(pipeline.preview(3.0, TS, &mut preview), PreviewStatus::Good);
+//! assert!(preview.iter().all(|w| (w - 4.0).abs() < 0.3), "{preview:?}");
+//! ```
+//!
+//! `examples/pitot_csv.rs` feeds a pitot CSV log through it.
 //!
 //! # Invariants
 //!

@@ -14,12 +14,17 @@ use serde_json::json;
 /// One cell of a grid.
 #[derive(Debug, Clone)]
 pub struct Cell {
+    /// The controller.
     pub controller: ControllerKind,
+    /// The wind-evolution model.
     pub coherence: Coherence,
+    /// m/s, the mean wind.
     pub wind: f64,
+    /// m, the boom.
     pub boom: f64,
     /// deg/s, the MPC's roll/pitch rate bound (`None`: the model file's).
     pub rate_limit_deg_s: Option<f64>,
+    /// Its pooled figures.
     pub stats: Stats,
     /// The runs pooled in `stats`, in seed order (run `r` flew `Common::run_seed(r)`'s field):
     /// what a per-seed analysis reads (`advise`).
@@ -27,6 +32,11 @@ pub struct Cell {
 }
 
 impl Cell {
+    /// The cell as a `summary.json` entry.
+    ///
+    /// # Errors
+    ///
+    /// When the figures cannot be serialized.
     pub fn json(&self) -> anyhow::Result<serde_json::Value> {
         let mut v = serde_json::to_value(&self.stats)?;
         if let Some(o) = v.as_object_mut() {
@@ -119,6 +129,11 @@ pub fn optimum<'a>(cells: impl Iterator<Item = &'a Cell>) -> Option<&'a Cell> {
         .min_by(|a, b| a.stats.std_x.unwrap_or(f64::INFINITY).total_cmp(&b.stats.std_x.unwrap_or(f64::INFINITY)))
 }
 
+/// Flies the scenario (paper Fig. 6) and writes its outputs; returns the table.
+///
+/// # Errors
+///
+/// A model or field that cannot be flown, or an output that cannot be written.
 pub fn run(common: &Common, winds: Option<Vec<f64>>, booms: Option<Vec<f64>>) -> anyhow::Result<String> {
     let runs = common.runs_or(10);
     let duration = common.duration_or(70.0);
@@ -331,7 +346,7 @@ fn how_the_optimum_moves(optima: &[serde_json::Value]) -> String {
           separations of tens of metres in large-eddy simulations of turbine-scale flow; at 0.25-2.5 m it is an \
           extrapolation, and whether a boom helps at all depends on which model is right. The paper's optimum of \
           1.25 m at 4 and 7 m/s (evoTurb fields) is what frozen turbulence gives here. Kristensen's eddy-lifetime \
-          model (the default since issue 16) tends to frozen turbulence as the boom shrinks against the eddies \
+          model (the default) tends to frozen turbulence as the boom shrinks against the eddies \
           (`alpha = sigma d / (U L)` of 0.02-0.2 here), which is why it is the default at boom scale.\n";
     s
 }

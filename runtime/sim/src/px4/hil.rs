@@ -28,7 +28,7 @@
 //! mocap   (indoors) estimate_indoor's errors, VISION_POSITION_ESTIMATE at mocap_rate, PX4's local NED
 //! ```
 //!
-//! The simulation's frame has its origin at the hover point, [`super::HOVER_ALTITUDE`] above the
+//! The simulation's frame has its origin at the hover point, [`crate::sitl::HOVER_ALTITUDE`] above the
 //! ground (where the in-process experiments fly); PX4's local frame has its origin on the ground
 //! at home. Seeds: the spread, the probe and the GPS/motion-capture errors are drawn as
 //! [`crate::SimRig`] draws them for the same seed; the IMU's from `seed * 13 ^ 0x4a11`.
@@ -68,6 +68,7 @@ pub enum Positioning {
 /// The wind field's clock: frozen at its time 0 until the scenario starts (the vehicle takes
 /// off and is handed over in the field's first instant), then running.
 pub struct FieldClock<'a> {
+    /// The wind the plant flies in.
     pub field: &'a dyn WindField,
     /// Plant time (s) at which the field's time 0 passes.
     pub start: Option<f64>,
@@ -176,10 +177,12 @@ impl HilVehicle {
         self.plant.time()
     }
 
+    /// The plant's state.
     pub fn state(&self) -> &RigidBodyState {
         self.plant.state()
     }
 
+    /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant
     }

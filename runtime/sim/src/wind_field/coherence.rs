@@ -31,7 +31,7 @@
 //! reports it. Both are written for the longitudinal component `u`; the field applies the same
 //! coherence to `v` and `w`.
 //!
-//! The default is `kristensen` (issue 16), on the evidence of each model's limit at boom scale:
+//! The default is `kristensen`, on the evidence of each model's limit at boom scale:
 //! an eddy of scale `L` lives about `L / sigma`, so over `d / U` it has aged `alpha = (sigma / U)
 //! (d / L)` of its life, and Kristensen's coherence goes to 1 as `alpha` goes to 0 (0.02-0.2 for
 //! a 0.25-2.5 m boom in these fields, frequency by frequency as `xi` says); this is Taylor's
@@ -164,7 +164,7 @@ mod tests {
 
     #[test]
     fn simley_pao_matches_the_worked_example_of_facts() {
-        // facts.md 5.3: class A, U = 5 m/s: a = 3.51, gamma^2(1 Hz, 1 m) ~ exp(-3.51 * 0.2).
+        // IEC class A, U = 5 m/s: a = 3.51, gamma^2(1 Hz, 1 m) ~ exp(-3.51 * 0.2).
         let a: f64 = 8.4 * 2.06 / 5.0 + 0.05;
         assert!((a - 3.51).abs() < 0.01);
         let g = Coherence::SimleyPao.squared(1.0, 1.0, &INPUTS);

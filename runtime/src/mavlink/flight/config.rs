@@ -217,7 +217,7 @@ pub struct Telemetry {
     /// estimator lost its GPS or motion capture, and in body-rate OFFBOARD PX4 itself does not
     /// step in. 0: not checked; a NaN covariance (none given) is never a loss.
     pub max_position_std: f64,
-    /// s, the longest typical `TIMESYNC` round trip fly flies on (`mavlink::round_trip`): a
+    /// s, the longest typical `TIMESYNC` round trip fly flies on (`mavlink::px4::round_trip`): a
     /// slower link hands over, before offboard entry or in control. 0: not checked.
     pub max_round_trip: f64,
     /// Pa, the pitot's zero offset subtracted from `SCALED_PRESSURE.press_diff` (PX4 sends it

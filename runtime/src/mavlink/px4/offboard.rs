@@ -310,7 +310,7 @@ pub enum Event {
     /// its own account and stopped (passive for good); `false`: it was passive anyway.
     AutopilotRebooted(bool),
     /// s, the link's typical round trip exceeded `telemetry.max_round_trip`: the hand-over
-    /// reported before this began for it (`mavlink::round_trip`).
+    /// reported before this began for it (`mavlink::px4::round_trip`).
     LinkTooSlow(f64),
 }
 
