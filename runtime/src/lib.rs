@@ -11,11 +11,6 @@
 //! - [`control`]: the loop around the generated solver (fallbacks, recovery, run-time setters);
 //! - [`mod@mavlink`]: the PX4 offboard link and the flight loop behind `windmpc fly`.
 #![warn(missing_docs)]
-// `control/` and `mavlink/` are being reorganized (the flight loop's lifecycle moves into
-// `mavlink/`); their public items are documented and their doc links checked once that lands, and these
-// allows go.
-#[allow(missing_docs, rustdoc::broken_intra_doc_links)]
 pub mod control;
-#[allow(missing_docs, rustdoc::broken_intra_doc_links)]
 pub mod mavlink;
 pub mod wind;
