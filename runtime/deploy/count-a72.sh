@@ -11,7 +11,7 @@
 # `bench --counts` for SHORT_S and for LONG_S seconds; the difference of the two totals over
 # the difference of the steps is the mean instruction count of one loop step there (startup
 # and the first, cold steps cancel; the loop's own plant step is a few hundred instructions of
-# it). Needs the aarch64 lean binary (.cargo/config.toml; README "On the Raspberry Pi 4").
+# it). Needs the aarch64 lean binary (.cargo/config.toml; the guide's docs/src/raspberry-pi.md).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 short=${1:-0.5}

@@ -16,7 +16,7 @@
 //!   reads, `TIMESYNC`) and the one retry rule they follow.
 //!
 //! PX4's side of the protocol: custom modes, the packed `HEARTBEAT.custom_mode` word, and the
-//! command parameters PX4 reads (facts.md section 1).
+//! command parameters PX4 reads (PX4's `px4_custom_mode.h` and `commander`).
 //!
 //! PX4's `px4_custom_mode` union is `{uint16 reserved; uint8 main_mode; uint8 sub_mode}`, so in
 //! `HEARTBEAT.custom_mode` the main mode sits in bits 16..24 and the sub mode in bits 24..32
