@@ -5,9 +5,10 @@
 //! *relative thrust*: its control allocator already inverts the motor curve `THR_MDL_FAC`
 //! (`FunctionMotors::updateValues`) before the outputs, so the command sent is proportional to
 //! thrust, and [`ThrustModel`] is linear by default (`curve` = 0): `T(s) = m g s / s_h`, with
-//! `s_h` the hover throttle (PX4's own assumption: its position controller's `PositionControl::_accelerationControl` takes specific thrust as `g s / s_h`). Set `curve` = `k` only if
-//! PX4's `THR_MDL_FAC` is 0 *and* the motors really are nonlinear (a thrust-stand fit of
-//! `f(s) = (1 - k) s + k s^2`); never copy PX4's `THR_MDL_FAC` into it, or the curve is inverted
+//! `s_h` the hover throttle (PX4's own assumption: its position controller,
+//! `PositionControl::_accelerationControl`, takes specific thrust as `g s / s_h`). Set `curve` =
+//! `k` only if PX4's `THR_MDL_FAC` is 0 *and* the motors really are nonlinear (a thrust-stand
+//! fit of `f(s) = (1 - k) s + k s^2`); never copy PX4's `THR_MDL_FAC` into it, or the curve is inverted
 //! twice. The model: `T(s) = m g f(s) / f(s_h)`, inverted as the root of the quadratic, clamped
 //! to `[min, max]`.
 //!
