@@ -64,6 +64,7 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// Every controller, in the order the tables list them.
     pub const ALL: [ControllerKind; 9] = [
         ControllerKind::Px4,
         ControllerKind::Unaware,
@@ -91,6 +92,7 @@ impl ControllerKind {
         }
     }
 
+    /// An MPC (every controller but `px4`, PX4's own cascade).
     pub fn is_mpc(self) -> bool {
         self != ControllerKind::Px4
     }
@@ -157,6 +159,8 @@ pub enum Site {
 }
 
 impl Site {
+    /// The state estimate's noise at the site: the model file's `[simulator.estimate_indoor]`
+    /// (simulation and indoors) or `[simulator.estimate_outdoor]`.
     pub fn estimate_noise(self, model: &Model) -> EstimateNoise {
         match self {
             Site::Simulation | Site::Indoor => model.simulator.estimate_indoor.clone(),
@@ -176,7 +180,9 @@ impl Site {
 /// What one run does.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunConfig {
+    /// The controller flown.
     pub controller: ControllerKind,
+    /// The probe's boom (length, mount).
     pub boom: BoomConfig,
     /// s simulated before the evaluation window (start-up, pipeline warm-up).
     pub settle: f64,
@@ -184,6 +190,7 @@ pub struct RunConfig {
     pub duration: f64,
     /// Seeds the sensor and estimate noise (the same for every controller of a run).
     pub seed: u64,
+    /// Where it is flown: the estimate and the pipeline profile.
     pub site: Site,
     /// Pitot profile override (`None`: the site's).
     pub pitot_profile: Option<String>,
@@ -208,6 +215,9 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// A run of `controller` with `boom` for `duration` s after 5 s of settling, seeded by
+    /// `seed`, at `site`; everything else as the paper flew (full physics, head-on wind, no
+    /// heading control, no faults, no trace).
     pub fn new(controller: ControllerKind, boom: BoomConfig, duration: f64, seed: u64, site: Site) -> RunConfig {
         RunConfig {
             controller,
@@ -234,12 +244,14 @@ impl RunConfig {
 pub struct Loss {
     /// s.
     pub t: f64,
+    /// What lost it (`left the 3 m box`, `tilted beyond 60 deg`), as the reports print it.
     pub reason: &'static str,
 }
 
 /// One row per control period.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TraceRow {
+    /// s since the run's start.
     pub t: f64,
     /// m, true position error.
     pub position: [f64; 3],
@@ -260,8 +272,10 @@ pub struct TraceRow {
 }
 
 impl TraceRow {
+    /// The CSV header of [`TraceRow::csv`]'s rows (the traces' columns).
     pub const HEADER: &'static str = "t,x,y,z,phi,theta,psi,thrust,wind_vehicle,wind_probe,wind_filtered,preview0,tau";
 
+    /// The row as CSV, six decimals, in [`TraceRow::HEADER`]'s order.
     pub fn csv(&self) -> String {
         let v = [
             self.t,
@@ -285,7 +299,9 @@ impl TraceRow {
 /// What one run measured (over the evaluation window).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunResult {
+    /// The controller flown.
     pub controller: ControllerKind,
+    /// Why and when the run was lost (`None`: it was not).
     pub lost: Option<Loss>,
     /// m, per axis.
     pub rmse: [f64; 3],
@@ -305,6 +321,7 @@ pub struct RunResult {
     pub faults: crate::faults::FaultReport,
     /// The readings the probe took beyond its `Cp` table's measured range (evaluation window).
     pub probe: crate::pitot::ProbeExposure,
+    /// One row per control period when [`RunConfig::trace`] asked for it, else empty.
     pub trace: Vec<TraceRow>,
 }
 

@@ -58,22 +58,32 @@ use windmpc_runtime::wind::dlvr::{Dlvr, DlvrStatus};
 /// The faults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum FaultKind {
+    /// The pitot sends nothing (`pitot-dropout`).
     PitotDropout,
+    /// The pitot repeats its last frame (`pitot-stuck`).
     PitotStuck,
+    /// Pressure spikes on the pitot's readings (`pitot-spikes`).
     PitotSpikes,
+    /// The pitot's readings decode as NaN (`pitot-nan`).
     PitotNan,
+    /// The state estimate arrives late (`state-delay`).
     StateDelay,
+    /// No state estimate arrives (`state-loss`).
     StateLoss,
+    /// The estimator jumps its position and yaw (`ekf-reset`), counted or not.
     EkfReset,
+    /// The MPC's step runs over its time budget (`solver-overrun`).
     SolverOverrun,
 }
 
 /// One parameter of a fault.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Param {
+    /// Its name on the command line (`start`, `duration`, ...).
     pub name: &'static str,
     /// `inf` for "for ever" (then `inf` is accepted; otherwise a value must be finite).
     pub default: f64,
+    /// Its unit as `--help` prints it (empty: none).
     pub unit: &'static str,
     /// The smallest value accepted.
     pub min: f64,
@@ -133,6 +143,7 @@ const DURATION: Param = param("duration", 5.0, "s", 0.0);
 pub const MAX_PARAMS: usize = 6;
 
 impl FaultKind {
+    /// Every fault, in the order `--help` and `sim faults` list them.
     pub const ALL: [FaultKind; 8] = [
         FaultKind::PitotDropout,
         FaultKind::PitotStuck,
@@ -220,6 +231,7 @@ impl std::fmt::Display for FaultKind {
 /// One fault with its parameters (of the simulator's kinds unless `K` says otherwise).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fault<K: Kind = FaultKind> {
+    /// Which fault.
     pub kind: K,
     /// In [`Kind::params`]'s order.
     values: [f64; MAX_PARAMS],
@@ -337,6 +349,7 @@ pub struct FaultReport {
 /// The estimate the controller reads this period.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateRead {
+    /// The estimate, as the rig made it at `stamp`.
     pub estimate: StateEstimate,
     /// s, its stamp: the control period the rig made it in (older than now under a delay or
     /// a loss).
@@ -384,10 +397,12 @@ impl FaultSchedule {
         }
     }
 
+    /// What the faults made happen so far.
     pub fn report(&self) -> FaultReport {
         self.report
     }
 
+    /// The MPC handed the vehicle over to PX4 (the run flies PX4's cascade from then on).
     pub fn handed_over(&self) -> bool {
         self.report.handed_over.is_some()
     }

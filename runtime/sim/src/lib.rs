@@ -70,13 +70,11 @@
 //! - A run is a pure function of the model, the field and its [`RunConfig`] (seeded noise,
 //!   integer step counters for every rate): the same inputs give bit-identical results.
 #![warn(missing_docs)]
-// `closed_loop`, `faults` and `sitl` are being reworked; their public items are documented and
-// their doc links checked once that lands, and these allows go.
-#[allow(missing_docs, rustdoc::broken_intra_doc_links)]
+// `sitl` is being reworked; its public items are documented and its doc links checked once that
+// lands, and this allow goes.
 pub mod closed_loop;
 pub mod estimate;
 pub mod experiments;
-#[allow(missing_docs, rustdoc::broken_intra_doc_links)]
 pub mod faults;
 pub mod identify;
 pub mod inner_loop;
