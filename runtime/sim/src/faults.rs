@@ -117,7 +117,7 @@ pub trait Kind: Copy + PartialEq + std::fmt::Debug + 'static {
     fn behaviour(self) -> &'static str;
 }
 
-/// `--fault`'s long help for the kinds `K`: each with its parameters [defaults] and behaviour.
+/// `--fault`'s long help for the kinds `K`: each with its parameters (`[defaults]`) and behaviour.
 pub fn help_lines<K: Kind>() -> String {
     let mut t = String::new();
     for &k in K::all() {
