@@ -26,6 +26,7 @@ use windmpc_runtime::mavlink::flight::{Flight, SteppedClock};
 use windmpc_runtime::mavlink::link::{Accept, Gate, Link, LinkOptions};
 use windmpc_runtime::mavlink::px4::inbox::Inbox;
 use windmpc_runtime::mavlink::px4::offboard::{Event, Phase, Why};
+use windmpc_runtime::mavlink::px4::pitot_zero::PitotZero;
 use windmpc_runtime::mavlink::px4::{MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_FLAG_SAFETY_ARMED, Px4Mode};
 
 const TS: f64 = mpc_generated::generated::TS;
@@ -87,6 +88,32 @@ struct Px4 {
     dpres_off: Option<f32>,
     /// (time, param id) of every PARAM_REQUEST_READ fly sent.
     param_requests: Vec<(f64, String)>,
+    /// The other parameters PX4 answers (name, value, integer), as PX4 SITL v1.12 has them.
+    params: Vec<(&'static str, f64, bool)>,
+}
+
+/// PX4 SITL v1.12's values of the pre-flight check's parameters (its `param show`; no
+/// MAV_x_CONFIG, no SENS_EN_DLVR in that build).
+fn px4_sitl_params() -> Vec<(&'static str, f64, bool)> {
+    vec![
+        ("COM_OF_LOSS_T", 1.0, false),
+        ("COM_OBL_ACT", 0.0, true),
+        ("COM_OBL_RC_ACT", 0.0, true),
+        ("COM_RC_OVERRIDE", 1.0, true),
+        ("COM_RC_IN_MODE", 1.0, true),
+        ("MAV_TYPE", 2.0, true),
+        ("THR_MDL_FAC", 0.0, false),
+        ("MPC_USE_HTE", 1.0, true),
+        ("MAV_0_MODE", 0.0, true),
+        ("MAV_1_MODE", 2.0, true),
+        ("MAV_2_MODE", 0.0, true),
+        ("MAV_0_RATE", 1200.0, true),
+        ("MAV_1_RATE", 0.0, true),
+        ("MAV_2_RATE", 0.0, true),
+        ("MAV_0_FORWARD", 1.0, true),
+        ("MAV_1_FORWARD", 0.0, true),
+        ("MAV_2_FORWARD", 0.0, true),
+    ]
 }
 
 impl Px4 {
@@ -116,6 +143,7 @@ impl Px4 {
             gcs_refusals: Vec::new(),
             dpres_off: None,
             param_requests: Vec::new(),
+            params: px4_sitl_params(),
         }
     }
 
@@ -263,6 +291,22 @@ impl Px4 {
                             param_index: 0,
                             param_id: r.param_id,
                             param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+                        });
+                        self.emit(inbox, t + 0.003, &value);
+                    }
+                    // PX4 sends integers bytewise; a name it lacks gets no answer (v1.12).
+                    if let Some(&(_, v, int)) = self.params.iter().find(|(n, _, _)| *n == id) {
+                        let (param_value, param_type) = if int {
+                            (f32::from_bits(v as i32 as u32), MavParamType::MAV_PARAM_TYPE_INT32)
+                        } else {
+                            (v as f32, MavParamType::MAV_PARAM_TYPE_REAL32)
+                        };
+                        let value = MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                            param_value,
+                            param_count: 1000,
+                            param_index: 1,
+                            param_id: r.param_id,
+                            param_type,
                         });
                         self.emit(inbox, t + 0.003, &value);
                     }
@@ -685,37 +729,96 @@ fn repeated_deadline_misses_hand_over_before_the_fallback_runs_out() {
     assert!(b.px4.max_gap_in_offboard <= 1.5 * TS);
 }
 
-/// `telemetry.pitot_offset_from_px4`: fly asks PX4 for SENS_DPRES_OFF (as for MPC_THR_HOVER),
-/// uses it as the pitot's zero offset once it arrives and says so; unanswered, it gives up after
-/// `max_requests` at the retry pace and says the tare stays; not configured, it asks nothing.
+/// The pitot's zero: PX4's SENS_DPRES_OFF, asked for at connection with the pre-flight check's
+/// parameters, is used and said; a vehicle armed at start whose PX4 never answers has no zero
+/// (never tared): the preview is refused and said, after `max_requests` rounds at the retry
+/// pace; a configured offset wins over PX4's.
 #[test]
-fn sens_dpres_off_is_read_from_px4_when_configured_and_said_which_offset_is_used() {
+fn the_pitot_zero_is_px4s_sens_dpres_off_and_an_armed_start_without_one_refuses_the_preview() {
     let asked = |b: &Bench| b.px4.param_requests.iter().filter(|(_, id)| id == "SENS_DPRES_OFF").count();
+    let zero = |b: &Bench| b.event(|e| matches!(e, Event::PitotZero(_))).map(|(t, e)| (t, e));
     let mut px4 = Px4::new(true, true);
     px4.dpres_off = Some(2.75);
-    let mut b = Bench::with_config(px4, |c| c.telemetry.pitot_offset_from_px4 = true);
+    let mut b = Bench::with_config(px4, |c| c.telemetry.pitot = PitotSource::Auto);
     b.run(3.0, |_, _| {});
     assert_eq!(asked(&b), 1, "asked once: {:?}", b.px4.param_requests);
-    let (t, e) = b.event(|e| matches!(e, Event::PitotOffset(..))).expect("the offset said");
-    assert_eq!(e, Event::PitotOffset(2.75, true));
+    let (t, e) = zero(&b).expect("the zero said");
+    assert_eq!(e, Event::PitotZero(PitotZero::Px4(2.75)));
     let ib = b.inbox.lock().unwrap();
     assert_eq!((ib.pitot_in.px4_offset, ib.pitot_in.offset()), (Some(2.75), 2.75));
     eprintln!("SENS_DPRES_OFF 2.75 Pa read at {t:.3} s");
     drop(ib);
 
-    // PX4 never answers: five requests a second apart, then the tare is said to stay.
-    let mut b = Bench::with_config(Px4::new(true, true), |c| c.telemetry.pitot_offset_from_px4 = true);
+    // PX4 never answers and the vehicle is armed (never tared): five rounds a second apart,
+    // then no zero, said.
+    let mut b = Bench::with_config(Px4::new(true, true), |c| c.telemetry.pitot = PitotSource::Auto);
     b.run(8.0, |_, _| {});
     assert_eq!(asked(&b), 5);
-    assert!(matches!(b.event(|e| matches!(e, Event::PitotOffset(..))), Some((_, Event::PitotOffset(_, false)))));
+    let (t, e) = zero(&b).expect("the missing zero said");
+    assert_eq!(e, Event::PitotZero(PitotZero::Unknown));
+    assert!(t >= 4.0, "said at {t:.2} s, before the requests ran out");
     assert_eq!(b.inbox.lock().unwrap().pitot_in.px4_offset, None);
 
-    // Not configured: nothing asked; a SENS_DPRES_OFF that arrives anyway (a ground station's
-    // parameter download) changes nothing.
+    // A configured offset wins; a SENS_DPRES_OFF that arrives anyway changes nothing.
     let mut px4 = Px4::new(true, true);
     px4.dpres_off = Some(2.75);
-    let mut b = Bench::new(px4);
+    let mut b = Bench::with_config(px4, |c| {
+        c.telemetry.pitot = PitotSource::Auto;
+        c.telemetry.pitot_offset_pa = Some(1.5);
+    });
     b.run(3.0, |_, _| {});
-    assert_eq!(asked(&b), 0);
-    assert!(b.event(|e| matches!(e, Event::PitotOffset(..))).is_none());
+    assert_eq!(zero(&b).map(|z| z.1), Some(Event::PitotZero(PitotZero::Configured(1.5))));
+    assert_eq!(b.inbox.lock().unwrap().pitot_in.offset(), 1.5);
+    // No pitot from PX4: nothing said about a zero.
+    let mut b = Bench::new(Px4::new(true, true));
+    b.run(3.0, |_, _| {});
+    assert!(zero(&b).is_none());
+}
+
+/// The pre-flight check against PX4 SITL v1.12's parameters (the hover throttle configured: no
+/// MPC_USE_HTE note): every one asked for, the two it
+/// lacks (no MAV_x_CONFIG: the link's rate not checked; no SENS_EN_DLVR) known when the rounds
+/// run out; no warning, so `--strict` flies. A COM_OF_LOSS_T of 5 s warns: without `--strict`
+/// fly flies anyway, with it no setpoint is ever sent and the flight is refused.
+#[test]
+fn the_preflight_check_passes_px4_sitls_parameters_and_strict_refuses_a_wrong_one() {
+    let mut b = Bench::with_config(Px4::new(true, true), |c| c.telemetry.pitot = PitotSource::Auto);
+    b.flight.set_preflight(true, None);
+    b.run(9.0, |_, _| {});
+    let (t, e) = b.event(|e| matches!(e, Event::Preflight { .. })).expect("the check said");
+    assert_eq!(e, Event::Preflight { warnings: 0, notes: 3, refused: false });
+    let c = b.flight.preflight().unwrap();
+    let lines: Vec<String> = c.findings().map(windmpc_runtime::mavlink::px4::preflight::line).collect();
+    eprintln!("check at {t:.2} s:\n{}", lines.join("\n"));
+    assert!(lines.iter().any(|l| l.starts_with("note MAV_x_RATE")), "{lines:?}");
+    // Asked each round until the rounds ran out: present ones once, absent ones five times.
+    let asked = |id: &str| b.px4.param_requests.iter().filter(|(_, n)| n == id).count();
+    assert_eq!((asked("COM_OF_LOSS_T"), asked("MAV_1_CONFIG"), asked("SENS_EN_DLVR")), (1, 5, 5));
+    // --strict: the first setpoint only after the check; then fly flies.
+    let first = b.px4.setpoints.first().expect("setpoints after the check").0;
+    assert!(first >= t, "a setpoint at {first:.2} s before the check at {t:.2} s");
+    assert!(b.event(|e| matches!(e, Event::OffboardEntered)).is_some());
+    assert!(!b.flight.refused());
+
+    let wrong = |strict: bool| {
+        let mut px4 = Px4::new(true, true);
+        px4.params.iter_mut().find(|p| p.0 == "COM_OF_LOSS_T").unwrap().1 = 5.0;
+        let mut b = Bench::with_config(px4, |c| c.telemetry.pitot = PitotSource::Auto);
+        b.flight.set_preflight(strict, None);
+        b.run(9.0, |_, _| {});
+        b
+    };
+    let b = wrong(false);
+    assert_eq!(
+        b.event(|e| matches!(e, Event::Preflight { .. })).map(|e| e.1),
+        Some(Event::Preflight { warnings: 1, notes: 3, refused: false })
+    );
+    assert!(b.event(|e| matches!(e, Event::OffboardEntered)).is_some(), "without --strict fly flies");
+    let b = wrong(true);
+    assert_eq!(
+        b.event(|e| matches!(e, Event::Preflight { .. })).map(|e| e.1),
+        Some(Event::Preflight { warnings: 1, notes: 3, refused: true })
+    );
+    assert!(b.flight.refused());
+    assert!(b.px4.setpoints.is_empty() && b.px4.set_modes.is_empty(), "--strict took the vehicle");
 }

@@ -55,6 +55,9 @@ fn row(k: usize) -> Record {
         setpoint: "mpc",
         link_loss: 0.0,
         end_reason: "",
+        px4_time_boot_ms: 1000.0 + k as f64,
+        clock_offset: 0.25,
+        preflight_warnings: 0,
     }
 }
 

@@ -37,7 +37,13 @@ offboard-loss failsafe then covers a lost request).
 Exit status: 0 (--duration reached, SIGTERM: a requested stop, as systemd sends it, or SIGHUP),
 130 after SIGINT (the shell's convention for an interrupted command), 2 on an error, 3 when the
 config's in_control_marker file exists (the last fly died in control of the vehicle: delete
-it once the vehicle is safe).")]
+it once the vehicle is safe), 4 when --strict refused the flight after the pre-flight check.
+
+The pre-flight check: at connection fly reads PX4's parameters (COM_OF_LOSS_T, COM_OBL_ACT,
+COM_OBL_RC_ACT, COM_RC_OVERRIDE, MAV_TYPE, THR_MDL_FAC, MPC_USE_HTE, SENS_EN_DLVR, SENS_DPRES_OFF
+and the onboard link's MAV_x_CONFIG/MODE/RATE/FORWARD), prints one line per finding (ok, note,
+WARNING), writes them beside the flight log (LOG.preflight.txt) and counts the warnings in the
+log's preflight_warnings column. Without --strict the warnings are said and fly flies.")]
 pub struct FlyArgs {
     /// MAVLink address: udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT (connect),
     /// tcpin:HOST:PORT (listen), serial:DEVICE:BAUD. A lost TCP or serial connection is
@@ -53,6 +59,13 @@ pub struct FlyArgs {
     /// Stop after this many seconds (default: run until SIGINT or SIGTERM).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Refuse to fly when the pre-flight check of PX4's parameters warns (an offboard-loss
+    /// action that is disabled or terminates, COM_OF_LOSS_T above 1 s, no stick override of
+    /// OFFBOARD with an RC, not a multirotor, THR_MDL_FAC with thrust.curve, the DLVR driver
+    /// off, the requested streams over the link's MAV_x_RATE): fly waits for the check
+    /// before it streams a setpoint and exits 4, never taking the vehicle, if it warns.
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// The model file: the config's, else the one the solver was generated from (by its workspace
@@ -167,9 +180,6 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     });
     let epoch = std::time::Instant::now();
     let (inbox, handler) = flight::inbox_handler(4096);
-    if let Ok(mut ib) = inbox.lock() {
-        ib.pitot_in.configured_offset = cfg.telemetry.pitot_offset_pa;
-    }
     let opts = LinkOptions {
         url: args.connect.clone(),
         own: (cfg.companion.system_id, cfg.companion.component_id),
@@ -178,7 +188,9 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     };
     let link = Link::open(&opts, epoch, handler)?;
     // The signing timestamp resumes above the last one used (persisted beside the key).
-    let signing_clock = match cfg.signing.as_ref().map(|s| TimestampFile::beside(&s.key_file)) {
+    let signing_clock = match cfg.signing.as_ref().map(|s| {
+        TimestampFile::for_key(&s.key_file, s.timestamp_file.as_deref(), std::env::var_os("STATE_DIRECTORY").as_deref())
+    }) {
         Some(f) => {
             let (clock, resumed) = SigningClock::resume(f, &link)?;
             say!(
@@ -217,7 +229,23 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let cfg_pitot = cfg.telemetry.pitot;
     let cfg_pitot_autopilot =
         matches!(cfg_pitot, PitotSource::Auto | PitotSource::ScaledPressure | PitotSource::HighresImu);
+    let pitot_zero_first = if cfg_pitot_autopilot {
+        Some(match (cfg.telemetry.pitot_offset_pa, cfg.telemetry.px4_offset_wanted()) {
+            (Some(o), _) => format!("{o:.2} Pa (telemetry.pitot_offset_pa)"),
+            (None, true) => "PX4's SENS_DPRES_OFF (asked now; else the tare while disarmed; else no preview)".into(),
+            (None, false) => "the tare while disarmed (telemetry.pitot_offset_from_px4 = false; else no preview)".into(),
+        })
+    } else {
+        None
+    };
+    if let Some(z) = &pitot_zero_first {
+        say!("fly: pitot zero offset: {z}");
+    }
     let mut flight = Flight::new(cfg, mpc_generated::DEFAULT_PARAMS, pipeline, Some(log));
+    flight.set_preflight(args.strict, serial_baud(&args.connect));
+    if args.strict {
+        say!("fly: --strict: no setpoint before the pre-flight check, no flight if it warns");
+    }
     let tty = std::io::stderr().is_terminal();
     let mut next_status = 0.0;
     let signal = stop_flag()?;
@@ -225,14 +253,22 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     // terminal or pipe never holds the loop up); a full queue drops the line and counts it.
     let (tx, rx) = std::sync::mpsc::sync_channel::<StatusMsg>(256);
     let printer_ts = signing_clock.clone();
-    let printer_marker = marker.clone();
+    let printer_log = log_path.clone();
     let printer = std::thread::Builder::new()
         .name("status".into())
-        .spawn(move || print_status(rx, tty, printer_ts, printer_marker))
+        .spawn(move || print_status(rx, tty, printer_ts, printer_log))
         .context("cannot start the status thread")?;
     let mut status_drops = 0u64;
     let mut pitot_said = !cfg_pitot_autopilot;
     let cause = flight::run(&mut flight, &link, &inbox, epoch, args.duration, &signal, |r, f, s| {
+        // The in-control marker is written here, on the loop's thread, synced before the next
+        // tick: a status queue that is full (a stalled terminal) must not lose it.
+        if r.event == Some(Event::OffboardEntered)
+            && let Some(m) = &marker
+            && let Err(err) = m.write(r.t)
+        {
+            say!("fly: WARNING: in-control marker {} not written: {err}", m.path.display());
+        }
         let line = r.t >= next_status;
         if line {
             next_status = r.t + if tty { 0.2 } else { 1.0 };
@@ -245,6 +281,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
             line,
             signing_timestamp: link.signing_timestamp(),
             pitot_wire,
+            preflight: if matches!(r.event, Some(Event::Preflight { .. })) { f.preflight().copied() } else { None },
         };
         if (line || r.event.is_some() || pitot_wire.is_some()) && tx.try_send(msg).is_err() {
             status_drops += 1;
@@ -277,13 +314,9 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     let pitot_rejects = inbox.lock().map_or(0, |i| i.pitot_source_rejects);
     let (loss, pitot) = inbox.lock().map_or((0.0, Default::default()), |i| (i.sequence.loss(), i.pitot_in));
     if cfg_pitot_autopilot {
-        let zero = match (pitot.configured_offset, pitot.tare_n) {
-            (Some(o), _) => format!("zero offset {o:.2} Pa (configured)"),
-            (None, _) if pitot.px4_offset.is_some() => {
-                format!("zero offset {:.2} Pa (PX4's SENS_DPRES_OFF)", pitot.offset())
-            }
-            (None, 0) => "zero offset 0 Pa (not tared: never seen disarmed; set telemetry.pitot_offset_pa)".to_string(),
-            (None, n) => format!("zero offset {:.2} Pa (tared over {n} readings while disarmed)", pitot.offset()),
+        let zero = match windmpc_runtime::mavlink::px4::pitot_zero::PitotZero::of(&pitot, true, Some(true)) {
+            Some(z) => z.describe(),
+            None => "no zero offset decided: no preview was flown".to_string(),
         };
         match pitot.wire {
             Some(w) => say!(
@@ -404,10 +437,11 @@ fn event_text(e: Event, r: &TickReport) -> String {
         Event::HoverThrottle(h, false) => {
             format!("hover throttle {h:.3} (config or default; MPC_THR_HOVER not received)")
         }
-        Event::PitotOffset(o, true) => format!("pitot zero offset {o:.2} Pa (the autopilot's SENS_DPRES_OFF)"),
-        Event::PitotOffset(o, false) => {
-            format!("pitot zero offset: SENS_DPRES_OFF not received; the tare while disarmed stays ({o:.2} Pa so far)")
-        }
+        Event::PitotZero(z) => z.describe(),
+        Event::Preflight { warnings, notes, refused } => format!(
+            "pre-flight check of PX4's parameters: {warnings} warnings, {notes} notes{}",
+            if refused { "; --strict: refused, the vehicle is not taken (exit 4)" } else { "" }
+        ),
         Event::Refused => "PX4 refused offboard or arming: giving up (restart fly to try again)".into(),
         Event::LinkTooSlow(r) => format!(
             "the link's round trip is {:.0} ms (TIMESYNC), over telemetry.max_round_trip: handed the vehicle to \
@@ -436,6 +470,8 @@ struct StatusMsg {
     signing_timestamp: Option<u64>,
     /// The pitot's message, the tick `telemetry.pitot` chose it (said once).
     pitot_wire: Option<PitotWire>,
+    /// The pre-flight check, the tick it was done.
+    preflight: Option<windmpc_runtime::mavlink::px4::preflight::Check>,
 }
 
 /// The status thread: event lines and the status line, until the loop closes the queue; the
@@ -444,7 +480,7 @@ fn print_status(
     rx: std::sync::mpsc::Receiver<StatusMsg>,
     tty: bool,
     mut signing_clock: Option<SigningClock>,
-    marker: Option<InControlMarker>,
+    log_path: PathBuf,
 ) -> Option<Event> {
     let mut ending = None;
     while let Ok(m) = rx.recv() {
@@ -461,16 +497,13 @@ fn print_status(
             if matches!(e, Event::HandedOver { .. } | Event::HandoverUnconfirmed(..) | Event::StopCutShort(_)) {
                 ending = Some(e);
             }
-            if e == Event::OffboardEntered
-                && let Some(m) = &marker
-                && let Err(err) = m.write(r.t)
-            {
-                say!("fly: WARNING: in-control marker {} not written: {err}", m.path.display());
-            }
             if tty {
                 say!();
             }
             say!("fly: t={:.2} event: {}", r.t, event_text(e, r));
+            if let Some(c) = &m.preflight {
+                write_preflight(c, &log_path);
+            }
         }
         if m.line {
             let line = status_line(r, &m.stats, &m.link);
@@ -602,4 +635,31 @@ mod tests {
         assert!(w("udpin:[::1]:14540", false).is_none());
         assert!(w("udpout:10.0.0.2:14540", false).is_none());
     }
+
+    #[test]
+    fn the_serial_baud_comes_from_the_address() {
+        assert_eq!(super::serial_baud("serial:/dev/ttyAMA0:921600"), Some(921_600));
+        assert_eq!(super::serial_baud("udpin:0.0.0.0:14540"), None);
+    }
+}
+
+/// The pre-flight check: one line per finding on stderr, and the same lines in
+/// `LOG.preflight.txt` beside the flight log.
+fn write_preflight(c: &windmpc_runtime::mavlink::px4::preflight::Check, log_path: &Path) {
+    use windmpc_runtime::mavlink::px4::preflight::line;
+    let lines: Vec<String> = c.findings().map(line).collect();
+    for l in &lines {
+        say!("fly: pre-flight: {l}");
+    }
+    let mut name = log_path.as_os_str().to_owned();
+    name.push(".preflight.txt");
+    let path = PathBuf::from(name);
+    if let Err(e) = std::fs::write(&path, lines.join("\n") + "\n") {
+        say!("fly: WARNING: pre-flight check not written to {}: {e}", path.display());
+    }
+}
+
+/// The baud of a `serial:DEVICE:BAUD` address.
+pub fn serial_baud(url: &str) -> Option<u32> {
+    url.strip_prefix("serial:")?.rsplit_once(':')?.1.parse().ok()
 }

@@ -14,7 +14,8 @@
 //!
 //! [signing]                       # absent: no signing
 //! key_file = "/etc/windmpc/mavlink.key"   # 64 hex digits or 32 raw bytes
-//!                                 # the last signing timestamp is kept in KEY_FILE.timestamp
+//! timestamp_file = "/var/lib/windmpc/mavlink.timestamp"  # absent: KEY_NAME.timestamp in
+//!                                 # $STATE_DIRECTORY (the service), else KEY_FILE.timestamp
 //! link_id = 0
 //! accept_link_ids = [0]           # incoming signatures only on these links (absent or []: any)
 //!
@@ -29,8 +30,8 @@
 //! state_timeout = 0.1             # s, an older state is stale
 //! max_position_std = 1.0          # m, ODOMETRY's position std above this: the estimator lost its position, an unusable state (0: off)
 //! max_round_trip = 0.07           # s, a slower link (TIMESYNC round trip) hands over, or is never taken (0: off)
-//! pitot_offset_pa = 0.0           # Pa subtracted from press_diff; absent: tared while disarmed
-//! pitot_offset_from_px4 = false   # true: PX4's SENS_DPRES_OFF (read as MPC_THR_HOVER is), tared until it arrives
+//! pitot_offset_pa = 0.0           # Pa subtracted from press_diff; absent: PX4's SENS_DPRES_OFF (see pitot_zero)
+//! pitot_offset_from_px4 = true    # absent: true unless pitot_offset_pa is set; false: only the tare while disarmed
 //!
 //! [offboard]
 //! arm = false                     # arm after switching (default: the pilot arms)
@@ -171,6 +172,10 @@ pub struct SigningSection {
     /// Incoming signatures accepted only with these link ids (empty: any).
     #[serde(default)]
     pub accept_link_ids: Vec<u8>,
+    /// Where the last signing timestamp is kept (absent: `KEY_NAME.timestamp` in systemd's
+    /// `STATE_DIRECTORY` when fly runs as the service, else beside the key file).
+    #[serde(default)]
+    pub timestamp_file: Option<PathBuf>,
 }
 
 /// Where the pitot readings come from.
@@ -192,6 +197,14 @@ pub enum PitotSource {
     I2c,
     /// No pitot: the wind-unaware MPC.
     None,
+}
+
+impl PitotSource {
+    /// The readings come from PX4 (`auto`, `scaled_pressure`, `highres_imu`): its zero is fly's
+    /// to find (`crate::mavlink::px4::pitot_zero`).
+    pub fn from_px4(self) -> bool {
+        matches!(self, PitotSource::Auto | PitotSource::ScaledPressure | PitotSource::HighresImu)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -221,12 +234,13 @@ pub struct Telemetry {
     /// slower link hands over, before offboard entry or in control. 0: not checked.
     pub max_round_trip: f64,
     /// Pa, the pitot's zero offset subtracted from `SCALED_PRESSURE.press_diff` (PX4 sends it
-    /// raw: its `SENS_DPRES_OFF` is applied only to its own airspeed). `None`: tared while the
-    /// vehicle is disarmed (the mean of the readings before arming; 0 if it was armed at start).
+    /// raw: its `SENS_DPRES_OFF` is applied only to its own airspeed). `None`: PX4's
+    /// `SENS_DPRES_OFF`, else the tare while disarmed, else no preview (`super::pitot_zero`).
     pub pitot_offset_pa: Option<f64>,
-    /// The zero offset is PX4's `SENS_DPRES_OFF`, read with `PARAM_REQUEST_READ` (tared while
-    /// disarmed until it arrives). Not with `pitot_offset_pa`.
-    pub pitot_offset_from_px4: bool,
+    /// The zero offset is PX4's `SENS_DPRES_OFF`, read with `PARAM_REQUEST_READ` at connection.
+    /// `None` (absent): yes unless `pitot_offset_pa` is set; `false`: only the tare while
+    /// disarmed (and no preview for a fly started armed). `true` not with `pitot_offset_pa`.
+    pub pitot_offset_from_px4: Option<bool>,
 }
 
 impl Default for Telemetry {
@@ -242,8 +256,15 @@ impl Default for Telemetry {
             max_position_std: 1.0,
             max_round_trip: SupervisorSettings::DEFAULT.max_round_trip,
             pitot_offset_pa: None,
-            pitot_offset_from_px4: false,
+            pitot_offset_from_px4: None,
         }
+    }
+}
+
+impl Telemetry {
+    /// PX4's `SENS_DPRES_OFF` is the zero (absent: unless an offset is configured).
+    pub fn px4_offset_wanted(&self) -> bool {
+        self.pitot_offset_from_px4.unwrap_or(self.pitot_offset_pa.is_none())
     }
 }
 
@@ -389,7 +410,7 @@ impl FlyConfig {
                 "must be >= 1 s (PX4 needs setpoints for more than a second before OFFBOARD)",
             ));
         }
-        if self.telemetry.pitot_offset_from_px4
+        if self.telemetry.pitot_offset_from_px4 == Some(true)
             && let Some(o) = self.telemetry.pitot_offset_pa
         {
             return Err(field(
@@ -445,7 +466,13 @@ mod tests {
     fn the_pitot_offset_comes_from_px4_or_the_config_not_both() {
         let f = Path::new("fly.toml");
         let c = FlyConfig::parse("[telemetry]\npitot_offset_from_px4 = true\n", f).unwrap();
-        assert!(c.telemetry.pitot_offset_from_px4 && c.telemetry.pitot_offset_pa.is_none());
+        assert!(c.telemetry.px4_offset_wanted() && c.telemetry.pitot_offset_pa.is_none());
+        // Absent: PX4's unless an offset is configured.
+        assert!(FlyConfig::default().telemetry.px4_offset_wanted());
+        let c = FlyConfig::parse("[telemetry]\npitot_offset_pa = 1.0\n", f).unwrap();
+        assert!(!c.telemetry.px4_offset_wanted());
+        let c = FlyConfig::parse("[telemetry]\npitot_offset_from_px4 = false\n", f).unwrap();
+        assert!(!c.telemetry.px4_offset_wanted());
         let both = "[telemetry]\npitot_offset_from_px4 = true\npitot_offset_pa = 1.0\n";
         let e = FlyConfig::parse(both, f).unwrap_err().to_string();
         assert!(e.contains("telemetry.pitot_offset_pa") && e.contains("choose one"), "{e}");

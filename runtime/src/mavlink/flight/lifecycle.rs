@@ -86,6 +86,8 @@ pub enum StopCause {
     Duration,
     /// The stop flag was set to this signal number.
     Signal(usize),
+    /// `--strict` and the pre-flight check warned: the vehicle was never taken.
+    Refused,
 }
 
 /// Runs ticks every `Ts` from `epoch` until `duration` (s) has passed (forever with `None`) or
@@ -147,6 +149,9 @@ pub fn run(
         {
             return c;
         }
+        if cause.is_none() && flight.refused() {
+            return StopCause::Refused;
+        }
         let report = flight.tick(now, link, inbox);
         status(&report, flight, &link.stats());
         next += period;
@@ -170,11 +175,13 @@ impl StopCause {
             StopCause::Signal(SIGTERM) => end::SIGTERM,
             StopCause::Signal(SIGHUP) => end::SIGHUP,
             StopCause::Signal(_) => end::SIGNAL,
+            StopCause::Refused => end::CLOSED,
         }
     }
 
     /// Why the flight stopped, said (`duration`: the `--duration` flown), and the exit status:
-    /// 130 after SIGINT (the shell's convention for an interrupted command), else 0.
+    /// 130 after SIGINT (the shell's convention for an interrupted command), 4 after `--strict`
+    /// refused the flight, else 0.
     pub fn outcome(self, duration: Option<f64>) -> (String, u8) {
         match self {
             StopCause::Duration => (format!("--duration {} s reached", duration.unwrap_or(0.0)), 0),
@@ -182,6 +189,7 @@ impl StopCause {
             StopCause::Signal(SIGTERM) => ("SIGTERM".to_string(), 0),
             StopCause::Signal(SIGHUP) => ("SIGHUP".to_string(), 0),
             StopCause::Signal(n) => (format!("signal {n}"), 0),
+            StopCause::Refused => ("--strict: the pre-flight check warned (the vehicle was not taken)".to_string(), 4),
         }
     }
 }
@@ -206,9 +214,16 @@ impl InControlMarker {
         self.path.exists()
     }
 
-    /// In control since `t` (s): the file written, naming this process.
+    /// In control since `t` (s): the file written, naming this process, and synced with its
+    /// folder before returning, so a power cut or SIGKILL right after OFFBOARD entry leaves it.
+    /// Called on the loop's thread, never through a queue that may drop it.
     pub fn write(&self, t: f64) -> std::io::Result<()> {
-        std::fs::write(&self.path, format!("fly pid {} in control since t = {t:.2} s\n", std::process::id()))
+        use std::io::Write;
+        let mut f = std::fs::File::create(&self.path)?;
+        f.write_all(format!("fly pid {} in control since t = {t:.2} s\n", std::process::id()).as_bytes())?;
+        f.sync_all()?;
+        let dir = self.path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::File::open(dir)?.sync_all()
     }
 
     /// Nothing in control any more: the file removed, if it is there.

@@ -7,7 +7,12 @@
 //! (what went out: `mpc`, `level` = the hand-over's level attitude at hover thrust, `none`),
 //! `link_loss` (the autopilot's frames lost so far, from their MAVLink sequence numbers, 0..1),
 //! `end_reason` (empty but on the end row, below), the solver status, the fallback counter and
-//! the deadline flag (last, as before).
+//! the deadline flag; then, appended after those: `px4_time_boot_ms` (the row's `t` on PX4's
+//! boot clock, ms: PX4's ULog timestamps are that clock in us, so `px4_time_boot_ms * 1000`
+//! lines a row up with the ULog; empty until a timestamped message arrived), `clock_offset` (s,
+//! our clock minus PX4's at the clock map's rate: `t = rate * px4_time + clock_offset`) and
+//! `preflight_warnings` (the pre-flight check's warnings, `mavlink::px4::preflight`; empty until it
+//! is done).
 //!
 //! # The end row
 //!
@@ -47,7 +52,7 @@ use std::time::{Duration, Instant};
 /// The CSV header, one column per [`Row`] field in this order.
 pub const HEADER: &str = "t,phase,mode,armed,px,py,pz,vx,vy,vz,phi,theta,psi,state_age,ref_px,ref_py,ref_pz,ref_psi,\
 sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,setpoint,link_loss,\
-end_reason,solver_status,fallback_steps,deadline_miss";
+end_reason,solver_status,fallback_steps,deadline_miss,px4_time_boot_ms,clock_offset,preflight_warnings";
 
 /// The words of the end row's `end_reason` (see the module doc).
 pub mod end {
@@ -123,6 +128,12 @@ pub struct Row<'a> {
     pub link_loss: f64,
     /// Empty but on the end row (see the module doc).
     pub end_reason: &'a str,
+    /// ms, the row's time on PX4's boot clock (NaN: not known yet, written empty).
+    pub px4_time_boot_ms: f64,
+    /// s, our clock minus PX4's (NaN: not known yet).
+    pub clock_offset: f64,
+    /// The pre-flight check's warnings (-1: not done yet, written empty).
+    pub preflight_warnings: i32,
 }
 
 impl<'a> Row<'a> {
@@ -153,6 +164,9 @@ impl<'a> Row<'a> {
             setpoint: "none",
             link_loss: 0.0,
             end_reason: "",
+            px4_time_boot_ms: f64::NAN,
+            clock_offset: f64::NAN,
+            preflight_warnings: -1,
         });
         Row {
             sent: false,
@@ -433,7 +447,7 @@ fn format_row(o: &mut Vec<u8>, r: &Row<'_>) -> std::io::Result<()> {
     for v in r.u {
         write!(o, ",{v:.5}")?;
     }
-    writeln!(
+    write!(
         o,
         ",{:.5},{:.4},{:.4},{:.4},{},{:.4},{:.1},{:.1},{},{:.4},{},{},{},{}",
         r.thrust_norm,
@@ -450,7 +464,22 @@ fn format_row(o: &mut Vec<u8>, r: &Row<'_>) -> std::io::Result<()> {
         r.solver_status,
         r.fallback_steps,
         u8::from(r.deadline_miss)
-    )
+    )?;
+    if r.px4_time_boot_ms.is_finite() {
+        write!(o, ",{:.0}", r.px4_time_boot_ms)?;
+    } else {
+        write!(o, ",")?;
+    }
+    if r.clock_offset.is_finite() {
+        write!(o, ",{:.6}", r.clock_offset)?;
+    } else {
+        write!(o, ",")?;
+    }
+    if r.preflight_warnings >= 0 {
+        writeln!(o, ",{}", r.preflight_warnings)
+    } else {
+        writeln!(o, ",")
+    }
 }
 
 /// One row as the control thread hands it over.
@@ -657,6 +686,9 @@ mod tests {
             setpoint: "mpc",
             link_loss: 0.0,
             end_reason: "",
+            px4_time_boot_ms: 41_000.0,
+            clock_offset: -40.0,
+            preflight_warnings: 0,
         }
     }
 

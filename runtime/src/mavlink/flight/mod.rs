@@ -6,6 +6,7 @@
 //!
 //! - this module: [`Flight`], one tick per model period;
 //! - [`config`]: the `fly` config file; [`log`]: the CSV flight log and its writer thread;
+//! - [`gcs_report`]: fly's events as STATUSTEXT and its state as NAMED_VALUE_FLOAT;
 //! - [`report`]: each tick's report, the flight's counters;
 //! - [`lifecycle`]: the loop at the model's rate and why it stopped, the deliberate stop, the
 //!   in-control marker, the signing timestamp across restarts;
@@ -22,7 +23,10 @@
 //!                   the autopilot's clock restarted (the clock map reset): it rebooted, the
 //!                   flight ends passively (`AutopilotRebooted`, nothing stepped or sent)
 //! 2. read_acks:     refusals of our DO_SET_MODE / ARM (acks addressed to our ids only)
-//! 3. read_hover_throttle: PX4's MPC_THR_HOVER until known
+//! 3. read_hover_throttle: PX4's MPC_THR_HOVER until known; read_params: the pre-flight check's
+//!                   parameters (`px4::preflight`), then the pitot's zero (`px4::pitot_zero`;
+//!                   none: no preview); under `--strict` nothing is flown before the check, nor
+//!                   after a warning
 //! 4. feedback:      MPC step with the new state and the preview (degraded -> zero preview);
 //!                   solver failure or stale state -> the shifted previous solution, at most
 //!                   `max_fallback_steps` periods
@@ -32,7 +36,8 @@
 //!                   over without a plan, level attitude at hover thrust
 //! 7. prepare_next:  preparation for the next period (RTI split; see `prepare`)
 //! 8. send_requests: mode, arm, message intervals, 1 Hz HEARTBEAT
-//! 9. write_log:     the log row; the deadline monitor counts overruns
+//! 9. write_log:     the log row; the deadline monitor counts overruns; the event's STATUSTEXT
+//!                   and the 2 Hz NAMED_VALUE_FLOATs for a ground station ([`gcs_report`])
 //! ```
 //!
 //! The reference is the position (and heading) where offboard is entered, plus the configured
@@ -46,6 +51,7 @@
 //! setpoints included, until PX4 shows it has left OFFBOARD or `handover_timeout` passes.
 
 pub mod config;
+pub mod gcs_report;
 pub mod lifecycle;
 pub mod log;
 pub mod pitot_reader;
@@ -63,7 +69,9 @@ use crate::control::disturbance::DisturbanceSettings;
 use crate::control::supervisor::{HandOver, Rti, Supervisor, TickMode};
 use crate::mavlink::link::Link;
 use crate::mavlink::px4::estimate::{NoState, Px4Estimate};
-use crate::mavlink::px4::inbox::{ACK_RING, Ack, Arrivals, DPRES_OFF_PARAM, HOVER_PARAM, Inbox, PitotWire};
+use crate::mavlink::px4::inbox::{ACK_RING, Ack, Arrivals, HOVER_PARAM, Inbox, PitotWire};
+use crate::mavlink::px4::pitot_zero::PitotZero;
+use crate::mavlink::px4::preflight::{self, Check, ParamReads};
 use crate::mavlink::px4::offboard::{Decision, Event, Offboard, Phase, Rejected};
 use crate::mavlink::px4::requests::{self, ParamRead, ParamRequest, StreamRequests, StreamWants};
 use crate::mavlink::px4::round_trip::RoundTrip;
@@ -101,8 +109,21 @@ pub struct Flight {
     thrust: ThrustModel,
     /// PX4's `MPC_THR_HOVER`, until known (settled at once when configured).
     hover: ParamRequest,
-    /// PX4's `SENS_DPRES_OFF` when wanted, until it arrives or the requests run out.
-    pitot_offset: ParamRequest,
+    /// The pre-flight check's parameters (`SENS_DPRES_OFF` among them), each read until it
+    /// arrives or its requests run out.
+    param_reads: ParamReads,
+    /// The pre-flight check, once every read settled.
+    check: Option<Check>,
+    /// `fly --strict`: no flight before the check, none after a warning; fly's serial baud.
+    strict: bool,
+    serial_baud: Option<u32>,
+    /// The pitot zero last said (its kind), and whether the preview is refused for want of one.
+    zero_said: Option<u8>,
+    zero_refused: bool,
+    /// A parameter event (hover, check, zero) that met an offboard event: the next tick's.
+    param_event: Option<Event>,
+    /// STATUSTEXT and NAMED_VALUE_FLOAT for a ground station.
+    ground_station: gcs_report::GroundStation,
     controller: Controller,
     pipeline: Option<Pipeline>,
     offboard: Offboard,
@@ -144,12 +165,14 @@ impl Flight {
                 cfg.offboard.max_requests,
                 cfg.offboard.retry_interval,
             ),
-            pitot_offset: ParamRequest::new(
-                DPRES_OFF_PARAM,
-                cfg.telemetry.pitot_offset_from_px4,
-                cfg.offboard.max_requests,
-                cfg.offboard.retry_interval,
-            ),
+            param_reads: ParamReads::new(cfg.offboard.max_requests, cfg.offboard.retry_interval),
+            check: None,
+            strict: false,
+            serial_baud: None,
+            zero_said: None,
+            zero_refused: cfg.telemetry.pitot.from_px4(),
+            param_event: None,
+            ground_station: Default::default(),
             controller: {
                 let mut c = Controller::new(params, [0.0; NX]);
                 c.set_max_fallback_steps(cfg.control.max_fallback_steps as usize);
@@ -190,6 +213,30 @@ impl Flight {
         }
     }
 
+    /// `fly --strict` (`strict`): the vehicle is not taken before the pre-flight check, nor at
+    /// all after one of its warnings ([`Flight::refused`]); `serial_baud`: fly's own serial
+    /// line, for a `MAV_x_RATE` of 0.
+    pub fn set_preflight(&mut self, strict: bool, serial_baud: Option<u32>) {
+        self.strict = strict;
+        self.serial_baud = serial_baud;
+    }
+
+    /// The pre-flight check, once done.
+    pub fn preflight(&self) -> Option<&Check> {
+        self.check.as_ref()
+    }
+
+    /// `--strict` and the check warned: the flight ends without taking the vehicle.
+    pub fn refused(&self) -> bool {
+        self.strict && self.check.is_some_and(|c| c.count(preflight::Level::Warn) > 0)
+    }
+
+    /// The MPC may fly: the hover throttle known and, under `--strict`, the check passed.
+    fn ready(&self) -> bool {
+        self.hover.settled()
+            && (!self.strict || self.check.is_some_and(|c| c.count(preflight::Level::Warn) == 0))
+    }
+
     /// The clock the deadline monitor reads (lockstep tests inject one).
     pub fn set_work_clock(&mut self, clock: Box<dyn WorkClock>) {
         self.work_clock = clock;
@@ -214,11 +261,14 @@ impl Flight {
         };
         let rejected = self.read_acks(snap.n_acks);
         let target = link.autopilot().unwrap_or((1, 1));
-        let hover_event = self.read_hover_throttle(now, link, target, &snap);
-        // One parameter event a tick: the offset's waits for a tick without the hover's.
-        let hover_event = match hover_event {
+        // One parameter event a tick: the check's and the zero's wait for a tick without the
+        // hover's; one that met an offboard event waits for the next tick.
+        let hover_event = match self.param_event.take() {
             Some(e) => Some(e),
-            None => self.read_pitot_offset(now, link, target, &snap),
+            None => match self.read_hover_throttle(now, link, target, &snap) {
+                Some(e) => Some(e),
+                None => self.read_params(now, link, target, &snap),
+            },
         };
         // An autopilot reboot (its clock restarted: the map reset) ends the flight before
         // anything is stepped or sent on the old view.
@@ -227,8 +277,8 @@ impl Flight {
             self.offboard.rebooted(now)
         });
         let passive = self.offboard.phase().is_passive();
-        let fb =
-            if !passive && self.hover.settled() { self.feedback(&snap.estimate, tick_start) } else { Feedback::none() };
+        let ready = self.ready();
+        let fb = if !passive && ready { self.feedback(&snap.estimate, tick_start) } else { Feedback::none() };
         let mut d = self.decide(now, &snap, rejected, fb.u.is_some(), passive);
         if let Some(r) = reboot {
             d.event = r.event.or(d.event);
@@ -242,7 +292,7 @@ impl Flight {
         self.stats.deadline_misses += u64::from(deadline_miss);
         self.supervisor.record_deadline(deadline_miss);
         let (preview_status, prepare_us) =
-            if !passive && self.hover.settled() { self.prepare_next(now) } else { (NO_PREVIEW, f64::NAN) };
+            if !passive && ready { self.prepare_next(now) } else { (NO_PREVIEW, f64::NAN) };
         self.send_requests(now, link, target, &d, &snap.arrivals, snap.pitot_wire);
         let tau = self.pipeline.as_ref().map_or(f64::NAN, Pipeline::tau);
         let report = TickReport {
@@ -261,14 +311,21 @@ impl Flight {
             solve_us: fb.solve_us,
             prepare_us,
             // An event of an earlier step waits for a tick without one of its own.
-            event: d.event.or(hover_event).or_else(|| self.pending_event.take()),
+            event: match d.event {
+                Some(e) => {
+                    self.param_event = hover_event;
+                    Some(e)
+                }
+                None => hover_event.or_else(|| self.pending_event.take()),
+            },
             link_loss: snap.sequence.loss(),
             qp_iterations: fb.qp_iterations,
             round_trip: self.round_trip.typical().unwrap_or(f64::NAN),
         };
+        self.ground_station.report(link, &report, fb.solver_status);
         if let Some(log) = &mut self.log {
             let xref = self.supervisor.reference();
-            let row = report.row(
+            let mut row = report.row(
                 xref,
                 self.pipeline.as_ref(),
                 self.preview[0],
@@ -276,6 +333,13 @@ impl Flight {
                 fb.fallback_steps,
                 deadline_miss,
             );
+            let clock = &snap.clock;
+            row.px4_time_boot_ms = clock.offset().map_or(f64::NAN, |o| (now - o) / clock.rate() * 1e3);
+            row.clock_offset = clock.offset().unwrap_or(f64::NAN);
+            row.preflight_warnings = self.check.map_or(-1, |c| c.count(preflight::Level::Warn) as i32);
+            if self.zero_refused && self.pipeline.is_some() {
+                row.preview_status = "no_zero";
+            }
             log.push(row, report.event.is_some());
             self.stats.log_drops = log.drops();
         }
@@ -294,13 +358,54 @@ impl Flight {
         }
     }
 
-    /// Step 3b: PX4's `SENS_DPRES_OFF` when `telemetry.pitot_offset_from_px4`, asked for as
-    /// `MPC_THR_HOVER` is (the inbox applies it when it arrives; the tare while disarmed until
-    /// then, and for good if the requests run out).
-    fn read_pitot_offset(&mut self, now: f64, link: &Link, target: (u8, u8), snap: &Snapshot) -> Option<Event> {
-        match self.pitot_offset.poll(now, snap.pitot_offset, snap.autopilot.is_some(), link, target)? {
-            ParamRead::Arrived(o) => Some(Event::PitotOffset(o, true)),
-            ParamRead::GaveUp => Some(Event::PitotOffset(snap.tare, false)),
+    /// Step 3b: PX4's parameters of the pre-flight check, `SENS_DPRES_OFF` among them, each
+    /// read as `MPC_THR_HOVER` is; once every read settled, the check ([`preflight::check`]);
+    /// then the pitot's zero ([`PitotZero`]), said whenever its source changes, and the preview
+    /// refused without one.
+    fn read_params(&mut self, now: f64, link: &Link, target: (u8, u8), snap: &Snapshot) -> Option<Event> {
+        if self.check.is_none()
+            && self.param_reads.poll(now, &snap.px4_params, snap.autopilot.is_some(), link, target)
+        {
+            let c = preflight::check(&snap.px4_params, &self.preflight_context(snap.pitot_wire));
+            self.check = Some(c);
+            let warnings = c.count(preflight::Level::Warn).min(255) as u8;
+            return Some(Event::Preflight {
+                warnings,
+                notes: c.count(preflight::Level::Note).min(255) as u8,
+                refused: self.strict && warnings > 0,
+            });
+        }
+        if !self.cfg.telemetry.pitot.from_px4() {
+            return None;
+        }
+        let asked_done = self.check.is_some() || !self.cfg.telemetry.px4_offset_wanted();
+        let zero = PitotZero::of(&snap.pitot_in, asked_done, snap.autopilot.map(|a| a.armed));
+        self.zero_refused = !zero.is_some_and(PitotZero::known);
+        let z = zero?;
+        if self.zero_said == Some(z.kind()) {
+            return None;
+        }
+        self.zero_said = Some(z.kind());
+        Some(Event::PitotZero(z))
+    }
+
+    /// What the check weighs PX4's values against.
+    fn preflight_context(&self, wire: Option<PitotWire>) -> preflight::Context {
+        use crate::mavlink::px4::estimate::StateSource;
+        let t = &self.cfg.telemetry;
+        let pitot_on_px4 = t.pitot.from_px4();
+        let highres = t.pitot == config::PitotSource::HighresImu || wire == Some(PitotWire::HighresImu);
+        preflight::Context {
+            thrust_curve: self.cfg.thrust.curve,
+            hover_configured: self.cfg.thrust.hover_throttle.is_some(),
+            pitot_on_px4,
+            requested: preflight::requested_bytes_per_s(
+                t.state_source == StateSource::Odometry,
+                t.state_rate_hz,
+                pitot_on_px4.then_some((highres, t.pitot_rate_hz)),
+                self.cfg.signing.is_some(),
+            ),
+            serial_baud: self.serial_baud,
         }
     }
 
@@ -367,7 +472,7 @@ impl Flight {
         let rtt = self.round_trip.typical().filter(|_| self.round_trip.count() >= 2);
         if !passive
             && on_our_account
-            && self.hover.settled()
+            && self.ready()
             && let Some(why) = self.supervisor.hand_over(have_u, rtt)
         {
             let h = self.offboard.hand_over(now);
@@ -465,7 +570,7 @@ impl Flight {
 
     fn fill_preview(&mut self, now: f64) -> PreviewStatus {
         let status = match (&self.pipeline, self.cfg.control.wind_preview) {
-            (Some(p), true) => p.preview(now, TS, &mut self.preview),
+            (Some(p), true) if !self.zero_refused => p.preview(now, TS, &mut self.preview),
             _ => {
                 self.preview = [0.0; N + 1];
                 PreviewStatus::Degraded(crate::wind::DegradedReason::NoData)

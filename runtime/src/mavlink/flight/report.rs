@@ -185,6 +185,9 @@ impl TickReport {
             setpoint: report.setpoint_kind.name(),
             link_loss: report.link_loss,
             end_reason: "",
+            px4_time_boot_ms: f64::NAN,
+            clock_offset: f64::NAN,
+            preflight_warnings: -1,
         }
     }
 }

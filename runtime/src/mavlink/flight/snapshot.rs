@@ -17,8 +17,12 @@ pub(super) struct Snapshot {
     pub(super) pitot_wire: Option<PitotWire>,
     pub(super) n_acks: usize,
     pub(super) hover_param: Option<f64>,
-    pub(super) pitot_offset: Option<f64>,
-    pub(super) tare: f64,
+    /// The pitot's zero offsets as the inbox has them.
+    pub(super) pitot_in: crate::mavlink::px4::inbox::PitotIn,
+    /// PX4's parameters of the pre-flight check received so far.
+    pub(super) px4_params: crate::mavlink::px4::preflight::Px4Params,
+    /// The autopilot's clock in ours (the log's PX4 time).
+    pub(super) clock: crate::mavlink::px4::clock::ClockMap,
     pub(super) sequence: Sequence,
     /// Restarts of the autopilot's clock the clock map has seen.
     pub(super) clock_resets: u64,
@@ -29,7 +33,8 @@ impl Flight {
     /// (with the estimate's attitude). `None` if the lock is poisoned.
     pub(super) fn snapshot(&mut self, now: f64, inbox: &Mutex<Inbox>) -> Option<Snapshot> {
         let mut ib = inbox.lock().ok()?;
-        ib.pitot_in.px4_offset_wanted = self.cfg.telemetry.pitot_offset_from_px4;
+        ib.pitot_in.px4_offset_wanted = self.cfg.telemetry.px4_offset_wanted();
+        ib.pitot_in.configured_offset = self.cfg.telemetry.pitot_offset_pa;
         ib.pitot_in.wanted = Some(self.cfg.telemetry.pitot);
         ib.telemetry.max_position_std = self.cfg.telemetry.max_position_std;
         let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
@@ -56,8 +61,9 @@ impl Flight {
             pitot_wire: ib.pitot_in.wire,
             n_acks: n,
             hover_param: ib.hover_throttle,
-            pitot_offset: ib.pitot_in.px4_offset,
-            tare: ib.pitot_in.offset(),
+            pitot_in: ib.pitot_in,
+            px4_params: ib.px4_params,
+            clock: ib.telemetry.clock,
             sequence: ib.sequence,
             clock_resets: ib.telemetry.clock.resets(),
         })

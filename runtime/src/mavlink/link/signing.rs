@@ -143,6 +143,28 @@ pub struct TimestampFile {
 }
 
 impl TimestampFile {
+    /// Where the timestamp of `key_file` is kept: `configured` (`signing.timestamp_file`), else
+    /// `KEY_NAME.timestamp` in `state_directory` (systemd's `STATE_DIRECTORY`, the first of a
+    /// colon-separated list: the unit's `StateDirectory`, writable under `ProtectSystem=strict`,
+    /// where `/etc` beside the key is not), else beside the key.
+    pub fn for_key(key_file: &Path, configured: Option<&Path>, state_directory: Option<&std::ffi::OsStr>) -> TimestampFile {
+        if let Some(p) = configured {
+            return TimestampFile { path: p.to_path_buf() };
+        }
+        let state = state_directory
+            .and_then(|d| d.to_str())
+            .and_then(|d| d.split(':').next())
+            .filter(|d| !d.is_empty());
+        match (state, key_file.file_name()) {
+            (Some(dir), Some(name)) => {
+                let mut name = name.to_owned();
+                name.push(".timestamp");
+                TimestampFile { path: Path::new(dir).join(name) }
+            }
+            _ => TimestampFile::beside(key_file),
+        }
+    }
+
     /// `KEY_FILE.timestamp`.
     pub fn beside(key_file: &Path) -> TimestampFile {
         let mut name = key_file.as_os_str().to_owned();
@@ -190,6 +212,16 @@ impl TimestampFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_timestamp_goes_to_the_configured_file_else_the_state_directory_else_beside_the_key() {
+        let key = Path::new("/etc/windmpc/mavlink.key");
+        let c = Path::new("/var/lib/x/ts");
+        assert_eq!(TimestampFile::for_key(key, Some(c), None).path, c);
+        let sd = std::ffi::OsStr::new("/var/lib/windmpc:/var/lib/other");
+        assert_eq!(TimestampFile::for_key(key, None, Some(sd)).path, Path::new("/var/lib/windmpc/mavlink.key.timestamp"));
+        assert_eq!(TimestampFile::for_key(key, None, None).path, Path::new("/etc/windmpc/mavlink.key.timestamp"));
+    }
 
     #[test]
     fn hex_and_raw_key_files_parse_and_others_are_refused() {

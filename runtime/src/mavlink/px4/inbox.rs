@@ -306,6 +306,8 @@ pub struct Inbox {
     pub stale_heartbeats: u64,
     /// `TIMESYNC` answers (`tc1 != 0`), for the round trip ([`crate::mavlink::px4::round_trip`]).
     pub timesync: crate::mavlink::px4::round_trip::Replies,
+    /// PX4's parameters of the pre-flight check ([`super::preflight`]).
+    pub px4_params: super::preflight::Px4Params,
     acks: Ring<Ack, ACK_RING>,
 }
 
@@ -323,6 +325,7 @@ impl Inbox {
             pitot_in: PitotIn::default(),
             stale_heartbeats: 0,
             timesync: Default::default(),
+            px4_params: Default::default(),
             acks: Ring::default(),
         }
     }
@@ -398,8 +401,10 @@ impl Inbox {
                 self.arrivals.attitude += 1;
             }
             MavMessage::SCALED_PRESSURE(p) => {
-                // The stamp is the baro's: it feeds the clock map, not the reading's time.
-                self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
+                // The stamp is the baro's, not the message's: PX4 sends SCALED_PRESSURE on each
+                // differential-pressure update too, under the last baro stamp, which stalls with
+                // the baro. It feeds neither the reading's time nor the clock map (a stamp a
+                // second behind the state's would read as the autopilot's reboot).
                 let armed = self.autopilot.map(|a| a.armed);
                 if p.press_diff.is_finite()
                     && self.pitot_in.takes(PitotWire::ScaledPressure, t_rx)
@@ -431,6 +436,7 @@ impl Inbox {
                 if id == DPRES_OFF_PARAM && self.pitot_in.px4_offset_wanted && v.is_finite() {
                     self.pitot_in.px4_offset = Some(v);
                 }
+                self.px4_params.on_value(p);
             }
             _ => {}
         }
@@ -601,6 +607,23 @@ mod tests {
         let mut p = PitotIn { configured_offset: Some(1.0), ..PitotIn::default() };
         assert_eq!(p.reading(0.02, 0.0, Some(false)).map(|r| r.1.round()), Some(1.0));
         assert_eq!(p.tare_n, 0);
+    }
+
+    /// The baro stalls (its stamp stays at 1 s) while the differential pressure and the state
+    /// go on for 3 s: no clock restart, no reboot.
+    #[test]
+    fn a_stalled_baro_stamp_is_not_a_reboot() {
+        use ::mavlink::dialects::common::SCALED_PRESSURE_DATA;
+        let mut ib = Inbox::new(1024);
+        ib.pitot_in.configured_offset = Some(0.0);
+        for k in 0..300u32 {
+            let t = 1.0 + 0.01 * f64::from(k);
+            ib.on_message(&header((2 * k) as u8), &position(1000 + 10 * k, 0.0), t);
+            let sp = SCALED_PRESSURE_DATA { time_boot_ms: 1000, press_diff: 0.01 * k as f32, ..Default::default() };
+            ib.on_message(&header((2 * k + 1) as u8), &MavMessage::SCALED_PRESSURE(sp), t + 0.001);
+        }
+        assert_eq!(ib.telemetry.clock.resets(), 0, "a stalled baro stamp read as a restart");
+        assert_eq!(ib.pitot_in.readings, 300);
     }
 
     #[test]

@@ -30,6 +30,8 @@ pub mod clock;
 pub mod estimate;
 pub mod inbox;
 pub mod offboard;
+pub mod pitot_zero;
+pub mod preflight;
 pub mod requests;
 pub mod round_trip;
 pub mod setpoint;

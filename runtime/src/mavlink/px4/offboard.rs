@@ -301,9 +301,12 @@ pub enum Event {
     Refused,
     /// The hover throttle in use, and whether the autopilot gave it (else the config or 0.5).
     HoverThrottle(f64, bool),
-    /// Pa, the pitot zero offset from PX4's `SENS_DPRES_OFF` (`true`), or `false`: it never
-    /// answered (the tare while disarmed stays in use; the value is that tare so far).
-    PitotOffset(f64, bool),
+    /// The pitot's zero offset and where it comes from, said when decided and when its source
+    /// changes (`super::pitot_zero`; `Unknown`: the preview is refused).
+    PitotZero(super::pitot_zero::PitotZero),
+    /// The pre-flight check of PX4's parameters is done (`super::preflight`): its warnings and
+    /// notes; `refused`: `--strict` and warnings, the vehicle is not taken.
+    Preflight { warnings: u8, notes: u8, refused: bool },
     /// The estimator reset its position by this jump (m, NED): the reference moved with it.
     EstimatorReset([f64; 3]),
     /// The autopilot restarted (its clock began again from zero). `true`: fly was streaming on
