@@ -282,3 +282,45 @@ fn our_sitl_streams_what_px4_sitl_streams_to_a_companion() {
         assert!(hz("HIGHRES_IMU") > 40.0, "{who}: HIGHRES_IMU\n{table}");
     }
 }
+
+/// The pre-flight check against the real PX4's parameters (the vehicle of the default model,
+/// on the ground): `fly --strict` prints it, with no warning, and QGroundControl's link sees
+/// its result as fly's STATUSTEXT (PX4 forwards it); with COM_OBL_RC_ACT set to 6 (terminate)
+/// from the ground station, `--strict` refuses: exit 4, the warning named.
+#[test]
+fn the_preflight_check_passes_px4s_parameters_and_strict_refuses_a_terminating_offboard_loss() {
+    let _one = PX4.lock().unwrap_or_else(|e| e.into_inner());
+    let (model, path) = model();
+    let setup = setup();
+    let calm = Steady { velocity: [0.0, 0.0, 0.0] };
+    let mut cfg = RunConfig::new(ControllerKind::AwareI, BoomConfig::from_model(&model), 10.0, 7, Site::Simulation);
+    cfg.settle = 0.0;
+    let dir = scratch("preflight");
+    let port = 14540 + u32::from(*INSTANCE);
+    let fly = |dir: &Path, name: &str, duration: &str| {
+        let o = std::process::Command::new(BIN)
+            .args(["fly", "--strict", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", duration])
+            .arg("--log")
+            .arg(dir.join(format!("{name}.csv")))
+            .output()
+            .unwrap();
+        (o.status.code(), String::from_utf8_lossy(&o.stderr).to_string())
+    };
+    let ((pass, refused, texts), _, _) = with_session(&model, &path, &setup, &calm, &cfg, &dir, false, |s| {
+        let pass = fly(&s.dir, "fly-pass", "9");
+        let texts: Vec<String> = s.gcs.view().forwarded_statustexts.iter().map(|(_, _, _, t)| t.clone()).collect();
+        s.gcs.set_param("COM_OBL_RC_ACT", 6.0, true, 3)?;
+        let refused = fly(&s.dir, "fly-refused", "30");
+        Ok((pass, refused, texts))
+    })
+    .unwrap_or_else(|e| panic!("preflight: {e:#}"));
+    println!("fly --strict on PX4's parameters:\n{}", pass.1);
+    assert_eq!(pass.0, Some(0), "{}", pass.1);
+    assert!(pass.1.contains("pre-flight check of PX4's parameters: 0 warnings"), "{}", pass.1);
+    assert!(!pass.1.contains("pre-flight: WARNING"), "{}", pass.1);
+    assert!(pass.1.contains("pitot zero offset 0.001 Pa (PX4's SENS_DPRES_OFF)"), "{}", pass.1);
+    assert!(texts.iter().any(|t| t.starts_with("windmpc: pre-flight check: 0 warnings")), "QGroundControl's link: {texts:?}");
+    println!("fly --strict with COM_OBL_RC_ACT = 6:\n{}", refused.1);
+    assert_eq!(refused.0, Some(4), "{}", refused.1);
+    assert!(refused.1.contains("pre-flight: WARNING COM_OBL_RC_ACT = 6"), "{}", refused.1);
+}

@@ -591,6 +591,49 @@ fn over_tcp_fly_connects_to_the_vehicle_flies_offboard_and_stops_in_hold() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `fly --strict` against the sitl's parameters (PX4 SITL v1.12's): the pre-flight check passes
+/// (printed, in the log's column and its companion file) and fly takes the vehicle; with
+/// COM_OBL_ACT set to -1 (no offboard-loss action) it refuses: exit 4, no OFFBOARD ever.
+#[test]
+fn strict_flies_on_the_sitls_parameters_and_refuses_a_disabled_offboard_loss_action() {
+    let dir = scratch("strict");
+    let run = |name: &str, sitl_args: &[&str]| {
+        let port = free_udp_port();
+        let log = dir.join(format!("{name}.csv"));
+        let mut args = vec!["--duration", "18"];
+        args.extend_from_slice(sitl_args);
+        let s = Sitl::start(port, &args, &dir);
+        let mut c = Command::new(BIN);
+        c.args(["fly", "--strict", "--connect", &format!("udpin:127.0.0.1:{port}"), "--duration", "14"]);
+        c.arg("--log").arg(&log).arg("--config").arg(loaded_config(&dir));
+        let (status, _, err) = support::Proc::spawn("fly --strict", &mut c).output();
+        let (_, r) = s.finish();
+        (status, err, r, log)
+    };
+    let (status, err, r, log) = run("pass", &[]);
+    assert_eq!(status.code(), Some(0), "{err}");
+    assert!(err.contains("pre-flight check of PX4's parameters: 0 warnings"), "{err}");
+    assert!(err.contains("fly: pre-flight: ok COM_OF_LOSS_T = "), "{err}");
+    assert!(r["offboard_entries"].as_u64() >= Some(1), "--strict flew after the check: {r}");
+    let file = std::fs::read_to_string(dir.join("pass.csv.preflight.txt")).unwrap();
+    assert!(file.contains("note MAV_x_RATE") && file.contains("ok MAV_TYPE = 2"), "{file}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let offboard: Vec<&Vec<&str>> = rows.iter().filter(|c| c[col("phase")] == "offboard").collect();
+    assert!(!offboard.is_empty() && offboard.iter().all(|c| c[col("preflight_warnings")] == "0"));
+    // PX4's time on every row in control: the sitl's clock, one period apart.
+    let ms: Vec<f64> = offboard.iter().map(|c| c[col("px4_time_boot_ms")].parse().unwrap()).collect();
+    assert!(ms.windows(2).all(|w| w[1] > w[0]), "px4_time_boot_ms not increasing");
+
+    let (status, err, r, _) = run("refused", &["--param", "COM_OBL_ACT=-1"]);
+    assert_eq!(status.code(), Some(4), "{err}");
+    assert!(err.contains("WARNING COM_OBL_ACT = -1"), "{err}");
+    assert_eq!(r["offboard_entries"], 0, "{r}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
     deliberate_stop(free_udp_port(), libc::SIGINT, "SIGINT", 130);
@@ -633,7 +676,8 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
     assert!(last[0].parse::<f64>().is_ok_and(|t| t > 2.0), "{last:?}");
     assert_eq!(last[1], "handed_over", "{last:?}");
-    assert!(matches!(last[columns - 1], "0" | "1"), "{last:?}");
+    let deadline_miss = windmpc_runtime::mavlink::flight_log::HEADER.split(',').position(|c| c == "deadline_miss");
+    assert!(matches!(last[deadline_miss.unwrap()], "0" | "1"), "{last:?}");
     // The last row is the end row, naming the signal (the hand-over's phase kept beside it).
     let end_reason = windmpc_runtime::mavlink::flight::log::HEADER.split(',').position(|c| c == "end_reason").unwrap();
     assert_eq!(last[end_reason], name.to_lowercase(), "{last:?}");

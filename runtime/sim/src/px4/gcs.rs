@@ -43,6 +43,11 @@ pub struct GcsView {
     pub version: Option<String>,
     /// ODOMETRY's position variances (m^2, x y z: `pose_covariance` 0, 6, 11), when asked for.
     pub position_variance: Option<[f64; 3]>,
+    /// (name, value) of every PARAM_VALUE (integers decoded from their bytes).
+    pub params: Vec<(String, f64)>,
+    /// (s, system, component, text) of every STATUSTEXT PX4 forwarded from another component
+    /// (a companion's, on its onboard link).
+    pub forwarded_statustexts: Vec<(f64, u8, u8, String)>,
 }
 
 /// See the module doc.
@@ -68,13 +73,20 @@ impl Gcs {
         let opts = LinkOptions {
             url: format!("udpout:127.0.0.1:{}", 18570 + u32::from(instance)),
             own: GCS_IDS,
-            accept: Accept::FirstAutopilot,
+            // Every sender: PX4's own frames (its autopilot component) make the view; the
+            // STATUSTEXTs it forwards from others are kept apart.
+            accept: Accept::Any,
             signing: None,
         };
         let v = Arc::clone(&view);
-        let link = Arc::new(Link::open(&opts, epoch, move |_h, m, t| {
+        let link = Arc::new(Link::open(&opts, epoch, move |h, m, t| {
             if let Ok(mut view) = v.lock() {
-                observe(&mut view, &m, t);
+                if h.component_id == 1 {
+                    observe(&mut view, &m, t);
+                } else if let MavMessage::STATUSTEXT(s) = &m {
+                    let text = String::from_utf8_lossy(s.text.as_ref()).trim_end_matches('\0').to_string();
+                    view.forwarded_statustexts.push((t, h.system_id as u8, h.component_id, text));
+                }
             }
         })?);
         let stop = Arc::new(AtomicBool::new(false));
@@ -172,6 +184,39 @@ impl Gcs {
         anyhow::bail!("PX4 did not answer {command:?} in {tries} s; it said: {}", self.last_statustexts(3))
     }
 
+    /// PARAM_SET `name` to `value` (an INT32 parameter's bytes when `int`, as PX4 reads them),
+    /// resent until PX4 echoes the new value (at most `tries`, one a second).
+    ///
+    /// # Errors
+    ///
+    /// No echo with the value in `tries` seconds.
+    pub fn set_param(&self, name: &str, value: f64, int: bool, tries: usize) -> anyhow::Result<()> {
+        use mavlink::dialects::common::{MavParamType, PARAM_SET_DATA};
+        let (param_value, param_type) = if int {
+            (f32::from_bits(value as i32 as u32), MavParamType::MAV_PARAM_TYPE_INT32)
+        } else {
+            (value as f32, MavParamType::MAV_PARAM_TYPE_REAL32)
+        };
+        for _ in 0..tries {
+            let seen = self.view().params.len();
+            self.link.send(&MavMessage::PARAM_SET(PARAM_SET_DATA {
+                param_value,
+                target_system: self.target.0,
+                target_component: self.target.1,
+                param_id: name.into(),
+                param_type,
+            }))?;
+            let deadline = Instant::now() + Duration::from_secs(1);
+            while Instant::now() < deadline {
+                if self.view().params[seen..].iter().any(|(n, v)| n == name && (*v - value).abs() < 1e-6) {
+                    return Ok(());
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+        anyhow::bail!("PX4 did not set {name} = {value} in {tries} s; it said: {}", self.last_statustexts(3))
+    }
+
     /// Asks for AUTOPILOT_VERSION (MAV_CMD_REQUEST_MESSAGE 148) and waits up to 3 s for it.
     pub fn version(&self) -> Option<String> {
         let _ = self.command(MavCmd::MAV_CMD_REQUEST_MESSAGE, [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 3);
@@ -224,6 +269,10 @@ fn observe(view: &mut GcsView, m: &MavMessage, t: f64) {
         MavMessage::EXTENDED_SYS_STATE(e) => view.landed = Some(e.landed_state),
         MavMessage::HOME_POSITION(_) => view.home = true,
         MavMessage::AUTOPILOT_VERSION(v) => view.version = Some(version_string(v)),
+        MavMessage::PARAM_VALUE(p) => {
+            let v = windmpc_runtime::mavlink::preflight::decode(p.param_value, p.param_type);
+            view.params.push((p.param_id.to_str().unwrap_or("").to_string(), v));
+        }
         MavMessage::ODOMETRY(o) => {
             let c = o.pose_covariance;
             view.position_variance = Some([f64::from(c[0]), f64::from(c[6]), f64::from(c[11])]);

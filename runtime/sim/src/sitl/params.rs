@@ -41,7 +41,8 @@ pub struct Params {
     entries: Vec<(&'static str, Value)>,
 }
 
-/// PX4's defaults (v1.14-v1.16) for what the sitl models; `hover` is the plant's hover
+/// PX4's defaults (v1.12-v1.16; those of fly's pre-flight check as PX4 SITL v1.12 shows them:
+/// no SENS_EN_DLVR, no MAV_x_CONFIG) for what the sitl models; `hover` is the plant's hover
 /// command (PX4's `MPC_THR_HOVER` once its hover-thrust estimate converged), `rc` whether an RC
 /// is configured (`COM_RC_IN_MODE` 0: RC, 4: none).
 pub fn px4_defaults(hover: f64, rc: bool, offboard_loss_timeout: f64) -> Params {
@@ -53,20 +54,35 @@ pub fn px4_defaults(hover: f64, rc: bool, offboard_loss_timeout: f64) -> Params 
             ("CAL_MAG0_ID", Int(197_388)),
             ("COM_DISARM_LAND", Float(2.0)),
             ("COM_DL_LOSS_T", Int(10)),
+            ("COM_OBL_ACT", Int(0)),
             ("COM_OBL_RC_ACT", Int(0)),
             ("COM_OF_LOSS_T", Float(offboard_loss_timeout as f32)),
             ("COM_RCL_EXCEPT", Int(0)),
             ("COM_RC_IN_MODE", Int(if rc { 0 } else { 4 })),
             ("COM_RC_LOSS_T", Float(0.5)),
+            ("COM_RC_OVERRIDE", Int(1)),
+            // The MAVLink instances as PX4 SITL has them: no MAV_x_CONFIG (its startup script
+            // starts the links), MAV_1 the onboard one.
+            ("MAV_0_FORWARD", Int(1)),
+            ("MAV_0_MODE", Int(0)),
+            ("MAV_0_RATE", Int(1200)),
+            ("MAV_1_FORWARD", Int(0)),
+            ("MAV_1_MODE", Int(2)),
+            ("MAV_1_RATE", Int(0)),
+            ("MAV_2_FORWARD", Int(0)),
+            ("MAV_2_MODE", Int(0)),
+            ("MAV_2_RATE", Int(0)),
             ("MAV_SYS_ID", Int(1)),
             ("MAV_TYPE", Int(2)),
             ("MIS_TAKEOFF_ALT", Float(2.5)),
             ("MPC_LAND_SPEED", Float(0.7)),
             ("MPC_THR_HOVER", Float(hover as f32)),
+            ("MPC_USE_HTE", Int(1)),
             ("NAV_DLL_ACT", Int(0)),
             ("NAV_RCL_ACT", Int(2)),
             ("SENS_DPRES_OFF", Float(0.0)),
             ("SYS_AUTOSTART", Int(4001)),
+            ("THR_MDL_FAC", Float(0.0)),
         ],
     }
 }
