@@ -15,3 +15,24 @@ if [ -n "$rest" ]; then
     exit 1
 fi
 echo "windmpc.service: verified ($(systemd-analyze --version | head -1))"
+# Every file fly writes by windmpc.toml (the in-control marker, the signing timestamp, set or
+# commented out) lies in a folder the unit lets it write under ProtectSystem=strict
+# (StateDirectory, LogsDirectory, ReadWritePaths): checked without systemd.
+here="$(dirname "$0")"
+writable=()
+for d in $(sed -n 's/^StateDirectory=//p' "$here/windmpc.service"); do writable+=("/var/lib/$d"); done
+for d in $(sed -n 's/^LogsDirectory=//p' "$here/windmpc.service"); do writable+=("/var/log/$d"); done
+for d in $(sed -n 's/^ReadWritePaths=//p' "$here/windmpc.service"); do writable+=("${d#-}"); done
+bad=0
+while read -r key path; do
+    ok=0
+    for w in "${writable[@]}"; do
+        case "$path" in "$w"/*) ok=1 ;; esac
+    done
+    if [ "$ok" = 0 ]; then
+        echo "windmpc.toml: $key = $path is not writable under the unit's ProtectSystem=strict (writable: ${writable[*]})" >&2
+        bad=1
+    fi
+done < <(sed -n -E 's/^[# ]*(in_control_marker|timestamp_file) = "([^"]+)".*/\1 \2/p' "$here/windmpc.toml")
+[ "$bad" = 0 ] || exit 1
+echo "windmpc.toml: every file fly writes is in a writable folder (${writable[*]})"

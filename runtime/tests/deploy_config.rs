@@ -45,3 +45,78 @@ fn the_example_config_explains_every_documented_field() {
         assert!(explained, "`{key}` is in the fly config schema but not in runtime/deploy/windmpc.toml");
     }
 }
+
+/// The folders `runtime/deploy/windmpc.service` lets fly write under `ProtectSystem=strict`.
+fn unit_writable() -> (Vec<std::path::PathBuf>, Option<String>) {
+    let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/windmpc.service")).unwrap();
+    assert!(unit.lines().any(|l| l == "ProtectSystem=strict"), "the unit protects the system");
+    let mut dirs = Vec::new();
+    let mut state = None;
+    for l in unit.lines() {
+        if let Some(d) = l.strip_prefix("StateDirectory=") {
+            dirs.push(Path::new("/var/lib").join(d));
+            state = Some(format!("/var/lib/{d}"));
+        } else if let Some(d) = l.strip_prefix("LogsDirectory=") {
+            dirs.push(Path::new("/var/log").join(d));
+        } else if let Some(d) = l.strip_prefix("ReadWritePaths=") {
+            dirs.extend(d.split_whitespace().map(|p| Path::new(p.trim_start_matches('-')).to_path_buf()));
+        }
+    }
+    (dirs, state)
+}
+
+/// With the example's `[signing]` block switched on, the signing timestamp (and the in-control
+/// marker) land where the service may write: the unit's StateDirectory, not `/etc` beside the
+/// key, which `ProtectSystem=strict` makes read-only (the timestamp could not be stored there,
+/// and a restart would sign backwards).
+#[test]
+fn the_signing_timestamp_and_the_marker_are_written_where_the_unit_allows() {
+    let (writable, state) = unit_writable();
+    let signed: String = example()
+        .lines()
+        .map(|l| match l.strip_prefix("# ") {
+            Some(r) if r.starts_with("[signing]") || r.starts_with("key_file") || r.starts_with("timestamp_file") => {
+                r.split("  #").next().unwrap().to_string()
+            }
+            _ => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let cfg = FlyConfig::parse(&signed, Path::new("windmpc.toml (signing on)")).unwrap_or_else(|e| panic!("{e}"));
+    let s = cfg.signing.as_ref().expect("the example's [signing] block");
+    let ts = windmpc_runtime::mavlink::signing::TimestampFile::for_key(
+        &s.key_file,
+        s.timestamp_file.as_deref(),
+        state.as_deref().map(std::ffi::OsStr::new),
+    );
+    let marker = cfg.in_control_marker.clone().unwrap();
+    for path in [&ts.path, &marker] {
+        assert!(
+            writable.iter().any(|w| path.starts_with(w)),
+            "{} is not writable by the service (it may write {writable:?})",
+            path.display()
+        );
+    }
+    // Without timestamp_file the service's STATE_DIRECTORY is used, still not /etc.
+    let ts = windmpc_runtime::mavlink::signing::TimestampFile::for_key(
+        &s.key_file,
+        None,
+        state.as_deref().map(std::ffi::OsStr::new),
+    );
+    assert!(writable.iter().any(|w| ts.path.starts_with(w)), "{}", ts.path.display());
+}
+
+/// The checklist's kill test kills a fly in control: after the pilot's takeover (fly then
+/// stays passive), a new fly must take the vehicle into OFFBOARD before the SIGKILL.
+#[test]
+fn the_checklists_kill_test_kills_a_fly_in_control() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/CHECKLIST.md")).unwrap();
+    let kill = text.find("kill -s KILL").expect("the kill test");
+    let takeover = text[..kill].rfind("took over").expect("the pilot's takeover before the kill");
+    let between = &text[takeover..kill];
+    assert!(
+        between.contains("start a new one") && between.contains("OFFBOARD again"),
+        "after the takeover fly is passive; the kill test must first put a new fly in control:\n{between}"
+    );
+    assert!(!text.contains("`THR_MDL_FAC` matches `thrust.curve`"), "THR_MDL_FAC is never copied into thrust.curve");
+}
