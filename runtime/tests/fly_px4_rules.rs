@@ -15,7 +15,8 @@
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, MavState, MavType, ODOMETRY_DATA, PARAM_VALUE_DATA,
+    MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity, MavState, MavType, ODOMETRY_DATA,
+    PARAM_VALUE_DATA,
 };
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -90,6 +91,9 @@ struct Px4 {
     param_requests: Vec<(f64, String)>,
     /// The other parameters PX4 answers (name, value, integer), as PX4 SITL v1.12 has them.
     params: Vec<(&'static str, f64, bool)>,
+    /// (time, severity, text) of fly's STATUSTEXTs and (time, name) of its NAMED_VALUE_FLOATs.
+    texts: Vec<(f64, MavSeverity, String)>,
+    named: Vec<(f64, String)>,
 }
 
 /// PX4 SITL v1.12's values of the pre-flight check's parameters (its `param show`; no
@@ -144,6 +148,8 @@ impl Px4 {
             dpres_off: None,
             param_requests: Vec::new(),
             params: px4_sitl_params(),
+            texts: Vec::new(),
+            named: Vec::new(),
         }
     }
 
@@ -282,6 +288,11 @@ impl Px4 {
                     }
                     self.emit(inbox, t + 0.002, &ack(result, OWN));
                 }
+                MavMessage::STATUSTEXT(st) => {
+                    let text = st.text.to_str().unwrap_or("").trim_end_matches('\0').to_string();
+                    self.texts.push((t, st.severity, text));
+                }
+                MavMessage::NAMED_VALUE_FLOAT(v) => self.named.push((t, v.name.to_str().unwrap_or("").to_string())),
                 MavMessage::PARAM_REQUEST_READ(r) => {
                     let id = r.param_id.to_str().unwrap_or("").to_string();
                     if let (Some(v), "SENS_DPRES_OFF") = (self.dpres_off, id.as_str()) {
@@ -821,4 +832,25 @@ fn the_preflight_check_passes_px4_sitls_parameters_and_strict_refuses_a_wrong_on
     );
     assert!(b.flight.refused());
     assert!(b.px4.setpoints.is_empty() && b.px4.set_modes.is_empty(), "--strict took the vehicle");
+}
+
+/// What a ground station sees of fly: a STATUSTEXT per event with its severity (the check, the
+/// entry into OFFBOARD, a hand-over because the MPC cannot fly), and the previewed wind and the
+/// MPC's state as NAMED_VALUE_FLOAT at 2 Hz each, never faster.
+#[test]
+fn a_ground_station_sees_fly_s_events_and_its_state_at_two_hertz() {
+    let mut b = Bench::new(Px4::new(true, true));
+    b.px4.telemetry_until = 8.0;
+    b.run(10.0, |_, _| {});
+    let texts = &b.px4.texts;
+    eprintln!("{texts:?}");
+    let has = |sev: MavSeverity, start: &str| texts.iter().any(|(_, s, t)| *s == sev && t.starts_with(start));
+    assert!(has(MavSeverity::MAV_SEVERITY_INFO, "windmpc: pre-flight check: 0 warnings"));
+    assert!(has(MavSeverity::MAV_SEVERITY_NOTICE, "windmpc: in control (OFFBOARD)"));
+    assert!(has(MavSeverity::MAV_SEVERITY_ERROR, "windmpc: MPC cannot fly: handing over"));
+    for name in ["wm_wind", "wm_qp_us", "wm_status"] {
+        let t: Vec<f64> = b.px4.named.iter().filter(|(_, n)| n == name).map(|(t, _)| *t).collect();
+        assert!(t.len() >= 18, "{name}: {} values in 10 s", t.len());
+        assert!(t.windows(2).all(|w| w[1] - w[0] >= 0.5 - 1e-9), "{name} faster than 2 Hz: {t:?}");
+    }
 }

@@ -233,7 +233,9 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
         Some(match (cfg.telemetry.pitot_offset_pa, cfg.telemetry.px4_offset_wanted()) {
             (Some(o), _) => format!("{o:.2} Pa (telemetry.pitot_offset_pa)"),
             (None, true) => "PX4's SENS_DPRES_OFF (asked now; else the tare while disarmed; else no preview)".into(),
-            (None, false) => "the tare while disarmed (telemetry.pitot_offset_from_px4 = false; else no preview)".into(),
+            (None, false) => {
+                "the tare while disarmed (telemetry.pitot_offset_from_px4 = false; else no preview)".into()
+            }
         })
     } else {
         None

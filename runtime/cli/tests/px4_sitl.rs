@@ -319,7 +319,10 @@ fn the_preflight_check_passes_px4s_parameters_and_strict_refuses_a_terminating_o
     assert!(pass.1.contains("pre-flight check of PX4's parameters: 0 warnings"), "{}", pass.1);
     assert!(!pass.1.contains("pre-flight: WARNING"), "{}", pass.1);
     assert!(pass.1.contains("pitot zero offset 0.001 Pa (PX4's SENS_DPRES_OFF)"), "{}", pass.1);
-    assert!(texts.iter().any(|t| t.starts_with("windmpc: pre-flight check: 0 warnings")), "QGroundControl's link: {texts:?}");
+    assert!(
+        texts.iter().any(|t| t.starts_with("windmpc: pre-flight check: 0 warnings")),
+        "QGroundControl's link: {texts:?}"
+    );
     println!("fly --strict with COM_OBL_RC_ACT = 6:\n{}", refused.1);
     assert_eq!(refused.0, Some(4), "{}", refused.1);
     assert!(refused.1.contains("pre-flight: WARNING COM_OBL_RC_ACT = 6"), "{}", refused.1);

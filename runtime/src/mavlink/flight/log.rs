@@ -475,11 +475,7 @@ fn format_row(o: &mut Vec<u8>, r: &Row<'_>) -> std::io::Result<()> {
     } else {
         write!(o, ",")?;
     }
-    if r.preflight_warnings >= 0 {
-        writeln!(o, ",{}", r.preflight_warnings)
-    } else {
-        writeln!(o, ",")
-    }
+    if r.preflight_warnings >= 0 { writeln!(o, ",{}", r.preflight_warnings) } else { writeln!(o, ",") }
 }
 
 /// One row as the control thread hands it over.

@@ -147,14 +147,16 @@ impl TimestampFile {
     /// `KEY_NAME.timestamp` in `state_directory` (systemd's `STATE_DIRECTORY`, the first of a
     /// colon-separated list: the unit's `StateDirectory`, writable under `ProtectSystem=strict`,
     /// where `/etc` beside the key is not), else beside the key.
-    pub fn for_key(key_file: &Path, configured: Option<&Path>, state_directory: Option<&std::ffi::OsStr>) -> TimestampFile {
+    pub fn for_key(
+        key_file: &Path,
+        configured: Option<&Path>,
+        state_directory: Option<&std::ffi::OsStr>,
+    ) -> TimestampFile {
         if let Some(p) = configured {
             return TimestampFile { path: p.to_path_buf() };
         }
-        let state = state_directory
-            .and_then(|d| d.to_str())
-            .and_then(|d| d.split(':').next())
-            .filter(|d| !d.is_empty());
+        let state =
+            state_directory.and_then(|d| d.to_str()).and_then(|d| d.split(':').next()).filter(|d| !d.is_empty());
         match (state, key_file.file_name()) {
             (Some(dir), Some(name)) => {
                 let mut name = name.to_owned();
@@ -219,7 +221,10 @@ mod tests {
         let c = Path::new("/var/lib/x/ts");
         assert_eq!(TimestampFile::for_key(key, Some(c), None).path, c);
         let sd = std::ffi::OsStr::new("/var/lib/windmpc:/var/lib/other");
-        assert_eq!(TimestampFile::for_key(key, None, Some(sd)).path, Path::new("/var/lib/windmpc/mavlink.key.timestamp"));
+        assert_eq!(
+            TimestampFile::for_key(key, None, Some(sd)).path,
+            Path::new("/var/lib/windmpc/mavlink.key.timestamp")
+        );
         assert_eq!(TimestampFile::for_key(key, None, None).path, Path::new("/etc/windmpc/mavlink.key.timestamp"));
     }
 

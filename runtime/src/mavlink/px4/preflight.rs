@@ -237,10 +237,7 @@ pub fn requested_bytes_per_s(odometry: bool, state_hz: f64, pitot: Option<(bool,
         Some((false, hz)) => stream_bytes::<mav::SCALED_PRESSURE_DATA>(hz, signed),
         None => 0.0,
     };
-    state
-        + pitot
-        + stream_bytes::<mav::HEARTBEAT_DATA>(1.0, signed)
-        + stream_bytes::<mav::TIMESYNC_DATA>(1.0, signed)
+    state + pitot + stream_bytes::<mav::HEARTBEAT_DATA>(1.0, signed) + stream_bytes::<mav::TIMESYNC_DATA>(1.0, signed)
 }
 
 const MULTIROTORS: [f64; 4] = [2.0, 13.0, 14.0, 15.0];
@@ -358,8 +355,7 @@ fn link_budget(p: &Px4Params, ctx: &Context, c: &mut Check) {
         });
         return;
     }
-    let Some(i) = (0..3).find(|&i| p.get(modes[i]) == Some(2.0) && p.get(configs[i]).is_some_and(|v| v != 0.0))
-    else {
+    let Some(i) = (0..3).find(|&i| p.get(modes[i]) == Some(2.0) && p.get(configs[i]).is_some_and(|v| v != 0.0)) else {
         c.push(Finding {
             name: "MAV_x_RATE",
             value: None,
@@ -383,13 +379,7 @@ fn link_budget(p: &Px4Params, ctx: &Context, c: &mut Check) {
         ),
         Some(_) => (Level::Ok, "the onboard link's budget holds fly's streams"),
     };
-    c.push(Finding {
-        name: RATE[i],
-        value: rate,
-        level,
-        text,
-        budget: (ctx.requested, budget.unwrap_or(f64::NAN)),
-    });
+    c.push(Finding { name: RATE[i], value: rate, level, text, budget: (ctx.requested, budget.unwrap_or(f64::NAN)) });
     if p.get(FORWARD[i]) == Some(0.0) {
         c.push(Finding {
             name: FORWARD[i],
@@ -481,7 +471,8 @@ mod tests {
     fn the_onboard_links_rate_is_checked_against_the_requested_bytes() {
         // 50 Hz LOCAL_POSITION_NED + ATTITUDE_QUATERNION, 100 Hz HIGHRES_IMU, heartbeat, TIMESYNC.
         let req = ctx().requested;
-        let expected = 50.0 * ((28 + 12) + (48 + 12)) as f64 + 100.0 * (63 + 12) as f64 + (9 + 12) as f64 + (18 + 12) as f64;
+        let expected =
+            50.0 * ((28 + 12) + (48 + 12)) as f64 + 100.0 * (63 + 12) as f64 + (9 + 12) as f64 + (18 + 12) as f64;
         assert_eq!(req, expected);
         let mut p = sitl();
         p.set("MAV_1_CONFIG", 102.0);
