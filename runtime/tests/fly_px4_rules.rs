@@ -747,7 +747,7 @@ fn repeated_deadline_misses_hand_over_before_the_fallback_runs_out() {
 #[test]
 fn the_pitot_zero_is_px4s_sens_dpres_off_and_an_armed_start_without_one_refuses_the_preview() {
     let asked = |b: &Bench| b.px4.param_requests.iter().filter(|(_, id)| id == "SENS_DPRES_OFF").count();
-    let zero = |b: &Bench| b.event(|e| matches!(e, Event::PitotZero(_))).map(|(t, e)| (t, e));
+    let zero = |b: &Bench| b.event(|e| matches!(e, Event::PitotZero(_)));
     let mut px4 = Px4::new(true, true);
     px4.dpres_off = Some(2.75);
     let mut b = Bench::with_config(px4, |c| c.telemetry.pitot = PitotSource::Auto);

@@ -625,26 +625,6 @@ fn start_i2c_pitot(
     anyhow::bail!("`telemetry.pitot` = \"i2c\": this build has no I2C support (build with --features i2c)")
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn listening_beyond_the_loopback_without_signing_is_warned_about() {
-        use super::exposed_without_signing as w;
-        assert!(w("udpin:0.0.0.0:14540", false).is_some());
-        assert!(w("udpin:192.168.1.5:14540", false).is_some());
-        assert!(w("udpin:0.0.0.0:14540", true).is_none());
-        assert!(w("udpin:127.0.0.1:14540", false).is_none());
-        assert!(w("udpin:[::1]:14540", false).is_none());
-        assert!(w("udpout:10.0.0.2:14540", false).is_none());
-    }
-
-    #[test]
-    fn the_serial_baud_comes_from_the_address() {
-        assert_eq!(super::serial_baud("serial:/dev/ttyAMA0:921600"), Some(921_600));
-        assert_eq!(super::serial_baud("udpin:0.0.0.0:14540"), None);
-    }
-}
-
 /// The pre-flight check: one line per finding on stderr, and the same lines in
 /// `LOG.preflight.txt` beside the flight log.
 fn write_preflight(c: &windmpc_runtime::mavlink::px4::preflight::Check, log_path: &Path) {
@@ -664,4 +644,24 @@ fn write_preflight(c: &windmpc_runtime::mavlink::px4::preflight::Check, log_path
 /// The baud of a `serial:DEVICE:BAUD` address.
 pub fn serial_baud(url: &str) -> Option<u32> {
     url.strip_prefix("serial:")?.rsplit_once(':')?.1.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn listening_beyond_the_loopback_without_signing_is_warned_about() {
+        use super::exposed_without_signing as w;
+        assert!(w("udpin:0.0.0.0:14540", false).is_some());
+        assert!(w("udpin:192.168.1.5:14540", false).is_some());
+        assert!(w("udpin:0.0.0.0:14540", true).is_none());
+        assert!(w("udpin:127.0.0.1:14540", false).is_none());
+        assert!(w("udpin:[::1]:14540", false).is_none());
+        assert!(w("udpout:10.0.0.2:14540", false).is_none());
+    }
+
+    #[test]
+    fn the_serial_baud_comes_from_the_address() {
+        assert_eq!(super::serial_baud("serial:/dev/ttyAMA0:921600"), Some(921_600));
+        assert_eq!(super::serial_baud("udpin:0.0.0.0:14540"), None);
+    }
 }
