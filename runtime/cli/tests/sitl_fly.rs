@@ -634,6 +634,33 @@ fn strict_flies_on_the_sitls_parameters_and_refuses_a_disabled_offboard_loss_act
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A fly started on an armed vehicle with neither PX4's SENS_DPRES_OFF (not asked for:
+/// `pitot_offset_from_px4 = false`) nor a configured offset never tares: no zero, so the preview
+/// is refused, said loudly at start, and every row says `no_zero` with a zero preview; the
+/// wind-unaware MPC still flies.
+#[test]
+fn an_armed_start_without_a_pitot_zero_flies_without_the_preview_and_says_so() {
+    let port = free_udp_port();
+    let dir = scratch("no-zero");
+    let log = dir.join("fly.csv");
+    let cfg = dir.join("fly.toml");
+    std::fs::write(&cfg, "[telemetry]\nstate_timeout = 0.5\npitot_offset_from_px4 = false\n").unwrap();
+    let s = Sitl::start(port, &["--duration", &secs(START_SLACK + 6.0), "--wind", "steady:4"], &dir);
+    let err = fly(port, START_SLACK + 4.0, &log, Some(&cfg)).finish();
+    let (_, r) = s.finish();
+    assert!(err.contains("event: WARNING: the pitot has no zero offset"), "{err}");
+    assert!(err.contains("fly flies the wind-unaware MPC"), "{err}");
+    assert!(r["offboard_entries"].as_u64() >= Some(1), "{r}");
+    let text = std::fs::read_to_string(&log).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let offboard: Vec<&Vec<&str>> = rows.iter().filter(|c| c[col("phase")] == "offboard").collect();
+    assert!(offboard.len() > 30, "{} rows in offboard", offboard.len());
+    assert!(offboard.iter().all(|c| c[col("preview_status")] == "no_zero" && c[col("preview_w0")] == "0.0000"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn sigint_requests_hold_streams_until_it_shows_and_closes_a_complete_log() {
     deliberate_stop(free_udp_port(), libc::SIGINT, "SIGINT", 130);
