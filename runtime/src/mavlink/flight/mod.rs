@@ -70,9 +70,9 @@ use crate::control::supervisor::{HandOver, Rti, Supervisor, TickMode};
 use crate::mavlink::link::Link;
 use crate::mavlink::px4::estimate::{NoState, Px4Estimate};
 use crate::mavlink::px4::inbox::{ACK_RING, Ack, Arrivals, HOVER_PARAM, Inbox, PitotWire};
+use crate::mavlink::px4::offboard::{Decision, Event, Offboard, Phase, Rejected};
 use crate::mavlink::px4::pitot_zero::PitotZero;
 use crate::mavlink::px4::preflight::{self, Check, ParamReads};
-use crate::mavlink::px4::offboard::{Decision, Event, Offboard, Phase, Rejected};
 use crate::mavlink::px4::requests::{self, ParamRead, ParamRequest, StreamRequests, StreamWants};
 use crate::mavlink::px4::round_trip::RoundTrip;
 use crate::mavlink::px4::setpoint::{RateSetpoint, ThrustModel};
@@ -233,8 +233,7 @@ impl Flight {
 
     /// The MPC may fly: the hover throttle known and, under `--strict`, the check passed.
     fn ready(&self) -> bool {
-        self.hover.settled()
-            && (!self.strict || self.check.is_some_and(|c| c.count(preflight::Level::Warn) == 0))
+        self.hover.settled() && (!self.strict || self.check.is_some_and(|c| c.count(preflight::Level::Warn) == 0))
     }
 
     /// The clock the deadline monitor reads (lockstep tests inject one).
@@ -363,8 +362,7 @@ impl Flight {
     /// then the pitot's zero ([`PitotZero`]), said whenever its source changes, and the preview
     /// refused without one.
     fn read_params(&mut self, now: f64, link: &Link, target: (u8, u8), snap: &Snapshot) -> Option<Event> {
-        if self.check.is_none()
-            && self.param_reads.poll(now, &snap.px4_params, snap.autopilot.is_some(), link, target)
+        if self.check.is_none() && self.param_reads.poll(now, &snap.px4_params, snap.autopilot.is_some(), link, target)
         {
             let c = preflight::check(&snap.px4_params, &self.preflight_context(snap.pitot_wire));
             self.check = Some(c);
