@@ -84,7 +84,7 @@ fn the_signing_timestamp_and_the_marker_are_written_where_the_unit_allows() {
         .join("\n");
     let cfg = FlyConfig::parse(&signed, Path::new("windmpc.toml (signing on)")).unwrap_or_else(|e| panic!("{e}"));
     let s = cfg.signing.as_ref().expect("the example's [signing] block");
-    let ts = windmpc_runtime::mavlink::signing::TimestampFile::for_key(
+    let ts = windmpc_runtime::mavlink::link::signing::TimestampFile::for_key(
         &s.key_file,
         s.timestamp_file.as_deref(),
         state.as_deref().map(std::ffi::OsStr::new),
@@ -98,7 +98,7 @@ fn the_signing_timestamp_and_the_marker_are_written_where_the_unit_allows() {
         );
     }
     // Without timestamp_file the service's STATE_DIRECTORY is used, still not /etc.
-    let ts = windmpc_runtime::mavlink::signing::TimestampFile::for_key(
+    let ts = windmpc_runtime::mavlink::link::signing::TimestampFile::for_key(
         &s.key_file,
         None,
         state.as_deref().map(std::ffi::OsStr::new),

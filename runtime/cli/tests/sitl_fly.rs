@@ -703,7 +703,7 @@ fn deliberate_stop(port: u16, signal: i32, name: &str, code: i32) {
     let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
     assert!(last[0].parse::<f64>().is_ok_and(|t| t > 2.0), "{last:?}");
     assert_eq!(last[1], "handed_over", "{last:?}");
-    let deadline_miss = windmpc_runtime::mavlink::flight_log::HEADER.split(',').position(|c| c == "deadline_miss");
+    let deadline_miss = windmpc_runtime::mavlink::flight::log::HEADER.split(',').position(|c| c == "deadline_miss");
     assert!(matches!(last[deadline_miss.unwrap()], "0" | "1"), "{last:?}");
     // The last row is the end row, naming the signal (the hand-over's phase kept beside it).
     let end_reason = windmpc_runtime::mavlink::flight::log::HEADER.split(',').position(|c| c == "end_reason").unwrap();

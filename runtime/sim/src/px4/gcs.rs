@@ -270,7 +270,7 @@ fn observe(view: &mut GcsView, m: &MavMessage, t: f64) {
         MavMessage::HOME_POSITION(_) => view.home = true,
         MavMessage::AUTOPILOT_VERSION(v) => view.version = Some(version_string(v)),
         MavMessage::PARAM_VALUE(p) => {
-            let v = windmpc_runtime::mavlink::preflight::decode(p.param_value, p.param_type);
+            let v = windmpc_runtime::mavlink::px4::preflight::decode(p.param_value, p.param_type);
             view.params.push((p.param_id.to_str().unwrap_or("").to_string(), v));
         }
         MavMessage::ODOMETRY(o) => {
