@@ -14,6 +14,10 @@
 //! - [`setpoint`]: the thrust model and `SET_ATTITUDE_TARGET`;
 //! - [`requests`]: what is asked of PX4 (heartbeat, mode and arm, telemetry rates, parameter
 //!   reads, `TIMESYNC`) and the one retry rule they follow.
+//! - [`preflight`]: the pre-flight check of PX4's parameters (what is read, what each value
+//!   means for a body-rate OFFBOARD flight, the onboard link's byte budget);
+//! - [`pitot_zero`]: the pitot's zero offset (configured, PX4's `SENS_DPRES_OFF`, the tare) and
+//!   whether the preview may fly on it.
 //!
 //! PX4's side of the protocol: custom modes, the packed `HEARTBEAT.custom_mode` word, and the
 //! command parameters PX4 reads (PX4's `px4_custom_mode.h` and `commander`).
