@@ -22,8 +22,9 @@ pub const VALUES_HZ: f64 = 2.0;
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct GroundStation {
     next_values: f64,
-    /// STATUSTEXTs and NAMED_VALUE_FLOATs sent.
+    /// STATUSTEXTs sent.
     pub texts: u64,
+    /// NAMED_VALUE_FLOATs sent.
     pub values: u64,
 }
 

@@ -306,7 +306,14 @@ pub enum Event {
     PitotZero(super::pitot_zero::PitotZero),
     /// The pre-flight check of PX4's parameters is done (`super::preflight`): its warnings and
     /// notes; `refused`: `--strict` and warnings, the vehicle is not taken.
-    Preflight { warnings: u8, notes: u8, refused: bool },
+    Preflight {
+        /// Findings `fly --strict` refuses.
+        warnings: u8,
+        /// Findings said, never refused.
+        notes: u8,
+        /// `--strict` and warnings: the vehicle is not taken.
+        refused: bool,
+    },
     /// The estimator reset its position by this jump (m, NED): the reference moved with it.
     EstimatorReset([f64; 3]),
     /// The autopilot restarted (its clock began again from zero). `true`: fly was streaming on

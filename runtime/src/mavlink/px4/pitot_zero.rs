@@ -26,8 +26,13 @@ pub enum PitotZero {
     Configured(f64),
     /// Pa, PX4's `SENS_DPRES_OFF`.
     Px4(f64),
-    /// Pa, the mean of `n` readings while disarmed.
-    Tare { pa: f64, n: u64 },
+    /// The mean of the readings while disarmed.
+    Tare {
+        /// Pa, the zero.
+        pa: f64,
+        /// Readings averaged.
+        n: u64,
+    },
     /// None of them: no preview.
     Unknown,
 }

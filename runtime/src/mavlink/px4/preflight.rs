@@ -101,6 +101,7 @@ impl Px4Params {
         }
     }
 
+    /// The value of `name`, if PX4 sent it.
     pub fn get(&self, name: &str) -> Option<f64> {
         PARAMS.iter().position(|n| *n == name).and_then(|i| self.values[i])
     }
@@ -110,6 +111,7 @@ impl Px4Params {
         PARAMS.iter().zip(self.values.iter()).filter(|(_, v)| v.is_none()).map(|(n, _)| *n)
     }
 
+    /// Every one of [`PARAMS`] arrived.
     pub fn complete(&self) -> bool {
         self.values.iter().all(Option::is_some)
     }
@@ -141,6 +143,7 @@ impl ParamReads {
 /// How a finding weighs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Level {
+    /// As fly needs it.
     Ok,
     /// Said, never refused.
     Note,
@@ -149,6 +152,7 @@ pub enum Level {
 }
 
 impl Level {
+    /// The word printed before the finding.
     pub fn name(self) -> &'static str {
         match self {
             Level::Ok => "ok",
@@ -165,7 +169,9 @@ pub struct Finding {
     pub name: &'static str,
     /// Its value (`None`: PX4 does not have it).
     pub value: Option<f64>,
+    /// How it weighs.
     pub level: Level,
+    /// What the value means for the flight.
     pub text: &'static str,
     /// The numbers of the link's budget (bytes/s requested, bytes/s allowed), NaN elsewhere.
     pub budget: (f64, f64),
@@ -196,10 +202,12 @@ pub struct Check {
 }
 
 impl Check {
+    /// The findings, in the order checked.
     pub fn findings(&self) -> impl Iterator<Item = &Finding> {
         self.findings.iter().flatten()
     }
 
+    /// How many findings weigh `level`.
     pub fn count(&self, level: Level) -> usize {
         self.findings().filter(|f| f.level == level).count()
     }
