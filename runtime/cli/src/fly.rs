@@ -382,7 +382,7 @@ pub fn exposed_without_signing(url: &str, signing: bool) -> Option<String> {
 }
 
 fn event_text(e: Event, r: &TickReport) -> String {
-    let cannot = "the MPC cannot fly (solver failures or stale state)";
+    let cannot = "the MPC cannot fly (solver failures, a stale or unusable state)";
     let prefix = |why: Why| if why == Why::Stop { "stopping" } else { cannot };
     match e {
         Event::AutopilotFound => "autopilot found".into(),
@@ -424,7 +424,7 @@ fn event_text(e: Event, r: &TickReport) -> String {
                     m.name()
                 )
             }
-            _ => format!("{}: handed over to PX4 {} (its heartbeat)", prefix(why), granted.name()),
+            _ => format!("{}: handed over to PX4 {} (its ack or heartbeat)", prefix(why), granted.name()),
         },
         Event::HandoverUnconfirmed(why, m) => format!(
             "{}: PX4 did not leave OFFBOARD ({}): setpoints stopped, its offboard-loss failsafe decides",
@@ -450,11 +450,40 @@ fn event_text(e: Event, r: &TickReport) -> String {
              PX4 (a state that late costs the MPC its margin)",
             r * 1e3
         ),
+        Event::TakeoverWaits(b) => b.describe(),
+        Event::HoverMeasured { measured, px4, configured } => hover_text(measured, px4, configured),
+        Event::HoverNotMeasured(h) => format!(
+            "PX4 held no steady hover within {} s: flying hover throttle {h:.3} (config or MPC_THR_HOVER)",
+            windmpc_runtime::mavlink::px4::hover::MAX_WAIT_S
+        ),
+        Event::HeadingReset(d) => {
+            format!("estimator yaw reset: heading jumped {d:.3} rad; the heading reference moved with it")
+        }
         Event::EstimatorReset(j) => format!(
             "estimator reset: position jumped ({:.2}, {:.2}, {:.2}) m; the reference moved with it",
             j[0], j[1], j[2]
         ),
     }
+}
+
+/// The hover thrust measured in PX4's hold, beside PX4's `MPC_THR_HOVER` and the configured
+/// value; a disagreement beyond `hover::DISAGREEMENT` is a WARNING.
+fn hover_text(measured: f64, px4: Option<f64>, configured: Option<f64>) -> String {
+    use windmpc_runtime::mavlink::px4::hover::{DISAGREEMENT, disagreement};
+    let mut text = format!("hover thrust {measured:.3} measured in PX4's hold (ATTITUDE_TARGET), flown");
+    for (name, v) in [("MPC_THR_HOVER", px4), ("thrust.hover_throttle", configured)] {
+        if let Some(v) = v {
+            let d = disagreement(measured, v);
+            text += &format!("; {name} {v:.3} ({:+.0} %)", 100.0 * (v - measured) / measured);
+            if d > DISAGREEMENT {
+                text += &format!(
+                    " WARNING: {name} is {:.0} % off PX4's own hover (set it, or fix the model's mass)",
+                    100.0 * d
+                );
+            }
+        }
+    }
+    text
 }
 
 /// The exit code of a fly that refuses to start because the in-control marker exists (the
@@ -569,7 +598,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
 fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
     let st = &f.stats;
     format!(
-        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, deadline cuts {}, deadline hand-overs {}, round-trip hand-overs {}, late ticks {}, rejected acks {}, pitot source rejects {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, deadline cuts {}, deadline hand-overs {}, round-trip hand-overs {}, late ticks {}, rejected acks {}, pitot source rejects {}, estimator resets {} (yaw {}), EKF2 flags bad {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
         st.ticks,
         st.setpoints_sent,
         st.in_control_ticks,
@@ -585,6 +614,9 @@ fn summary(f: &Flight, s: &LinkStats, pitot_rejects: u64) -> String {
         st.late_ticks,
         st.rejected_acks,
         pitot_rejects,
+        st.estimator_resets,
+        st.heading_resets,
+        st.estimator_flag_ticks,
         s.frames,
         s.accepted,
         s.other_system,

@@ -382,6 +382,7 @@ fn autopilot(args: &SimArgs, scenario: Scenario) -> anyhow::Result<Option<Arc<wi
         runs: Default::default(),
         version: Default::default(),
         in_process: Default::default(),
+        param_overrides: Vec::new(),
     })))
 }
 

@@ -529,8 +529,12 @@ pub fn run(model: &Model, field: &dyn WindField, cfg: &RunConfig) -> anyhow::Res
             }
             // No clock here: an overrun is a step with no time left (cut), and a deadline miss.
             let overrun = faults.overrun(t);
-            let sample =
-                (!read.stale).then(|| Sample { t: est.t, x: est.mpc_state(), reset_counter: Some(read.resets as u8) });
+            let sample = (!read.stale).then(|| Sample {
+                t: est.t,
+                x: est.mpc_state(),
+                reset_counter: Some(read.resets as u8),
+                rates: est.body_rates,
+            });
             let mode = TickMode::IN_CONTROL;
             let (x, state) = supervisor.state(&mut mpc, sample.as_ref(), mode, Rti::Whole(&preview));
             let x = x.unwrap_or([f64::NAN; NX]);

@@ -33,6 +33,7 @@
 pub mod disturbance;
 pub mod fallback;
 pub mod heading;
+pub mod heading_reset;
 pub mod supervisor;
 
 use disturbance::{DisturbanceObserver, DisturbanceSettings};

@@ -127,6 +127,8 @@ pub struct Sample {
     pub x: [f64; NX],
     /// The estimator's reset counter (`ODOMETRY.reset_counter`; `None`: the source has none).
     pub reset_counter: Option<u8>,
+    /// rad/s, the body rates (FRD): what a heading change between two samples may owe to a turn.
+    pub rates: [f64; 3],
 }
 
 /// Where the vehicle is, as the rules need it this tick.
@@ -160,6 +162,8 @@ pub enum Rti<'a> {
 pub struct StateReport {
     /// m NED, the estimator reset the reference moved by.
     pub reanchored: Option<[f64; 3]>,
+    /// rad, the estimator's yaw reset the heading reference moved by.
+    pub heading_reset: Option<f64>,
     /// The state was stale (none given).
     pub stale: bool,
 }
@@ -267,6 +271,7 @@ impl Supervisor {
             self.anchor(ctl, s);
         } else {
             report.reanchored = self.follow_estimator_reset(ctl, s, rti);
+            report.heading_reset = self.follow_heading_reset(ctl, s, rti);
         }
         self.last = Some(*s);
         let mut x = s.x;
@@ -277,8 +282,7 @@ impl Supervisor {
     /// An estimator reset (EKF2 after a GPS glitch, a vision re-localisation): the reset
     /// counter moved, or the position jumped by more than [`RESET_JUMP_M`] beyond what the
     /// velocity explains. The reference moves by the same jump, so the vehicle is not flown
-    /// across it. The heading is not re-anchored (a yaw reset shows in the attitude, which the
-    /// MPC flies on its own).
+    /// across it. A yaw reset moves the heading reference ([`Supervisor::follow_heading_reset`]).
     fn follow_estimator_reset(&mut self, ctl: &mut Controller, s: &Sample, rti: Rti<'_>) -> Option<[f64; 3]> {
         let last = self.last?;
         let counted = matches!((s.reset_counter, last.reset_counter), (Some(a), Some(b)) if a != b);
@@ -292,6 +296,21 @@ impl Supervisor {
         if let Rti::Split(preview) = rti {
             // The preparation made last period holds the old reference: made again (one extra
             // preparation, on this tick only).
+            let _ = ctl.prepare(preview);
+        }
+        Some(jump)
+    }
+
+    /// A yaw reset (EKF2 realigning its heading: [`super::heading_reset::heading_jump`]): the
+    /// heading reference moves by the jump, as a position reset moves the position reference, so
+    /// the vehicle is not turned across it.
+    fn follow_heading_reset(&mut self, ctl: &mut Controller, s: &Sample, rti: Rti<'_>) -> Option<f64> {
+        let last = self.last?;
+        let counted = matches!((s.reset_counter, last.reset_counter), (Some(a), Some(b)) if a != b);
+        let jump = super::heading_reset::heading_jump(&last, s, counted)?;
+        self.xref[8] += jump;
+        ctl.set_reference(self.xref);
+        if let Rti::Split(preview) = rti {
             let _ = ctl.prepare(preview);
         }
         Some(jump)

@@ -56,6 +56,9 @@
 //! | hand-over mode refused | the next of Hold, Position, Land (`handover_mode = "auto"`) |
 //! | reordered or duplicated telemetry / heartbeat | dropped (per-stream sample time, sequence number) |
 //! | estimator reset (reset counter, position jump) | the reference moves by the jump |
+//! | yaw reset (reset counter, heading jump beyond the yaw rate) | the heading reference moves by the jump |
+//! | landed, taking off, landing, a mode not in `offboard.takeover`, EKF2's flags bad | OFFBOARD not requested; the reason said |
+//! | ESTIMATOR_STATUS without the position flags (or CONST_POS_MODE) | an unusable state: the fallback, then the hand-over |
 
 pub mod flight;
 pub mod link;

@@ -58,6 +58,17 @@ pub struct Px4Setup {
     pub version: Mutex<Option<String>>,
     /// The same jobs flown in process, for the report's comparison.
     pub in_process: Mutex<Vec<RunResult>>,
+    /// PX4 parameters set after the vehicle's ([`vehicle_params`]), replacing any of the same
+    /// name: a test's wrong `MPC_THR_HOVER`, say.
+    pub param_overrides: Vec<(&'static str, ParamOverride)>,
+}
+
+/// A parameter of [`Px4Setup::param_overrides`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamOverride {
+    Set(ParamValue),
+    /// The vehicle's own (float) value times this factor.
+    Scale(f64),
 }
 
 /// What one PX4 run measured beyond the experiment's [`RunResult`].
@@ -271,7 +282,17 @@ pub fn with_session<T>(
 ) -> anyhow::Result<(T, BridgeReport, Option<PathBuf>)> {
     let (pos, noise) = positioning(model, cfg.site);
     let vehicle = HilVehicle::new(model, &cfg.boom, cfg.physics, cfg.seed, pos, &noise, HOVER_ALTITUDE);
-    let params = vehicle_params(model, &vehicle, pos, noise.latency);
+    let mut params = vehicle_params(model, &vehicle, pos, noise.latency);
+    for &(name, o) in &setup.param_overrides {
+        let own = params.iter().find(|(n, _)| *n == name).map(|(_, v)| *v);
+        let value = match (o, own) {
+            (ParamOverride::Set(v), _) => v,
+            (ParamOverride::Scale(k), Some(ParamValue::Float(v))) => ParamValue::Float(v * k),
+            (ParamOverride::Scale(_), _) => anyhow::bail!("{name}: not a float parameter of the vehicle's to scale"),
+        };
+        params.retain(|(n, _)| *n != name);
+        params.push((name, value));
+    }
     let port = 4560 + setup.instance;
     let listener = TcpListener::bind(("127.0.0.1", port)).with_context(|| {
         format!(
@@ -484,7 +505,7 @@ impl<'a> Session<'a> {
     }
 
     /// DO_SET_MODE `mode` until PX4 accepts it (its words in the error at `deadline`).
-    fn request_mode(&mut self, mode: Px4Mode, deadline: Instant) -> anyhow::Result<()> {
+    pub fn request_mode(&mut self, mode: Px4Mode, deadline: Instant) -> anyhow::Result<()> {
         let (p1, p2, p3) = windmpc_runtime::mavlink::px4::set_mode_params(mode);
         loop {
             self.px4.check_running()?;
@@ -503,7 +524,7 @@ impl<'a> Session<'a> {
     }
 
     /// Arms until PX4 accepts (its words in the error at `deadline`).
-    fn arm(&mut self, deadline: Instant) -> anyhow::Result<()> {
+    pub fn arm(&mut self, deadline: Instant) -> anyhow::Result<()> {
         loop {
             self.px4.check_running()?;
             let r = self.gcs.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 3)?;

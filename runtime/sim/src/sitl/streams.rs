@@ -8,6 +8,7 @@
 //! ATTITUDE 100 Hz            ATTITUDE_QUATERNION 50   LOCAL_POSITION_NED 30    ODOMETRY off until asked
 //! GLOBAL_POSITION_INT 50     GPS_RAW_INT 10 (the GPS rate)                     ALTITUDE 10
 //! HOME_POSITION 0.5          BATTERY_STATUS 0.5       HIGHRES_IMU 50 (diff_pressure in Pa, as PX4 v1.12)
+//! ATTITUDE_TARGET 10 (thrust: |thrust_body| of the setpoint flown)   ESTIMATOR_STATUS 1 (EKF2's solution flags)
 //! SCALED_PRESSURE, AUTOPILOT_VERSION: off until asked (not in PX4's onboard set)
 //! ```
 //!
@@ -15,17 +16,9 @@
 //! with this vehicle in `runtime/cli/tests/px4_sitl.rs`): v1.12 sends no ODOMETRY until asked
 //! (later PX4 streams it at 30 Hz; v1.12 is the one tested here, and a client that never asks
 //! for its state fails on it). Not sent here (no client of ours reads them): TIMESYNC 10 Hz
-//! (PX4 starts the exchange; we answer one), ACTUATOR_CONTROL_TARGET, ATTITUDE_TARGET,
+//! (PX4 starts the exchange; we answer one), ACTUATOR_CONTROL_TARGET,
 //! POSITION_TARGET_GLOBAL_INT and POSITION_TARGET_LOCAL_NED, SERVO_OUTPUT_RAW, VFR_HUD 10 Hz,
-//! ESTIMATOR_STATUS, LINK_NODE_STATUS, PING, SYSTEM_TIME 1 Hz, VIBRATION 0.5 Hz.
-//!
-//! As PX4 SITL v1.12 streams them to a companion that asked for nothing (measured side by side
-//! with this vehicle in `runtime/cli/tests/px4_sitl.rs`): v1.12 sends no ODOMETRY until asked
-//! (later PX4 streams it at 30 Hz; v1.12 is the one tested here, and a client that never asks
-//! for its state fails on it). Not sent here (no client of ours reads them): TIMESYNC 10 Hz
-//! (PX4 starts the exchange; we answer one), ACTUATOR_CONTROL_TARGET, ATTITUDE_TARGET,
-//! POSITION_TARGET_GLOBAL_INT and POSITION_TARGET_LOCAL_NED, SERVO_OUTPUT_RAW, VFR_HUD 10 Hz,
-//! ESTIMATOR_STATUS, LINK_NODE_STATUS, PING, SYSTEM_TIME 1 Hz, VIBRATION 0.5 Hz.
+//! LINK_NODE_STATUS, PING, SYSTEM_TIME 1 Hz, VIBRATION 0.5 Hz.
 //!
 //! ```text
 //! ```
@@ -53,9 +46,13 @@ pub const AUTOPILOT_VERSION: u32 = c::AUTOPILOT_VERSION_DATA::ID;
 pub const HOME_POSITION: u32 = c::HOME_POSITION_DATA::ID;
 pub const EXTENDED_SYS_STATE: u32 = c::EXTENDED_SYS_STATE_DATA::ID;
 pub const ODOMETRY: u32 = c::ODOMETRY_DATA::ID;
+pub const ATTITUDE_TARGET: u32 = c::ATTITUDE_TARGET_DATA::ID;
+pub const ESTIMATOR_STATUS: u32 = c::ESTIMATOR_STATUS_DATA::ID;
 
 /// The default rates (Hz; 0 off).
-pub const PX4_ONBOARD: [(u32, f64); 15] = [
+pub const PX4_ONBOARD: [(u32, f64); 17] = [
+    (ATTITUDE_TARGET, 10.0),
+    (ESTIMATOR_STATUS, 1.0),
     (HEARTBEAT, 1.0),
     (SYS_STATUS, 5.0),
     (GPS_RAW_INT, 10.0),

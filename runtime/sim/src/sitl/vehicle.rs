@@ -24,13 +24,14 @@ use crate::rig::SimRig;
 use crate::vehicle::BoomConfig;
 use crate::wind_field::WindField;
 use ::mavlink::dialects::common::{
-    ALTITUDE_DATA, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AUTOPILOT_VERSION_DATA, BATTERY_STATUS_DATA,
-    COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA,
-    HIGHRES_IMU_DATA, HOME_POSITION_DATA, HighresImuUpdatedFlags, LOCAL_POSITION_NED_DATA, MESSAGE_INTERVAL_DATA,
-    MavAutopilot, MavBatteryFunction, MavBatteryType, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
-    MavParamType, MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavType, MavVtolState,
-    ODOMETRY_DATA, PARAM_VALUE_DATA, SCALED_PRESSURE_DATA, SET_ATTITUDE_TARGET_DATA,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA, TIMESYNC_DATA,
+    ALTITUDE_DATA, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, ATTITUDE_TARGET_DATA, AUTOPILOT_VERSION_DATA,
+    AttitudeTargetTypemask, BATTERY_STATUS_DATA, COMMAND_ACK_DATA, ESTIMATOR_STATUS_DATA, EXTENDED_SYS_STATE_DATA,
+    EstimatorStatusFlags, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA, HIGHRES_IMU_DATA,
+    HOME_POSITION_DATA, HighresImuUpdatedFlags, LOCAL_POSITION_NED_DATA, MESSAGE_INTERVAL_DATA, MavAutopilot,
+    MavBatteryFunction, MavBatteryType, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavParamType,
+    MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavType, MavVtolState, ODOMETRY_DATA,
+    PARAM_VALUE_DATA, SCALED_PRESSURE_DATA, SET_ATTITUDE_TARGET_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    STATUSTEXT_DATA, SYS_STATUS_DATA, TIMESYNC_DATA,
 };
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -868,6 +869,30 @@ impl<'m> SitlVehicle<'m> {
             self.send_all(&MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
                 vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
                 landed_state: state,
+            }));
+        }
+        if self.streams.take(streams::ATTITUDE_TARGET, t) {
+            // PX4's: the thrust of the setpoint flown (its hold's, or ours in OFFBOARD).
+            let sp = self.rig.vehicle().setpoint();
+            self.send_all(&MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA {
+                time_boot_ms: (us / 1000) as u32,
+                q: [1.0, 0.0, 0.0, 0.0],
+                body_roll_rate: sp.body_rates[0] as f32,
+                body_pitch_rate: sp.body_rates[1] as f32,
+                body_yaw_rate: sp.body_rates[2] as f32,
+                thrust: sp.thrust as f32,
+                type_mask: AttitudeTargetTypemask::empty(),
+            }));
+        }
+        if self.streams.take(streams::ESTIMATOR_STATUS, t) {
+            // EKF2's solution flags: a position source fused (GPS or vision), or, without an
+            // estimate, constant-position mode (attitude and height only).
+            let flags =
+                if self.rig.try_estimate().is_some() { 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512 } else { 1 | 4 | 32 | 128 };
+            self.send_all(&MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+                time_usec: us,
+                flags: EstimatorStatusFlags::from_bits_truncate(flags),
+                ..Default::default()
             }));
         }
         if self.streams.take(streams::BATTERY_STATUS, t) {

@@ -41,9 +41,13 @@
 //! heartbeat_timeout = 3.0         # s without any admitted frame from the autopilot
 //! handover_mode = "auto"          # "auto" (Hold, else Position, else Land), "hold", "position", "land"
 //! handover_timeout = 3.0          # s, a hand-over streams until PX4 shows it left OFFBOARD
+//! takeover = ["hold", "position"] # PX4 modes fly takes the vehicle over from, only in the air
+//!                                 # (EXTENDED_SYS_STATE); also "altitude", "stabilized", "manual",
+//!                                 # "acro", "mission"; never "rtl" or "land" (refused)
 //!
 //! [thrust]                        # normalized thrust model (see setpoint.rs)
 //! hover_throttle = 0.5            # absent: PX4's MPC_THR_HOVER, read from the autopilot (0.5 if it never answers)
+//! measure_hover = true            # fly the hover thrust PX4 holds with (ATTITUDE_TARGET before the switch)
 //! curve = 0.0                     # 0: PX4 inverts THR_MDL_FAC itself; see setpoint.rs
 //! min = 0.0
 //! max = 1.0
@@ -87,12 +91,15 @@ pub struct ThrustSection {
     pub min: f64,
     /// The largest normalized thrust sent.
     pub max: f64,
+    /// Measure the hover thrust from PX4's own hover before the switch (`ATTITUDE_TARGET` in
+    /// Hold, `mavlink::px4::hover`) and fly it instead of `hover_throttle` or `MPC_THR_HOVER`.
+    pub measure_hover: bool,
 }
 
 impl Default for ThrustSection {
     fn default() -> Self {
         let m = ThrustModel::default();
-        ThrustSection { hover_throttle: None, curve: m.curve, min: m.min, max: m.max }
+        ThrustSection { hover_throttle: None, curve: m.curve, min: m.min, max: m.max, measure_hover: true }
     }
 }
 
@@ -419,6 +426,24 @@ impl FlyConfig {
                 "cannot be set with telemetry.pitot_offset_from_px4 = true (choose one)",
             ));
         }
+        if let Some(m) = self.offboard.takeover.iter().find(|m| m.is_failsafe()) {
+            return Err(ConfigError::Field {
+                file: file.into(),
+                field: "offboard.takeover".into(),
+                value: format!("{:?}", m.name()),
+                rule:
+                    "is a failsafe mode of PX4's: fly never takes the vehicle over from it (name hold, position, ...)"
+                        .into(),
+            });
+        }
+        if self.offboard.takeover.iter().next().is_none() {
+            return Err(ConfigError::Field {
+                file: file.into(),
+                field: "offboard.takeover".into(),
+                value: "[]".into(),
+                rule: "must name at least one mode (default [\"hold\", \"position\"])".into(),
+            });
+        }
         if self.offboard.max_requests == 0 {
             return Err(field("offboard.max_requests", 0.0, "must be >= 1"));
         }
@@ -498,6 +523,18 @@ mod tests {
         let e = FlyConfig::parse("[telemetry]\nmax_round_trip = -0.1\n", f).unwrap_err().to_string();
         assert!(e.contains("telemetry.max_round_trip") && e.contains("-0.1"), "{e}");
         assert_eq!(FlyConfig::parse("[telemetry]\nmax_round_trip = 0\n", f).unwrap().telemetry.max_round_trip, 0.0);
+        for failsafe in ["rtl", "land"] {
+            let text = format!("[offboard]\ntakeover = [\"hold\", \"{failsafe}\"]\n");
+            let e = FlyConfig::parse(&text, f).unwrap_err().to_string();
+            assert!(e.contains("fly.toml") && e.contains("offboard.takeover") && e.contains(failsafe), "{e}");
+        }
+        let e = FlyConfig::parse("[offboard]\ntakeover = []\n", f).unwrap_err().to_string();
+        assert!(e.contains("offboard.takeover") && e.contains("[]"), "{e}");
+        let e = FlyConfig::parse("[offboard]\ntakeover = [\"orbit\"]\n", f).unwrap_err().to_string();
+        assert!(e.contains("fly.toml") && e.contains("orbit"), "{e}");
+        let c = FlyConfig::parse("[offboard]\ntakeover = [\"altitude\"]\n", f).unwrap();
+        assert_eq!(c.offboard.takeover.to_toml(), "[\"altitude\"]");
+        assert_eq!(FlyConfig::default().offboard.takeover.to_toml(), "[\"hold\", \"position\"]");
         let paper = FlyConfig::parse("[control]\nintegral = false\n", f).unwrap();
         assert!(!paper.control.integral && FlyConfig::default().control.integral);
     }

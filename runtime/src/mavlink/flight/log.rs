@@ -12,7 +12,9 @@
 //! lines a row up with the ULog; empty until a timestamped message arrived), `clock_offset` (s,
 //! our clock minus PX4's at the clock map's rate: `t = rate * px4_time + clock_offset`) and
 //! `preflight_warnings` (the pre-flight check's warnings, `mavlink::px4::preflight`; empty until it
-//! is done).
+//! is done); then `hover_thrust` (the hover throttle flown: measured in PX4's hold,
+//! configured, or `MPC_THR_HOVER`) and `hover_disagreement` (how far, relative, `MPC_THR_HOVER`
+//! or the configured value is from the measured hover; NaN while none was measured).
 //!
 //! # The end row
 //!
@@ -52,7 +54,7 @@ use std::time::{Duration, Instant};
 /// The CSV header, one column per [`Row`] field in this order.
 pub const HEADER: &str = "t,phase,mode,armed,px,py,pz,vx,vy,vz,phi,theta,psi,state_age,ref_px,ref_py,ref_pz,ref_psi,\
 sent,thrust_n,wx,wy,wz,thrust_norm,pitot_raw,pitot_filtered,preview_w0,preview_status,tau,solve_us,prepare_us,setpoint,link_loss,\
-end_reason,solver_status,fallback_steps,deadline_miss,px4_time_boot_ms,clock_offset,preflight_warnings";
+end_reason,solver_status,fallback_steps,deadline_miss,px4_time_boot_ms,clock_offset,preflight_warnings,hover_thrust,hover_disagreement";
 
 /// The words of the end row's `end_reason` (see the module doc).
 pub mod end {
@@ -134,6 +136,11 @@ pub struct Row<'a> {
     pub clock_offset: f64,
     /// The pre-flight check's warnings (-1: not done yet, written empty).
     pub preflight_warnings: i32,
+    /// The hover throttle flown (normalized).
+    pub hover_thrust: f64,
+    /// The measured hover's relative disagreement with `MPC_THR_HOVER` or the configured
+    /// value (NaN while none was measured).
+    pub hover_disagreement: f64,
 }
 
 impl<'a> Row<'a> {
@@ -167,6 +174,8 @@ impl<'a> Row<'a> {
             px4_time_boot_ms: f64::NAN,
             clock_offset: f64::NAN,
             preflight_warnings: -1,
+            hover_thrust: f64::NAN,
+            hover_disagreement: f64::NAN,
         });
         Row {
             sent: false,
@@ -475,7 +484,8 @@ fn format_row(o: &mut Vec<u8>, r: &Row<'_>) -> std::io::Result<()> {
     } else {
         write!(o, ",")?;
     }
-    if r.preflight_warnings >= 0 { writeln!(o, ",{}", r.preflight_warnings) } else { writeln!(o, ",") }
+    if r.preflight_warnings >= 0 { write!(o, ",{}", r.preflight_warnings)? } else { write!(o, ",")? }
+    writeln!(o, ",{:.4},{:.4}", r.hover_thrust, r.hover_disagreement)
 }
 
 /// One row as the control thread hands it over.
@@ -685,6 +695,8 @@ mod tests {
             px4_time_boot_ms: 41_000.0,
             clock_offset: -40.0,
             preflight_warnings: 0,
+            hover_thrust: 0.5,
+            hover_disagreement: f64::NAN,
         }
     }
 

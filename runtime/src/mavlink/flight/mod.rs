@@ -27,6 +27,9 @@
 //!                   parameters (`px4::preflight`), then the pitot's zero (`px4::pitot_zero`;
 //!                   none: no preview); under `--strict` nothing is flown before the check, nor
 //!                   after a warning
+//!                   measure_hover: PX4's own hover thrust in its hold (ATTITUDE_TARGET);
+//!                   takeover_rule: OFFBOARD only in the air, from `offboard.takeover`'s
+//!                   modes, on an estimate EKF2 vouches for
 //! 4. feedback:      MPC step with the new state and the preview (degraded -> zero preview);
 //!                   solver failure or stale state -> the shifted previous solution, at most
 //!                   `max_fallback_steps` periods
@@ -57,6 +60,7 @@ pub mod log;
 pub mod pitot_reader;
 pub mod report;
 mod snapshot;
+mod takeover;
 pub mod work_clock;
 
 pub use lifecycle::{StopCause, inbox_handler, run};
@@ -146,6 +150,8 @@ pub struct Flight {
     clock_resets_seen: u64,
     /// `TIMESYNC` requests and the round trips they measured (`max_round_trip`).
     round_trip: RoundTrip,
+    /// The takeover rule and the hover measurement ([`takeover`]).
+    takeover: takeover::Takeover,
     /// The flight's counters so far.
     pub stats: FlightStats,
 }
@@ -208,6 +214,7 @@ impl Flight {
             work_clock: Box::new(MonotonicClock::default()),
             clock_resets_seen: 0,
             round_trip: RoundTrip::new((cfg.companion.system_id, cfg.companion.component_id)),
+            takeover: Default::default(),
             stats: FlightStats::default(),
             cfg,
         }
@@ -258,7 +265,7 @@ impl Flight {
         let Some(snap) = self.snapshot(now, inbox) else {
             return self.idle_report(now);
         };
-        let rejected = self.read_acks(snap.n_acks);
+        let rejected = self.read_acks(now, snap.n_acks);
         let target = link.autopilot().unwrap_or((1, 1));
         // One parameter event a tick: the check's and the zero's wait for a tick without the
         // hover's; one that met an offboard event waits for the next tick.
@@ -275,6 +282,8 @@ impl Flight {
             self.clock_resets_seen = snap.clock_resets;
             self.offboard.rebooted(now)
         });
+        self.measure_hover(&snap);
+        self.takeover_rule(now, &snap);
         let passive = self.offboard.phase().is_passive();
         let ready = self.ready();
         let fb = if !passive && ready { self.feedback(&snap.estimate, tick_start) } else { Feedback::none() };
@@ -315,7 +324,7 @@ impl Flight {
                     self.param_event = hover_event;
                     Some(e)
                 }
-                None => hover_event.or_else(|| self.pending_event.take()),
+                None => hover_event.or_else(|| self.pending_event.take()).or_else(|| self.dequeue()),
             },
             link_loss: snap.sequence.loss(),
             qp_iterations: fb.qp_iterations,
@@ -339,6 +348,8 @@ impl Flight {
             if self.zero_refused && self.pipeline.is_some() {
                 row.preview_status = "no_zero";
             }
+            row.hover_thrust = self.thrust.hover_throttle;
+            row.hover_disagreement = self.takeover.hover_disagreement.unwrap_or(f64::NAN);
             log.push(row, report.event.is_some());
             self.stats.log_drops = log.drops();
         }
@@ -349,10 +360,7 @@ impl Flight {
     /// requests run out (then the config's or 0.5).
     fn read_hover_throttle(&mut self, now: f64, link: &Link, target: (u8, u8), snap: &Snapshot) -> Option<Event> {
         match self.hover.poll(now, snap.hover_param, snap.autopilot.is_some(), link, target)? {
-            ParamRead::Arrived(h) => {
-                self.thrust.hover_throttle = h;
-                Some(Event::HoverThrottle(h, true))
-            }
+            ParamRead::Arrived(h) => Some(self.hover_param_arrived(h)),
             ParamRead::GaveUp => Some(Event::HoverThrottle(self.thrust.hover_throttle, false)),
         }
     }
@@ -427,6 +435,10 @@ impl Flight {
         if let Some(jump) = state.reanchored {
             self.stats.estimator_resets += 1;
             self.pending_event = Some(Event::EstimatorReset(jump));
+        }
+        if let Some(dpsi) = state.heading_reset {
+            self.stats.heading_resets += 1;
+            self.enqueue(Event::HeadingReset(dpsi));
         }
         let Some(x) = x else {
             return Feedback::none();

@@ -49,6 +49,10 @@ pub struct FlightStats {
     pub estimator_resets: u64,
     /// Hand-overs because the link's round trip exceeded `max_round_trip`.
     pub latency_handovers: u64,
+    /// Estimator yaw resets followed by moving the heading reference.
+    pub heading_resets: u64,
+    /// Ticks whose estimate EKF2's flags (`ESTIMATOR_STATUS`) did not vouch for.
+    pub estimator_flag_ticks: u64,
 }
 
 /// What one tick sent.
@@ -188,6 +192,8 @@ impl TickReport {
             px4_time_boot_ms: f64::NAN,
             clock_offset: f64::NAN,
             preflight_warnings: -1,
+            hover_thrust: f64::NAN,
+            hover_disagreement: f64::NAN,
         }
     }
 }

@@ -26,6 +26,10 @@ pub(super) struct Snapshot {
     pub(super) sequence: Sequence,
     /// Restarts of the autopilot's clock the clock map has seen.
     pub(super) clock_resets: u64,
+    /// What PX4 says of the vehicle (landed state, EKF2's flags).
+    pub(super) px4: crate::mavlink::px4::state::Px4State,
+    /// PX4's hover thrust, if its hold is steady now.
+    pub(super) hover: Option<crate::mavlink::px4::hover::HoverMeasurement>,
 }
 
 impl Flight {
@@ -37,7 +41,15 @@ impl Flight {
         ib.pitot_in.configured_offset = self.cfg.telemetry.pitot_offset_pa;
         ib.pitot_in.wanted = Some(self.cfg.telemetry.pitot);
         ib.telemetry.max_position_std = self.cfg.telemetry.max_position_std;
-        let est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
+        let mut est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
+        // EKF2's own flags gate the estimate as its covariance does (PX4 in body-rate OFFBOARD
+        // does not step in when its position goes bad).
+        if ib.px4.estimate_bad(now).is_some() {
+            self.stats.estimator_flag_ticks += 1;
+            if est.is_ok() {
+                est = Err(NoState::Uncertain);
+            }
+        }
         if let Ok(s) = &est {
             self.heading = s.x[8];
         }
@@ -66,19 +78,31 @@ impl Flight {
             clock: ib.telemetry.clock,
             sequence: ib.sequence,
             clock_resets: ib.telemetry.clock.resets(),
+            px4: ib.px4,
+            hover: ib.hover.measure(now),
         })
     }
 
     /// Step 2: the new acks that answer our mode and arm requests (addressed to our system
     /// and component: PX4 sends every ack on every link, a ground station's refusal is not
-    /// ours) and are refusals.
-    pub(super) fn read_acks(&mut self, n_acks: usize) -> Rejected {
+    /// ours) and are refusals; an accepted DO_SET_MODE of ours is the mode from now on
+    /// ([`crate::mavlink::px4::offboard::Offboard::mode_accepted`]).
+    pub(super) fn read_acks(&mut self, now: f64, n_acks: usize) -> Rejected {
         let own = (self.cfg.companion.system_id, self.cfg.companion.component_id);
         let mut rejected = Rejected::default();
-        for a in &self.acks[..n_acks] {
+        for k in 0..n_acks {
+            let a = self.acks[k];
             let ok =
                 a.result == MavResult::MAV_RESULT_ACCEPTED as u8 || a.result == MavResult::MAV_RESULT_IN_PROGRESS as u8;
-            if ok || !a.is_for(own) {
+            if !a.is_for(own) {
+                continue;
+            }
+            if a.result == MavResult::MAV_RESULT_ACCEPTED as u8 && a.command == MavCmd::MAV_CMD_DO_SET_MODE as u32 {
+                // PX4 switched when it accepted: the mode is ours from now, not from its next
+                // heartbeat up to a second later.
+                self.offboard.mode_accepted(now);
+            }
+            if ok {
                 continue;
             }
             if a.command == MavCmd::MAV_CMD_DO_SET_MODE as u32 {

@@ -130,7 +130,12 @@ pub struct Px4Estimate {
 impl Px4Estimate {
     /// The estimate as the per-tick rules read it (`control::supervisor`).
     pub fn sample(&self) -> crate::control::supervisor::Sample {
-        crate::control::supervisor::Sample { t: self.t, x: self.x, reset_counter: self.reset_counter }
+        crate::control::supervisor::Sample {
+            t: self.t,
+            x: self.x,
+            reset_counter: self.reset_counter,
+            rates: self.rates,
+        }
     }
 }
 

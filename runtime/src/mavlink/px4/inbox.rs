@@ -308,6 +308,10 @@ pub struct Inbox {
     pub timesync: crate::mavlink::px4::round_trip::Replies,
     /// PX4's parameters of the pre-flight check ([`super::preflight`]).
     pub px4_params: super::preflight::Px4Params,
+    /// What PX4 says of the vehicle: landed state, EKF2's flags ([`super::state`]).
+    pub px4: super::state::Px4State,
+    /// PX4's hover thrust while it holds the vehicle ([`super::hover`]).
+    pub hover: super::hover::HoverThrust,
     acks: Ring<Ack, ACK_RING>,
 }
 
@@ -326,6 +330,8 @@ impl Inbox {
             stale_heartbeats: 0,
             timesync: Default::default(),
             px4_params: Default::default(),
+            px4: Default::default(),
+            hover: Default::default(),
             acks: Ring::default(),
         }
     }
@@ -333,6 +339,15 @@ impl Inbox {
     /// Acknowledgements received after the first `seen` (at most [`ACK_RING`]), and the new total.
     pub fn acks_since(&self, seen: u64, out: &mut [Ack; ACK_RING]) -> (usize, u64) {
         self.acks.since(seen, out)
+    }
+
+    /// The newest velocity estimate (NED), from ODOMETRY or LOCAL_POSITION_NED.
+    fn velocity(&self) -> Option<[f64; 3]> {
+        let odo = self.telemetry.odometry.map(|(pv, _)| pv);
+        match (odo, self.telemetry.local_position) {
+            (Some(a), Some(b)) => Some(if a.t >= b.t { a.value.v } else { b.value.v }),
+            (a, b) => a.or(b).map(|s| s.value.v),
+        }
     }
 
     /// One admitted message received at `t_rx`.
@@ -437,6 +452,18 @@ impl Inbox {
                     self.pitot_in.px4_offset = Some(v);
                 }
                 self.px4_params.on_value(p);
+            }
+            MavMessage::EXTENDED_SYS_STATE(e) => {
+                self.px4.landed = Some((super::state::Landed::from_mavlink(e.landed_state), t_rx));
+            }
+            MavMessage::ESTIMATOR_STATUS(e) => self.px4.estimator = Some((e.flags.bits(), t_rx)),
+            MavMessage::ATTITUDE_TARGET(a) => {
+                let thrust = f64::from(a.thrust);
+                self.px4.attitude_target = Some((thrust, t_rx));
+                let flying = self.autopilot.is_some_and(|ap| self.px4.flying_itself(t_rx, ap.mode, ap.armed));
+                if flying && self.velocity().is_some_and(super::hover::steady) {
+                    self.hover.push(t_rx, thrust);
+                }
             }
             _ => {}
         }

@@ -17,7 +17,10 @@
 //! - [`preflight`]: the pre-flight check of PX4's parameters (what is read, what each value
 //!   means for a body-rate OFFBOARD flight, the onboard link's byte budget);
 //! - [`pitot_zero`]: the pitot's zero offset (configured, PX4's `SENS_DPRES_OFF`, the tare) and
-//!   whether the preview may fly on it.
+//!   whether the preview may fly on it;
+//! - [`state`]: what PX4 says of the vehicle beyond its mode (landed state, EKF2's flags) and
+//!   the takeover rule; [`hover`]: PX4's hover thrust, measured from its `ATTITUDE_TARGET` while
+//!   it holds.
 //!
 //! PX4's side of the protocol: custom modes, the packed `HEARTBEAT.custom_mode` word, and the
 //! command parameters PX4 reads (PX4's `px4_custom_mode.h` and `commander`).
@@ -32,6 +35,7 @@
 
 pub mod clock;
 pub mod estimate;
+pub mod hover;
 pub mod inbox;
 pub mod offboard;
 pub mod pitot_zero;
@@ -39,6 +43,7 @@ pub mod preflight;
 pub mod requests;
 pub mod round_trip;
 pub mod setpoint;
+pub mod state;
 
 /// `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`.
 pub const MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;

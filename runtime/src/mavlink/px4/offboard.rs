@@ -71,6 +71,10 @@ pub struct OffboardConfig {
     pub handover_mode: HandoverMode,
     /// s, a hand-over streams setpoints until PX4 shows it has left OFFBOARD, at most this long.
     pub handover_timeout: f64,
+    /// The PX4 modes `fly` may take the vehicle over from, and only while PX4 says it is in
+    /// the air (`EXTENDED_SYS_STATE`; default Hold and Position). A failsafe mode (RTL, Land)
+    /// never: a config naming one is refused.
+    pub takeover: super::state::TakeoverModes,
 }
 
 impl Default for OffboardConfig {
@@ -83,6 +87,7 @@ impl Default for OffboardConfig {
             heartbeat_timeout: 3.0,
             handover_mode: HandoverMode::Auto,
             handover_timeout: 3.0,
+            takeover: super::state::TakeoverModes::default(),
         }
     }
 }
@@ -322,6 +327,16 @@ pub enum Event {
     /// s, the link's typical round trip exceeded `telemetry.max_round_trip`: the hand-over
     /// reported before this began for it (`mavlink::px4::round_trip`).
     LinkTooSlow(f64),
+    /// fly does not request OFFBOARD: the takeover rule says why (said when the reason changes).
+    TakeoverWaits(super::state::Blocked),
+    /// PX4's hover thrust, measured in its hold (`ATTITUDE_TARGET`), flown from now; beside it
+    /// PX4's `MPC_THR_HOVER` and the configured value, when known.
+    HoverMeasured { measured: f64, px4: Option<f64>, configured: Option<f64> },
+    /// PX4 sent `ATTITUDE_TARGET` but held no steady hover within `hover::MAX_WAIT_S`: the
+    /// configured or PX4's `MPC_THR_HOVER` is flown (the value).
+    HoverNotMeasured(f64),
+    /// The estimator reset its heading by this jump (rad): the heading reference moved with it.
+    HeadingReset(f64),
 }
 
 /// The decision of one tick (`Default`: nothing sent, nothing requested, no event).
@@ -347,12 +362,63 @@ pub struct Offboard {
     lost_in_control: bool,
     /// The mode of the last heartbeat seen by [`Offboard::update`].
     last_mode: Option<Px4Mode>,
+    /// The takeover rule says no ([`super::state::Px4State::takeover`]): OFFBOARD is not
+    /// requested (the stream goes on).
+    blocked: bool,
+    /// The mode of our last DO_SET_MODE and when it was sent, until its ack.
+    asked: Option<(Px4Mode, f64)>,
+    /// The mode PX4 accepted (its matched COMMAND_ACK) and when: PX4's mode from then until a
+    /// heartbeat after it shows the mode itself.
+    granted: Option<(Px4Mode, f64)>,
 }
 
 impl Offboard {
     /// The sequence for `cfg`, before any autopilot is heard.
     pub fn new(cfg: OffboardConfig) -> Offboard {
-        Offboard { cfg, phase: Phase::WaitingForAutopilot, lost_in_control: false, last_mode: None }
+        Offboard {
+            cfg,
+            phase: Phase::WaitingForAutopilot,
+            lost_in_control: false,
+            last_mode: None,
+            blocked: false,
+            asked: None,
+            granted: None,
+        }
+    }
+
+    /// Whether the takeover rule forbids requesting OFFBOARD now (the loop says, each tick).
+    pub fn set_takeover_blocked(&mut self, blocked: bool) {
+        self.blocked = blocked;
+    }
+
+    /// PX4 accepted our last DO_SET_MODE at `now` (a COMMAND_ACK ACCEPTED addressed to us): it
+    /// is in that mode from now, up to a second before its next heartbeat says so.
+    pub fn mode_accepted(&mut self, now: f64) {
+        if let Some((m, sent)) = self.asked.take() {
+            // Never before the request itself (an ack read in the tick that sent it).
+            self.granted = Some((m, now.max(sent + 1e-6)));
+        }
+    }
+
+    /// The view with the acked mode while the heartbeats are older than the ack.
+    fn with_granted(&mut self, view: Option<AutopilotView>) -> Option<AutopilotView> {
+        let v = view?;
+        match self.granted {
+            Some((mode, t)) if v.heartbeat_t < t => Some(AutopilotView { mode, heartbeat_t: t, ..v }),
+            Some(_) => {
+                self.granted = None;
+                Some(v)
+            }
+            None => Some(v),
+        }
+    }
+
+    /// Remembers the mode a decision at `now` requests (for its ack).
+    fn note(&mut self, now: f64, d: Decision) -> Decision {
+        if let Some(Request::SetMode(m)) = d.request {
+            self.asked = Some((m, now));
+        }
+        d
     }
 
     /// Where the sequence is.
@@ -392,7 +458,8 @@ impl Offboard {
     /// `Arming` to `HandingOver` (a deliberate stop under way stays one); before the switch,
     /// stops streaming. No effect in the passive phases.
     pub fn hand_over(&mut self, now: f64) -> Decision {
-        self.begin_handover(Why::CannotFly, now)
+        let d = self.begin_handover(Why::CannotFly, now);
+        self.note(now, d)
     }
 
     /// Ends the flight deliberately (the loop can still fly): from `Active`, `Requesting` or
@@ -405,6 +472,12 @@ impl Offboard {
     /// (no view, or none within `heartbeat_timeout`) is asked nothing; the next update ends
     /// the stop.
     pub fn stop(&mut self, now: f64, autopilot: Option<AutopilotView>) -> Decision {
+        let autopilot = self.with_granted(autopilot);
+        let d = self.stop_on(now, autopilot);
+        self.note(now, d)
+    }
+
+    fn stop_on(&mut self, now: f64, autopilot: Option<AutopilotView>) -> Decision {
         let alive = autopilot.filter(|a| now - a.seen_t.max(a.heartbeat_t) <= self.cfg.heartbeat_timeout);
         let Some(ap) = alive else {
             self.last_mode = None;
@@ -449,8 +522,21 @@ impl Offboard {
     }
 
     /// One tick at `now`: the autopilot's latest view (if any), which requests of ours were
-    /// rejected since the last tick, and whether the loop has a usable setpoint.
+    /// rejected since the last tick, and whether the loop has a usable setpoint. A mode PX4
+    /// accepted ([`Offboard::mode_accepted`]) stands for the heartbeat until a newer one comes.
     pub fn update(
+        &mut self,
+        now: f64,
+        autopilot: Option<AutopilotView>,
+        rejected: Rejected,
+        can_stream: bool,
+    ) -> Decision {
+        let autopilot = self.with_granted(autopilot);
+        let d = self.update_on(now, autopilot, rejected, can_stream);
+        self.note(now, d)
+    }
+
+    fn update_on(
         &mut self,
         now: f64,
         autopilot: Option<AutopilotView>,
@@ -505,7 +591,7 @@ impl Offboard {
                         self.phase = Phase::Streaming { since: now };
                     } else {
                         d.stream = true;
-                        if now - since >= cfg.stream_before_switch {
+                        if now - since >= cfg.stream_before_switch && !self.blocked {
                             self.phase = Phase::Requesting { last: now, requests: 1 };
                             d.request = Some(Request::SetMode(Px4Mode::OFFBOARD));
                         }
@@ -522,6 +608,9 @@ impl Offboard {
                             self.phase = Phase::Arming { last: now, requests: 1 };
                             d.request = Some(Request::Arm);
                         }
+                    } else if self.blocked {
+                        // The vehicle landed, or PX4 switched to a mode fly may not take: ask
+                        // no more until the rule allows it again.
                     } else if requests >= cfg.max_requests && (rejected.set_mode || due(last)) {
                         self.phase = Phase::Refused { at: now };
                         d.event = Some(Event::Refused);
@@ -645,6 +734,45 @@ mod tests {
         assert!(!d.stream);
         // ... and none later, even if the mode comes back: no fighting.
         assert!(!o.update(6.0, ap(Px4Mode::OFFBOARD, true, 6.0), NONE, true).stream);
+    }
+
+    #[test]
+    fn a_blocked_takeover_streams_without_requesting_and_an_ack_is_the_mode() {
+        let mut o = Offboard::new(OffboardConfig::default());
+        let hold = Px4Mode::HOLD;
+        o.set_takeover_blocked(true);
+        o.update(0.0, ap(hold, true, 0.0), NONE, true);
+        for t in [1.0, 2.0, 5.0] {
+            let d = o.update(t, ap(hold, true, t), NONE, true);
+            assert!(d.stream && d.request.is_none(), "at {t} s: {d:?}");
+        }
+        o.set_takeover_blocked(false);
+        let d = o.update(5.1, ap(hold, true, 5.0), NONE, true);
+        assert_eq!(d.request, Some(Request::SetMode(Px4Mode::OFFBOARD)));
+        // Blocked again while requesting (the vehicle landed): no more requests.
+        o.set_takeover_blocked(true);
+        assert!(o.update(7.0, ap(hold, true, 7.0), NONE, true).request.is_none());
+        o.set_takeover_blocked(false);
+        assert!(o.update(7.1, ap(hold, true, 7.0), NONE, true).request.is_some());
+        // PX4 accepts: in control at once, though its heartbeat (7.0 s) still shows Hold.
+        o.mode_accepted(7.12);
+        let d = o.update(7.13, ap(hold, true, 7.0), NONE, true);
+        assert_eq!(d.event, Some(Event::OffboardEntered));
+        assert!(d.in_control);
+        assert!(o.update(7.5, ap(hold, true, 7.0), NONE, true).in_control, "an older heartbeat is not a takeover");
+        // A heartbeat after the ack showing Hold is the pilot's.
+        let d = o.update(8.1, ap(hold, true, 8.0), NONE, true);
+        assert_eq!(d.event, Some(Event::PilotTookOver(hold)));
+        // The hand-over's accepted Hold ends it before the heartbeat.
+        let mut o = active(OffboardConfig::default());
+        assert_eq!(o.hand_over(1.0).request, Some(Request::SetMode(Px4Mode::HOLD)));
+        o.mode_accepted(1.01);
+        let d = o.update(1.03, ap(Px4Mode::OFFBOARD, true, 0.9), NONE, false);
+        assert_eq!(d.event, Some(Event::HandedOver { why: Why::CannotFly, granted: hold, asked: Some(hold) }));
+        // An ack with nothing asked changes nothing.
+        let mut o = active(OffboardConfig::default());
+        o.mode_accepted(1.0);
+        assert!(o.update(1.1, ap(Px4Mode::OFFBOARD, true, 0.5), NONE, true).in_control);
     }
 
     #[test]
