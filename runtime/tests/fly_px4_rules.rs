@@ -14,8 +14,9 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavFrame, MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity, MavState, MavType, ODOMETRY_DATA,
+    ATTITUDE_QUATERNION_DATA, ATTITUDE_TARGET_DATA, COMMAND_ACK_DATA, ESTIMATOR_STATUS_DATA, EXTENDED_SYS_STATE_DATA,
+    EstimatorStatusFlags, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState,
+    MavMessage, MavModeFlag, MavParamType, MavResult, MavSeverity, MavState, MavType, MavVtolState, ODOMETRY_DATA,
     PARAM_VALUE_DATA,
 };
 use std::net::UdpSocket;
@@ -87,6 +88,18 @@ struct Px4 {
     gcs_refusals: Vec<f64>,
     /// PX4's SENS_DPRES_OFF (Pa), answered to PARAM_REQUEST_READ (`None`: never answered).
     dpres_off: Option<f32>,
+    /// The acks of granted mode changes are lost on the link (fly sees the mode at the next
+    /// heartbeat only).
+    lose_granted_acks: bool,
+    /// PX4's land detector (EXTENDED_SYS_STATE).
+    landed: MavLandedState,
+    /// EKF2's flags (ESTIMATOR_STATUS, 1 Hz) lose the horizontal aiding from this time on.
+    estimator_bad_from: f64,
+    /// A yaw reset: from this time on the reported heading is moved by this jump (rad).
+    yaw_reset: (f64, f32),
+    /// PX4's hold thrust, sent as ATTITUDE_TARGET at 10 Hz outside OFFBOARD (`None`: not sent).
+    hover_thrust: Option<f32>,
+    next_target: f64,
     /// (time, param id) of every PARAM_REQUEST_READ fly sent.
     param_requests: Vec<(f64, String)>,
     /// The other parameters PX4 answers (name, value, integer), as PX4 SITL v1.12 has them.
@@ -150,6 +163,12 @@ impl Px4 {
             params: px4_sitl_params(),
             texts: Vec::new(),
             named: Vec::new(),
+            lose_granted_acks: false,
+            landed: MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            estimator_bad_from: f64::INFINITY,
+            yaw_reset: (f64::INFINITY, 0.0),
+            hover_thrust: None,
+            next_target: 0.0,
         }
     }
 
@@ -211,6 +230,30 @@ impl Px4 {
                 self.next_heartbeat += 1.0;
                 let hb = self.heartbeat();
                 self.emit(inbox, next, &hb);
+                // PX4's land detector: in the air (it streams this at 5 Hz; once a second here).
+                let landed = MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                    vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                    landed_state: self.landed,
+                });
+                self.emit(inbox, next, &landed);
+                // EKF2's solution flags: a GPS hover; without aiding, constant-position mode.
+                let flags = if next >= self.estimator_bad_from { 1 | 4 | 32 | 128 } else { 831 };
+                let status = MavMessage::ESTIMATOR_STATUS(ESTIMATOR_STATUS_DATA {
+                    flags: EstimatorStatusFlags::from_bits_truncate(flags),
+                    ..Default::default()
+                });
+                self.emit(inbox, next, &status);
+                if let Some(thrust) = self.hover_thrust {
+                    // PX4's ATTITUDE_TARGET at 10 Hz: its hold's thrust (ours in OFFBOARD).
+                    while self.next_target < next + 1.0 {
+                        let t_msg = self.next_target;
+                        self.next_target += 0.1;
+                        if !self.mode.is_offboard() {
+                            let at = MavMessage::ATTITUDE_TARGET(ATTITUDE_TARGET_DATA { thrust, ..Default::default() });
+                            self.emit(inbox, t_msg, &at);
+                        }
+                    }
+                }
             } else {
                 self.next_telemetry += 0.02;
                 let gap = next >= self.telemetry_gap.0 && next < self.telemetry_gap.1;
@@ -239,9 +282,11 @@ impl Px4 {
                         z: -2.0 + j[2],
                         ..Default::default()
                     });
+                    let yaw = if next >= self.yaw_reset.0 { self.yaw_reset.1 } else { 0.0 };
                     let att = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
                         time_boot_ms: ms,
-                        q1: 1.0,
+                        q1: (0.5 * yaw).cos(),
+                        q4: (0.5 * yaw).sin(),
                         ..Default::default()
                     });
                     self.emit(inbox, next + 0.0005, &pos);
@@ -286,7 +331,9 @@ impl Px4 {
                     if granted {
                         self.set_mode(t, mode);
                     }
-                    self.emit(inbox, t + 0.002, &ack(result, OWN));
+                    if !(granted && self.lose_granted_acks) {
+                        self.emit(inbox, t + 0.002, &ack(result, OWN));
+                    }
                 }
                 MavMessage::STATUSTEXT(st) => {
                     let text = st.text.to_str().unwrap_or("").trim_end_matches('\0').to_string();
@@ -354,6 +401,8 @@ struct Bench {
     stale: Vec<f64>,
     /// (time, largest |roll|, |pitch| rate sent, reference position) of every tick.
     sent: Vec<(f64, f64, [f64; 3])>,
+    /// (time, heading reference, estimated heading, thrust sent) of every tick.
+    headings: Vec<(f64, f64, f64, f64)>,
 }
 
 impl Bench {
@@ -387,6 +436,7 @@ impl Bench {
             phases: Vec::new(),
             stale: Vec::new(),
             sent: Vec::new(),
+            headings: Vec::new(),
         }
     }
 
@@ -411,6 +461,8 @@ impl Bench {
             }
             let rate = r.setpoint.map_or(0.0, |sp| sp.rates[0].abs().max(sp.rates[1].abs()));
             self.sent.push((t, rate, [r.xref[0], r.xref[1], r.xref[2]]));
+            let psi = r.state.map_or(f64::NAN, |s| s.x[8]);
+            self.headings.push((t, r.xref[8], psi, r.setpoint.map_or(f64::NAN, |sp| sp.thrust)));
             // The datagrams are in the socket's buffer once send returned (loopback).
             self.px4.receive(&self.inbox, t, &self.socket);
         }
@@ -557,8 +609,10 @@ fn at_10_and_30_percent_frame_loss_fly_stays_in_control_and_measures_the_loss() 
 #[test]
 fn a_short_state_gap_while_requesting_offboard_is_flown_on_the_shifted_plan() {
     let mut px4 = Px4::new(true, true);
-    // The request goes out after 1.5 s of streaming (~1.53 s), PX4 shows OFFBOARD at its 2 s heartbeat; the gap makes about five ticks of that wait stale.
+    // The request goes out after 1.5 s of streaming (~1.53 s); its ack is lost, so PX4 shows
+    // OFFBOARD at its 2 s heartbeat; the gap makes about five ticks of that wait stale.
     px4.telemetry_gap = (1.6, 1.85);
+    px4.lose_granted_acks = true;
     let mut b = Bench::new(px4);
     b.run(5.0, |_, _| {});
     assert!(b.flight.stats.stale_ticks >= 3, "the gap made {} ticks stale", b.flight.stats.stale_ticks);
@@ -853,4 +907,125 @@ fn a_ground_station_sees_fly_s_events_and_its_state_at_two_hertz() {
         assert!(t.len() >= 18, "{name}: {} values in 10 s", t.len());
         assert!(t.windows(2).all(|w| w[1] - w[0] >= 0.5 - 1e-9), "{name} faster than 2 Hz: {t:?}");
     }
+}
+
+/// PX4 says the vehicle is on the ground (armed in Hold, never flown): fly streams but never
+/// requests OFFBOARD, and says why; once PX4 says it flies, fly takes it. In the air in a
+/// failsafe mode (RTL): never, whatever the config.
+#[test]
+fn on_the_ground_or_in_a_failsafe_mode_fly_never_requests_offboard_and_says_why() {
+    use windmpc_runtime::mavlink::px4::state::{Blocked, Landed};
+    let mut px4 = Px4::new(true, true);
+    px4.mode = Px4Mode::HOLD;
+    px4.landed = MavLandedState::MAV_LANDED_STATE_ON_GROUND;
+    let mut b = Bench::new(px4);
+    b.run(6.0, |_, _| {});
+    assert!(b.px4.set_modes.is_empty(), "requests on the ground: {:?}", b.px4.set_modes);
+    assert!(b.event(|e| *e == Event::TakeoverWaits(Blocked::NotInAir(Landed::OnGround))).is_some(), "{:?}", b.events);
+    b.px4.landed = MavLandedState::MAV_LANDED_STATE_IN_AIR;
+    b.run(10.0, |_, _| {});
+    let entered = b.offboard_entered();
+    assert!(entered > 6.0 && entered < 9.0, "taken at {entered} s, in the air from 6 s");
+
+    let rtl = Px4Mode { main: 4, sub: 5 };
+    let mut px4 = Px4::new(true, true);
+    px4.mode = rtl;
+    let mut b = Bench::with_config(px4, |c| {
+        c.offboard.takeover = windmpc_runtime::mavlink::px4::state::TakeoverModes::of(&[
+            windmpc_runtime::mavlink::px4::state::TakeoverMode::Rtl,
+            windmpc_runtime::mavlink::px4::state::TakeoverMode::Hold,
+        ]);
+    });
+    b.run(8.0, |_, _| {});
+    assert!(b.px4.set_modes.is_empty(), "requests in RTL: {:?}", b.px4.set_modes);
+    assert!(b.event(|e| *e == Event::TakeoverWaits(Blocked::Mode(rtl))).is_some(), "{:?}", b.events);
+}
+
+/// PX4's matched COMMAND_ACK is the mode: fly is in control a tick after PX4 accepts OFFBOARD,
+/// and the hand-over ends at the ack of Hold, not up to a second later at the heartbeat.
+#[test]
+fn the_accepted_ack_is_the_mode_before_the_heartbeat_shows_it() {
+    let mut b = Bench::new(Px4::new(true, true));
+    let mut stopped = false;
+    b.run(6.0, |b, t| {
+        if t >= 4.3 && !stopped {
+            stopped = true;
+            b.flight.stop(t, &b.link, &b.inbox);
+            b.px4.receive(&b.inbox, t, &b.socket);
+        }
+    });
+    let asked = b.px4.set_modes.iter().find(|m| m.1.is_offboard()).unwrap().0;
+    let entered = b.offboard_entered();
+    assert!(entered - asked <= 1.5 * TS, "OFFBOARD asked {asked:.3} s, in control {entered:.3} s");
+    let granted = b.px4.changes.iter().find(|c| c.1 == Px4Mode::HOLD).unwrap().0;
+    let (done, e) = b.event(|e| matches!(e, Event::HandedOver { .. })).unwrap();
+    assert_eq!(e, Event::HandedOver { why: Why::Stop, granted: Px4Mode::HOLD, asked: Some(Px4Mode::HOLD) });
+    assert!(done - granted <= 1.5 * TS, "Hold granted {granted:.3} s, handed over {done:.3} s");
+    assert!(b.px4.setpoints.last().unwrap().0 <= done, "no setpoint after the hand-over");
+    eprintln!(
+        "ack: OFFBOARD in control {:.0} ms after the request, Hold {:.0} ms after its grant",
+        1e3 * (entered - asked),
+        1e3 * (done - granted)
+    );
+}
+
+/// EKF2 loses its horizontal aiding in OFFBOARD (ESTIMATOR_STATUS: CONST_POS_MODE, no
+/// velocity or position flags): the estimate is unusable, fly flies the shifted plan and hands
+/// over, though the position still arrives.
+#[test]
+fn ekf2_flags_without_a_position_make_fly_hand_over() {
+    let mut px4 = Px4::new(true, true);
+    px4.estimator_bad_from = 4.5;
+    let mut b = Bench::new(px4);
+    b.run(8.0, |_, _| {});
+    let (t, e) = b.event(|e| matches!(e, Event::HandoverStarted(..))).expect("a hand-over");
+    assert_eq!(e, Event::HandoverStarted(Why::CannotFly, Some(Px4Mode::HOLD)));
+    // The next ESTIMATOR_STATUS (1 Hz: at 5 s), then max_fallback_steps of the shifted plan.
+    assert!(t > 5.0 && t < 5.0 + 12.0 * TS, "hand-over at {t:.3} s");
+    assert!(b.flight.stats.estimator_flag_ticks > 0);
+}
+
+/// A yaw reset in OFFBOARD (EKF2 realigns its heading by 0.5 rad, the vehicle does not turn):
+/// the heading reference moves by the jump, so fly does not turn the vehicle back.
+#[test]
+fn a_yaw_reset_moves_the_heading_reference_by_its_jump() {
+    let mut px4 = Px4::new(true, true);
+    px4.yaw_reset = (5.0, 0.5);
+    let mut b = Bench::new(px4);
+    b.run(8.0, |_, _| {});
+    let (t, e) = b.event(|e| matches!(e, Event::HeadingReset(_))).expect("the yaw reset seen");
+    let Event::HeadingReset(j) = e else { unreachable!() };
+    assert!((j - 0.5).abs() < 0.01 && (5.0..5.1).contains(&t), "{j} rad at {t} s");
+    let (_, psi_ref, psi, _) = *b.headings.last().unwrap();
+    assert!((psi_ref - 0.5).abs() < 0.01 && (psi - psi_ref).abs() < 0.01, "reference {psi_ref}, heading {psi}");
+    assert_eq!(b.flight.stats.heading_resets, 1);
+}
+
+/// PX4 holds with thrust 0.62 (ATTITUDE_TARGET), the config says 0.5: fly measures PX4's hover
+/// before the switch, flies it, and says the disagreement.
+#[test]
+fn the_hover_thrust_is_measured_from_px4s_hold_and_flown() {
+    let mut px4 = Px4::new(true, true);
+    px4.mode = Px4Mode::HOLD;
+    px4.hover_thrust = Some(0.62);
+    let mut b = Bench::new(px4);
+    b.run(8.0, |_, _| {});
+    let (t, e) = b.event(|e| matches!(e, Event::HoverMeasured { .. })).expect("measured");
+    let Event::HoverMeasured { measured, configured, .. } = e else { unreachable!() };
+    assert!((measured - 0.62).abs() < 1e-3 && configured == Some(0.5), "{e:?}");
+    let entered = b.offboard_entered();
+    assert!(t < entered && t >= 1.4, "measured at {t} s (15 samples at 10 Hz), offboard at {entered} s");
+    let flown: Vec<f64> = b.headings.iter().filter(|h| h.0 > entered + 1.0).map(|h| h.3).collect();
+    let mean = flown.iter().sum::<f64>() / flown.len() as f64;
+    assert!((mean - 0.62).abs() < 0.02, "thrust flown {mean:.3} in a still hover");
+    // Off: the configured 0.5 is flown.
+    let mut px4 = Px4::new(true, true);
+    px4.mode = Px4Mode::HOLD;
+    px4.hover_thrust = Some(0.62);
+    let mut b = Bench::with_config(px4, |c| c.thrust.measure_hover = false);
+    b.run(6.0, |_, _| {});
+    assert!(b.event(|e| matches!(e, Event::HoverMeasured { .. })).is_none());
+    let entered = b.offboard_entered();
+    let flown: Vec<f64> = b.headings.iter().filter(|h| h.0 > entered + 1.0).map(|h| h.3).collect();
+    assert!((flown.iter().sum::<f64>() / flown.len() as f64 - 0.5).abs() < 0.02);
 }

@@ -58,6 +58,8 @@ fn row(k: usize) -> Record {
         px4_time_boot_ms: 1000.0 + k as f64,
         clock_offset: 0.25,
         preflight_warnings: 0,
+        hover_thrust: 0.5,
+        hover_disagreement: f64::NAN,
     }
 }
 

@@ -740,6 +740,8 @@ const KEYS: &[(&str, &str)] = &[
     ("offboard.heartbeat_timeout", "3.0"),
     ("offboard.handover_mode", "\"auto\""),
     ("offboard.handover_timeout", "3.0"),
+    ("offboard.takeover", "[\"hold\", \"position\"]"),
+    ("thrust.measure_hover", "true"),
     ("thrust.hover_throttle", "0.5"),
     ("thrust.curve", "0.0"),
     ("thrust.min", "0.0"),

@@ -96,6 +96,8 @@ def main():
         conn.mav.heartbeat_send(
             mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, base, packed(mode), mavlink2.MAV_STATE_ACTIVE
         )
+        # PX4's land detector (fly takes over only in the air).
+        conn.mav.extended_sys_state_send(mavlink2.MAV_VTOL_STATE_UNDEFINED, mavlink2.MAV_LANDED_STATE_IN_AIR)
 
     def offset_now():
         if rep["offboard_t"] is None:

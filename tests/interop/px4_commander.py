@@ -111,6 +111,7 @@ def main():
         )
 
     next_hb = 0.0
+    next_landed = 0.0
     next_tel = 0.0
     next_check = 0.0
     pilot_done = False
@@ -119,6 +120,10 @@ def main():
         if t >= next_hb:
             heartbeat()
             next_hb += 1.0
+        if t >= next_landed:
+            # PX4's land detector at 5 Hz (fly takes over only in the air).
+            next_landed += 0.2
+            send(conn.mav.extended_sys_state_encode(mavlink2.MAV_VTOL_STATE_UNDEFINED, mavlink2.MAV_LANDED_STATE_IN_AIR))
         if t >= next_tel:
             next_tel += 0.02
             if t < args.telemetry_until:

@@ -84,7 +84,7 @@ fn indoors_the_lost_state_is_handed_over_to_land_without_a_failsafe() {
     let gap = r.rep["max_gap_in_offboard"].as_f64().unwrap();
     assert!(gap < 0.5, "a {gap} s setpoint gap while PX4 was in OFFBOARD (COM_OF_LOSS_T is 1 s)");
     assert!(r.rep["setpoints_by_mask"]["7"].as_u64().unwrap_or(0) > 0, "level setpoints after the plan ran out");
-    assert!(r.fly_err.contains("handed over to PX4 AUTO.LAND (its heartbeat)"), "{}", r.fly_err);
+    assert!(r.fly_err.contains("handed over to PX4 AUTO.LAND (its ack or heartbeat)"), "{}", r.fly_err);
     assert!(!r.fly_err.contains("handed over to PX4 AUTO.LOITER"), "{}", r.fly_err);
     let granted = change_to(&r.rep, "AUTO.LAND").unwrap();
     eprintln!(
@@ -115,7 +115,7 @@ fn outdoors_the_pilots_position_after_the_hold_is_left_alone() {
     assert_eq!(asked.len(), 1, "one request, Hold, granted: {asked:?}");
     assert_eq!((asked[0].1.as_str(), asked[0].2), ("AUTO.LOITER", true));
     assert_eq!(r.rep["final_mode"], "POSCTL", "the pilot's mode stands");
-    assert!(r.fly_err.contains("handed over to PX4 AUTO.LOITER (its heartbeat)"), "{}", r.fly_err);
+    assert!(r.fly_err.contains("handed over to PX4 AUTO.LOITER (its ack or heartbeat)"), "{}", r.fly_err);
     let gap = r.rep["max_gap_in_offboard"].as_f64().unwrap();
     let granted = change_to(&r.rep, "AUTO.LOITER").unwrap();
     eprintln!(

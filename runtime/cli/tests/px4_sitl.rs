@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
 use windmpc_sim::closed_loop::{ControllerKind, RunConfig, Site};
-use windmpc_sim::px4::run::{Px4Setup, Session, fly_controls, with_session};
+use windmpc_sim::px4::run::{ParamOverride, Px4Setup, Session, fly_controls, with_session};
 use windmpc_sim::vehicle::BoomConfig;
 use windmpc_sim::wind_field::Steady;
 
@@ -52,6 +52,7 @@ fn setup() -> Px4Setup {
         runs: Default::default(),
         version: Default::default(),
         in_process: Default::default(),
+        param_overrides: Vec::new(),
     }
 }
 
@@ -100,15 +101,29 @@ fn gps_hover_in_turbulence_has_no_offset_the_preview_helps_and_sigint_hands_back
 
 /// A session of the vehicle behind PX4 at `site`, taken off to Hold.
 fn session<T>(name: &str, site: Site, script: impl FnOnce(&mut Session) -> anyhow::Result<T>) -> T {
+    session_with(name, site, Vec::new(), true, script)
+}
+
+/// A session with PX4 parameters overridden, taken off to Hold or left on the ground.
+fn session_with<T>(
+    name: &str,
+    site: Site,
+    overrides: Vec<(&'static str, ParamOverride)>,
+    take_off: bool,
+    script: impl FnOnce(&mut Session) -> anyhow::Result<T>,
+) -> T {
     let _one = PX4.lock().unwrap_or_else(|e| e.into_inner());
     let (model, path) = model();
-    let setup = setup();
+    let mut setup = setup();
+    setup.param_overrides = overrides;
     let calm = Steady { velocity: [-4.0, 0.0, 0.0] };
     let mut cfg = RunConfig::new(ControllerKind::AwareI, BoomConfig::from_model(&model), 10.0, 7, site);
     cfg.settle = 0.0;
     let dir = scratch(name);
     let (value, report, ulog) = with_session(&model, &path, &setup, &calm, &cfg, &dir, false, |s| {
-        s.take_off()?;
+        if take_off {
+            s.take_off()?;
+        }
         script(s)
     })
     .unwrap_or_else(|e| panic!("{name}: {e:#}"));
@@ -278,6 +293,9 @@ fn our_sitl_streams_what_px4_sitl_streams_to_a_companion() {
         assert!(hz("ATTITUDE_QUATERNION") > 10.0 && hz("LOCAL_POSITION_NED") > 10.0, "{who}\n{table}");
         assert_eq!(hz("ODOMETRY"), 0.0, "{who}: ODOMETRY unasked\n{table}");
         assert!(hz("EXTENDED_SYS_STATE") > 0.5, "{who}: EXTENDED_SYS_STATE\n{table}");
+        // The takeover rule, the estimate's gate and the hover measurement read these.
+        assert!(hz("ATTITUDE_TARGET") > 5.0, "{who}: ATTITUDE_TARGET\n{table}");
+        assert!(hz("ESTIMATOR_STATUS") > 0.5, "{who}: ESTIMATOR_STATUS\n{table}");
         // PX4 streams HIGHRES_IMU (the pitot's fallback) unasked at 50 Hz; our sitl does too.
         assert!(hz("HIGHRES_IMU") > 40.0, "{who}: HIGHRES_IMU\n{table}");
     }
@@ -327,3 +345,125 @@ fn the_preflight_check_passes_px4s_parameters_and_strict_refuses_a_terminating_o
     assert_eq!(refused.0, Some(4), "{}", refused.1);
     assert!(refused.1.contains("pre-flight: WARNING COM_OBL_RC_ACT = 6"), "{}", refused.1);
 }
+/// fly's flight log as (t, phase, z - ref_pz) rows.
+fn height_errors(log: &Path) -> Vec<(f64, String, f64)> {
+    let text = std::fs::read_to_string(log).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (t, phase, pz, rz) = (col("t"), col("phase"), col("pz"), col("ref_pz"));
+    lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter_map(|c| {
+            let num = |i: usize| c.get(i).and_then(|v| v.parse::<f64>().ok());
+            Some((num(t)?, c[phase].to_string(), num(pz)? - num(rz)?))
+        })
+        .collect()
+}
+
+/// Armed on the ground in Hold, fly never takes the vehicle (PX4's EXTENDED_SYS_STATE says it
+/// is on the ground) and says why; PX4's takeoff is not taken either; in Hold at the hover
+/// point it is, after measuring PX4's hover thrust.
+#[test]
+fn fly_never_takes_a_landed_vehicle_and_takes_it_in_hold_after_the_takeoff() {
+    session_with("landed", Site::Simulation, Vec::new(), false, |s| {
+        let deadline = std::time::Instant::now() + Duration::from_secs(90);
+        s.request_mode(windmpc_runtime::mavlink::px4::Px4Mode::HOLD, deadline)?;
+        s.arm(deadline)?;
+        let controls = fly_controls(ControllerKind::AwareI).unwrap();
+        let mut fly = s.start_fly("fly-ground", Site::Simulation, controls, "")?;
+        let t = s.now();
+        // 6 s armed on the ground (PX4 disarms after COM_DISARM_PRFLT, 10 s).
+        s.fly_until(t + 6.0, None)?;
+        let (mode, armed) = s.gcs.mode().unwrap();
+        let said = std::fs::read_to_string(&fly.out)?;
+        assert!(
+            !mode.is_offboard(),
+            "fly took the vehicle on the ground ({} armed {armed}); it said:\n{said}",
+            mode.name()
+        );
+        assert!(said.contains("on the ground: not taking it"), "fly says why it waits:\n{said}");
+        let t_takeoff = s.now();
+        s.take_off()?;
+        s.wait_offboard(&mut fly, Duration::from_secs(30))?;
+        let t_in = s.now();
+        let said = std::fs::read_to_string(&fly.out)?;
+        println!("landed: takeoff at {t_takeoff:.1} s, OFFBOARD at {t_in:.1} s; fly said:\n{said}");
+        assert!(said.contains("hover thrust") && said.contains("measured in PX4's hold"), "{said}");
+        let modes: Vec<String> = s.gcs.view().modes.iter().map(|(_, m)| m.name().to_string()).collect();
+        let first_offboard = modes.iter().position(|m| m == "OFFBOARD").unwrap();
+        assert_eq!(modes[first_offboard - 1], "AUTO.LOITER", "taken over from Hold, not the takeoff: {modes:?}");
+        let t = s.now();
+        assert!(s.fly_until(t + 4.0, Some(&mut fly))?.is_none(), "fly lost OFFBOARD; it said:\n{}", fly.said(10));
+        s.stop_fly(&mut fly)?;
+        Ok(())
+    });
+}
+
+/// MPC_THR_HOVER 30 % below the vehicle's hover thrust (PX4's own hover learns the right one,
+/// MPC_USE_HTE): fly measures PX4's hover from ATTITUDE_TARGET, says the disagreement, and holds
+/// its height; with the measurement off it flies MPC_THR_HOVER (the figure before). Then the GPS
+/// stops: EKF2's flags (ESTIMATOR_STATUS) reject the estimate and fly hands the vehicle over.
+#[test]
+fn with_mpc_thr_hover_30_percent_off_the_hover_keeps_its_height_and_a_gps_loss_hands_over() {
+    let overrides = vec![("MPC_THR_HOVER", ParamOverride::Scale(0.7))];
+    let (measured, configured) = session_with("hover-thrust", Site::Simulation, overrides, true, |s| {
+        let controls = fly_controls(ControllerKind::AwareI).unwrap();
+        let fly_height = |s: &mut Session, name: &str, extra: &str| -> anyhow::Result<(f64, String, FlyChildKeep)> {
+            let mut fly = s.start_fly(name, Site::Simulation, controls, extra)?;
+            s.wait_offboard(&mut fly, Duration::from_secs(30))?;
+            let t = s.now();
+            anyhow::ensure!(s.fly_until(t + 20.0, Some(&mut fly))?.is_none(), "fly lost OFFBOARD:\n{}", fly.said(10));
+            let rows = height_errors(&fly.log);
+            let t_in = rows.iter().find(|r| r.1 == "offboard").map(|r| r.0).unwrap();
+            let window: Vec<f64> =
+                rows.iter().filter(|r| r.1 == "offboard" && r.0 >= t_in + 8.0).map(|r| r.2).collect();
+            anyhow::ensure!(window.len() > 100, "{} rows in the window", window.len());
+            let mean = window.iter().sum::<f64>() / window.len() as f64;
+            Ok((mean, std::fs::read_to_string(&fly.out)?, FlyChildKeep(fly)))
+        };
+        let (before, _, mut f) = fly_height(s, "fly-param", "\n[thrust]\nmeasure_hover = false\n")?;
+        s.stop_fly(&mut f.0)?;
+        // The covariance gate off (max_position_std = 0): v1.12's EKF2 keeps its GPS flags for
+        // 10 s after the last GPS sample (it dead-reckons meanwhile, "GPS data stopped" after),
+        // and the covariance gate would hand over first (5.7 s in); here the flags must.
+        let (after, said, mut f) = fly_height(s, "fly-measured", "\n[telemetry]\nmax_position_std = 0.0\n")?;
+        println!(
+            "mean z error (z - ref, NED, + is low) over 12 s: MPC_THR_HOVER flown {before:.3} m, measured flown {after:.3} m"
+        );
+        assert!(said.contains("WARNING: MPC_THR_HOVER is 30 % off"), "the disagreement is said at start:\n{said}");
+        // ... and in the flight log, every row after the measurement.
+        let log = std::fs::read_to_string(&f.0.log)?;
+        let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+        let (h, d) = (
+            header.iter().position(|c| *c == "hover_thrust").unwrap(),
+            header.iter().position(|c| *c == "hover_disagreement").unwrap(),
+        );
+        let last: Vec<&str> = log.lines().last().unwrap().split(',').collect();
+        let (flown, off) = (last[h].parse::<f64>()?, last[d].parse::<f64>()?);
+        println!("flight log: hover_thrust {flown:.3}, hover_disagreement {off:.3}");
+        assert!((off - 0.3).abs() < 0.03 && flown > 0.6, "hover_thrust {flown}, hover_disagreement {off}");
+        // The GPS stops: EKF2 loses its horizontal aiding; fly hands over.
+        s.set_positioning(false);
+        let t = s.now();
+        let left = s.fly_until(t + 25.0, Some(&mut f.0))?;
+        let (t_left, mode) =
+            left.unwrap_or_else(|| panic!("25 s after the GPS stopped fly still flies; it said:\n{}", f.0.said(10)));
+        println!("GPS loss: PX4 left OFFBOARD for {mode} {:.2} s after the GPS stopped", t_left - t);
+        s.stop_fly(&mut f.0)?;
+        let said = std::fs::read_to_string(&f.0.out)?;
+        let bad =
+            said.split("EKF2 flags bad ").nth(1).and_then(|r| r.split(';').next()).and_then(|n| n.parse::<u64>().ok());
+        assert!(bad.is_some_and(|n| n > 0), "EKF2's flags rejected the estimate; fly said:\n{said}");
+        Ok((after, before))
+    });
+    // Today's fly (MPC_THR_HOVER flown) hangs 0.25 m low; the measured hover keeps it within 8 cm.
+    assert!(measured.abs() < 0.08, "mean z error {measured:.3} m with the measured hover thrust");
+    assert!(
+        measured.abs() < configured.abs(),
+        "measured {measured:.3} m not better than MPC_THR_HOVER's {configured:.3} m"
+    );
+}
+
+/// Keeps a fly child (killed if the test ends while it runs) across closures.
+struct FlyChildKeep(windmpc_sim::px4::run::FlyChild);

@@ -552,7 +552,7 @@ fn lost_telemetry_flies_the_shifted_solution_then_hands_over_to_hold() {
     let (sitl_out, r) = s.finish();
     // fly handed over by command before PX4's offboard-loss timeout (no failsafe).
     assert_offboard_by_command_then_hold_by_command(&r, &sitl_out);
-    assert!(fly_out.contains("handed over to PX4 AUTO.LOITER (its heartbeat)"), "{fly_out}");
+    assert!(fly_out.contains("handed over to PX4 AUTO.LOITER (its ack or heartbeat)"), "{fly_out}");
     assert!(!fly_out.contains("stopping: handed over"), "{fly_out}");
     let text = std::fs::read_to_string(&log).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
@@ -896,7 +896,7 @@ fn a_tcp_outage_makes_fly_hand_over_then_it_reconnects_and_leaves_the_vehicle_in
     // (never that it handed over), its setpoints stop after offboard.handover_timeout, and PX4's
     // offboard-loss failsafe decides (the hold above).
     assert!(
-        fly_out.contains("the MPC cannot fly (solver failures or stale state): requested PX4 AUTO.LOITER"),
+        fly_out.contains("the MPC cannot fly (solver failures, a stale or unusable state): requested PX4 AUTO.LOITER"),
         "{fly_out}"
     );
     assert!(fly_out.contains("PX4 did not leave OFFBOARD (asked for AUTO.LOITER)"), "{fly_out}");
