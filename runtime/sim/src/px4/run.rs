@@ -66,6 +66,7 @@ pub struct Px4Setup {
 /// A parameter of [`Px4Setup::param_overrides`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ParamOverride {
+    /// This value.
     Set(ParamValue),
     /// The vehicle's own (float) value times this factor.
     Scale(f64),

@@ -37,7 +37,9 @@ const RING: usize = 64;
 pub struct HoverMeasurement {
     /// Normalized thrust, the window's mean.
     pub thrust: f64,
+    /// The window's standard deviation.
     pub std: f64,
+    /// Samples in the window.
     pub samples: usize,
 }
 

@@ -331,7 +331,14 @@ pub enum Event {
     TakeoverWaits(super::state::Blocked),
     /// PX4's hover thrust, measured in its hold (`ATTITUDE_TARGET`), flown from now; beside it
     /// PX4's `MPC_THR_HOVER` and the configured value, when known.
-    HoverMeasured { measured: f64, px4: Option<f64>, configured: Option<f64> },
+    HoverMeasured {
+        /// PX4's hover thrust (normalized).
+        measured: f64,
+        /// PX4's `MPC_THR_HOVER`, if read.
+        px4: Option<f64>,
+        /// `thrust.hover_throttle`, if set.
+        configured: Option<f64>,
+    },
     /// PX4 sent `ATTITUDE_TARGET` but held no steady hover within `hover::MAX_WAIT_S`: the
     /// configured or PX4's `MPC_THR_HOVER` is flown (the value).
     HoverNotMeasured(f64),

@@ -41,14 +41,20 @@ pub fn estimator_ok(flags: u16) -> bool {
 /// PX4's land detector as `EXTENDED_SYS_STATE` says it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Landed {
+    /// Not said.
     Undefined,
+    /// On the ground (PX4's land detector says landed).
     OnGround,
+    /// In the air.
     InAir,
+    /// Taking off (an auto mode flies a takeoff setpoint).
     Takeoff,
+    /// Landing (an auto mode flies a landing setpoint).
     Landing,
 }
 
 impl Landed {
+    /// From `EXTENDED_SYS_STATE.landed_state`.
     pub fn from_mavlink(s: MavLandedState) -> Landed {
         match s {
             MavLandedState::MAV_LANDED_STATE_ON_GROUND => Landed::OnGround,
@@ -59,6 +65,7 @@ impl Landed {
         }
     }
 
+    /// Words for the event line.
     pub fn name(self) -> &'static str {
         match self {
             Landed::Undefined => "undefined",
@@ -80,8 +87,11 @@ pub enum TakeoverMode {
     Position,
     /// ALTCTL.
     Altitude,
+    /// STABILIZED.
     Stabilized,
+    /// MANUAL.
     Manual,
+    /// ACRO.
     Acro,
     /// AUTO.MISSION.
     Mission,
@@ -109,6 +119,7 @@ impl TakeoverMode {
         matches!(self, TakeoverMode::Rtl | TakeoverMode::Land)
     }
 
+    /// Its name in the config file.
     pub fn name(self) -> &'static str {
         match self {
             TakeoverMode::Hold => "hold",
@@ -152,10 +163,12 @@ impl Default for TakeoverModes {
 }
 
 impl TakeoverModes {
+    /// The set of `modes`.
     pub fn of(modes: &[TakeoverMode]) -> TakeoverModes {
         TakeoverModes(modes.iter().fold(0, |b, m| b | (1 << *m as u16)))
     }
 
+    /// Whether the set names `m`.
     pub fn contains(self, m: TakeoverMode) -> bool {
         self.0 & (1 << m as u16) != 0
     }
