@@ -14,7 +14,7 @@ use super::supervisor::{Sample, unwrap_heading};
 /// rad, a heading jump beyond the rates' that is a yaw reset without a reset counter.
 pub const YAW_RESET_RAD: f64 = 0.2;
 /// rad, the least jump a counted reset moves the reference by (below it: the position moved).
-pub const COUNTED_MIN_RAD: f64 = 0.01;
+pub const COUNTED_MIN_RAD: f64 = 0.05;
 /// s, states further apart are not compared (the position rule's window).
 pub const WINDOW_S: f64 = 0.5;
 
@@ -58,7 +58,8 @@ mod tests {
         let j = heading_jump(&state(1.0, 3.0, 0.0), &state(1.02, -2.8, 0.0), false).unwrap();
         assert!((j - (std::f64::consts::TAU - 5.8)).abs() < 1e-9, "{j}");
         // Counted by the estimator: a small jump moves the reference too; none at all does not.
-        assert!(heading_jump(&state(1.0, 0.5, 0.0), &state(1.02, 0.55, 0.0), true).is_some());
+        assert!(heading_jump(&state(1.0, 0.5, 0.0), &state(1.02, 0.58, 0.0), true).is_some());
+        assert_eq!(heading_jump(&state(1.0, 0.5, 0.0), &state(1.02, 0.53, 0.0), true), None, "estimate noise");
         assert_eq!(heading_jump(&state(1.0, 0.5, 0.0), &state(1.02, 0.5, 0.0), true), None);
         // A gap is not compared.
         assert_eq!(heading_jump(&state(1.0, 0.5, 0.0), &state(2.0, 1.5, 0.0), false), None);
