@@ -426,7 +426,7 @@ fn with_mpc_thr_hover_30_percent_off_the_hover_keeps_its_height_and_a_gps_loss_h
         s.stop_fly(&mut f.0)?;
         // The covariance gate off (max_position_std = 0): v1.12's EKF2 keeps its GPS flags for
         // 10 s after the last GPS sample (it dead-reckons meanwhile, "GPS data stopped" after),
-        // and the covariance gate would hand over first (5.7 s in); here the flags must.
+        // and the covariance gate would hand over first (about 6 s in); here the flags must.
         let (after, said, mut f) = fly_height(s, "fly-measured", "\n[telemetry]\nmax_position_std = 0.0\n")?;
         println!(
             "mean z error (z - ref, NED, + is low) over 12 s: MPC_THR_HOVER flown {before:.3} m, measured flown {after:.3} m"
