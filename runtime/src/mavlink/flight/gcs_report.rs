@@ -117,6 +117,33 @@ pub fn statustext(e: Event, r: &TickReport) -> Option<MavMessage> {
             let _ = write!(w, "windmpc: PX4 refused offboard or arming");
             S::MAV_SEVERITY_ERROR
         }
+        Event::TakeoverWaits(b) => {
+            use crate::mavlink::px4::state::Blocked;
+            let _ = match b {
+                Blocked::NoLandedState | Blocked::NotInAir(_) => write!(w, "windmpc: not in the air: waiting"),
+                Blocked::Mode(m) => write!(w, "windmpc: not taking over from {}", m.name()),
+                Blocked::Estimate(_) => write!(w, "windmpc: EKF2 estimate not valid: waiting"),
+                Blocked::MeasuringHover => write!(w, "windmpc: measuring PX4's hover thrust"),
+            };
+            S::MAV_SEVERITY_INFO
+        }
+        Event::HoverMeasured { measured, px4, configured } => {
+            let off = [px4, configured]
+                .into_iter()
+                .flatten()
+                .map(|v| crate::mavlink::px4::hover::disagreement(measured, v))
+                .fold(0.0, f64::max);
+            let _ = write!(w, "windmpc: hover thrust {measured:.3} ({:+.0} % off)", 100.0 * off);
+            if off > crate::mavlink::px4::hover::DISAGREEMENT { S::MAV_SEVERITY_WARNING } else { S::MAV_SEVERITY_INFO }
+        }
+        Event::HoverNotMeasured(h) => {
+            let _ = write!(w, "windmpc: no steady hover: thrust {h:.3}");
+            S::MAV_SEVERITY_WARNING
+        }
+        Event::HeadingReset(d) => {
+            let _ = write!(w, "windmpc: yaw reset {d:.2} rad, reference moved");
+            S::MAV_SEVERITY_INFO
+        }
         Event::HoverThrottle(h, from_px4) => {
             let _ = write!(w, "windmpc: hover throttle {h:.3}{}", if from_px4 { " (MPC_THR_HOVER)" } else { "" });
             S::MAV_SEVERITY_INFO

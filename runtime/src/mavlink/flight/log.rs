@@ -484,7 +484,11 @@ fn format_row(o: &mut Vec<u8>, r: &Row<'_>) -> std::io::Result<()> {
     } else {
         write!(o, ",")?;
     }
-    if r.preflight_warnings >= 0 { write!(o, ",{}", r.preflight_warnings)? } else { write!(o, ",")? }
+    if r.preflight_warnings >= 0 {
+        write!(o, ",{}", r.preflight_warnings)?
+    } else {
+        write!(o, ",")?
+    }
     writeln!(o, ",{:.4},{:.4}", r.hover_thrust, r.hover_disagreement)
 }
 
