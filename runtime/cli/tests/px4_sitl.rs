@@ -1,6 +1,6 @@
 //! `windmpc fly` against the real PX4 SITL, our plant behind it as PX4's simulator.
 //!
-//! Needs a PX4 SITL build in `WINDMPC_PX4` (CI: `../shared/px4-sitl`) and the feature
+//! Needs a PX4 SITL build in `WINDMPC_PX4` (CI: the PX4 SITL v1.12 build beside the checkout) and the feature
 //! `px4-sitl`: `WINDMPC_PX4=/path/to/px4-sitl cargo test --release -p windmpc --features px4-sitl
 //! --test px4_sitl`. Without the variable every test fails, naming it (never a silent skip).
 //! Each test boots PX4 (instance 3: its ports 4563, 14543, 18573, so a PX4 of the user's on
@@ -171,7 +171,7 @@ fn indoors_the_hand_over_is_granted_and_a_state_loss_hands_over() {
     });
 }
 
-/// The pitot from SCALED_PRESSURE (this build sends it) and from HIGHRES_IMU (what stock v1.12
+/// The pitot from SCALED_PRESSURE (the PX4 SITL build CI flies sends it) and from HIGHRES_IMU (what stock v1.12
 /// sends, in Pa): both read the same probe, and `auto` says which it chose.
 #[test]
 fn the_pitot_reads_the_same_wind_from_scaled_pressure_and_highres_imu() {
@@ -253,7 +253,7 @@ fn streams(url: &str, seconds: f64) -> std::collections::BTreeMap<String, f64> {
 
 /// Our `windmpc sitl` against the real PX4 on the onboard link, side by side: what each
 /// streams unasked, in Hold, and how PX4 answers the pitot's interval request. Written to
-/// `target/px4-vs-sitl.txt` (the README's table comes from it); what fly needs is asserted.
+/// `target/px4-vs-sitl.txt` (the table of docs/src/fly/sitl-model.md comes from it); what fly needs is asserted.
 #[test]
 fn our_sitl_streams_what_px4_sitl_streams_to_a_companion() {
     let port = 14540 + *INSTANCE;

@@ -1,6 +1,6 @@
 //! `windmpc sitl`: the simulator's vehicle ([`crate::SimVehicle`]: 6-DOF plant under PX4's
 //! rate loop) as a MAVLink vehicle that behaves like PX4 SITL to any PX4 client (`windmpc fly`,
-//! MAVSDK, a ground station): the README's "windmpc sitl" section lists what it models of PX4
+//! MAVSDK, a ground station): docs/src/fly/sitl-model.md lists what it models of PX4
 //! and what not.
 //!
 //! # What this module owns
