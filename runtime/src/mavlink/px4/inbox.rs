@@ -313,6 +313,8 @@ pub struct Inbox {
     /// PX4's hover thrust while it holds the vehicle ([`super::hover`]).
     pub hover: super::hover::HoverThrust,
     acks: Ring<Ack, ACK_RING>,
+    /// The last `SCALED_PRESSURE` stamp fed to the clock map (ms).
+    baro_stamp: Option<u32>,
 }
 
 impl Inbox {
@@ -333,6 +335,7 @@ impl Inbox {
             px4: Default::default(),
             hover: Default::default(),
             acks: Ring::default(),
+            baro_stamp: None,
         }
     }
 
@@ -418,8 +421,14 @@ impl Inbox {
             MavMessage::SCALED_PRESSURE(p) => {
                 // The stamp is the baro's, not the message's: PX4 sends SCALED_PRESSURE on each
                 // differential-pressure update too, under the last baro stamp, which stalls with
-                // the baro. It feeds neither the reading's time nor the clock map (a stamp a
-                // second behind the state's would read as the autopilot's reboot).
+                // the baro. It is not the reading's time, and it feeds the clock map only when it
+                // changed (a stamp repeated while a stalled baro's falls a second behind the
+                // state's would read as the autopilot's reboot; a changed one is as fresh as the
+                // state's, and keeps the map's offset when the state's stamps arrive late).
+                if self.baro_stamp != Some(p.time_boot_ms) {
+                    self.baro_stamp = Some(p.time_boot_ms);
+                    self.telemetry.clock.observe(f64::from(p.time_boot_ms) * 1e-3, t_rx);
+                }
                 let armed = self.autopilot.map(|a| a.armed);
                 if p.press_diff.is_finite()
                     && self.pitot_in.takes(PitotWire::ScaledPressure, t_rx)
