@@ -85,7 +85,6 @@ pub mod px4;
 pub mod rate_control;
 pub mod rig;
 pub mod sensor_model;
-#[allow(missing_docs, rustdoc::broken_intra_doc_links)]
 pub mod sitl;
 pub mod vehicle;
 pub mod wind_field;

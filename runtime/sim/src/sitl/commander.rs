@@ -31,25 +31,39 @@ use windmpc_runtime::mavlink::px4::{FORCE_ARM_MAGIC, MainMode, Px4Mode};
 /// `MAV_RESULT`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CommandResult {
+    /// `MAV_RESULT_ACCEPTED`: done.
     Accepted = 0,
+    /// `MAV_RESULT_TEMPORARILY_REJECTED`: not now (a mode's requirements fail, arming in Land or
+    /// RTL, disarming in the air).
     TemporarilyRejected = 1,
+    /// `MAV_RESULT_DENIED`: not valid (a bad param, a mode without the custom-mode flag, a message
+    /// the sitl does not send).
     Denied = 2,
+    /// `MAV_RESULT_UNSUPPORTED`: a mode or command the sitl does not fly.
     Unsupported = 3,
+    /// `MAV_RESULT_FAILED`: tried and failed (an interval for a message the sitl does not stream).
     Failed = 4,
 }
 
 /// Why the mode changed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ModeReason {
+    /// Requested by a command (set mode, arm, takeoff, land, RTL).
     Command,
+    /// The offboard-loss failsafe: no setpoint for `COM_OF_LOSS_T`.
     OffboardLoss,
+    /// The RC-loss failsafe: no RC for `COM_RC_LOSS_T`.
     RcLoss,
+    /// The data-link-loss failsafe: no ground-station heartbeat for `COM_DL_LOSS_T`.
     DataLinkLoss,
+    /// AUTO.TAKEOFF complete (goes on in Hold, or Land if Hold cannot run).
     TakeoffDone,
+    /// AUTO.RTL reached home (goes on in Land).
     RtlHome,
 }
 
 impl ModeReason {
+    /// The reason as the event log and the JSON report write it.
     pub fn name(self) -> &'static str {
         match self {
             ModeReason::Command => "command",
@@ -61,6 +75,7 @@ impl ModeReason {
         }
     }
 
+    /// Whether a failsafe (offboard, RC or data-link loss) caused the change.
     pub fn is_failsafe(self) -> bool {
         matches!(self, ModeReason::OffboardLoss | ModeReason::RcLoss | ModeReason::DataLinkLoss)
     }
@@ -69,15 +84,21 @@ impl ModeReason {
 /// A mode change.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModeChange {
+    /// s, sim time of the change.
     pub t: f64,
+    /// The mode before.
     pub from: Px4Mode,
+    /// The mode after.
     pub to: Px4Mode,
+    /// Why.
     pub reason: ModeReason,
 }
 
 /// PX4 modes the sitl flies beyond those `fly` names.
 pub const ALTITUDE: Px4Mode = Px4Mode { main: MainMode::Altitude as u8, sub: 0 };
+/// AUTO.TAKEOFF: climb to `MIS_TAKEOFF_ALT`, then Hold.
 pub const TAKEOFF: Px4Mode = Px4Mode { main: MainMode::Auto as u8, sub: 2 };
+/// AUTO.RTL: back to home, then Land.
 pub const RTL: Px4Mode = Px4Mode { main: MainMode::Auto as u8, sub: 5 };
 
 /// s, PX4's `COM_DISARM_PRFLT`: armed on the ground and never flown.
@@ -126,8 +147,11 @@ impl Default for CommanderConfig {
 /// What the vehicle has, updated every pass.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Availability {
+    /// A global position (GPS: latitude, longitude, altitude).
     pub global_position: bool,
+    /// A local position (the NED estimate).
     pub local_position: bool,
+    /// A home position (AUTO.RTL needs one).
     pub home: bool,
     /// An RC is configured (`--rc`).
     pub rc_configured: bool,
@@ -138,14 +162,23 @@ pub struct Availability {
 /// A failsafe action (PX4's `Action`, in order of precedence).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Action {
+    /// No action.
     None,
+    /// Switch to POSCTL (Position).
     PosCtrl,
+    /// Switch to ALTCTL (Altitude).
     AltCtrl,
+    /// Switch to STABILIZED (not flown here: falls through to Hold).
     Stabilized,
+    /// Switch to AUTO.LOITER (Hold).
     Hold,
+    /// Switch to AUTO.RTL.
     Rtl,
+    /// Switch to AUTO.LAND.
     Land,
+    /// Motors off at once.
     Disarm,
+    /// Flight termination, flown as a disarm (motors off).
     Terminate,
 }
 
@@ -180,6 +213,7 @@ impl Action {
 /// See the module doc.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Commander {
+    /// Its parameters (PX4 names).
     pub cfg: CommanderConfig,
     mode: Px4Mode,
     armed: bool,
@@ -201,8 +235,11 @@ pub struct Commander {
 /// What a command did: its result, a mode change, a STATUSTEXT.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
+    /// The COMMAND_ACK result.
     pub result: CommandResult,
+    /// The mode change it made, if any.
     pub change: Option<ModeChange>,
+    /// A STATUSTEXT to send (PX4's words for a refusal or a disarm).
     pub text: Option<String>,
 }
 
@@ -219,13 +256,17 @@ impl Outcome {
 /// What a tick did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Tick {
+    /// The mode change a failsafe or a finished mode made, if any.
     pub change: Option<ModeChange>,
     /// Disarmed (auto-disarm after landing, or a Disarm/Terminate failsafe).
     pub disarmed: bool,
+    /// A STATUSTEXT to send (the failsafe's or auto-disarm's warning).
     pub text: Option<String>,
 }
 
 impl Commander {
+    /// A commander in `mode`, `armed` or not, with what the vehicle has (`have`); no setpoint, RC
+    /// or ground-station heartbeat seen yet.
     pub fn new(cfg: CommanderConfig, mode: Px4Mode, armed: bool, have: Availability) -> Commander {
         Commander {
             cfg,
@@ -243,14 +284,17 @@ impl Commander {
         }
     }
 
+    /// The current flight mode.
     pub fn mode(&self) -> Px4Mode {
         self.mode
     }
 
+    /// Whether the motors are armed.
     pub fn armed(&self) -> bool {
         self.armed
     }
 
+    /// What the vehicle had at the last [`Commander::update`].
     pub fn availability(&self) -> Availability {
         self.have
     }

@@ -25,10 +25,16 @@ use crate::faults::{Fault, Kind, Param, param, probability};
 /// The link faults of `sitl`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum LinkFaultKind {
+    /// `frame-loss`: each datagram lost with probability `p`.
     FrameLoss,
+    /// `frame-bursts`: every datagram lost for `length` s every `every` s.
     FrameBursts,
+    /// `frame-reorder`: a datagram held back behind the next with probability `p`.
     FrameReorder,
+    /// `frame-latency`: each datagram held `delay` s.
     FrameLatency,
+    /// `autopilot-reboot`: the autopilot restarts at `at`, disarmed, its clock and sequence numbers
+    /// from zero.
     AutopilotReboot,
 }
 
@@ -39,6 +45,7 @@ const START: Param = param("start", 0.0, "s", 0.0);
 const FOR_EVER: Param = param("duration", f64::INFINITY, "s", 0.0);
 
 impl LinkFaultKind {
+    /// Every kind, in the order the fault parser lists them.
     pub const ALL: [LinkFaultKind; 5] = [
         LinkFaultKind::FrameLoss,
         LinkFaultKind::FrameBursts,
@@ -147,6 +154,7 @@ impl LinkSchedule {
         LinkSchedule::new(&all)
     }
 
+    /// The faults of the schedule, as given.
     pub fn faults(&self) -> &[LinkFault] {
         &self.faults
     }

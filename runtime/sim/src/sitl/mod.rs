@@ -105,17 +105,26 @@ impl std::str::FromStr for WindChoice {
 /// How to run the vehicle.
 #[derive(Debug, Clone)]
 pub struct SitlOptions {
+    /// The offboard link's URL (`--mavlink`; PX4 SITL's is `udpout:127.0.0.1:14540`).
     pub mavlink: String,
+    /// A second link for a ground station (`--gcs`): the pilot's mode switches; its heartbeats feed
+    /// the data-link-loss failsafe.
     pub gcs: Option<String>,
+    /// Start on the ground, disarmed (else armed, hovering).
     pub landed: bool,
+    /// The wind the vehicle flies in.
     pub wind: WindChoice,
     /// deg, the field turned about the vertical (`wind_field::Rotated`): the wind comes from
     /// this far east of north.
     pub wind_dir_deg: f64,
+    /// Seed of the sensor noise, the wind field and the link faults' draws.
     pub seed: u64,
     /// s of wall time to run (`None`: until killed).
     pub duration: Option<f64>,
+    /// The MAVLink 2 signing key of the links (`None`: unsigned).
     pub signing: Option<SigningKey>,
+    /// The commander's parameters; `offboard_loss_timeout` is the default of `COM_OF_LOSS_T`, the
+    /// rest come from the parameter table.
     pub commander: CommanderConfig,
     /// Scenario-clock window of the error statistics: `(from, length)` in s.
     pub eval: (f64, f64),
@@ -175,8 +184,11 @@ impl SitlOptions {
 pub struct ModeEvent {
     /// s of sim time.
     pub t: f64,
+    /// The mode before (PX4's name).
     pub from: &'static str,
+    /// The mode after (PX4's name).
     pub to: &'static str,
+    /// Why ([`commander::ModeReason::name`]).
     pub reason: &'static str,
     /// Setpoints received after the first heartbeat that showed the vehicle out of OFFBOARD
     /// (filled while the next mode lasts).
@@ -186,13 +198,20 @@ pub struct ModeEvent {
 /// The end-of-run report.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct SitlReport {
+    /// s of wall time run.
     pub wall_s: f64,
     /// s of sim time run.
     pub sim_s: f64,
+    /// Times the vehicle entered OFFBOARD.
     pub offboard_entries: u32,
+    /// Mode changes a failsafe made (offboard, RC or data-link loss).
     pub failsafes: u32,
+    /// Autopilot reboots (the `autopilot-reboot` fault).
     pub reboots: u32,
+    /// Every mode change, in order.
     pub mode_events: Vec<ModeEvent>,
+    /// Offboard setpoints received (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED), in any
+    /// mode.
     pub setpoints_received: u64,
     /// Setpoints received while in OFFBOARD.
     pub offboard_setpoints: u64,
@@ -204,11 +223,15 @@ pub struct SitlReport {
     pub rmse: [f64; 3],
     /// m, the mean of that error (the steady offset).
     pub mean: [f64; 3],
+    /// Samples in `rmse` and `mean`.
     pub eval_samples: u64,
+    /// The eval window as given ([`SitlOptions::eval`]): `(from, length)` in s.
     pub eval_window: (f64, f64),
     /// The scenario's first OFFBOARD entry, s of sim time.
     pub scenario_start: Option<f64>,
+    /// The plant's hover command (normalized thrust; PX4's `MPC_THR_HOVER`).
     pub hover_command: f64,
+    /// The simulation diverged: a position went non-finite.
     pub lost: bool,
 }
 

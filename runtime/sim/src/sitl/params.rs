@@ -10,7 +10,9 @@
 /// A parameter's value: PX4 has INT32 and REAL32 parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Value {
+    /// An INT32 parameter.
     Int(i32),
+    /// A REAL32 parameter.
     Float(f32),
 }
 
@@ -23,6 +25,7 @@ impl Value {
         }
     }
 
+    /// The value as a number.
     pub fn as_f64(self) -> f64 {
         match self {
             Value::Int(i) => f64::from(i),
@@ -30,6 +33,7 @@ impl Value {
         }
     }
 
+    /// Whether it is an INT32 parameter.
     pub fn is_int(self) -> bool {
         matches!(self, Value::Int(_))
     }
@@ -97,6 +101,7 @@ pub enum SetResult {
 }
 
 impl Params {
+    /// The number of parameters (PARAM_VALUE's `param_count`).
     pub fn count(&self) -> usize {
         self.entries.len()
     }
@@ -106,10 +111,12 @@ impl Params {
         self.entries.get(index).copied()
     }
 
+    /// The index of `name` (PARAM_VALUE's `param_index`).
     pub fn index_of(&self, name: &str) -> Option<usize> {
         self.entries.iter().position(|(n, _)| *n == name)
     }
 
+    /// The value of `name`.
     pub fn get(&self, name: &str) -> Option<Value> {
         self.index_of(name).map(|i| self.entries[i].1)
     }

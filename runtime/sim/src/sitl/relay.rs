@@ -32,6 +32,7 @@ pub struct Faults {
 }
 
 impl Faults {
+    /// Whether any fault is set (else datagrams pass unchanged).
     pub fn any(&self) -> bool {
         self.loss > 0.0 || self.latency > 0.0 || self.reorder > 0.0
     }
@@ -45,11 +46,14 @@ pub struct FaultQueue {
     queue: VecDeque<(f64, Vec<u8>)>,
     /// A datagram held back until the next one has gone.
     held: Option<Vec<u8>>,
+    /// Datagrams dropped so far.
     pub dropped: u64,
+    /// Datagrams held back behind the next one so far.
     pub reordered: u64,
 }
 
 impl FaultQueue {
+    /// An empty queue with `faults`, its random draws seeded by `seed`.
     pub fn new(faults: Faults, seed: u64) -> FaultQueue {
         FaultQueue {
             faults,

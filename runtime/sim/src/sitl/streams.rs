@@ -31,22 +31,39 @@ use super::commander::CommandResult;
 use ::mavlink::MessageData;
 use ::mavlink::dialects::common as c;
 
+/// Message id of HEARTBEAT.
 pub const HEARTBEAT: u32 = c::HEARTBEAT_DATA::ID;
+/// Message id of SYS_STATUS.
 pub const SYS_STATUS: u32 = c::SYS_STATUS_DATA::ID;
+/// Message id of GPS_RAW_INT.
 pub const GPS_RAW_INT: u32 = c::GPS_RAW_INT_DATA::ID;
+/// Message id of SCALED_PRESSURE.
 pub const SCALED_PRESSURE: u32 = c::SCALED_PRESSURE_DATA::ID;
+/// Message id of ATTITUDE.
 pub const ATTITUDE: u32 = c::ATTITUDE_DATA::ID;
+/// Message id of HIGHRES_IMU.
 pub const HIGHRES_IMU: u32 = c::HIGHRES_IMU_DATA::ID;
+/// Message id of ATTITUDE_QUATERNION.
 pub const ATTITUDE_QUATERNION: u32 = c::ATTITUDE_QUATERNION_DATA::ID;
+/// Message id of LOCAL_POSITION_NED.
 pub const LOCAL_POSITION_NED: u32 = c::LOCAL_POSITION_NED_DATA::ID;
+/// Message id of GLOBAL_POSITION_INT.
 pub const GLOBAL_POSITION_INT: u32 = c::GLOBAL_POSITION_INT_DATA::ID;
+/// Message id of ALTITUDE.
 pub const ALTITUDE: u32 = c::ALTITUDE_DATA::ID;
+/// Message id of BATTERY_STATUS.
 pub const BATTERY_STATUS: u32 = c::BATTERY_STATUS_DATA::ID;
+/// Message id of AUTOPILOT_VERSION.
 pub const AUTOPILOT_VERSION: u32 = c::AUTOPILOT_VERSION_DATA::ID;
+/// Message id of HOME_POSITION.
 pub const HOME_POSITION: u32 = c::HOME_POSITION_DATA::ID;
+/// Message id of EXTENDED_SYS_STATE.
 pub const EXTENDED_SYS_STATE: u32 = c::EXTENDED_SYS_STATE_DATA::ID;
+/// Message id of ODOMETRY.
 pub const ODOMETRY: u32 = c::ODOMETRY_DATA::ID;
+/// Message id of ATTITUDE_TARGET.
 pub const ATTITUDE_TARGET: u32 = c::ATTITUDE_TARGET_DATA::ID;
+/// Message id of ESTIMATOR_STATUS.
 pub const ESTIMATOR_STATUS: u32 = c::ESTIMATOR_STATUS_DATA::ID;
 
 /// The default rates (Hz; 0 off).
@@ -88,6 +105,7 @@ pub struct Streams {
 }
 
 impl Streams {
+    /// Every stream at PX4's onboard default rate ([`PX4_ONBOARD`]), none requested once.
     pub fn px4_onboard_defaults() -> Streams {
         let streams = PX4_ONBOARD
             .iter()

@@ -54,7 +54,9 @@ const BARO_RATE: f64 = 50.0;
 /// The last offboard setpoint.
 #[derive(Debug, Clone)]
 pub enum Offboard {
+    /// A SET_ATTITUDE_TARGET (attitude quaternion and thrust).
     Attitude(SET_ATTITUDE_TARGET_DATA),
+    /// A SET_POSITION_TARGET_LOCAL_NED (position, velocity or acceleration in local NED).
     Local(SET_POSITION_TARGET_LOCAL_NED_DATA),
 }
 
