@@ -70,8 +70,6 @@
 //! - A run is a pure function of the model, the field and its [`RunConfig`] (seeded noise,
 //!   integer step counters for every rate): the same inputs give bit-identical results.
 #![warn(missing_docs)]
-// `sitl` is being reworked; its public items are documented and its doc links checked once that
-// lands, and this allow goes.
 pub mod closed_loop;
 pub mod estimate;
 pub mod experiments;
