@@ -75,6 +75,7 @@ typedef struct {
 
 // What a step did (optional out-parameter).
 typedef struct {
+  // How the call ended.
   WindmpcStatus status;
   // SQP iterations (1 for a step).
   uint32_t sqp_iterations;
