@@ -3,7 +3,8 @@
 # knows no MAVLink; the in-process simulator (runtime/sim/src, outside its MAVLink peers sitl/
 # and px4/, which speak to `fly` over the link) imports nothing from the MAVLink layer, and no
 # part of runtime/sim imports `fly`'s application (the flight loop, its config, its log): the
-# simulator flies the control layer's rules (control::supervisor), not a copy of `fly`'s.
+# simulator flies the control layer's rules (control::supervisor), not a copy of `fly`'s; in the
+# MAVLink layer, link/ < px4/ < flight/.
 # Comment lines are not code and are skipped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,5 +28,14 @@ if [ -n "$hits" ]; then
     echo "$hits" >&2
     status=1
 fi
-[ "$status" = 0 ] && echo "layering: control has no clock, lock or MAVLink; the simulator imports no MAVLink layer outside its peers"
+# Within the MAVLink layer the link knows nothing of PX4 or the flight, and PX4's side nothing of
+# the flight (mavlink/flight uses both; neither uses it).
+hits=$(code 'mavlink::(px4|flight)\b|super::(px4|flight)\b' runtime/src/mavlink/link)
+hits+=$(code 'mavlink::flight\b|super::flight\b' runtime/src/mavlink/px4)
+if [ -n "$hits" ]; then
+    echo "runtime/src/mavlink: link/ must not import px4/ or flight/, px4/ must not import flight/:" >&2
+    echo "$hits" >&2
+    status=1
+fi
+[ "$status" = 0 ] && echo "layering: control has no clock, lock or MAVLink; the simulator imports no MAVLink layer outside its peers; link < px4 < flight"
 exit "$status"

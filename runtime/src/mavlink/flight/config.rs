@@ -75,6 +75,7 @@
 
 use crate::control::supervisor::SupervisorSettings;
 use crate::mavlink::px4::estimate::StateSource;
+use crate::mavlink::px4::inbox::{PitotWanted, PitotWire};
 use crate::mavlink::px4::offboard::OffboardConfig;
 use crate::mavlink::px4::setpoint::ThrustModel;
 
@@ -211,6 +212,16 @@ impl PitotSource {
     /// to find (`crate::mavlink::px4::pitot_zero`).
     pub fn from_px4(self) -> bool {
         matches!(self, PitotSource::Auto | PitotSource::ScaledPressure | PitotSource::HighresImu)
+    }
+
+    /// Which of PX4's messages the readings may come from.
+    pub fn px4_wanted(self) -> PitotWanted {
+        match self {
+            PitotSource::Auto => PitotWanted::Auto,
+            PitotSource::ScaledPressure => PitotWanted::Only(PitotWire::ScaledPressure),
+            PitotSource::HighresImu => PitotWanted::Only(PitotWire::HighresImu),
+            PitotSource::I2c | PitotSource::None => PitotWanted::NotFromPx4,
+        }
     }
 }
 

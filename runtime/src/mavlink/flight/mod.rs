@@ -204,7 +204,7 @@ impl Flight {
                 StreamWants {
                     state_source: cfg.telemetry.state_source,
                     state_rate_hz: cfg.telemetry.state_rate_hz,
-                    pitot: cfg.telemetry.pitot,
+                    pitot: cfg.telemetry.pitot.px4_wanted(),
                     pitot_rate_hz: cfg.telemetry.pitot_rate_hz,
                 },
                 cfg.offboard.max_requests,

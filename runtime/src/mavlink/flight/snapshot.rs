@@ -39,7 +39,7 @@ impl Flight {
         let mut ib = inbox.lock().ok()?;
         ib.pitot_in.px4_offset_wanted = self.cfg.telemetry.px4_offset_wanted();
         ib.pitot_in.configured_offset = self.cfg.telemetry.pitot_offset_pa;
-        ib.pitot_in.wanted = Some(self.cfg.telemetry.pitot);
+        ib.pitot_in.wanted = self.cfg.telemetry.pitot.px4_wanted();
         ib.telemetry.max_position_std = self.cfg.telemetry.max_position_std;
         let mut est = ib.telemetry.estimate(self.cfg.telemetry.state_source, now, self.cfg.telemetry.state_timeout);
         // EKF2's own flags gate the estimate as its covariance does (PX4 in body-rate OFFBOARD

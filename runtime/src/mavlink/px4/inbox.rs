@@ -110,8 +110,8 @@ pub struct Sequence {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PitotIn {
     last: Option<u32>,
-    /// The configured source (`telemetry.pitot`).
-    pub wanted: Option<crate::mavlink::flight::config::PitotSource>,
+    /// Which message the readings may come from (the flight's `telemetry.pitot`).
+    pub wanted: PitotWanted,
     /// The message the readings come from, once chosen.
     pub wire: Option<PitotWire>,
     /// When the first `HIGHRES_IMU` with a differential pressure arrived (`auto`).
@@ -177,6 +177,20 @@ pub enum PitotWire {
     HighresImu,
 }
 
+/// Which of PX4's messages the pitot readings may come from: the flight's `telemetry.pitot` as
+/// PX4's side sees it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum PitotWanted {
+    /// `SCALED_PRESSURE` when PX4 sends it, else `HIGHRES_IMU` [`PITOT_AUTO_WAIT`] after its first
+    /// differential pressure.
+    #[default]
+    Auto,
+    /// This message only.
+    Only(PitotWire),
+    /// None of PX4's (the pitot is on the companion's bus, or there is none).
+    NotFromPx4,
+}
+
 impl PitotWire {
     /// The message's name.
     pub fn name(self) -> &'static str {
@@ -190,19 +204,17 @@ impl PitotWire {
 impl PitotIn {
     /// Whether a message of `wire` at `t_rx` feeds the pitot (choosing the wire under `auto`).
     pub fn takes(&mut self, wire: PitotWire, t_rx: f64) -> bool {
-        use crate::mavlink::flight::config::PitotSource;
         if let Some(w) = self.wire {
             return w == wire;
         }
-        // Not told (an inbox no flight configured): `auto`, the default.
-        let choose = match (self.wanted.unwrap_or(PitotSource::Auto), wire) {
-            (PitotSource::ScaledPressure | PitotSource::Auto, PitotWire::ScaledPressure) => true,
-            (PitotSource::HighresImu, PitotWire::HighresImu) => true,
-            (PitotSource::Auto, PitotWire::HighresImu) => {
+        let choose = match (self.wanted, wire) {
+            (PitotWanted::Only(w), _) => w == wire,
+            (PitotWanted::Auto, PitotWire::ScaledPressure) => true,
+            (PitotWanted::Auto, PitotWire::HighresImu) => {
                 let first = *self.first_highres.get_or_insert(t_rx);
                 t_rx - first >= PITOT_AUTO_WAIT
             }
-            _ => false,
+            (PitotWanted::NotFromPx4, _) => false,
         };
         if choose {
             self.wire = Some(wire);
@@ -559,7 +571,6 @@ mod tests {
     /// source takes only its own message.
     #[test]
     fn the_pitot_source_is_chosen_from_what_the_autopilot_sends() {
-        use crate::mavlink::flight::config::PitotSource;
         use ::mavlink::dialects::common::{HIGHRES_IMU_DATA, HighresImuUpdatedFlags, SCALED_PRESSURE_DATA};
         let highres = |pa: f32, fresh: bool| {
             MavMessage::HIGHRES_IMU(HIGHRES_IMU_DATA {
@@ -572,7 +583,7 @@ mod tests {
             |hpa: f32| MavMessage::SCALED_PRESSURE(SCALED_PRESSURE_DATA { press_diff: hpa, ..Default::default() });
         // Stock v1.12: HIGHRES_IMU only.
         let mut ib = Inbox::new(16);
-        ib.pitot_in.wanted = Some(PitotSource::Auto);
+        ib.pitot_in.wanted = PitotWanted::Auto;
         ib.on_message(&header(0), &highres(10.0, true), 0.0);
         ib.on_message(&header(1), &highres(11.0, true), 1.0);
         assert_eq!((ib.pitot_in.wire, ib.pitot_in.readings), (None, 0), "waits for SCALED_PRESSURE first");
@@ -585,14 +596,14 @@ mod tests {
         assert_eq!(ib.pitot_in.readings, 2, "chosen once");
         // A PX4 that sends SCALED_PRESSURE: it is taken, in hPa, and HIGHRES_IMU is not.
         let mut ib = Inbox::new(16);
-        ib.pitot_in.wanted = Some(PitotSource::Auto);
+        ib.pitot_in.wanted = PitotWanted::Auto;
         ib.on_message(&header(0), &highres(10.0, true), 0.0);
         ib.on_message(&header(1), &scaled(0.2), 0.5);
         ib.on_message(&header(2), &highres(30.0, true), 3.0);
         assert_eq!((ib.pitot_in.wire, ib.pitot_in.readings), (Some(PitotWire::ScaledPressure), 1));
         // Forced HIGHRES_IMU takes its first flagged message at once, in Pa.
         let mut ib = Inbox::new(16);
-        ib.pitot_in.wanted = Some(PitotSource::HighresImu);
+        ib.pitot_in.wanted = PitotWanted::Only(PitotWire::HighresImu);
         ib.pitot_in.configured_offset = Some(0.0);
         ib.on_message(&header(0), &scaled(0.2), 0.0);
         ib.on_message(&header(1), &highres(25.0, true), 0.1);

@@ -6,9 +6,8 @@
 //! Message ids are the mavlink crate's (`MessageData::ID`), never typed by hand. A send error
 //! is counted by the link and never stops the loop.
 use super::estimate::StateSource;
-use super::inbox::{Arrivals, PitotWire};
+use super::inbox::{Arrivals, PitotWanted, PitotWire};
 use super::offboard::Request;
-use crate::mavlink::flight::config::PitotSource;
 use crate::mavlink::link::Link;
 use ::mavlink::MessageData;
 use ::mavlink::dialects::common::{
@@ -196,7 +195,7 @@ pub struct StreamWants {
     /// Hz, the state's messages.
     pub state_rate_hz: f64,
     /// Where the pitot's reading comes from.
-    pub pitot: PitotSource,
+    pub pitot: PitotWanted,
     /// Hz, the pitot's message.
     pub pitot_rate_hz: f64,
 }
@@ -243,9 +242,10 @@ impl StreamRequests {
             wanted[2] = (MSG_ATTITUDE_QUATERNION, state_us, pair && missing(arrivals.attitude));
             // `auto` asks for SCALED_PRESSURE until HIGHRES_IMU is chosen, then for HIGHRES_IMU
             // at the pitot's rate (PX4 streams it on its onboard link at 50 Hz unasked).
-            let scaled = matches!(w.pitot, PitotSource::ScaledPressure)
-                || (w.pitot == PitotSource::Auto && pitot_wire != Some(PitotWire::HighresImu));
-            let highres = w.pitot == PitotSource::HighresImu || pitot_wire == Some(PitotWire::HighresImu);
+            let scaled = w.pitot == PitotWanted::Only(PitotWire::ScaledPressure)
+                || (w.pitot == PitotWanted::Auto && pitot_wire != Some(PitotWire::HighresImu));
+            let highres =
+                w.pitot == PitotWanted::Only(PitotWire::HighresImu) || pitot_wire == Some(PitotWire::HighresImu);
             wanted[3] = (MSG_SCALED_PRESSURE, pitot_us, scaled && missing(arrivals.scaled_pressure));
             wanted[4] = (MSG_HIGHRES_IMU, pitot_us, highres && missing(arrivals.highres_imu));
             for (id, interval, needed) in wanted {
