@@ -16,7 +16,7 @@ use proptest::test_runner::RngSeed;
 use std::io::Write;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
-use windmpc_runtime::mavlink::flight::log::{FlightLog, HEADER, LogQueue, LogSink, Record, Row, end};
+use windmpc_runtime::mavlink::flight::log::{FlightLog, HEADER, LogQueue, LogSink, Px4Columns, Record, Row, end};
 
 fn config() -> ProptestConfig {
     let mut c = ProptestConfig::default();
@@ -55,11 +55,13 @@ fn row(k: usize) -> Record {
         setpoint: "mpc",
         link_loss: 0.0,
         end_reason: "",
-        px4_time_boot_ms: 1000.0 + k as f64,
-        clock_offset: 0.25,
-        preflight_warnings: 0,
-        hover_thrust: 0.5,
-        hover_disagreement: f64::NAN,
+        px4: Px4Columns {
+            px4_time_boot_ms: 1000.0 + k as f64,
+            clock_offset: 0.25,
+            preflight_warnings: 0,
+            hover_thrust: 0.5,
+            hover_disagreement: f64::NAN,
+        },
     }
 }
 

@@ -130,17 +130,36 @@ pub struct Row<'a> {
     pub link_loss: f64,
     /// Empty but on the end row (see the module doc).
     pub end_reason: &'a str,
+    /// The columns appended after `deadline_miss`: PX4's clock and what `fly` learnt of PX4.
+    pub px4: Px4Columns,
+}
+
+/// The flight log's appended columns (after `deadline_miss`, see the module doc): the row on
+/// PX4's clock, and what the pre-flight check and the hover measurement found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Px4Columns {
     /// ms, the row's time on PX4's boot clock (NaN: not known yet, written empty).
     pub px4_time_boot_ms: f64,
-    /// s, our clock minus PX4's (NaN: not known yet).
+    /// s, our clock minus PX4's (NaN: not known yet, written empty).
     pub clock_offset: f64,
     /// The pre-flight check's warnings (-1: not done yet, written empty).
     pub preflight_warnings: i32,
-    /// The hover throttle flown (normalized).
+    /// The hover throttle flown (normalized; NaN: none yet).
     pub hover_thrust: f64,
     /// The measured hover's relative disagreement with `MPC_THR_HOVER` or the configured
     /// value (NaN while none was measured).
     pub hover_disagreement: f64,
+}
+
+impl Px4Columns {
+    /// Nothing known yet: every column written empty (the hover columns as `NaN`).
+    pub const UNSET: Px4Columns = Px4Columns {
+        px4_time_boot_ms: f64::NAN,
+        clock_offset: f64::NAN,
+        preflight_warnings: -1,
+        hover_thrust: f64::NAN,
+        hover_disagreement: f64::NAN,
+    };
 }
 
 impl<'a> Row<'a> {
@@ -171,11 +190,7 @@ impl<'a> Row<'a> {
             setpoint: "none",
             link_loss: 0.0,
             end_reason: "",
-            px4_time_boot_ms: f64::NAN,
-            clock_offset: f64::NAN,
-            preflight_warnings: -1,
-            hover_thrust: f64::NAN,
-            hover_disagreement: f64::NAN,
+            px4: Px4Columns::UNSET,
         });
         Row {
             sent: false,
@@ -474,22 +489,23 @@ fn format_row(o: &mut Vec<u8>, r: &Row<'_>) -> std::io::Result<()> {
         r.fallback_steps,
         u8::from(r.deadline_miss)
     )?;
-    if r.px4_time_boot_ms.is_finite() {
-        write!(o, ",{:.0}", r.px4_time_boot_ms)?;
+    let p = &r.px4;
+    if p.px4_time_boot_ms.is_finite() {
+        write!(o, ",{:.0}", p.px4_time_boot_ms)?;
     } else {
         write!(o, ",")?;
     }
-    if r.clock_offset.is_finite() {
-        write!(o, ",{:.6}", r.clock_offset)?;
+    if p.clock_offset.is_finite() {
+        write!(o, ",{:.6}", p.clock_offset)?;
     } else {
         write!(o, ",")?;
     }
-    if r.preflight_warnings >= 0 {
-        write!(o, ",{}", r.preflight_warnings)?
+    if p.preflight_warnings >= 0 {
+        write!(o, ",{}", p.preflight_warnings)?
     } else {
         write!(o, ",")?
     }
-    writeln!(o, ",{:.4},{:.4}", r.hover_thrust, r.hover_disagreement)
+    writeln!(o, ",{:.4},{:.4}", p.hover_thrust, p.hover_disagreement)
 }
 
 /// One row as the control thread hands it over.
@@ -696,11 +712,13 @@ mod tests {
             setpoint: "mpc",
             link_loss: 0.0,
             end_reason: "",
-            px4_time_boot_ms: 41_000.0,
-            clock_offset: -40.0,
-            preflight_warnings: 0,
-            hover_thrust: 0.5,
-            hover_disagreement: f64::NAN,
+            px4: Px4Columns {
+                px4_time_boot_ms: 41_000.0,
+                clock_offset: -40.0,
+                preflight_warnings: 0,
+                hover_thrust: 0.5,
+                hover_disagreement: f64::NAN,
+            },
         }
     }
 

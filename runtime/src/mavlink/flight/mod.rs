@@ -82,7 +82,7 @@ use crate::mavlink::px4::round_trip::RoundTrip;
 use crate::mavlink::px4::setpoint::{RateSetpoint, ThrustModel};
 use crate::wind::{Pipeline, PreviewStatus};
 use config::FlyConfig;
-use log::LogQueue;
+use log::{LogQueue, Px4Columns};
 use mpc_generated::generated::TS;
 use mpc_generated::{N, NU, NX, Params};
 use report::NO_PREVIEW;
@@ -333,6 +333,14 @@ impl Flight {
         self.ground_station.report(link, &report, fb.solver_status);
         if let Some(log) = &mut self.log {
             let xref = self.supervisor.reference();
+            let clock = &snap.clock;
+            let px4 = Px4Columns {
+                px4_time_boot_ms: clock.offset().map_or(f64::NAN, |o| (now - o) / clock.rate() * 1e3),
+                clock_offset: clock.offset().unwrap_or(f64::NAN),
+                preflight_warnings: self.check.map_or(-1, |c| c.count(preflight::Level::Warn) as i32),
+                hover_thrust: self.thrust.hover_throttle,
+                hover_disagreement: self.takeover.hover_disagreement.unwrap_or(f64::NAN),
+            };
             let mut row = report.row(
                 xref,
                 self.pipeline.as_ref(),
@@ -340,16 +348,11 @@ impl Flight {
                 fb.solver_status,
                 fb.fallback_steps,
                 deadline_miss,
+                px4,
             );
-            let clock = &snap.clock;
-            row.px4_time_boot_ms = clock.offset().map_or(f64::NAN, |o| (now - o) / clock.rate() * 1e3);
-            row.clock_offset = clock.offset().unwrap_or(f64::NAN);
-            row.preflight_warnings = self.check.map_or(-1, |c| c.count(preflight::Level::Warn) as i32);
             if self.zero_refused && self.pipeline.is_some() {
                 row.preview_status = "no_zero";
             }
-            row.hover_thrust = self.thrust.hover_throttle;
-            row.hover_disagreement = self.takeover.hover_disagreement.unwrap_or(f64::NAN);
             log.push(row, report.event.is_some());
             self.stats.log_drops = log.drops();
         }

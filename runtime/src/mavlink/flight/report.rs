@@ -1,7 +1,7 @@
 //! What `fly` reports: each tick's [`TickReport`] (the status line, the log row, the tests),
 //! the flight's counters ([`FlightStats`]) and the log words of what was sent and of the
 //! preview's status.
-use super::log::Row;
+use super::log::{Px4Columns, Row};
 use crate::mavlink::px4::Px4Mode;
 use crate::mavlink::px4::estimate::Px4Estimate;
 use crate::mavlink::px4::offboard::{Event, Phase};
@@ -148,8 +148,8 @@ impl TickReport {
     }
 
     /// The log row of this tick: `xref` the reference, `pipeline` the wind pipeline (its last
-    /// reading), `preview_w0` the preview's first value, and the feedback's solver status,
-    /// fallback steps and deadline miss.
+    /// reading), `preview_w0` the preview's first value, the feedback's solver status,
+    /// fallback steps and deadline miss, and the appended columns `px4`.
     pub(super) fn row(
         &self,
         xref: &[f64; NX],
@@ -158,6 +158,7 @@ impl TickReport {
         solver_status: &'static str,
         fallback_steps: usize,
         deadline_miss: bool,
+        px4: Px4Columns,
     ) -> Row<'static> {
         let report = self;
         let (v_raw, v_filt) = match pipeline.and_then(Pipeline::last_estimate) {
@@ -189,11 +190,7 @@ impl TickReport {
             setpoint: report.setpoint_kind.name(),
             link_loss: report.link_loss,
             end_reason: "",
-            px4_time_boot_ms: f64::NAN,
-            clock_offset: f64::NAN,
-            preflight_warnings: -1,
-            hover_thrust: f64::NAN,
-            hover_disagreement: f64::NAN,
+            px4,
         }
     }
 }
