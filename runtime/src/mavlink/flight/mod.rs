@@ -8,6 +8,7 @@
 //! - [`config`]: the `fly` config file; [`log`]: the CSV flight log and its writer thread;
 //! - [`gcs_report`]: fly's events as STATUSTEXT and its state as NAMED_VALUE_FLOAT;
 //! - [`report`]: each tick's report, the flight's counters;
+//! - [`text`]: what `fly` says to its user (event sentences, the status line, the summary);
 //! - [`lifecycle`]: the loop at the model's rate and why it stopped, the deliberate stop, the
 //!   in-control marker, the signing timestamp across restarts;
 //! - [`pitot_reader`]: the companion's own pitot on a thread of its own;
@@ -61,6 +62,7 @@ pub mod pitot_reader;
 pub mod report;
 mod snapshot;
 mod takeover;
+pub mod text;
 pub mod work_clock;
 
 pub use lifecycle::{StopCause, inbox_handler, run};
@@ -333,14 +335,6 @@ impl Flight {
         self.ground_station.report(link, &report, fb.solver_status);
         if let Some(log) = &mut self.log {
             let xref = self.supervisor.reference();
-            let clock = &snap.clock;
-            let px4 = Px4Columns {
-                px4_time_boot_ms: clock.offset().map_or(f64::NAN, |o| (now - o) / clock.rate() * 1e3),
-                clock_offset: clock.offset().unwrap_or(f64::NAN),
-                preflight_warnings: self.check.map_or(-1, |c| c.count(preflight::Level::Warn) as i32),
-                hover_thrust: self.thrust.hover_throttle,
-                hover_disagreement: self.takeover.hover_disagreement.unwrap_or(f64::NAN),
-            };
             let mut row = report.row(
                 xref,
                 self.pipeline.as_ref(),
@@ -348,8 +342,15 @@ impl Flight {
                 fb.solver_status,
                 fb.fallback_steps,
                 deadline_miss,
-                px4,
             );
+            let clock = &snap.clock;
+            row.px4 = Px4Columns {
+                px4_time_boot_ms: clock.offset().map_or(f64::NAN, |o| (now - o) / clock.rate() * 1e3),
+                clock_offset: clock.offset().unwrap_or(f64::NAN),
+                preflight_warnings: self.check.map_or(-1, |c| c.count(preflight::Level::Warn) as i32),
+                hover_thrust: self.thrust.hover_throttle,
+                hover_disagreement: self.takeover.hover_disagreement.unwrap_or(f64::NAN),
+            };
             if self.zero_refused && self.pipeline.is_some() {
                 row.preview_status = "no_zero";
             }

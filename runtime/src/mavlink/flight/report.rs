@@ -148,8 +148,8 @@ impl TickReport {
     }
 
     /// The log row of this tick: `xref` the reference, `pipeline` the wind pipeline (its last
-    /// reading), `preview_w0` the preview's first value, the feedback's solver status,
-    /// fallback steps and deadline miss, and the appended columns `px4`.
+    /// reading), `preview_w0` the preview's first value, and the feedback's solver status,
+    /// fallback steps and deadline miss (the appended PX4 columns unset: the flight fills them).
     pub(super) fn row(
         &self,
         xref: &[f64; NX],
@@ -158,7 +158,6 @@ impl TickReport {
         solver_status: &'static str,
         fallback_steps: usize,
         deadline_miss: bool,
-        px4: Px4Columns,
     ) -> Row<'static> {
         let report = self;
         let (v_raw, v_filt) = match pipeline.and_then(Pipeline::last_estimate) {
@@ -190,7 +189,7 @@ impl TickReport {
             setpoint: report.setpoint_kind.name(),
             link_loss: report.link_loss,
             end_reason: "",
-            px4,
+            px4: Px4Columns::UNSET,
         }
     }
 }
