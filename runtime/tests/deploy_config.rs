@@ -120,3 +120,20 @@ fn the_checklists_kill_test_kills_a_fly_in_control() {
     );
     assert!(!text.contains("`THR_MDL_FAC` matches `thrust.curve`"), "THR_MDL_FAC is never copied into thrust.curve");
 }
+
+/// The unit restarts `fly` on an error, never after an exit that a restart would repeat: the
+/// in-control marker's refusal and `--strict`'s.
+#[test]
+fn the_unit_does_not_restart_a_fly_that_refused_on_purpose() {
+    use windmpc_runtime::mavlink::flight::lifecycle::{EXIT_IN_CONTROL_MARKER, EXIT_STRICT_REFUSED};
+    let unit = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/windmpc.service")).unwrap();
+    let prevent: Vec<u8> = unit
+        .lines()
+        .filter_map(|l| l.strip_prefix("RestartPreventExitStatus="))
+        .flat_map(|v| v.split_whitespace().map(|c| c.parse::<u8>().unwrap_or_else(|e| panic!("{c}: {e}"))))
+        .collect();
+    for code in [EXIT_IN_CONTROL_MARKER, EXIT_STRICT_REFUSED] {
+        assert!(prevent.contains(&code), "RestartPreventExitStatus {prevent:?} lacks fly's exit {code}");
+    }
+    assert!(unit.contains("Restart=on-failure"), "the unit restarts fly on an error");
+}

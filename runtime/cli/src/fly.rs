@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicUsize;
 use windmpc_runtime::mavlink::flight::config::{FlyConfig, PitotSource};
-use windmpc_runtime::mavlink::flight::lifecycle::{InControlMarker, SigningClock};
+use windmpc_runtime::mavlink::flight::lifecycle::{EXIT_IN_CONTROL_MARKER, InControlMarker, SigningClock};
 use windmpc_runtime::mavlink::flight::log::{FlightLog, LogQueue};
 use windmpc_runtime::mavlink::flight::{self, Flight, FlightStats, TickReport, text};
 use windmpc_runtime::mavlink::link::signing::{SigningKey, TimestampFile};
@@ -380,10 +380,6 @@ pub fn exposed_without_signing(url: &str, signing: bool) -> Option<String> {
         )
     })
 }
-
-/// The exit code of a fly that refuses to start because the in-control marker exists (the
-/// service unit's RestartPreventExitStatus).
-const EXIT_IN_CONTROL_MARKER: u8 = 3;
 
 /// One tick's report for the status thread.
 struct StatusMsg {

@@ -165,6 +165,13 @@ pub const SIGINT: usize = 2;
 /// SIGTERM's number (POSIX; a requested stop, as systemd sends it).
 pub const SIGTERM: usize = 15;
 
+/// `fly`'s exit status when the in-control marker exists: the last `fly` died in control, and
+/// this one refuses to start (the service unit must not restart it: `RestartPreventExitStatus`).
+pub const EXIT_IN_CONTROL_MARKER: u8 = 3;
+/// `fly`'s exit status when `--strict` refused the flight after the pre-flight check (a restart
+/// would read the same parameters: the unit's `RestartPreventExitStatus` lists it too).
+pub const EXIT_STRICT_REFUSED: u8 = 4;
+
 impl StopCause {
     /// The flight log's end word (one of [`super::log::end`]'s).
     pub fn end_reason(self) -> &'static str {
@@ -189,7 +196,9 @@ impl StopCause {
             StopCause::Signal(SIGTERM) => ("SIGTERM".to_string(), 0),
             StopCause::Signal(SIGHUP) => ("SIGHUP".to_string(), 0),
             StopCause::Signal(n) => (format!("signal {n}"), 0),
-            StopCause::Refused => ("--strict: the pre-flight check warned (the vehicle was not taken)".to_string(), 4),
+            StopCause::Refused => {
+                ("--strict: the pre-flight check warned (the vehicle was not taken)".to_string(), EXIT_STRICT_REFUSED)
+            }
         }
     }
 }
