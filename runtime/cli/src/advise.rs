@@ -112,6 +112,7 @@ pub fn run(args: &AdviseArgs) -> anyhow::Result<()> {
         coherence: Some(coherences.clone()),
         com_shift: false,
         quiet: args.quiet,
+        progress: crate::progress::bars(),
         physics: Physics::full(),
         // As `windmpc sim --height`'s default: the paper's 2 m hover as the IEC hub height.
         height: 2.0,

@@ -16,6 +16,8 @@ mod identify;
 mod logger;
 mod pitot;
 #[cfg(feature = "simulator")]
+mod progress;
+#[cfg(feature = "simulator")]
 mod sim;
 #[cfg(feature = "simulator")]
 mod sitl;

@@ -411,6 +411,7 @@ fn run_scenario(args: &SimArgs, scenario: Scenario, exec: Exec) -> anyhow::Resul
         coherence: args.coherence.clone(),
         com_shift: args.com_shift,
         quiet: args.quiet,
+        progress: crate::progress::bars(),
         physics: physics(args)?,
         height: args.height,
         wind_dir_deg: args.wind_dir,

@@ -9,6 +9,7 @@
 //! - [`plot`]: PNG figures in the spirit of the paper's (plotters, embedded DejaVu Sans: no
 //!   system font needed);
 //! - [`output`]: `summary.json`, CSV traces and `report.md` writers;
+//! - [`progress`]: how far the fields and runs are, drawn by the binary;
 //! - one module per scenario: [`hover`], [`gust`], [`booms`], [`sweep`], [`rates`],
 //!   [`outdoor`], [`ablation`], [`heading`];
 //! - [`faults`]: each fault alone on the hover, and the fault table the hover's report gets
@@ -36,13 +37,13 @@ pub mod hover;
 pub mod outdoor;
 pub mod output;
 pub mod plot;
+pub mod progress;
 pub mod rates;
 pub mod shard;
 pub mod stats;
 pub mod sweep;
 
 use crate::closed_loop::{self, ControllerKind, RunConfig, RunResult};
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::path::PathBuf;
 use windmpc_model::Model;
@@ -68,8 +69,10 @@ pub struct Common {
     pub coherence: Option<Vec<crate::wind_field::Coherence>>,
     /// Whether the boom's centre-of-mass shift is left unbalanced.
     pub com_shift: bool,
-    /// Hide the progress bar.
+    /// No progress and no progress events (`--quiet`).
     pub quiet: bool,
+    /// Where the fields' and runs' progress goes (the binary's bar; hidden by default).
+    pub progress: progress::Progress,
     /// The plant's effects beyond eq. (2) (`--physics`, `--without`, `--only`).
     pub physics: crate::plant::Physics,
     /// m, the height the IEC field takes as its hub height (`--height`; the paper's 2 m hover:
@@ -90,6 +93,11 @@ pub struct Common {
 }
 
 impl Common {
+    /// A progress task of `len` items of `what` (nothing drawn under `--quiet`).
+    pub fn progress(&self, what: &str, unit: &str, len: usize) -> progress::Task {
+        if self.quiet { progress::Progress::hidden() } else { self.progress.clone() }.start(what, unit, len as u64)
+    }
+
     /// `--runs`, or the scenario's `default`.
     pub fn runs_or(&self, default: usize) -> usize {
         self.runs.unwrap_or(default).max(1)
@@ -135,17 +143,15 @@ impl Common {
 
 /// Builds every field in parallel (results in spec order).
 pub fn build_fields(common: &Common, specs: &[fields::FieldSpec]) -> anyhow::Result<Vec<fields::BuiltField>> {
-    let bar = if common.quiet { ProgressBar::hidden() } else { ProgressBar::new(specs.len() as u64) };
-    bar.set_message("fields");
+    let bar = common.progress("fields", "fields", specs.len());
     let built: anyhow::Result<Vec<fields::BuiltField>> = specs
         .par_iter()
         .map(|s| {
             let f = fields::build(s);
-            bar.inc(1);
+            bar.inc();
             f
         })
         .collect();
-    bar.finish_and_clear();
     built
 }
 
@@ -239,13 +245,7 @@ fn fly(common: &Common, fields: &[fields::BuiltField], jobs: &[&Job], what: &str
     if let Some(setup) = &common.autopilot {
         return crate::px4::run::run_jobs(common, setup, fields, jobs, what);
     }
-    let bar = if common.quiet { ProgressBar::hidden() } else { ProgressBar::new(jobs.len() as u64) };
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ~{eta} left")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_message(what.to_string());
+    let bar = common.progress(what, "runs", jobs.len());
     let results: anyhow::Result<Vec<RunResult>> = jobs
         .par_iter()
         .map(|job| {
@@ -257,11 +257,10 @@ fn fly(common: &Common, fields: &[fields::BuiltField], jobs: &[&Job], what: &str
                     closed_loop::run(&common.model, field.field.as_ref(), &cfg)
                 }
             };
-            bar.inc(1);
+            bar.inc();
             r
         })
         .collect();
-    bar.finish_and_clear();
     results
 }
 
