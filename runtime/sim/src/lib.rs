@@ -22,6 +22,7 @@
 //! - [`rig`]: [`SimRig`], the vehicle with its probe and estimate on one physics clock, what
 //!   the closed loop and the SITL vehicle both fly;
 //! - [`closed_loop`]: one run of one controller ([`ControllerKind`]) in one field;
+//! - [`csv_table`]: a CSV read back by column name (fly's flight log, the traces);
 //! - [`faults`]: faults injected into a run (pitot, state estimate, solver deadline), their
 //!   parameters, parser and schedule, and the behaviour each must produce;
 //! - [`wind_field`]: the wind the plant flies in and the probe samples;
@@ -71,6 +72,7 @@
 //!   integer step counters for every rate): the same inputs give bit-identical results.
 #![warn(missing_docs)]
 pub mod closed_loop;
+pub mod csv_table;
 pub mod estimate;
 pub mod experiments;
 pub mod faults;

@@ -8,7 +8,7 @@
 //!
 //! Rows without a finite state, thrust or wind are dropped; a ULog's samples count only while
 //! armed and not landed (`actuator_armed`, `vehicle_land_detected` where logged).
-use std::collections::HashMap;
+use crate::csv_table::CsvTable;
 use std::path::{Path, PathBuf};
 
 /// Which reader read a log.
@@ -102,12 +102,11 @@ pub(crate) fn interp(ts: &[f64], vs: &[f64], t: f64) -> f64 {
 }
 
 fn read_csv(path: &Path, text: &str) -> anyhow::Result<Flight> {
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
-    let col: HashMap<&str, usize> = header.iter().enumerate().map(|(i, &h)| (h, i)).collect();
-    let kind = if col.contains_key("thrust_norm") && col.contains_key("px") {
+    let table = CsvTable::parse(path, text)?;
+    let has = |name: &str| table.optional(name).is_some();
+    let kind = if has("thrust_norm") && has("px") {
         LogKind::Fly
-    } else if col.contains_key("wind_filtered") && col.contains_key("thrust") {
+    } else if has("wind_filtered") && has("thrust") {
         LogKind::SimTrace
     } else {
         anyhow::bail!(
@@ -115,8 +114,7 @@ fn read_csv(path: &Path, text: &str) -> anyhow::Result<Flight> {
             path.display()
         );
     };
-    let need =
-        |name: &str| col.get(name).copied().ok_or_else(|| anyhow::anyhow!("{}: no column `{name}`", path.display()));
+    let need = |name: &str| table.column(name);
     let (pos, vel, eul, thrust, wind, tau) = match kind {
         LogKind::Fly => (
             [need("px")?, need("py")?, need("pz")?],
@@ -136,18 +134,14 @@ fn read_csv(path: &Path, text: &str) -> anyhow::Result<Flight> {
         ),
     };
     let t_col = need("t")?;
-    let (sent, armed) = (col.get("sent").copied(), col.get("armed").copied());
+    let (sent, armed) = (table.optional("sent"), table.optional("armed"));
     let mut rows = Vec::new();
     let (mut wt, mut wv) = (Vec::new(), Vec::new());
-    for (n, line) in lines.enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').collect();
-        let num = |i: usize| cells.get(i).and_then(|c| c.trim().parse::<f64>().ok()).unwrap_or(f64::NAN);
-        let flag = |i: Option<usize>| i.is_none_or(|i| matches!(cells.get(i).map(|c| c.trim()), Some("1" | "true")));
+    for row in table.rows() {
+        let num = |i: usize| row.num(i);
+        let flag = |i: Option<usize>| i.is_none_or(|i| row.flag(i));
         let t = num(t_col);
-        anyhow::ensure!(t.is_finite(), "{}: row {}: `t` is not a number", path.display(), n + 2);
+        anyhow::ensure!(t.is_finite(), "{}: row {}: `t` is not a number", path.display(), row.line);
         let w = num(wind);
         if w.is_finite() {
             wt.push(t);

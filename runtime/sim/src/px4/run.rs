@@ -890,20 +890,17 @@ struct FlyLog {
 impl FlyLog {
     fn read(path: &Path) -> anyhow::Result<FlyLog> {
         let text = std::fs::read_to_string(path).with_context(|| format!("fly's log {}", path.display()))?;
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().context("fly's log is empty")?.split(',').collect();
-        let col =
-            |name: &str| header.iter().position(|h| *h == name).with_context(|| format!("fly's log has no `{name}`"));
+        let table = crate::csv_table::CsvTable::parse(path, &text)?;
+        let col = |name: &str| table.column(name);
         let (t, phase, rx, ry, rz) = (col("t")?, col("phase")?, col("ref_px")?, col("ref_py")?, col("ref_pz")?);
         let (pf, w0, tau) = (col("pitot_filtered")?, col("preview_w0")?, col("tau")?);
         let mut log = FlyLog::default();
         let mut t_in = None;
         let mut t_stop = None;
         let mut t_last = f64::NAN;
-        for line in lines {
-            let v: Vec<&str> = line.split(',').collect();
-            let num = |i: usize| v.get(i).and_then(|s| s.parse::<f64>().ok()).unwrap_or(f64::NAN);
-            let ph = v.get(phase).copied().unwrap_or("");
+        for row in table.rows() {
+            let num = |i: usize| row.num(i);
+            let ph = row.text(phase);
             t_last = num(t);
             if ph == "offboard" && t_in.is_none() {
                 t_in = Some(num(t));
