@@ -26,10 +26,6 @@ if ! command -v qemu-system-arm >/dev/null; then
     apt-get update -q
     apt-get install -y -q qemu-system-arm
 fi
-cbindgen=target/tools/bin/cbindgen
-if ! [ -x "$cbindgen" ]; then
-    cargo install cbindgen --version 0.29.4 --locked --root target/tools
-fi
 qemu() {
     # -icount shift=0: the virtual clock advances 1 ns per instruction, so the firmware's SysTick
     # (25 MHz) counts instructions (40 a tick); semihosting carries its output and exit code.
@@ -70,8 +66,7 @@ readelf -S -W "$hexa" >"$out/sections-hexa.txt"
 python3 .ci/m7_report.py "$out/m7-hexa.txt" "$out/x86-hexa.txt" - "$out/sections-hexa.txt"
 
 # --- 4. The C ABI.
-"$cbindgen" --config capi/cbindgen.toml --crate windmpc-capi --verify --output capi/include/windmpc.h ||
-    { echo "capi/include/windmpc.h differs from cbindgen's output: regenerate it (capi/cbindgen.toml)" >&2; exit 1; }
+.ci/capi-header.sh
 cargo build --release -p windmpc-capi
 libs=$(cargo rustc --release -p windmpc-capi --lib --crate-type staticlib -- --print native-static-libs 2>&1 |
     sed -n 's/.*native-static-libs: //p' | tail -1)
