@@ -2,7 +2,8 @@
 # The C ABI's header (capi/include/windmpc.h) is cbindgen's output for capi/src/lib.rs: a doc
 # comment or a type changed there without the header regenerated fails here. Run early in CI
 # (a drift fails in two minutes, not after the whole suite) and by .ci/m7.sh. Installs cbindgen
-# 0.29.4 under target/tools on its first run.
+# 0.29.4 under target/tools on its first run. cbindgen's --verify rewrites the header when it
+# differs, so after a failure `git diff capi/include` shows the drift (restore it or commit it).
 #
 # Usage: .ci/capi-header.sh            check
 #        .ci/capi-header.sh --bless    regenerate the header
