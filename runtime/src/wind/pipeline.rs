@@ -96,7 +96,8 @@ pub enum RejectReason {
     ShortFrame,
     /// The reading has not changed for `pitot.stuck_window`.
     Stuck,
-    /// Attitude (or, with motion compensation, velocity or rates) NaN or infinite.
+    /// Attitude (or, with motion compensation, velocity or rates) NaN or infinite, or the
+    /// motion beyond any vehicle's ([`Motion::is_plausible`]).
     VehicleStateNonFinite,
     /// The boom-to-wind angle lies outside the `Cp` table.
     CpOutOfRange,
@@ -502,7 +503,7 @@ impl Pipeline {
         };
         let mut v_raw = airspeed_from_dp(dp_pa, self.cfg.air_density) / cp.sqrt();
         if self.cfg.pitot.motion_compensation {
-            if !self.motion.is_finite() {
+            if !self.motion.is_plausible() {
                 return self.reject(RejectReason::VehicleStateNonFinite);
             }
             v_raw -= tip_velocity_along_boom(&self.attitude, &self.motion, self.cfg.tip_position_body);
