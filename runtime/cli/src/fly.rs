@@ -227,8 +227,7 @@ pub fn run(args: &FlyArgs) -> anyhow::Result<ExitCode> {
     );
     let handover_timeout = cfg.offboard.handover_timeout;
     let cfg_pitot = cfg.telemetry.pitot;
-    let cfg_pitot_autopilot =
-        matches!(cfg_pitot, PitotSource::Auto | PitotSource::ScaledPressure | PitotSource::HighresImu);
+    let cfg_pitot_autopilot = cfg_pitot.from_px4();
     let pitot_zero_first = if cfg_pitot_autopilot {
         Some(match (cfg.telemetry.pitot_offset_pa, cfg.telemetry.px4_offset_wanted()) {
             (Some(o), _) => format!("{o:.2} Pa (telemetry.pitot_offset_pa)"),

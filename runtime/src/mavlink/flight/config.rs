@@ -211,7 +211,7 @@ impl PitotSource {
     /// The readings come from PX4 (`auto`, `scaled_pressure`, `highres_imu`): its zero is fly's
     /// to find (`crate::mavlink::px4::pitot_zero`).
     pub fn from_px4(self) -> bool {
-        matches!(self, PitotSource::Auto | PitotSource::ScaledPressure | PitotSource::HighresImu)
+        self.px4_wanted() != PitotWanted::NotFromPx4
     }
 
     /// Which of PX4's messages the readings may come from.
