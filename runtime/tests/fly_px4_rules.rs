@@ -104,9 +104,14 @@ struct Px4 {
     param_requests: Vec<(f64, String)>,
     /// The other parameters PX4 answers (name, value, integer), as PX4 SITL v1.12 has them.
     params: Vec<(&'static str, f64, bool)>,
-    /// (time, severity, text) of fly's STATUSTEXTs and (time, name) of its NAMED_VALUE_FLOATs.
+    /// (time, severity, text) of fly's STATUSTEXTs and (time, name) of its NAMED_VALUE_FLOATs
+    /// that reached the ground station's link. PX4 v1.12 forwards through a buffer its GCS
+    /// instance drains once per loop, resending the first message queued and marking the rest
+    /// read: of fly's untargeted messages (HEARTBEAT, TIMESYNC, STATUSTEXT, NAMED_VALUE_FLOAT)
+    /// that arrive in one tick, only the first gets there; the others are counted in `forward_lost`.
     texts: Vec<(f64, MavSeverity, String)>,
     named: Vec<(f64, String)>,
+    forward_lost: u32,
 }
 
 /// PX4 SITL v1.12's values of the pre-flight check's parameters (its `param show`; no
@@ -163,6 +168,7 @@ impl Px4 {
             params: px4_sitl_params(),
             texts: Vec::new(),
             named: Vec::new(),
+            forward_lost: 0,
             lose_granted_acks: false,
             landed: MavLandedState::MAV_LANDED_STATE_IN_AIR,
             estimator_bad_from: f64::INFINITY,
@@ -304,7 +310,19 @@ impl Px4 {
         while let Ok(n) = socket.recv(&mut buf) {
             gate.admit_datagram(&buf[..n], |_, _, m| msgs.push(m));
         }
+        let mut forwarded = 0;
         for m in msgs {
+            let untargeted = matches!(
+                m,
+                MavMessage::HEARTBEAT(_)
+                    | MavMessage::TIMESYNC(_)
+                    | MavMessage::STATUSTEXT(_)
+                    | MavMessage::NAMED_VALUE_FLOAT(_)
+            );
+            forwarded += u32::from(untargeted);
+            // PX4 handles it either way; only its copy for the ground station is lost.
+            let lost = untargeted && forwarded > 1;
+            self.forward_lost += u32::from(lost);
             match m {
                 MavMessage::SET_ATTITUDE_TARGET(sp) => {
                     if self.mode.is_offboard() {
@@ -335,6 +353,7 @@ impl Px4 {
                         self.emit(inbox, t + 0.002, &ack(result, OWN));
                     }
                 }
+                MavMessage::STATUSTEXT(_) | MavMessage::NAMED_VALUE_FLOAT(_) if lost => {}
                 MavMessage::STATUSTEXT(st) => {
                     let text = st.text.to_str().unwrap_or("").trim_end_matches('\0').to_string();
                     self.texts.push((t, st.severity, text));
@@ -898,6 +917,7 @@ fn a_ground_station_sees_fly_s_events_and_its_state_at_two_hertz() {
     b.run(10.0, |_, _| {});
     let texts = &b.px4.texts;
     eprintln!("{texts:?}");
+    assert_eq!(b.px4.forward_lost, 0, "fly sent two messages PX4 forwards in one tick");
     let has = |sev: MavSeverity, start: &str| texts.iter().any(|(_, s, t)| *s == sev && t.starts_with(start));
     assert!(has(MavSeverity::MAV_SEVERITY_INFO, "windmpc: pre-flight check: 0 warnings"));
     assert!(has(MavSeverity::MAV_SEVERITY_NOTICE, "windmpc: in control (OFFBOARD)"));

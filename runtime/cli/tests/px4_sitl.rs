@@ -337,10 +337,19 @@ fn the_preflight_check_passes_px4s_parameters_and_strict_refuses_a_terminating_o
     assert!(pass.1.contains("pre-flight check of PX4's parameters: 0 warnings"), "{}", pass.1);
     assert!(!pass.1.contains("pre-flight: WARNING"), "{}", pass.1);
     assert!(pass.1.contains("pitot zero offset 0.001 Pa (PX4's SENS_DPRES_OFF)"), "{}", pass.1);
-    assert!(
-        texts.iter().any(|t| t.starts_with("windmpc: pre-flight check: 0 warnings")),
-        "QGroundControl's link: {texts:?}"
-    );
+    // Every text fly sent reached QGroundControl's link (PX4 v1.12 forwards one message per
+    // loop of that link's instance: fly sends at most one it forwards per tick).
+    for start in [
+        "windmpc: hover throttle",
+        "windmpc: pre-flight check: 0 warnings",
+        "windmpc: pitot zero",
+        "windmpc: not in the air",
+    ] {
+        assert!(texts.iter().any(|t| t.starts_with(start)), "QGroundControl's link lacks `{start}`: {texts:?}");
+    }
+    let sent: usize =
+        pass.1.split("ground station texts ").nth(1).and_then(|r| r.split(' ').next()?.parse().ok()).unwrap_or(0);
+    assert_eq!(texts.len(), sent, "fly sent {sent} texts, QGroundControl's link got {texts:?}\n{}", pass.1);
     println!("fly --strict with COM_OBL_RC_ACT = 6:\n{}", refused.1);
     assert_eq!(refused.0, Some(4), "{}", refused.1);
     assert!(refused.1.contains("pre-flight: WARNING COM_OBL_RC_ACT = 6"), "{}", refused.1);
@@ -453,7 +462,7 @@ fn with_mpc_thr_hover_30_percent_off_the_hover_keeps_its_height_and_a_gps_loss_h
         s.stop_fly(&mut f.0)?;
         let said = std::fs::read_to_string(&f.0.out)?;
         let bad =
-            said.split("EKF2 flags bad ").nth(1).and_then(|r| r.split(';').next()).and_then(|n| n.parse::<u64>().ok());
+            said.split("EKF2 flags bad ").nth(1).and_then(|r| r.split(',').next()).and_then(|n| n.parse::<u64>().ok());
         assert!(bad.is_some_and(|n| n > 0), "EKF2's flags rejected the estimate; fly said:\n{said}");
         Ok((after, before))
     });

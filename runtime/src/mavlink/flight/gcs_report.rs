@@ -5,6 +5,19 @@
 //! target): PX4 forwards them from the onboard link to the ground station's when the onboard
 //! instance forwards (`MAV_x_FORWARD` 1; PX4 SITL's links all do).
 //!
+//! **One forwarded message per tick.** PX4 v1.12 hands a forwarded message to the ground
+//! station's instance through a buffer that instance drains once per loop (1.5 ms at SITL's link
+//! rate, longer on a loaded computer), and each drain resends the first message queued and marks
+//! up to a whole `mavlink_message_t` of bytes read (`Mavlink::pass_message` and the main loop's
+//! "pass messages from other UARTs" in `mavlink_main.cpp`): of two messages fly sends back to
+//! back, QGroundControl gets the first. PX4 forwards every message fly sends without a target:
+//! its HEARTBEAT (`MAV_HB_FORW_EN` 1 by default), its TIMESYNC (v1.12's has no target fields),
+//! and these. So [`GroundStation::report`] sends at most one per tick and none on a tick that
+//! already sent a heartbeat or a TIMESYNC; a text, which is lost when an earlier message still
+//! waits in PX4's buffer, goes only after a tick that sent nothing PX4 forwards (a period, 33 ms
+//! at 30 Hz, of margin for PX4's loop). A text waits in a queue of [`TEXT_QUEUE`]; texts go
+//! first, then the value due longest.
+//!
 //! Sent from the control loop without allocating: each text is formatted into the message's own
 //! 50-byte array (a longer one is cut).
 
@@ -18,14 +31,45 @@ use std::io::Write;
 /// Hz, each NAMED_VALUE_FLOAT's rate (QGroundControl's MAVLink inspector plots them).
 pub const VALUES_HZ: f64 = 2.0;
 
-/// The reporter's pace.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// The NAMED_VALUE_FLOATs, in the order they are sent.
+pub const VALUE_NAMES: [&str; 3] = ["wm_wind", "wm_qp_us", "wm_status"];
+
+/// Texts waiting for a tick of their own; one more is dropped (and counted).
+pub const TEXT_QUEUE: usize = 8;
+
+/// A STATUSTEXT's severity and its 50 bytes.
+pub type Text = (MavSeverity, [u8; 50]);
+
+/// The reporter's pace and its queue of texts.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroundStation {
-    next_values: f64,
+    next_value: [f64; VALUE_NAMES.len()],
+    queue: [Text; TEXT_QUEUE],
+    head: usize,
+    queued: usize,
+    /// The last tick sent a message PX4 forwards.
+    last_forwarded: bool,
     /// STATUSTEXTs sent.
     pub texts: u64,
+    /// STATUSTEXTs dropped: the queue was full.
+    pub texts_dropped: u64,
     /// NAMED_VALUE_FLOATs sent.
     pub values: u64,
+}
+
+impl Default for GroundStation {
+    fn default() -> Self {
+        Self {
+            next_value: [0.0; VALUE_NAMES.len()],
+            queue: [(MavSeverity::MAV_SEVERITY_INFO, [0; 50]); TEXT_QUEUE],
+            head: 0,
+            queued: 0,
+            last_forwarded: false,
+            texts: 0,
+            texts_dropped: 0,
+            values: 0,
+        }
+    }
 }
 
 /// `wm_status`: 0 the MPC's solution, 1 its shifted previous one (a failed step), 2 a step cut
@@ -41,35 +85,78 @@ pub fn status_code(solver_status: &str) -> f32 {
 }
 
 impl GroundStation {
-    /// One tick: the event's STATUSTEXT, and the values when due.
-    pub fn report(&mut self, link: &Link, r: &TickReport, solver_status: &str) {
-        if let Some(e) = r.event
-            && let Some(msg) = statustext(e, r)
-        {
-            self.texts += 1;
-            let _ = link.send(&msg);
+    /// One tick: the event's STATUSTEXT queued, then at most one message sent: the oldest
+    /// text if the last tick sent nothing PX4 forwards (else nothing, to leave this one quiet),
+    /// else the value due longest; nothing when `forwarded_sent` (this tick already sent a
+    /// message PX4 forwards: see the module doc).
+    pub fn report(&mut self, link: &Link, r: &TickReport, solver_status: &str, forwarded_sent: bool) {
+        if let Some(text) = r.event.and_then(statustext) {
+            self.push(text);
         }
-        if r.t < self.next_values {
+        let quiet_before = !self.last_forwarded;
+        self.last_forwarded = true;
+        if forwarded_sent {
             return;
         }
-        self.next_values = r.t + 1.0 / VALUES_HZ;
-        let time_boot_ms = (r.t * 1e3) as u32;
-        let solve = if r.solve_us.is_finite() { r.solve_us as f32 } else { 0.0 };
-        for (name, value) in
-            [("wm_wind", r.preview_w0 as f32), ("wm_qp_us", solve), ("wm_status", status_code(solver_status))]
-        {
-            self.values += 1;
-            let _ = link.send(&MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
-                time_boot_ms,
-                value,
-                name: name.into(),
+        if self.queued > 0 {
+            if !quiet_before {
+                self.last_forwarded = false;
+                return;
+            }
+            let Some((severity, text)) = self.pop() else { return };
+            self.texts += 1;
+            let _ = link.send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity,
+                text: text.into(),
+                id: 0,
+                chunk_seq: 0,
             }));
+            return;
         }
+        let due = (0..VALUE_NAMES.len())
+            .filter(|&i| r.t >= self.next_value[i])
+            .min_by(|&a, &b| self.next_value[a].total_cmp(&self.next_value[b]));
+        let Some(i) = due else {
+            self.last_forwarded = false;
+            return;
+        };
+        self.next_value[i] = r.t + 1.0 / VALUES_HZ;
+        self.values += 1;
+        let value = match i {
+            0 => r.preview_w0 as f32,
+            1 if r.solve_us.is_finite() => r.solve_us as f32,
+            1 => 0.0,
+            _ => status_code(solver_status),
+        };
+        let _ = link.send(&MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms: (r.t * 1e3) as u32,
+            value,
+            name: VALUE_NAMES[i].into(),
+        }));
+    }
+
+    fn push(&mut self, text: Text) {
+        if self.queued == TEXT_QUEUE {
+            self.texts_dropped += 1;
+            return;
+        }
+        self.queue[(self.head + self.queued) % TEXT_QUEUE] = text;
+        self.queued += 1;
+    }
+
+    fn pop(&mut self) -> Option<Text> {
+        if self.queued == 0 {
+            return None;
+        }
+        let text = self.queue[self.head];
+        self.head = (self.head + 1) % TEXT_QUEUE;
+        self.queued -= 1;
+        Some(text)
     }
 }
 
-/// The STATUSTEXT of event `e` (`None`: not one a ground station needs).
-pub fn statustext(e: Event, r: &TickReport) -> Option<MavMessage> {
+/// The STATUSTEXT of event `e`: its severity and text (`None`: not one a ground station needs).
+pub fn statustext(e: Event) -> Option<Text> {
     use MavSeverity as S;
     let mut text = [0u8; 50];
     let mut w = &mut text[..];
@@ -183,8 +270,7 @@ pub fn statustext(e: Event, r: &TickReport) -> Option<MavMessage> {
             S::MAV_SEVERITY_WARNING
         }
     };
-    let _ = r;
-    Some(MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: text.into(), id: 0, chunk_seq: 0 }))
+    Some((severity, text))
 }
 
 #[cfg(test)]
@@ -216,25 +302,75 @@ mod tests {
         }
     }
 
-    fn text(m: &MavMessage) -> (MavSeverity, String) {
-        let MavMessage::STATUSTEXT(s) = m else { panic!("{m:?}") };
-        (s.severity, s.text.to_str().unwrap_or("").trim_end_matches('\0').to_string())
+    fn text(&(severity, bytes): &Text) -> (MavSeverity, String) {
+        (severity, String::from_utf8_lossy(&bytes).trim_end_matches('\0').to_string())
+    }
+
+    /// 10 s at 30 Hz: for the first 10 ticks an event each and a heartbeat each (the queue of 8
+    /// fills: 2 texts dropped, counted), then an event every 7th tick and a heartbeat or a
+    /// TIMESYNC every 15th: at most one message a tick, none beside those, a text only after a
+    /// tick without one, the texts in order, each value at 2 Hz and never faster.
+    #[test]
+    fn one_forwarded_message_a_tick_texts_first_and_none_beside_a_heartbeat() {
+        use crate::mavlink::link::{Accept, Gate, LinkOptions};
+        let opts = LinkOptions { url: "mem:gcs".into(), own: (1, 191), accept: Accept::Any, signing: None };
+        let link = Link::open(&opts, std::time::Instant::now(), |_, _, _| {}).unwrap();
+        let mut gate = Gate::new(Accept::Any, None);
+        let mut gcs = GroundStation::default();
+        let (mut queued, mut texts, mut named) = (Vec::new(), Vec::new(), Vec::new());
+        let mut frames = Vec::new();
+        let mut last_forwarded = false;
+        for k in 0..300 {
+            let mut r = report();
+            r.t = f64::from(k) / 30.0;
+            let events =
+                [Event::OffboardEntered, Event::HoverThrottle(0.5, true), Event::PitotZero(PitotZero::Unknown)];
+            if k < 10 || k % 7 == 0 {
+                r.event = Some(events[k as usize % 3]);
+                queued.push(text(&statustext(events[k as usize % 3]).unwrap()).1);
+            }
+            let forwarded_sent = k < 10 || k % 15 == 14;
+            gcs.report(&link, &r, "converged", forwarded_sent);
+            frames.clear();
+            link.take_sent(&mut frames);
+            assert!(frames.len() <= usize::from(!forwarded_sent), "tick {k}: {} messages", frames.len());
+            let before = last_forwarded;
+            last_forwarded = forwarded_sent || !frames.is_empty();
+            for f in &frames {
+                gate.admit_datagram(f, |_, _, m| match m {
+                    MavMessage::STATUSTEXT(s) => {
+                        assert!(!before, "tick {k}: a text right after a forwarded message");
+                        texts.push(s.text.to_str().unwrap_or("").trim_end_matches('\0').to_string())
+                    }
+                    MavMessage::NAMED_VALUE_FLOAT(v) => named.push((r.t, v.name.to_str().unwrap_or("").to_string())),
+                    m => panic!("{m:?}"),
+                });
+            }
+        }
+        assert_eq!((gcs.texts_dropped, gcs.queued), (2, 0), "{gcs:?}");
+        let kept: Vec<&String> =
+            queued.iter().enumerate().filter(|(i, _)| !(8..10).contains(i)).map(|(_, t)| t).collect();
+        assert_eq!(texts.iter().collect::<Vec<_>>(), kept, "in order");
+        for name in VALUE_NAMES {
+            let t: Vec<f64> = named.iter().filter(|(_, n)| n == name).map(|(t, _)| *t).collect();
+            assert!(t.len() >= 18, "{name}: {} values in 10 s", t.len());
+            assert!(t.windows(2).all(|w| w[1] - w[0] >= 0.5 - 1e-9), "{name} faster than 2 Hz: {t:?}");
+        }
     }
 
     #[test]
     fn events_map_to_severities_and_fit_the_50_bytes() {
-        let r = report();
-        let (s, t) = text(&statustext(Event::OffboardEntered, &r).unwrap());
+        let (s, t) = text(&statustext(Event::OffboardEntered).unwrap());
         assert_eq!((s, t.as_str()), (MavSeverity::MAV_SEVERITY_NOTICE, "windmpc: in control (OFFBOARD)"));
-        let (s, t) = text(&statustext(Event::PitotZero(PitotZero::Unknown), &r).unwrap());
+        let (s, t) = text(&statustext(Event::PitotZero(PitotZero::Unknown)).unwrap());
         assert_eq!(s, MavSeverity::MAV_SEVERITY_WARNING);
         assert!(t.contains("no wind preview"), "{t}");
-        let (s, _) = text(&statustext(Event::Preflight { warnings: 2, notes: 1, refused: true }, &r).unwrap());
+        let (s, _) = text(&statustext(Event::Preflight { warnings: 2, notes: 1, refused: true }).unwrap());
         assert_eq!(s, MavSeverity::MAV_SEVERITY_ERROR);
-        let (s, t) = text(&statustext(Event::HandoverStarted(Why::CannotFly, Some(Px4Mode::HOLD)), &r).unwrap());
+        let (s, t) = text(&statustext(Event::HandoverStarted(Why::CannotFly, Some(Px4Mode::HOLD))).unwrap());
         assert_eq!(s, MavSeverity::MAV_SEVERITY_ERROR);
         assert!(t.len() <= 50 && t.starts_with("windmpc: MPC cannot fly: handing over to AUTO"), "{t}");
-        assert!(statustext(Event::AutopilotFound, &r).is_none());
+        assert!(statustext(Event::AutopilotFound).is_none());
         assert_eq!(status_code("converged"), 0.0);
         assert_eq!(status_code("stale_state"), 3.0);
     }

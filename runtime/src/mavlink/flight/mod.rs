@@ -303,7 +303,7 @@ impl Flight {
         self.supervisor.record_deadline(deadline_miss);
         let (preview_status, prepare_us) =
             if !passive && ready { self.prepare_next(now) } else { (NO_PREVIEW, f64::NAN) };
-        self.send_requests(now, link, target, &d, &snap.arrivals, snap.pitot_wire);
+        let forwarded_sent = self.send_requests(now, link, target, &d, &snap.arrivals, snap.pitot_wire);
         let tau = self.pipeline.as_ref().map_or(f64::NAN, Pipeline::tau);
         let report = TickReport {
             t: now,
@@ -332,7 +332,9 @@ impl Flight {
             qp_iterations: fb.qp_iterations,
             round_trip: self.round_trip.typical().unwrap_or(f64::NAN),
         };
-        self.ground_station.report(link, &report, fb.solver_status);
+        self.ground_station.report(link, &report, fb.solver_status, forwarded_sent);
+        self.stats.gcs_texts = self.ground_station.texts;
+        self.stats.gcs_texts_dropped = self.ground_station.texts_dropped;
         if let Some(log) = &mut self.log {
             let xref = self.supervisor.reference();
             let mut row = report.row(
@@ -551,7 +553,9 @@ impl Flight {
         (status, (self.work_clock.now() - t0) * 1e6)
     }
 
-    /// Step 8: the mode or arm request of this tick, the 1 Hz heartbeat, the telemetry rates.
+    /// Step 8: the mode or arm request of this tick, the 1 Hz heartbeat, the telemetry rates;
+    /// whether it sent a message PX4 forwards to the ground station (the heartbeat, a TIMESYNC:
+    /// [`gcs_report`] sends nothing beside one).
     fn send_requests(
         &mut self,
         now: f64,
@@ -560,20 +564,24 @@ impl Flight {
         d: &Decision,
         arrivals: &Arrivals,
         pitot_wire: Option<PitotWire>,
-    ) {
+    ) -> bool {
+        let mut forwarded = false;
         if let Some(r) = d.request {
             requests::mode_request(link, target, r);
         }
         if now >= self.next_heartbeat {
             requests::heartbeat(link);
             self.next_heartbeat = now + 1.0;
+            forwarded = true;
         }
         if link.autopilot().is_some() {
             self.streams.send(now, link, target, arrivals, pitot_wire);
             if let Some(ts1) = self.round_trip.request(now) {
                 requests::timesync(link, target, ts1);
+                forwarded = true;
             }
         }
+        forwarded
     }
 
     /// The report of a tick that did nothing at `now`.

@@ -53,6 +53,10 @@ pub struct FlightStats {
     pub heading_resets: u64,
     /// Ticks whose estimate EKF2's flags (`ESTIMATOR_STATUS`) did not vouch for.
     pub estimator_flag_ticks: u64,
+    /// STATUSTEXTs sent to the ground station.
+    pub gcs_texts: u64,
+    /// STATUSTEXTs dropped: more events than ticks to send them in (its queue was full).
+    pub gcs_texts_dropped: u64,
 }
 
 /// What one tick sent.

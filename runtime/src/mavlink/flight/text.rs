@@ -159,7 +159,7 @@ pub fn status_line(r: &TickReport, st: &FlightStats, s: &LinkStats) -> String {
 /// The end-of-flight counters, the flight's and the link's, on one line.
 pub fn summary(st: &FlightStats, s: &LinkStats, pitot_rejects: u64) -> String {
     format!(
-        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, deadline cuts {}, deadline hand-overs {}, round-trip hand-overs {}, late ticks {}, rejected acks {}, pitot source rejects {}, estimator resets {} (yaw {}), EKF2 flags bad {}; link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
+        "ticks {}, setpoints {}, in control {}, solver failures {}, stale {}, fallback {}, handovers {}, degraded preview {}, deadline misses {}, deadline cuts {}, deadline hand-overs {}, round-trip hand-overs {}, late ticks {}, rejected acks {}, pitot source rejects {}, estimator resets {} (yaw {}), EKF2 flags bad {}, ground station texts {} (dropped {}); link: frames {} accepted {} other_system {} before_autopilot {} unsigned {} bad_signature {} unparsable {} io_errors {} connections {} sent {}",
         st.ticks,
         st.setpoints_sent,
         st.in_control_ticks,
@@ -178,6 +178,8 @@ pub fn summary(st: &FlightStats, s: &LinkStats, pitot_rejects: u64) -> String {
         st.estimator_resets,
         st.heading_resets,
         st.estimator_flag_ticks,
+        st.gcs_texts,
+        st.gcs_texts_dropped,
         s.frames,
         s.accepted,
         s.other_system,
