@@ -874,9 +874,15 @@ proptest! {
                 }
                 // It flew: fly took the vehicle already in OFFBOARD and streamed every tick after
                 // the first. Unless a timeout is shorter than the 1 ms between this feed and the
-                // tick (then the state or the autopilot is never fresh: accepted, not flyable).
+                // tick (then the state or the autopilot is never fresh: accepted, not flyable), or
+                // fly handed the vehicle back by its own rule: a deadline no step meets
+                // (`control.deadline` 1e-9) cuts the first steps, with no plan yet to shift the
+                // MPC cannot fly and hands over, and a hand-over that ends at once
+                // (`offboard.handover_timeout` 1e-9) sends nothing after it.
                 let fresh = cfg_timeouts.0 > 0.001 && cfg_timeouts.1 > 0.001;
-                prop_assert!(!fresh || sent == 7, "setpoints in {} of the 7 ticks after the first, phase {:?}, for\n{}", sent, flight.phase(), text);
+                let st = flight.stats;
+                let handed_back = st.handovers > 0 && (st.deadline_cuts > 0 || st.deadline_handovers > 0) && matches!(flight.phase(), windmpc_runtime::mavlink::px4::offboard::Phase::HandedOver { .. });
+                prop_assert!(!fresh || sent == 7 || handed_back, "setpoints in {} of the 7 ticks after the first, phase {:?}, {:?}, for\n{}", sent, flight.phase(), flight.stats, text);
                 let _ = flight.stop(1.0, link(), &inbox);
                 prop_assert!(flight.finish().is_ok());
             }
