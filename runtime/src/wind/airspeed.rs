@@ -79,17 +79,12 @@ impl Motion {
     /// rad/s, the fastest body rate it takes (a racing quadrotor's flips stay under 40).
     pub const MAX_RATE: f64 = 100.0;
 
-    /// Whether every component is finite.
-    pub fn is_finite(&self) -> bool {
-        self.velocity_ned.iter().chain(&self.body_rates).all(|v| v.is_finite())
-    }
-
-    /// Whether the motion is one a vehicle can have: finite, each velocity component within
-    /// [`Motion::MAX_SPEED`] and each rate within [`Motion::MAX_RATE`]. Beyond that a state
-    /// estimate is broken, and its `1e308` m/s would overflow the pipeline's moving average.
+    /// Whether the motion is one a vehicle can have: each velocity component within
+    /// [`Motion::MAX_SPEED`] and each rate within [`Motion::MAX_RATE`] (a NaN or an infinity
+    /// fails the comparison too). Beyond that a state estimate is broken, and its `1e308` m/s
+    /// would overflow the pipeline's moving average.
     pub fn is_plausible(&self) -> bool {
-        self.is_finite()
-            && self.velocity_ned.iter().all(|v| v.abs() <= Motion::MAX_SPEED)
+        self.velocity_ned.iter().all(|v| v.abs() <= Motion::MAX_SPEED)
             && self.body_rates.iter().all(|w| w.abs() <= Motion::MAX_RATE)
     }
 }

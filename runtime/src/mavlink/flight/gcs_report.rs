@@ -21,6 +21,7 @@
 //! Sent from the control loop without allocating: each text is formatted into the message's own
 //! 50-byte array (a longer one is cut).
 
+use super::fifo::Fifo;
 use super::report::TickReport;
 use crate::mavlink::link::Link;
 use crate::mavlink::px4::offboard::{Event, Why};
@@ -41,12 +42,10 @@ pub const TEXT_QUEUE: usize = 8;
 pub type Text = (MavSeverity, [u8; 50]);
 
 /// The reporter's pace and its queue of texts.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct GroundStation {
     next_value: [f64; VALUE_NAMES.len()],
-    queue: [Text; TEXT_QUEUE],
-    head: usize,
-    queued: usize,
+    queue: Fifo<Text, TEXT_QUEUE>,
     /// The last tick sent a message PX4 forwards.
     last_forwarded: bool,
     /// STATUSTEXTs sent.
@@ -55,21 +54,6 @@ pub struct GroundStation {
     pub texts_dropped: u64,
     /// NAMED_VALUE_FLOATs sent.
     pub values: u64,
-}
-
-impl Default for GroundStation {
-    fn default() -> Self {
-        Self {
-            next_value: [0.0; VALUE_NAMES.len()],
-            queue: [(MavSeverity::MAV_SEVERITY_INFO, [0; 50]); TEXT_QUEUE],
-            head: 0,
-            queued: 0,
-            last_forwarded: false,
-            texts: 0,
-            texts_dropped: 0,
-            values: 0,
-        }
-    }
 }
 
 /// `wm_status`: 0 the MPC's solution, 1 its shifted previous one (a failed step), 2 a step cut
@@ -85,25 +69,28 @@ pub fn status_code(solver_status: &str) -> f32 {
 }
 
 impl GroundStation {
-    /// One tick: the event's STATUSTEXT queued, then at most one message sent: the oldest
-    /// text if the last tick sent nothing PX4 forwards (else nothing, to leave this one quiet),
-    /// else the value due longest; nothing when `forwarded_sent` (this tick already sent a
+    /// One tick: the event's STATUSTEXT queued, then at most one message sent
+    /// ([`GroundStation::send_one`]); none when `forwarded_sent` (this tick already sent a
     /// message PX4 forwards: see the module doc).
     pub fn report(&mut self, link: &Link, r: &TickReport, solver_status: &str, forwarded_sent: bool) {
-        if let Some(text) = r.event.and_then(statustext) {
-            self.push(text);
+        if let Some(text) = r.event.and_then(statustext)
+            && !self.queue.push(text)
+        {
+            self.texts_dropped += 1;
         }
         let quiet_before = !self.last_forwarded;
-        self.last_forwarded = true;
-        if forwarded_sent {
-            return;
-        }
-        if self.queued > 0 {
+        self.last_forwarded = forwarded_sent || self.send_one(link, r, solver_status, quiet_before);
+    }
+
+    /// The oldest text if the last tick sent nothing PX4 forwards (while a text waits after a
+    /// tick that did, nothing: this tick stays quiet for it), else the value due longest;
+    /// whether it sent one.
+    fn send_one(&mut self, link: &Link, r: &TickReport, solver_status: &str, quiet_before: bool) -> bool {
+        if !self.queue.is_empty() {
             if !quiet_before {
-                self.last_forwarded = false;
-                return;
+                return false;
             }
-            let Some((severity, text)) = self.pop() else { return };
+            let Some((severity, text)) = self.queue.pop() else { return false };
             self.texts += 1;
             let _ = link.send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                 severity,
@@ -111,15 +98,12 @@ impl GroundStation {
                 id: 0,
                 chunk_seq: 0,
             }));
-            return;
+            return true;
         }
         let due = (0..VALUE_NAMES.len())
             .filter(|&i| r.t >= self.next_value[i])
             .min_by(|&a, &b| self.next_value[a].total_cmp(&self.next_value[b]));
-        let Some(i) = due else {
-            self.last_forwarded = false;
-            return;
-        };
+        let Some(i) = due else { return false };
         self.next_value[i] = r.t + 1.0 / VALUES_HZ;
         self.values += 1;
         let value = match i {
@@ -133,25 +117,7 @@ impl GroundStation {
             value,
             name: VALUE_NAMES[i].into(),
         }));
-    }
-
-    fn push(&mut self, text: Text) {
-        if self.queued == TEXT_QUEUE {
-            self.texts_dropped += 1;
-            return;
-        }
-        self.queue[(self.head + self.queued) % TEXT_QUEUE] = text;
-        self.queued += 1;
-    }
-
-    fn pop(&mut self) -> Option<Text> {
-        if self.queued == 0 {
-            return None;
-        }
-        let text = self.queue[self.head];
-        self.head = (self.head + 1) % TEXT_QUEUE;
-        self.queued -= 1;
-        Some(text)
+        true
     }
 }
 
@@ -347,7 +313,7 @@ mod tests {
                 });
             }
         }
-        assert_eq!((gcs.texts_dropped, gcs.queued), (2, 0), "{gcs:?}");
+        assert_eq!((gcs.texts_dropped, gcs.queue.is_empty()), (2, true), "{gcs:?}");
         let kept: Vec<&String> =
             queued.iter().enumerate().filter(|(i, _)| !(8..10).contains(i)).map(|(_, t)| t).collect();
         assert_eq!(texts.iter().collect::<Vec<_>>(), kept, "in order");

@@ -55,6 +55,7 @@
 //! setpoints included, until PX4 shows it has left OFFBOARD or `handover_timeout` passes.
 
 pub mod config;
+pub mod fifo;
 pub mod gcs_report;
 pub mod lifecycle;
 pub mod log;

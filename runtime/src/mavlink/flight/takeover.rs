@@ -2,6 +2,7 @@
 //! rule (OFFBOARD only in the air, from `offboard.takeover`'s modes, on an estimate EKF2
 //! vouches for, once the hover is measured); with the events they say, queued one a tick.
 use super::Flight;
+use super::fifo::Fifo;
 use super::snapshot::Snapshot;
 use crate::mavlink::px4::hover::{self, disagreement};
 use crate::mavlink::px4::offboard::{Event, Phase};
@@ -24,7 +25,7 @@ pub(super) struct Takeover {
     /// configured value (NaN until measured and compared; the flight log's column).
     pub(super) hover_disagreement: Option<f64>,
     /// Events of these steps, reported one a tick.
-    queued: [Option<Event>; 4],
+    queued: Fifo<Event, 4>,
 }
 
 /// The larger relative disagreement of `px4` or `configured` from the measured hover thrust.
@@ -101,16 +102,11 @@ impl Flight {
 
     /// Queues an event of these steps (at most four wait; more are dropped).
     pub(super) fn enqueue(&mut self, e: Event) {
-        if let Some(slot) = self.takeover.queued.iter_mut().find(|s| s.is_none()) {
-            *slot = Some(e);
-        }
+        self.takeover.queued.push(e);
     }
 
     /// The oldest queued event.
     pub(super) fn dequeue(&mut self) -> Option<Event> {
-        let q = &mut self.takeover.queued;
-        let e = q[0].take();
-        q.rotate_left(1);
-        e
+        self.takeover.queued.pop()
     }
 }
