@@ -69,9 +69,9 @@ pub fn status_code(solver_status: &str) -> f32 {
 }
 
 impl GroundStation {
-    /// One tick: the event's STATUSTEXT queued, then at most one message sent
-    /// ([`GroundStation::send_one`]); none when `forwarded_sent` (this tick already sent a
-    /// message PX4 forwards: see the module doc).
+    /// One tick: the event's STATUSTEXT queued, then at most one message sent (the oldest text
+    /// after a quiet tick, else the value due longest); none when `forwarded_sent` (this tick
+    /// already sent a message PX4 forwards: see the module doc).
     pub fn report(&mut self, link: &Link, r: &TickReport, solver_status: &str, forwarded_sent: bool) {
         if let Some(text) = r.event.and_then(statustext)
             && !self.queue.push(text)
